@@ -1,0 +1,173 @@
+"""Camera and frames (Section II of Zhang, Fang, Liu, T-RO 2011).
+
+Frame notation (one notation everywhere in this package):
+
+* ``F``  -- the camera frame at the current pose, ``F*`` -- at the desired pose.
+  Origin at the camera centre, **x = optical axis = robot forward, y left, z up**
+  (right-handed; the paper leaves the direction of z open, see
+  ``shared/notes/conventions.md``).
+* ``P`` (``..., 3``) -- a point in ``F``: ``[X, Y, Z]``; ``P_star`` -- the same point in ``F*``.
+* ``pose = (x, y, h)`` -- position of the camera centre and heading of ``F`` expressed in
+  ``F*`` (``h`` counter-clockwise from the x* axis).  A static point then satisfies
+  ``P = R(h)^T (P* - [x, y, 0])``, i.e. the paper's Eq. (7) ``P = R(theta) P* + T`` holds with
+  ``theta = -h`` and ``T = -R(h)^T [x, y, 0]``.
+* normalized coordinates, Eq. (4): ``m = P / X = [1, y, z]``; arrays here hold only the
+  informative part ``(y, z)`` in a trailing axis of length 2.
+* pixels, Eqs. (3), (5): ``u`` to the right, ``v`` down: ``u = u0 - fu*y``, ``v = v0 - fv*z``,
+  i.e. ``p = A m`` with ``A = [[1, 0, 0], [u0, -fu, 0], [v0, 0, -fv]]``.
+
+Example::
+
+    >>> import numpy as np
+    >>> from vservo_gym.camera import CameraIntrinsics, points_in_camera, normalize
+    >>> cam = CameraIntrinsics(fu=700., fv=700., u0=340., v0=210., width=680, height=420)
+    >>> P = points_in_camera(np.array([[2.0, 0.0, -0.4]]), np.array([0.0, 0.0, 0.0]))
+    >>> m, X = normalize(P)
+    >>> cam.to_pixels(m).round(1).tolist()
+    [[340.0, 350.0]]
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "CameraIntrinsics",
+    "rot_z",
+    "points_in_camera",
+    "normalize",
+    "in_field_of_view",
+]
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics of Eq. (3): focal lengths and principal point in pixels.
+
+    ``margin_px`` shrinks the usable image on each side: the paper's experiment
+    (Sec. VI-B) counts a feature as lost when ``u > 750`` or ``u < 30`` on a 780 px wide
+    image, i.e. ``margin_px = (30, 0)``.
+    """
+
+    fu: float
+    fv: float
+    u0: float
+    v0: float
+    width: int
+    height: int
+    margin_px: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("fu", "fv", "width", "height"):
+            val = getattr(self, name)
+            if not np.isfinite(val) or val <= 0:
+                raise ValueError(f"camera {name} must be finite and > 0, got {val!r}")
+        for name, upper in (("u0", self.width), ("v0", self.height)):
+            val = getattr(self, name)
+            if not (np.isfinite(val) and 0 <= val <= upper):
+                raise ValueError(f"camera {name} must lie in [0, {upper}], got {val!r}")
+        mu, mv = self.margin_px
+        if not (0 <= mu < self.width / 2 and 0 <= mv < self.height / 2):
+            raise ValueError(
+                f"camera margin_px must lie in [0, width/2) x [0, height/2), got {self.margin_px!r}"
+            )
+
+    @property
+    def A(self) -> np.ndarray:
+        """Intrinsic matrix of Eq. (3) acting on ``m = [1, y, z]``."""
+        return np.array([[1.0, 0.0, 0.0], [self.u0, -self.fu, 0.0], [self.v0, 0.0, -self.fv]])
+
+    def to_pixels(self, m: np.ndarray) -> np.ndarray:
+        """Normalized ``(..., 2)`` ``(y, z)`` to pixels ``(..., 2)`` ``(u, v)``, Eq. (3)."""
+        m = np.asarray(m)
+        out = np.empty(m.shape, dtype=np.result_type(m.dtype, np.float32))
+        out[..., 0] = self.u0 - self.fu * m[..., 0]
+        out[..., 1] = self.v0 - self.fv * m[..., 1]
+        return out
+
+    def to_normalized(self, uv: np.ndarray) -> np.ndarray:
+        """Pixels ``(..., 2)`` to normalized ``(y, z)``, Eq. (5): ``m = A^-1 p``."""
+        uv = np.asarray(uv)
+        out = np.empty(uv.shape, dtype=np.result_type(uv.dtype, np.float32))
+        out[..., 0] = (self.u0 - uv[..., 0]) / self.fu
+        out[..., 1] = (self.v0 - uv[..., 1]) / self.fv
+        return out
+
+    def normalized_bounds(self, slack: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+        """Box ``(low, high)`` of the normalized ``(y, z)`` that the whole image covers,
+        widened by ``slack`` (a fraction) so that pixel noise at the border stays inside."""
+        y_hi, y_lo = self.u0 / self.fu, (self.u0 - self.width) / self.fu
+        z_hi, z_lo = self.v0 / self.fv, (self.v0 - self.height) / self.fv
+        low = np.array([y_lo, z_lo]) - slack * np.array([y_hi - y_lo, z_hi - z_lo])
+        high = np.array([y_hi, z_hi]) + slack * np.array([y_hi - y_lo, z_hi - z_lo])
+        return low, high
+
+    def horizontal_fov(self) -> float:
+        """Full horizontal field of view in rad."""
+        return float(np.arctan2(self.u0, self.fu) + np.arctan2(self.width - self.u0, self.fu))
+
+
+def rot_z(angle: np.ndarray | float) -> np.ndarray:
+    """Rotation about z, Eq. (6): ``R(angle)``, shape ``(..., 3, 3)``."""
+    a = np.asarray(angle, dtype=float)
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros(a.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 1] = c, -s
+    R[..., 1, 0], R[..., 1, 1] = s, c
+    R[..., 2, 2] = 1.0
+    return R
+
+
+def points_in_camera(P_star: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Static points of ``F*`` expressed in the camera frame ``F`` at ``pose``.
+
+    ``P = R(h)^T (P* - [x, y, 0])``, the paper's Eq. (7)-(8) with ``theta = -h``.
+
+    Args:
+        P_star: ``(N, 3)`` points in ``F*`` (or ``(B, N, 3)``, one scene per pose).
+        pose: ``(3,)`` or ``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``.
+
+    Returns:
+        ``(N, 3)`` for a single pose, ``(B, N, 3)`` for a batch.
+    """
+    pose = np.asarray(pose, dtype=float)
+    P_star = np.asarray(P_star, dtype=float)
+    x, y, h = pose[..., 0, None], pose[..., 1, None], pose[..., 2, None]
+    c, s = np.cos(h), np.sin(h)
+    dx, dy = P_star[..., 0] - x, P_star[..., 1] - y
+    out = np.empty(np.broadcast_shapes(dx.shape) + (3,))
+    out[..., 0] = c * dx + s * dy
+    out[..., 1] = -s * dx + c * dy
+    out[..., 2] = np.broadcast_to(P_star[..., 2], dx.shape)
+    return out
+
+
+def normalize(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normalized coordinates of Eq. (4): ``(y, z) = (Y/X, Z/X)`` and the depth ``X``.
+
+    Points with ``X <= 0`` (behind the camera) get ``(y, z) = (0, 0)``: check the depth
+    (or :func:`in_field_of_view`) before using them.
+    """
+    P = np.asarray(P, dtype=float)
+    X = P[..., 0]
+    ok = X > 0
+    inv = np.divide(1.0, X, out=np.zeros_like(X), where=ok)
+    m = P[..., 1:3] * inv[..., None]
+    return m, X
+
+
+def in_field_of_view(
+    uv: np.ndarray, X: np.ndarray, cam: CameraIntrinsics, min_depth: float = 1e-3
+) -> np.ndarray:
+    """Boolean visibility: in front of the camera (``X > min_depth``) and inside the image
+    shrunk by ``cam.margin_px`` on each side (bounds inclusive)."""
+    mu, mv = cam.margin_px
+    u, v = uv[..., 0], uv[..., 1]
+    return (
+        (X > min_depth)
+        & (u >= mu)
+        & (u <= cam.width - mu)
+        & (v >= mv)
+        & (v <= cam.height - mv)
+    )
