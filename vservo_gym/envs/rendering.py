@@ -375,12 +375,6 @@ def render_frame(
             for e in poly[1:]:
                 cv2.line(right, _pt(c), _pt(e), (230, 150, 60), 1, _AA, _SHIFT)
 
-    # goal pose: outlined triangle at the origin, heading 0
-    g = view.px(np.zeros(2))
-    if np.all(np.abs(g) < big):
-        tri = _triangle(g, np.arctan2(*_screen_dir(0.0)[::-1]), 11.0)
-        cv2.polylines(right, [_fix(tri)], True, _GOAL, 2, _AA, _SHIFT)
-
     # trail
     if len(trail_xy):
         tp = view.px(trail_xy[:, :2])
@@ -404,4 +398,12 @@ def render_frame(
             tri = _fix(_triangle(c, np.arctan2(dvec[1], dvec[0]), 11.0))
             cv2.fillPoly(right, [tri], _ROBOT, _AA, _SHIFT)
             cv2.circle(right, _pt(c), 2 * _ONE, (255, 255, 255), -1, _AA, _SHIFT)
+
+    # goal pose: outlined triangle at the origin, heading 0 (on top,
+    # so that it stays visible when the robot parks on it)
+    g = view.px(np.zeros(2))
+    if np.all(np.abs(g) < big):
+        tri = _triangle(g, np.arctan2(*_screen_dir(0.0)[::-1]), 11.0)
+        cv2.polylines(right, [_fix(tri)], True, _GOAL, 2, _AA, _SHIFT)
+
     return out

@@ -1,0 +1,83 @@
+"""Tests of the ``vservo-gym demo`` command (vservo_gym.demo.main)."""
+from __future__ import annotations
+
+import json
+import os
+
+import cv2
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+demo = pytest.importorskip("vservo_gym.demo")
+
+
+def _expected_shape():
+    import vservo_gym  # noqa: F401
+    from vservo_gym.envs.rendering import frame_shape
+
+    env = gym.make("vservo/Parking-v0", render_mode="rgb_array")
+    try:
+        env.reset(seed=0)
+        return frame_shape(env.unwrapped.sim.camera), env.unwrapped.render().shape
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("policy", ["zero", "random"])
+def test_demo_writes_pngs(tmp_path, capsys, policy):
+    out = tmp_path / "demo"
+    rc = demo.main(["--policy", policy, "--steps", "30", "--every", "10", "--seed", "3", "--out", str(out)])
+    assert rc == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "success=" in line and "steps=" in line and "position_error=" in line
+
+    names = sorted(os.listdir(out))
+    assert [n for n in names if n.startswith(".tmp")] == []           # no temp leftovers
+    pngs = [n for n in names if n.endswith(".png")]
+    assert {"frame_00000.png", "frame_00010.png", "frame_00020.png", "frame_00030.png", "final.png"} <= set(pngs)
+    shape, rendered = _expected_shape()
+    assert tuple(rendered) == tuple(shape)
+    for n in pngs:
+        img = cv2.imread(str(out / n))
+        assert img is not None, n
+        assert img.shape == tuple(shape), n
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["policy"] == policy and summary["steps"] <= 30
+    assert set(summary["files"]) == set(pngs)
+
+
+def test_demo_zero_policy_does_not_move(tmp_path, capsys):
+    out = tmp_path / "z"
+    assert demo.main(["--policy", "zero", "--steps", "5", "--out", str(out), "--noise-px", "0"]) == 0
+    first, last = cv2.imread(str(out / "frame_00000.png")), cv2.imread(str(out / "final.png"))
+    w = first.shape[1] - 420
+    # the robot stays put, so the map shows the same picture; only the text (time) differs
+    assert (first[:, w:] == last[:, w:]).all()
+
+
+def test_demo_bad_arguments(tmp_path, capsys):
+    assert demo.main(["--policy", "zero", "--steps", "0", "--out", str(tmp_path)]) == 2
+    with pytest.raises(SystemExit):
+        demo.main(["--policy", "nonsense", "--out", str(tmp_path)])
+
+
+def test_demo_unavailable_policy_message(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "vservo_gym.policies", None)  # import now fails
+    rc = demo.main(["--policy", "analytic", "--steps", "3", "--out", str(tmp_path / "a")])
+    assert rc == 2
+    assert "vservo_gym.policies" in capsys.readouterr().err
+
+
+def test_demo_video(tmp_path, capsys):
+    pytest.importorskip("moviepy")
+    out = tmp_path / "v"
+    rc = demo.main(["--policy", "zero", "--steps", "12", "--video", "--out", str(out)])
+    assert rc == 0
+    names = os.listdir(out)
+    mp4 = [n for n in names if n.endswith(".mp4")]
+    assert mp4 == ["paper_zero_seed0.mp4"] and (out / mp4[0]).stat().st_size > 1000
+    assert not [n for n in names if n.startswith(".tmp")]
+    assert "final.png" in names

@@ -1,0 +1,228 @@
+"""``vservo-gym demo``: roll out one policy in ``vservo/Parking-v0`` and write what it saw.
+
+Writes, under ``--out`` (default ``outputs/demo``):
+
+* without ``--video``: ``frame_00000.png``, ``frame_00010.png``, ... (every ``--every``-th
+  step, step 0 is the frame after reset) and ``final.png``;
+* with ``--video``: ``<scene>_<policy>_seed<seed>.mp4`` (via
+  :class:`gymnasium.wrappers.RecordVideo`) and ``final.png``;
+* ``summary.json`` with the final errors, and prints the same as one line.
+
+Every file is written to a temporary name in the output folder and moved into place with
+:func:`os.replace`, so an interrupted run never leaves a half-written result file.
+
+Policies: ``analytic`` -- :class:`vservo_gym.policies.AnalyticPolicy` (the paper's
+estimator + controller, image only); ``oracle`` -- :class:`vservo_gym.policies.OraclePolicy`
+(the same controller on the true state); ``random`` -- uniform samples of the action space
+(seeded with ``--seed``); ``zero`` -- ``(0, 0)``.
+
+Example::
+
+    vservo-gym demo --policy analytic --steps 1000 --video --out outputs/demo
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import shutil
+import sys
+import tempfile
+import uuid
+from typing import Any
+
+import numpy as np
+
+POLICIES = ("analytic", "oracle", "random", "zero")
+
+
+class PolicyUnavailable(RuntimeError):
+    """The requested policy cannot be built (e.g. its module is not importable)."""
+
+
+# --------------------------------------------------------------------------- atomic writes
+def _atomic_write_bytes(path: str, data: bytes) -> None:
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.basename(path), dir=d)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_png(path: str, rgb: np.ndarray) -> None:
+    """Write an ``(H, W, 3)`` uint8 RGB image as PNG, atomically."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
+    if not ok:
+        raise RuntimeError(f"PNG encoding failed for {path}")
+    _atomic_write_bytes(path, buf.tobytes())
+
+
+# --------------------------------------------------------------------------- policies
+def _policies_module(flag: str):
+    try:
+        return importlib.import_module("vservo_gym.policies")
+    except ImportError as exc:
+        raise PolicyUnavailable(
+            f"--policy {flag} needs vservo_gym.policies, which could not be imported "
+            f"({type(exc).__name__}: {exc}); try --policy random|zero"
+        ) from exc
+
+
+def make_policy(name: str, env, seed: int | None = None):
+    """``(reset, act)`` for the policy ``name``: ``reset()`` at episode start, ``act(obs) -> action``.
+
+    ``analytic`` and ``oracle`` use the SB3-style ``predict`` of :mod:`vservo_gym.policies`.
+    """
+    space = env.action_space
+    if name == "zero":
+        zero = np.zeros(space.shape, dtype=space.dtype)
+        return (lambda: None), (lambda obs: zero)
+    if name == "random":
+        space.seed(seed)
+        return (lambda: None), (lambda obs: space.sample())
+    if name not in ("analytic", "oracle"):
+        raise PolicyUnavailable(f"unknown policy {name!r}; choose from {POLICIES}")
+    mod = _policies_module(name)
+    cls_name = "AnalyticPolicy" if name == "analytic" else "OraclePolicy"
+    cls = getattr(mod, cls_name, None)
+    if cls is None:
+        raise PolicyUnavailable(f"--policy {name} needs vservo_gym.policies.{cls_name}, which does not exist")
+    dt = float(getattr(getattr(env.unwrapped, "config", None), "dt", 0.1))
+    if name == "analytic":
+        policy = cls(dt=dt, action_space=space)
+    else:
+        policy = cls.from_env(env, dt=dt)
+
+    def act(obs):
+        return np.asarray(policy.predict(obs, deterministic=True)[0])
+
+    return policy.reset, act
+
+
+# --------------------------------------------------------------------------- main
+def build_parser() -> argparse.ArgumentParser:
+    try:
+        from .scenes import SCENE_NAMES
+    except ImportError:  # pragma: no cover
+        SCENE_NAMES = None
+    p = argparse.ArgumentParser(prog="vservo-gym demo", description=__doc__.split("\n\n")[0])
+    p.add_argument("--scene", default="paper", choices=SCENE_NAMES, help="scene name (default: paper)")
+    p.add_argument("--policy", default="analytic", choices=POLICIES, help="policy (default: analytic)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=1000, help="maximum number of steps (default 1000)")
+    p.add_argument("--out", default=os.path.join("outputs", "demo"), help="output folder")
+    p.add_argument("--video", action="store_true", help="write an mp4 instead of PNG frames")
+    p.add_argument("--every", type=int, default=10, help="PNG frame every k-th step (default 10)")
+    p.add_argument("--noise-px", type=float, default=None, help="pixel noise std (env default if unset)")
+    p.add_argument("--dropout", type=float, default=None, help="feature dropout probability")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.steps < 1 or args.every < 1:
+        print("vservo-gym demo: --steps and --every must be >= 1", file=sys.stderr)
+        return 2
+
+    import gymnasium as gym
+
+    import vservo_gym  # noqa: F401  (registers the envs)
+
+    kwargs: dict[str, Any] = {"scene": args.scene}
+    if args.noise_px is not None:
+        kwargs["noise_px"] = args.noise_px
+    if args.dropout is not None:
+        kwargs["dropout"] = args.dropout
+    try:
+        env = gym.make("vservo/Parking-v0", render_mode="rgb_array", max_episode_steps=args.steps, **kwargs)
+    except ValueError as exc:
+        print(f"vservo-gym demo: {exc}", file=sys.stderr)
+        return 2
+
+    os.makedirs(args.out, exist_ok=True)
+    stem = f"{args.scene}_{args.policy}_seed{args.seed}"
+    video_tmp = None
+    if args.video:
+        # a fresh name (RecordVideo creates the folder and warns if it already exists)
+        video_tmp = os.path.join(args.out, f".tmp-video-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+        env = gym.wrappers.RecordVideo(env, video_tmp, episode_trigger=lambda ep: ep == 0,
+                                       name_prefix=stem, disable_logger=True)
+    try:
+        try:
+            reset_policy, act = make_policy(args.policy, env, args.seed)
+        except PolicyUnavailable as exc:
+            print(f"vservo-gym demo: {exc}", file=sys.stderr)
+            return 2
+
+        obs, info = env.reset(seed=args.seed)
+        reset_policy()
+        written: list[str] = []
+
+        def save(step: int) -> None:
+            path = os.path.join(args.out, f"frame_{step:05d}.png")
+            write_png(path, env.unwrapped.render())
+            written.append(path)
+
+        if not args.video:
+            save(0)
+        steps, total_reward = 0, 0.0
+        terminated = truncated = False
+        while not (terminated or truncated):
+            action = act(obs)
+            obs, reward, terminated, truncated, info = env.step(action)
+            steps += 1
+            total_reward += float(reward)
+            if not args.video and steps % args.every == 0:
+                save(steps)
+        final = os.path.join(args.out, "final.png")
+        write_png(final, env.unwrapped.render())
+        written.append(final)
+    finally:
+        env.close()  # RecordVideo flushes the mp4 here
+
+    if video_tmp is not None:
+        mp4s = sorted(f for f in os.listdir(video_tmp) if f.endswith(".mp4"))
+        if mp4s:
+            dest = os.path.join(args.out, f"{stem}.mp4")
+            os.replace(os.path.join(video_tmp, mp4s[0]), dest)
+            written.append(dest)
+        shutil.rmtree(video_tmp, ignore_errors=True)
+
+    summary = {
+        "scene": args.scene,
+        "policy": args.policy,
+        "seed": args.seed,
+        "steps": steps,
+        "time": info.get("time"),
+        "success": bool(info.get("is_success", False)),
+        "failure": info.get("failure"),
+        "position_error": info.get("position_error"),
+        "heading_error_deg": float(np.rad2deg(info.get("heading_error", np.nan))),
+        "return": total_reward,
+        "terminated": bool(terminated),
+        "truncated": bool(truncated),
+        "files": [os.path.basename(p) for p in written],
+    }
+    _atomic_write_bytes(os.path.join(args.out, "summary.json"),
+                        (json.dumps(summary, indent=2) + "\n").encode())
+    n_png = sum(p.endswith(".png") for p in written)
+    extra = f", {os.path.basename(written[-1])}" if args.video and written[-1].endswith(".mp4") else ""
+    print(
+        f"demo {args.scene}/{args.policy} seed={args.seed}: success={summary['success']} "
+        f"failure={summary['failure']} steps={steps} t={summary['time']:.1f}s "
+        f"position_error={summary['position_error']:.4f}m heading_error={summary['heading_error_deg']:+.2f}deg "
+        f"-> {args.out} ({n_png} PNG{extra})"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
