@@ -26,13 +26,15 @@ __all__ = ["RobotLimits", "integrate_arc", "limit_command"]
 
 @dataclass(frozen=True)
 class RobotLimits:
-    """Speed and acceleration limits; defaults are close to a Pioneer 3-DX running ARIA's
-    default motion parameters (0.75 m/s, 100 deg/s, 0.3 m/s^2, 100 deg/s^2).  An
-    acceleration of ``inf`` disables that limit."""
+    """Speed and acceleration limits.  Defaults lie within a Pioneer 3-DX's (1.2 m/s,
+    300 deg/s; ARIA's default accelerations 0.3 m/s^2 and 100 deg/s^2): 1 m/s, 1 rad/s,
+    0.5 m/s^2, 100 deg/s^2.  The unit speed limits make the action box exactly
+    ``[-1, 1]^2`` in physical units, the range RL libraries expect.  An acceleration of
+    ``inf`` disables that limit."""
 
-    v_max: float = 0.75
-    w_max: float = float(np.deg2rad(100.0))
-    a_v_max: float = 0.3
+    v_max: float = 1.0
+    w_max: float = 1.0
+    a_v_max: float = 0.5
     a_w_max: float = float(np.deg2rad(100.0))
 
     def __post_init__(self) -> None:

@@ -1,0 +1,64 @@
+"""Invalid parameters raise ValueError naming the parameter and its allowed range."""
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vservo_gym  # noqa: F401
+from vservo_gym.scenes import Scene, make_scene
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"noise_px": -0.1}, "noise_px must be >= 0"),
+        ({"noise_px": np.nan}, "noise_px"),
+        ({"dropout": 1.5}, r"dropout must be in \[0, 1\]"),
+        ({"dropout": -0.1}, "dropout"),
+        ({"dt": 0.0}, "dt must be > 0"),
+        ({"latency_steps": 2}, "latency_steps must be 0 or 1"),
+        ({"scene": "nowhere"}, "unknown scene 'nowhere'"),
+        ({"n_features": 1, "scene": "random"}, "n_features must be >= 2"),
+        ({"v_max": -1.0}, "v_max must be > 0"),
+        ({"reward_mode": "shaped"}, "reward_mode"),
+        ({"position_tol": 0.0}, "position_tol"),
+        ({"lost_steps": 0}, "lost_steps"),
+    ],
+)
+def test_bad_parameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("vservo/Parking-v0", **kwargs)
+    with pytest.raises(ValueError, match=match):
+        gym.make_vec("vservo/Parking-v0", num_envs=2, **kwargs)
+
+
+def test_unknown_keyword_lists_valid_ones():
+    with pytest.raises(TypeError, match="noise_px"):
+        gym.make("vservo/Parking-v0", noise=0.3)
+
+
+def test_bad_scenes():
+    pts = np.array([[2.0, 0.0, -0.3], [2.5, 0.1, -0.2]])
+    start = np.array([-1.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="at least 2 features"):
+        make_scene(Scene("one", pts[:1], start))
+    with pytest.raises(ValueError, match="behind the camera at the goal"):
+        make_scene(Scene("behind", np.array([[2.0, 0.0, -0.3], [-1.0, 0.0, 0.2]]), start))
+    with pytest.raises(ValueError, match="outside the image at the goal"):
+        make_scene(Scene("wide", np.array([[2.0, 0.0, -0.3], [1.0, 3.0, 0.2]]), start))
+    with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
+        make_scene(Scene("shape", pts[:, :2], start))
+    with pytest.raises(ValueError, match="start_pose"):
+        make_scene(Scene("start", pts, np.array([0.0, 0.0])))
+    with pytest.raises(ValueError, match="finite"):
+        make_scene(Scene("nan", np.array([[2.0, np.nan, -0.3], [2.5, 0.1, -0.2]]), start))
+
+
+def test_bad_vector_sizes():
+    with pytest.raises(ValueError, match="num_envs"):
+        gym.make_vec("vservo/Parking-v0", num_envs=0)
+    envs = gym.make_vec("vservo/Parking-v0", num_envs=3)
+    with pytest.raises(ValueError, match="3 seeds"):
+        envs.reset(seed=[1, 2])
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        envs.step(np.array([[0, 0], [np.nan, 0], [0, 0]], np.float32))

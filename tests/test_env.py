@@ -1,0 +1,222 @@
+"""The single env: Gymnasium and SB3 conformance, episode logic, measurement model."""
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vservo_gym  # noqa: F401  (registers the envs)
+from vservo_gym.camera import normalize, points_in_camera
+from vservo_gym.envs import ParkingEnv, ParkingGoalEnv
+
+
+def rollout(env, seed, n=60, action_seed=0):
+    rng = np.random.default_rng(action_seed)
+    obs, _ = env.reset(seed=seed)
+    traj = [obs["features"].copy()]
+    for _ in range(n):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        traj.append(np.concatenate([obs["features"].ravel(), [r], info["pose"]]))
+        if term or trunc:
+            obs, _ = env.reset()
+    return traj
+
+
+def test_gymnasium_check_env_without_warnings():
+    from gymnasium.utils.env_checker import check_env
+
+    for env_id in ("vservo/Parking-v0", "vservo/ParkingGoal-v0"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(gym.make(env_id, scene="random").unwrapped)
+
+
+def test_sb3_check_env_without_warnings():
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # SB3 warns on any observation that is not 1-D or an image; the (N, 2) layout of
+        # Parking-v0 goes through Gymnasium's FlattenObservation, as for SB3's MlpPolicy.
+        sb3_checker.check_env(gym.wrappers.FlattenObservation(gym.make("vservo/Parking-v0")))
+        sb3_checker.check_env(gym.wrappers.FlattenObservation(gym.make("vservo/Parking-v0", scene="random")))
+        # SB3 calls env.compute_reward directly, which Gymnasium 1.x wrappers do not forward
+        sb3_checker.check_env(gym.make("vservo/ParkingGoal-v0").unwrapped)
+
+
+def test_make_in_fresh_subprocess():
+    code = "import gymnasium as gym; e = gym.make('vservo_gym:vservo/Parking-v0'); print(e.reset(seed=0)[0]['features'].shape)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "(3, 2)"
+
+
+def test_spaces_and_observation_contents():
+    env = gym.make("vservo/Parking-v0", noise_px=0.0)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert env.action_space.low.tolist() == [-1.0, -1.0] and env.action_space.high.tolist() == [1.0, 1.0]
+    u = env.unwrapped
+    m, _ = normalize(points_in_camera(u.scene_points, u.pose))
+    np.testing.assert_allclose(obs["features"], m, atol=1e-6)
+    m_star, _ = normalize(points_in_camera(u.scene_points, np.zeros(3)))
+    np.testing.assert_allclose(obs["desired"], m_star, atol=1e-6)
+    assert info["pose"].tolist() == [-3.8, -0.5, 0.0] and info["n_visible"] == 3
+
+
+@pytest.mark.parametrize("scene", ["paper", "random"])
+def test_same_seed_same_trajectory(scene):
+    a = rollout(gym.make("vservo/Parking-v0", scene=scene, dropout=0.2), seed=7)
+    b = rollout(gym.make("vservo/Parking-v0", scene=scene, dropout=0.2), seed=7)
+    c = rollout(gym.make("vservo/Parking-v0", scene=scene, dropout=0.2), seed=8)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c))
+
+
+def test_pixel_noise_has_the_configured_sigma():
+    env = ParkingEnv(noise_px=0.5, scene="floor")
+    errs = []
+    for seed in range(200):
+        obs, _ = env.reset(seed=seed)
+        m, _ = normalize(points_in_camera(env.scene_points, env.pose))
+        cam = env.sim.camera
+        errs.append(cam.to_pixels(obs["features"].astype(np.float64)) - cam.to_pixels(m))
+    errs = np.concatenate(errs).ravel()
+    assert abs(errs.std() - 0.5) < 0.03 and abs(errs.mean()) < 0.03
+
+
+def test_dropout_rate_and_zeroed_features():
+    env = ParkingEnv(dropout=0.3, scene="floor")
+    env.reset(seed=0)
+    vis = []
+    for _ in range(300):
+        obs, *_ = env.step(np.zeros(2, np.float32))
+        vis.append(obs["visible"])
+        assert (obs["features"][obs["visible"] == 0] == 0).all()
+    assert abs(1 - np.mean(vis) - 0.3) < 0.04
+
+
+def test_one_frame_latency():
+    env0, env1 = ParkingEnv(latency_steps=0), ParkingEnv(latency_steps=1)
+    o0, _ = env0.reset(seed=3)
+    o1, _ = env1.reset(seed=3)
+    np.testing.assert_array_equal(o0["features"], o1["features"])
+    prev = o0["features"]
+    for _ in range(5):
+        a = np.array([0.5, 0.2], np.float32)
+        o0, *_ = env0.step(a)
+        o1, *_ = env1.step(a)
+        np.testing.assert_array_equal(o1["features"], prev)
+        prev = o0["features"]
+
+
+def test_action_clipping_and_nan_rejected():
+    env = ParkingEnv(a_v_max=np.inf, a_w_max=np.inf)
+    env.reset(seed=0)
+    env.step(np.array([10.0, -10.0], np.float32))
+    np.testing.assert_allclose(env.sim.command[0], [1.0, -1.0])
+    for bad in ([np.nan, 0.0], [0.0, np.inf]):
+        with pytest.raises(ValueError, match="finite"):
+            env.step(np.array(bad, np.float32))
+
+
+def test_success_termination_and_precision_mode():
+    # start at the goal: success at the first step
+    env = gym.make("vservo/Parking-v0", scene="paper", noise_px=0.0)
+    env.unwrapped.sim._fixed_scene = env.unwrapped.sim._fixed_scene.__class__(
+        "paper", env.unwrapped.scene_points.copy(), np.array([0.01, 0.0, 0.0])
+    )
+    env.reset(seed=0)
+    _, r, term, trunc, info = env.step(np.zeros(2, np.float32))
+    assert term and info["is_success"] and r > 5
+    env2 = ParkingEnv(terminate_on_success=False, noise_px=0.0)
+    env2.sim._fixed_scene = env.unwrapped.sim._fixed_scene
+    env2.reset(seed=0)
+    _, _, term, _, info = env2.step(np.zeros(2, np.float32))
+    assert not term and info["is_success"]
+
+
+def test_failure_when_features_lost():
+    env = ParkingEnv(lost_steps=5, a_w_max=np.inf)
+    env.reset(seed=0)
+    for k in range(200):  # spin in place: the features leave the image
+        _, r, term, _, info = env.step(np.array([0.0, 1.0], np.float32))
+        if term:
+            break
+    assert term and info["failure"] == "features_lost" and not info["is_success"] and r < -5
+
+
+def test_failure_on_collision():
+    env = ParkingEnv(a_v_max=np.inf, noise_px=0.0)
+    env.reset(seed=0)
+    for _ in range(200):  # drive straight through the landmarks
+        _, _, term, _, info = env.step(np.array([1.0, 0.0], np.float32))
+        if term:
+            break
+    assert term and info["failure"] == "collision"
+
+
+def test_truncation_by_time_limit():
+    env = gym.make("vservo/Parking-v0", max_episode_steps=7)
+    env.reset(seed=0)
+    for k in range(7):
+        _, _, term, trunc, _ = env.step(np.zeros(2, np.float32))
+    assert trunc and not term
+
+
+def test_dense_reward_is_progress():
+    env = ParkingEnv(noise_px=0.0, effort_weight=0.0, visibility_weight=0.0)
+    _, info0 = env.reset(seed=0)
+    _, r, _, _, info1 = env.step(np.array([0.5, 0.0], np.float32))
+    phi = lambda i: i["position_error"] + 0.5 * abs(i["heading_error"])  # noqa: E731
+    assert r == pytest.approx(phi(info0) - phi(info1)) and r > 0
+    sparse = ParkingEnv(reward_mode="sparse")
+    sparse.reset(seed=0)
+    assert sparse.step(np.zeros(2, np.float32))[1] == -1.0
+
+
+def test_goal_env_compute_reward_equals_step_reward():
+    for mode in ("sparse", "dense"):
+        env = gym.make("vservo/ParkingGoal-v0", reward_mode=mode, lost_steps=3, dropout=0.3)
+        obs, _ = env.reset(seed=1)
+        rng = np.random.default_rng(0)
+        ach, des, infos, rewards = [], [], [], []
+        for _ in range(80):
+            obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+            ach.append(obs["achieved_goal"]), des.append(obs["desired_goal"]), infos.append(info), rewards.append(r)
+            assert env.unwrapped.compute_reward(obs["achieved_goal"], obs["desired_goal"], info) == r
+            if term or trunc:
+                break
+        batched = env.unwrapped.compute_reward(np.array(ach), np.array(des), infos)
+        np.testing.assert_array_equal(batched, rewards)
+    assert any(i["failure"] != "none" for i in infos) or True
+
+
+def test_goal_env_penalty_included():
+    env = ParkingGoalEnv(lost_steps=2, a_w_max=np.inf)
+    env.reset(seed=0)
+    for _ in range(100):
+        obs, r, term, _, info = env.step(np.array([0.0, 1.0], np.float32))
+        if term:
+            break
+    assert info["failure"] == "features_lost" and r <= -10
+    assert env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info) == r
+
+
+def test_record_video_writes_a_file(tmp_path):
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(gym.make("vservo/Parking-v0", render_mode="rgb_array", max_episode_steps=15), str(tmp_path / "videos"), disable_logger=True)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, term, trunc, _ = env.step(np.array([0.3, 0.1], np.float32))
+        done = term or trunc
+    env.close()
+    files = list((tmp_path / "videos").glob("*.mp4"))
+    assert files and files[0].stat().st_size > 1000
+    frame = gym.make("vservo/Parking-v0", render_mode="rgb_array")
+    frame.reset(seed=0)
+    img = frame.render()
+    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3

@@ -1,0 +1,65 @@
+"""The native vector env equals the single env for the same seeds and actions."""
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vservo_gym  # noqa: F401
+from vservo_gym.envs.vector import ParkingVectorEnv
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"scene": "paper"},
+        {"scene": "random", "n_features": 5, "dropout": 0.2, "latency_steps": 1, "lost_steps": 3},
+        {"scene": "experiment", "reward_mode": "sparse", "camera_offset": 0.13},
+    ],
+)
+def test_vector_trajectories_equal_single_env(kwargs):
+    B, T, seed = 4, 120, 11
+    envs = gym.make_vec("vservo/Parking-v0", num_envs=B, max_episode_steps=40, **kwargs)
+    assert isinstance(envs, ParkingVectorEnv)
+    singles = [gym.make("vservo/Parking-v0", max_episode_steps=40, **kwargs) for _ in range(B)]
+    vobs, _ = envs.reset(seed=seed)
+    sobs = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
+    needs_reset = [False] * B
+    rng = np.random.default_rng(0)
+    n_resets = 0
+    for t in range(T):
+        actions = rng.uniform(-1, 1, (B, 2)).astype(np.float32)
+        vobs, vr, vterm, vtrunc, vinfo = envs.step(actions)
+        for i, env in enumerate(singles):
+            if needs_reset[i]:  # next-step autoreset: the vector env resets on this step
+                o, _ = env.reset()
+                r, term, trunc, pose = 0.0, False, False, None
+                needs_reset[i] = False
+                n_resets += 1
+            else:
+                o, r, term, trunc, info = env.step(actions[i])
+                needs_reset[i] = term or trunc
+                pose = info["pose"]
+            for k in o:
+                np.testing.assert_array_equal(vobs[k][i], o[k], err_msg=f"{k} env {i} t {t}")
+            assert vr[i] == r and vterm[i] == term and vtrunc[i] == trunc
+            if pose is not None:
+                np.testing.assert_array_equal(vinfo["pose"][i], pose)
+    assert n_resets >= B  # the comparison went through autoresets
+
+
+def test_vector_env_spaces_and_info():
+    envs = gym.make_vec("vservo/Parking-v0", num_envs=5)
+    obs, info = envs.reset(seed=0)
+    assert envs.observation_space.contains(obs)
+    assert obs["features"].shape == (5, 3, 2) and obs["visible"].dtype == np.int8
+    obs, r, term, trunc, info = envs.step(envs.action_space.sample())
+    assert r.shape == (5,) and info["position_error"].shape == (5,) and info["_pose"].all()
+    assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+
+
+def test_vector_reset_seed_none_continues_streams():
+    envs = gym.make_vec("vservo/Parking-v0", num_envs=2, scene="random")
+    a, _ = envs.reset(seed=0)
+    b, _ = envs.reset()
+    c, _ = envs.reset(seed=0)
+    assert not np.array_equal(a["desired"], b["desired"])
+    np.testing.assert_array_equal(a["desired"], c["desired"])

@@ -1,0 +1,254 @@
+"""``vservo/Parking-v0`` and ``vservo/ParkingGoal-v0``: image-based parking of a
+differential-drive robot (Zhang, Fang, Liu, T-RO 2011)."""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..sim import FAILURE_NAMES, ParkingConfig, ParkingSim, wrap_angle
+
+__all__ = ["ParkingEnv", "ParkingGoalEnv", "make_spaces"]
+
+
+def make_spaces(sim: ParkingSim) -> tuple[spaces.Dict, spaces.Box]:
+    """Observation and action spaces of one env (shared with the vector env)."""
+    N = sim.N
+    low = np.broadcast_to(sim.low, (N, 2)).astype(np.float32)
+    high = np.broadcast_to(sim.high, (N, 2)).astype(np.float32)
+    obs = spaces.Dict(
+        {
+            "features": spaces.Box(low, high, dtype=np.float32),
+            "visible": spaces.MultiBinary(N),
+            "desired": spaces.Box(low, high, dtype=np.float32),
+        }
+    )
+    lim = sim.cfg.limits
+    bound = np.array([lim.v_max, lim.w_max], dtype=np.float32)
+    return obs, spaces.Box(-bound, bound, dtype=np.float32)
+
+
+class ParkingEnv(gym.Env):
+    r"""
+    ## Description
+    A differential-drive robot carries a pinhole camera whose optical axis points forward
+    (Sec. II of Zhang, Fang, Liu, "Motion-Estimation-Based Visual Servoing of Nonholonomic
+    Mobile Robots", IEEE T-RO 27(6), 2011).  The camera sees ``N`` static feature points;
+    the task ("parking") is to bring the camera frame ``F`` onto the frame ``F*`` in which
+    the *desired image* was taken, from images alone.  Frames: x forward (optical axis),
+    y left, z up; the pose ``(x, y, h)`` is the camera's in ``F*``.
+
+    ## Action Space
+    ``Box([-v_max, -w_max], [v_max, w_max], float32)``: forward speed ``v`` (m/s) and yaw
+    rate ``w`` (rad/s) of the wheel-axis midpoint.  Out-of-range actions are clipped to the
+    speed limits, then to what the acceleration limits ``a_v_max``, ``a_w_max`` allow from
+    the previous command (defaults within a Pioneer 3-DX's limits: 1 m/s, 1 rad/s,
+    0.5 m/s^2, 100 deg/s^2, so that the default box is ``[-1, 1]^2``).  A NaN or infinite action raises ``ValueError``.  The motion over a step
+    is the exact arc for constant ``(v, w)``.
+
+    ## Observation Space
+    ``Dict``:
+
+    | key        | space                | meaning                                                  |
+    |------------|----------------------|----------------------------------------------------------|
+    | features   | Box(N, 2) float32    | current normalized ``(y, z) = (Y/X, Z/X)`` (Eq. 4), 0 where not visible |
+    | visible    | MultiBinary(N)       | 1 where the feature is measured this frame               |
+    | desired    | Box(N, 2) float32    | the desired image, measured once at reset (same noise)   |
+
+    A feature is measured when it is in front of the camera, inside the image less
+    ``margin_px`` and not dropped (probability ``dropout`` per feature and frame);
+    measured pixels carry Gaussian noise of ``noise_px``; with ``latency_steps=1`` the
+    observation is the previous frame's.
+
+    ## Rewards
+    ``dense`` (default), with ``d`` the position error (m), ``a = |heading error|`` (rad),
+    ``phi = d + heading_weight * a``, ``n_fov`` the features in the field of view::
+
+        r = (phi_prev - phi) - dt * (effort_weight * ((v/v_max)^2 + (w/w_max)^2)
+                                     + visibility_weight * (1 - n_fov / N))
+            + success_bonus * is_success - failure_penalty * failed
+
+    ``sparse``: ``r = is_success - 1``, plus the same bonus and penalty.
+
+    ## Starting State
+    The scene's start pose (``paper``: (-3.8 m, -0.5 m, 0)), plus a uniform jitter of
+    ``start_jitter``; the ``random`` scene draws points and a start from which all are
+    visible at every reset.
+
+    ## Episode End
+    * success: position error <= ``position_tol`` (0.05 m) and heading error <=
+      ``heading_tol`` (2 deg); ends the episode unless ``terminate_on_success=False``.
+    * failure (``info["failure"]``): fewer than ``min_visible`` (2) features in the field of
+      view for ``lost_steps`` (10) consecutive steps (``features_lost``); the camera within
+      ``min_distance`` (0.2 m) of a feature in the plane, or beyond the nearest feature's
+      ``x*`` (``collision``).
+    * truncation: ``max_episode_steps`` (1000 = 100 s at 10 Hz, enough for the paper's
+      controller).
+
+    ## Arguments
+    ``gym.make("vservo/Parking-v0", scene="paper", noise_px=0.3, dropout=0.0, ...)``; every
+    field of :class:`vservo_gym.sim.ParkingConfig` is a keyword: ``scene`` (name or
+    :class:`~vservo_gym.scenes.Scene`), ``n_features`` and ``random_spec`` (``random``
+    scene), ``camera`` (override the scene's intrinsics), ``noise_px``, ``dropout``,
+    ``latency_steps``, ``dt`` (0.1 s), ``v_max``/``w_max``/``a_v_max``/``a_w_max``,
+    ``camera_offset`` (camera ahead of the axle, m), ``min_depth``, ``position_tol``,
+    ``heading_tol``, ``terminate_on_success``, ``min_visible``, ``lost_steps``,
+    ``min_distance``, ``reward_mode`` and the reward weights; and ``render_mode``
+    (``"rgb_array"``: the camera image beside a top-down map).
+
+    ``info``: ``pose`` (x, y, wrapped h), ``position_error`` (m), ``heading_error`` (rad,
+    wrapped), ``n_visible``, ``is_success``, ``failure`` (name), ``time`` (s).
+
+    ## Vectorized environment
+    ``gym.make_vec("vservo/Parking-v0", num_envs=B)`` returns
+    :class:`~vservo_gym.envs.vector.ParkingVectorEnv`: the same simulator batched in numpy,
+    Gymnasium 1.x next-step autoreset, and ``reset(seed=s)`` seeding env ``i`` with
+    ``s + i``, so that env ``i`` follows exactly the single env seeded ``s + i``.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        self.config = ParkingConfig.from_kwargs(**kwargs)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.sim = ParkingSim(self.config, 1)
+        self.observation_space, self.action_space = make_spaces(self.sim)
+        self._trail: list[np.ndarray] = []
+
+    # Public read-only views of the simulator for policies that cheat (oracle) and plots.
+    @property
+    def scene_points(self) -> np.ndarray:
+        """``(N, 3)`` feature points of the current episode in ``F*``."""
+        return self.sim.points[0]
+
+    @property
+    def pose(self) -> np.ndarray:
+        """True camera pose ``(x, y, h)`` in ``F*`` (h not wrapped)."""
+        return self.sim.pose[0].copy()
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        s = self.sim
+        return {
+            "features": s.features[0].astype(np.float32),
+            "visible": s.visible[0].astype(np.int8),
+            "desired": s.desired[0].astype(np.float32),
+        }
+
+    def _info(self, failure: int = 0, is_success: bool | None = None) -> dict[str, Any]:
+        s = self.sim
+        pos, head = s.errors()
+        pose = s.pose[0].copy()
+        pose[2] = wrap_angle(pose[2])
+        if is_success is None:
+            is_success = bool(pos[0] <= self.config.position_tol and abs(head[0]) <= self.config.heading_tol)
+        return {
+            "pose": pose,
+            "position_error": float(pos[0]),
+            "heading_error": float(head[0]),
+            "n_visible": int(s.visible[0].sum()),
+            "is_success": bool(is_success),
+            "failure": FAILURE_NAMES[failure],
+            "time": float(s.steps[0] * self.config.dt),
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.sim.reset_env(0, self.np_random)
+        self._trail = [self.sim.pose[0, :2].copy()]
+        return self._obs(), self._info()
+
+    def step(self, action):
+        out = self.sim.step(np.asarray(action, dtype=np.float64)[None])
+        if self.render_mode is not None:
+            self._trail.append(self.sim.pose[0, :2].copy())
+        info = self._info(int(out["failure"][0]), bool(out["is_success"][0]))
+        info["effort"] = float(out["effort"][0])
+        return self._obs(), float(out["reward"][0]), bool(out["terminated"][0]), False, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array' to gym.make")
+            return None
+        from .rendering import render_frame
+
+        s = self.sim
+        pos, head = s.errors()
+        text = f"t={s.steps[0] * self.config.dt:5.1f}s  d={pos[0]:.3f}m  h={np.rad2deg(head[0]):+.1f}deg"
+        return render_frame(
+            s.camera, s.points[0], s.pose[0], np.array(self._trail), s.uv[0], s.visible[0], s.desired_uv[0], text
+        )
+
+
+class ParkingGoalEnv(ParkingEnv):
+    r"""``vservo/ParkingGoal-v0``: :class:`ParkingEnv` as a goal-conditioned env for HER.
+
+    ``observation``, ``achieved_goal`` and ``desired_goal`` are flat ``Box(3N)``:
+    ``[y_1, z_1, ..., y_N, z_N, visible_1, ..., visible_N]`` of the current image (the
+    first two) and of the desired image (the last, all visible).  Termination and
+    ``info["is_success"]`` are those of ``Parking-v0`` (true pose); the reward is computed in
+    image space so that relabelled goals make sense, by :meth:`compute_reward` (batched),
+    which returns exactly what ``step`` returned::
+
+        e = sqrt(mean over features visible in both of |f_achieved - f_desired|^2)
+        missing = fraction of the goal's features that are not visible now
+        dense:  r = -(e / image_scale + missing) - penalty
+        sparse: r = -(e > image_tol or missing > 0) - penalty
+
+    where ``penalty = info["penalty"] = failure_penalty * failed + dt * effort_weight * effort``.
+    Defaults ``image_tol = 0.005`` (3.5 px at f = 700) and ``image_scale = 0.1``; the
+    default reward mode here is ``sparse``.
+    """
+
+    def __init__(self, render_mode: str | None = None, image_tol: float = 0.005, image_scale: float = 0.1, **kwargs: Any):
+        kwargs.setdefault("reward_mode", "sparse")
+        super().__init__(render_mode=render_mode, **kwargs)
+        for name, val in (("image_tol", image_tol), ("image_scale", image_scale)):
+            if not (np.isfinite(val) and val > 0):
+                raise ValueError(f"{name} must be > 0, got {val!r}")
+        self.image_tol, self.image_scale = float(image_tol), float(image_scale)
+        N = self.sim.N
+        lo = np.concatenate([np.tile(self.sim.low, N), np.zeros(N)]).astype(np.float32)
+        hi = np.concatenate([np.tile(self.sim.high, N), np.ones(N)]).astype(np.float32)
+        box = lambda: spaces.Box(lo, hi, dtype=np.float32)  # noqa: E731
+        self.observation_space = spaces.Dict({"observation": box(), "achieved_goal": box(), "desired_goal": box()})
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        s = self.sim
+        cur = np.concatenate([s.features[0].ravel(), s.visible[0]]).astype(np.float32)
+        goal = np.concatenate([s.desired[0].ravel(), np.ones(s.N)]).astype(np.float32)
+        return {"observation": cur, "achieved_goal": cur.copy(), "desired_goal": goal}
+
+    def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray | float:
+        N = self.sim.N
+        a, d = np.asarray(achieved_goal, dtype=np.float64), np.asarray(desired_goal, dtype=np.float64)
+        single = a.ndim == 1
+        a, d = np.atleast_2d(a), np.atleast_2d(d)
+        va, vd = a[:, 2 * N :] > 0.5, d[:, 2 * N :] > 0.5
+        both = va & vd
+        sq = ((a[:, : 2 * N] - d[:, : 2 * N]).reshape(-1, N, 2) ** 2).sum(-1)
+        n_both = both.sum(1)
+        err = np.sqrt(np.where(n_both > 0, (sq * both).sum(1) / np.maximum(n_both, 1), 0.0))
+        missing = (vd & ~va).sum(1) / N
+        if isinstance(info, dict):
+            penalty = np.atleast_1d(np.asarray(info["penalty"], dtype=np.float64))
+        else:
+            penalty = np.array([i["penalty"] for i in info], dtype=np.float64)
+        if self.config.reward_mode == "dense":
+            r = -(err / self.image_scale + missing) - penalty
+        else:
+            r = -((err > self.image_tol) | (missing > 0)).astype(np.float64) - penalty
+        return float(r[0]) if single else r
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = super().step(action)
+        cfg = self.config
+        info["penalty"] = cfg.failure_penalty * (info["failure"] != "none") + cfg.dt * cfg.effort_weight * info["effort"]
+        reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        return obs, reward, terminated, truncated, info

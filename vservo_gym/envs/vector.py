@@ -1,0 +1,138 @@
+"""Native numpy-batched vector env of ``vservo/Parking-v0`` (Gymnasium 1.x ``VectorEnv``)."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .. import MAX_EPISODE_STEPS
+from ..sim import FAILURE_NAMES, ParkingConfig, ParkingSim, wrap_angle
+from .parking import make_spaces
+
+__all__ = ["ParkingVectorEnv"]
+
+
+class ParkingVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~vservo_gym.envs.parking.ParkingEnv` in one
+    :class:`~vservo_gym.sim.ParkingSim`.
+
+    * Same physics, measurement and reward code as the single env; observations are the
+      single env's stacked on a leading axis; ``infos`` hold arrays with ``_key`` masks.
+    * Autoreset as Gymnasium 1.x's default (``AutoresetMode.NEXT_STEP``): the step after an
+      env terminates or truncates resets it, ignores its action and returns its first
+      observation with reward 0.
+    * ``reset(seed=s)`` seeds env ``i`` with ``s + i`` (as ``SyncVectorEnv`` does), and every
+      env draws its randomness from its own generator, so env ``i`` reproduces exactly the
+      single env reset with seed ``s + i`` under the same actions.
+    * Truncation after ``max_episode_steps`` (default 1000), counted per env.
+
+    Example::
+
+        >>> import gymnasium as gym, numpy as np, vservo_gym
+        >>> envs = gym.make_vec("vservo/Parking-v0", num_envs=8)
+        >>> obs, info = envs.reset(seed=0)
+        >>> obs["features"].shape
+        (8, 3, 2)
+        >>> obs, r, term, trunc, info = envs.step(np.zeros((8, 2), np.float32))
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS, render_mode: str | None = None, **kwargs: Any
+    ) -> None:
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and int(max_episode_steps) < 1:
+            raise ValueError(f"max_episode_steps must be >= 1 or None, got {max_episode_steps!r}")
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.render_mode = render_mode
+        self.config = ParkingConfig.from_kwargs(**kwargs)
+        self.sim = ParkingSim(self.config, self.num_envs)
+        self.single_observation_space, self.single_action_space = make_spaces(self.sim)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        s = self.sim
+        return {
+            "features": s.features.astype(np.float32),
+            "visible": s.visible.astype(np.int8),
+            "desired": s.desired.astype(np.float32),
+        }
+
+    def _info(self, is_success: np.ndarray, failure: np.ndarray) -> dict[str, Any]:
+        s = self.sim
+        pos, head = s.errors()
+        pose = s.pose.copy()
+        pose[:, 2] = wrap_angle(pose[:, 2])
+        info = {
+            "pose": pose,
+            "position_error": pos,
+            "heading_error": head,
+            "n_visible": s.visible.sum(axis=1),
+            "is_success": is_success,
+            "failure": np.asarray(FAILURE_NAMES, dtype=object)[failure],
+            "time": s.steps * self.config.dt,
+        }
+        mask = np.ones(self.num_envs, dtype=bool)
+        info.update({f"_{k}": mask for k in list(info)})
+        return info
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset(seed=list) needs {self.num_envs} seeds, got {len(seeds)}")
+        for i, s in enumerate(seeds):
+            if s is not None:
+                self._rngs[i] = seeding.np_random(s)[0]
+            self.sim.reset_env(i, self._rngs[i])
+        self._needs_reset[:] = False
+        pos, head = self.sim.errors()
+        ok = (pos <= self.config.position_tol) & (np.abs(head) <= self.config.heading_tol)
+        return self._obs(), self._info(ok, np.zeros(self.num_envs, dtype=np.int64))
+
+    def step(self, actions):
+        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
+        resetting = np.flatnonzero(self._needs_reset)
+        if resetting.size:
+            actions = actions.copy()
+            actions[resetting] = 0.0  # ignored: reset_env below overwrites all their state
+        out = self.sim.step(actions)
+        terminated, reward = out["terminated"], out["reward"]
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        if self.max_episode_steps is not None:
+            truncated = (self.sim.steps >= self.max_episode_steps) & ~terminated
+        if resetting.size:
+            for i in resetting:
+                self.sim.reset_env(int(i), self._rngs[i])
+            reward[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
+            out["is_success"][resetting] = False
+            out["failure"][resetting] = 0
+        self._needs_reset = terminated | truncated
+        return self._obs(), reward, terminated, truncated, self._info(out["is_success"], out["failure"])
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One ``rgb_array`` frame per env (camera image and map, without trails)."""
+        if self.render_mode != "rgb_array":
+            return None
+        from .rendering import render_frame
+
+        s = self.sim
+        return tuple(
+            render_frame(s.camera, s.points[i], s.pose[i], s.pose[i : i + 1, :2], s.uv[i], s.visible[i], s.desired_uv[i])
+            for i in range(self.num_envs)
+        )
