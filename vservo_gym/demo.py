@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 
 POLICIES = ("analytic", "oracle", "random", "zero")
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 class PolicyUnavailable(RuntimeError):
@@ -48,6 +50,7 @@ def _atomic_write_bytes(path: str, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
