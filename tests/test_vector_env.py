@@ -63,3 +63,21 @@ def test_vector_reset_seed_none_continues_streams():
     c, _ = envs.reset(seed=0)
     assert not np.array_equal(a["desired"], b["desired"])
     np.testing.assert_array_equal(a["desired"], c["desired"])
+
+
+def test_same_step_autoreset_keeps_final_obs():
+    kw = dict(num_envs=3, max_episode_steps=5)
+    nxt = gym.make_vec("vservo/Parking-v0", **kw)
+    same = gym.make_vec("vservo/Parking-v0", autoreset_mode="same_step", **kw)
+    assert same.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+    nxt.reset(seed=0), same.reset(seed=0)
+    a = np.full((3, 2), 0.2, np.float32)
+    for _ in range(4):
+        np.testing.assert_array_equal(nxt.step(a)[0]["features"], same.step(a)[0]["features"])
+    o_n, _, _, trunc_n, _ = nxt.step(a)
+    o_s, _, _, trunc_s, info = same.step(a)
+    assert trunc_n.all() and trunc_s.all() and info["_final_obs"].all()
+    np.testing.assert_array_equal(np.stack([f["features"] for f in info["final_obs"]]), o_n["features"])
+    o_n2 = nxt.step(a)[0]  # next-step mode resets now
+    np.testing.assert_array_equal(o_s["features"], o_n2["features"])
+    assert info["final_info"][0]["pose"].shape == (3,)

@@ -23,7 +23,9 @@ class ParkingVectorEnv(VectorEnv):
       single env's stacked on a leading axis; ``infos`` hold arrays with ``_key`` masks.
     * Autoreset as Gymnasium 1.x's default (``AutoresetMode.NEXT_STEP``): the step after an
       env terminates or truncates resets it, ignores its action and returns its first
-      observation with reward 0.
+      observation with reward 0.  ``autoreset_mode=AutoresetMode.SAME_STEP`` (or
+      ``"same_step"``) resets in the same step and puts the last observation and info in
+      ``info["final_obs"]``, ``info["final_info"]`` (what SB3's VecEnvs expect).
     * ``reset(seed=s)`` seeds env ``i`` with ``s + i`` (as ``SyncVectorEnv`` does), and every
       env draws its randomness from its own generator, so env ``i`` reproduces exactly the
       single env reset with seed ``s + i`` under the same actions.
@@ -39,11 +41,22 @@ class ParkingVectorEnv(VectorEnv):
         >>> obs, r, term, trunc, info = envs.step(np.zeros((8, 2), np.float32))
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(
-        self, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS, render_mode: str | None = None, **kwargs: Any
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int | None = MAX_EPISODE_STEPS,
+        render_mode: str | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **kwargs: Any,
     ) -> None:
+        names = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        mode = names.get(autoreset_mode, autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, "NextStep", "SameStep"):
+            raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
+        mode = AutoresetMode(mode)
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
         if max_episode_steps is not None and int(max_episode_steps) < 1:
@@ -122,8 +135,31 @@ class ParkingVectorEnv(VectorEnv):
             truncated[resetting] = False
             out["is_success"][resetting] = False
             out["failure"][resetting] = 0
-        self._needs_reset = terminated | truncated
-        return self._obs(), reward, terminated, truncated, self._info(out["is_success"], out["failure"])
+        done = terminated | truncated
+        info = self._info(out["is_success"], out["failure"])
+        if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+            self._needs_reset = done
+        elif done.any():
+            info = self._reset_same_step(np.flatnonzero(done), info, out)
+        return self._obs(), reward, terminated, truncated, info
+
+    def _reset_same_step(self, idx: np.ndarray, info: dict[str, Any], out: dict[str, np.ndarray]) -> dict[str, Any]:
+        """SAME_STEP autoreset: keep the last obs/info of the envs ``idx``, then reset them."""
+        last = self._obs()
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        final_info = np.full(self.num_envs, None, dtype=object)
+        keys = [k for k in info if not k.startswith("_")]
+        for i in idx:
+            final_obs[i] = {k: v[i] for k, v in last.items()}
+            final_info[i] = {k: info[k][i] for k in keys}
+            self.sim.reset_env(int(i), self._rngs[i])
+        out["is_success"][idx] = False
+        out["failure"][idx] = 0
+        info = self._info(out["is_success"], out["failure"])
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[idx] = True
+        info.update(final_obs=final_obs, _final_obs=mask, final_info=final_info, _final_info=mask)
+        return info
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """One ``rgb_array`` frame per env (camera image and map, without trails)."""
