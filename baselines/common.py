@@ -1,0 +1,350 @@
+"""Shared pieces of the RL baselines: observation flattening, action scaling, the SB3
+``VecEnv`` adapter over the native vector env, domain randomization and env factories.
+
+What the agent sees (nothing privileged: exactly what :class:`vservo_gym.policies.AnalyticPolicy`
+gets, plus the robot's own last command):
+
+====================  =======  ==============================================================
+block                 size     meaning
+====================  =======  ==============================================================
+features              2N       current normalized image coordinates (0 where not visible)
+visible               N        1 where measured this frame
+desired               2N       the desired image
+features - desired    2N       masked by ``visible`` (0 where not visible)
+command (optional)    2        the last command ``(v / v_max, w / w_max)`` as the robot applied
+                               it: the agent's own action passed through the known speed and
+                               acceleration limits (:func:`vservo_gym.kinematics.limit_command`)
+====================  =======  ==============================================================
+
+Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+import vservo_gym  # noqa: F401  (registers the envs)
+from vservo_gym.kinematics import RobotLimits, limit_command
+from vservo_gym.sim import ParkingConfig
+
+__all__ = [
+    "ObsSpec",
+    "CommandTracker",
+    "ParkingRLWrapper",
+    "DomainRandomization",
+    "SB3VecEnv",
+    "make_train_env",
+    "make_eval_env",
+    "TRAIN_SEED",
+    "EVAL_SEED",
+]
+
+TRAIN_SEED = 0  #: training envs are seeded ``seed + i``
+EVAL_SEED = 10_000_000  #: held-out evaluation seeds start here (disjoint from training)
+
+
+@dataclass(frozen=True)
+class ObsSpec:
+    """How a raw dict observation becomes the agent's 1-D vector (JSON-serializable)."""
+
+    n_features: int
+    command: bool = True
+    v_max: float = 1.0
+    w_max: float = 1.0
+    a_v_max: float = 0.5
+    a_w_max: float = float(np.deg2rad(100.0))
+    dt: float = 0.1
+
+    @classmethod
+    def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True) -> "ObsSpec":
+        """Spec for ``gym.make("vservo/Parking-v0", **env_kwargs)`` (limits and dt from its config)."""
+        cfg = ParkingConfig.from_kwargs(**dict(env_kwargs or {}))
+        lim = cfg.limits
+        return cls(cfg.num_features, command, lim.v_max, lim.w_max, lim.a_v_max, lim.a_w_max, cfg.dt)
+
+    @property
+    def dim(self) -> int:
+        return 7 * self.n_features + (2 if self.command else 0)
+
+    @property
+    def scale(self) -> np.ndarray:
+        """Multiply a ``[-1, 1]`` action by this to get ``(v, w)`` in m/s, rad/s."""
+        return np.array([self.v_max, self.w_max], dtype=np.float32)
+
+    @property
+    def limits(self) -> RobotLimits:
+        return RobotLimits(self.v_max, self.w_max, self.a_v_max, self.a_w_max)
+
+    def space(self) -> spaces.Box:
+        return spaces.Box(-np.inf, np.inf, (self.dim,), dtype=np.float32)
+
+    def flatten(self, obs: dict[str, np.ndarray], command: np.ndarray | None = None) -> np.ndarray:
+        """``(B, dim)`` float32 from a batched raw observation (``features`` ``(B, N, 2)``) and
+        the applied commands ``(B, 2)`` in env units (ignored unless ``self.command``)."""
+        f = np.asarray(obs["features"], dtype=np.float32)
+        B = f.shape[0]
+        vis = np.asarray(obs["visible"], dtype=np.float32).reshape(B, -1)
+        d = np.asarray(obs["desired"], dtype=np.float32).reshape(B, -1, 2)
+        f = f.reshape(B, -1, 2) * vis[..., None]
+        parts = [f.reshape(B, -1), vis, d.reshape(B, -1), ((f - d) * vis[..., None]).reshape(B, -1)]
+        if self.command:
+            c = np.zeros((B, 2), np.float32) if command is None else np.asarray(command, np.float32).reshape(B, 2)
+            parts.append(c / self.scale)
+        return np.concatenate(parts, axis=1).astype(np.float32)
+
+
+class CommandTracker:
+    """The robot's applied command per env: actions (env units) through the known limits."""
+
+    def __init__(self, spec: ObsSpec, num_envs: int) -> None:
+        self.spec, self.limits = spec, spec.limits
+        self.command = np.zeros((num_envs, 2))
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        if mask is None:
+            self.command[:] = 0.0
+        else:
+            self.command[np.asarray(mask, dtype=bool)] = 0.0
+
+    def update(self, action_env: np.ndarray) -> np.ndarray:
+        self.command = limit_command(np.asarray(action_env, np.float64).reshape(-1, 2), self.command, self.limits, self.spec.dt)
+        return self.command
+
+
+class ParkingRLWrapper(gym.Wrapper):
+    """Single-env wrapper: flat observation (:class:`ObsSpec`) and ``[-1, 1]^2`` actions."""
+
+    def __init__(self, env: gym.Env, spec: ObsSpec) -> None:
+        super().__init__(env)
+        self.obs_spec = spec
+        self.observation_space = spec.space()
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self._cmd = CommandTracker(spec, 1)
+
+    def _flat(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.obs_spec.flatten({k: np.asarray(v)[None] for k, v in obs.items()}, self._cmd.command)[0]
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        self._cmd.reset()
+        return self._flat(obs), info
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0) * self.obs_spec.scale
+        self._cmd.update(a)
+        obs, r, term, trunc, info = self.env.step(a)
+        return self._flat(obs), r, term, trunc, info
+
+
+class DomainRandomization(gym.Wrapper):
+    """Draw config fields uniformly per episode, e.g. ``{"noise_px": (0, 1), "dropout": (0, 0.2)}``.
+
+    At each reset the frozen :class:`~vservo_gym.sim.ParkingConfig` is rebuilt with
+    ``dataclasses.replace`` and assigned to both ``env.unwrapped.config`` and
+    ``env.unwrapped.sim.cfg`` (the simulator reads ``noise_px``/``dropout``/... from its ``cfg``
+    at every measurement).  Only fields that do not change shapes are allowed (not
+    ``scene``, ``n_features``, ``camera``).  For the native vector env all envs share one
+    config, so DR runs on SB3's ``DummyVecEnv`` of wrapped single envs.
+    """
+
+    FORBIDDEN = ("scene", "n_features", "camera", "random_spec")
+
+    def __init__(self, env: gym.Env, ranges: dict[str, Sequence[float]]) -> None:
+        super().__init__(env)
+        valid = {f.name for f in dataclasses.fields(ParkingConfig)}
+        for k, rng in ranges.items():
+            if k not in valid or k in self.FORBIDDEN:
+                raise ValueError(f"domain randomization of {k!r} not supported; use fields of ParkingConfig except {self.FORBIDDEN}")
+            if len(rng) != 2 or not rng[0] <= rng[1]:
+                raise ValueError(f"range of {k!r} must be (low, high) with low <= high, got {rng!r}")
+        self.ranges = {k: (float(a), float(b)) for k, (a, b) in ranges.items()}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        base = self.env.unwrapped
+        if seed is not None:
+            self._dr_rng = np.random.default_rng([seed, 0xD0])
+        elif not hasattr(self, "_dr_rng"):
+            self._dr_rng = np.random.default_rng()
+        values = {k: self._dr_rng.uniform(a, b) for k, (a, b) in self.ranges.items()}
+        for k in ("latency_steps", "lost_steps", "min_visible"):
+            if k in values:
+                values[k] = int(round(values[k]))
+        cfg = dataclasses.replace(base.config, **values)
+        base.config = cfg
+        base.sim.cfg = cfg
+        return self.env.reset(seed=seed, options=options)
+
+
+try:  # the adapter needs SB3; the rest of this module does not
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnvBase
+except ImportError:  # pragma: no cover
+    _SB3VecEnvBase = object  # type: ignore[assignment,misc]
+
+
+class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
+    """Stable-Baselines3 ``VecEnv`` over :class:`vservo_gym.envs.vector.ParkingVectorEnv`.
+
+    The native env runs in ``same_step`` autoreset mode; a done env's last observation is
+    ``infos[i]["terminal_observation"]`` (flattened) and its last info's scalars
+    (``is_success``, ``position_error``, ``heading_error``, ``failure``) are in ``infos[i]``;
+    ``infos[i]["TimeLimit.truncated"]`` marks truncation.  ``seed(s)`` makes the next
+    ``reset()`` seed env ``i`` with ``s + i``, exactly like ``DummyVecEnv`` of single envs.
+    """
+
+    INFO_KEYS = ("is_success", "position_error", "heading_error", "failure")
+
+    def __init__(self, num_envs: int, spec: ObsSpec | None = None, env_id: str = "vservo/Parking-v0", **env_kwargs: Any) -> None:
+        self.venv = gym.make_vec(
+            env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", autoreset_mode="same_step", **env_kwargs
+        )
+        self.obs_spec = spec or ObsSpec.from_env_kwargs(env_kwargs)
+        self.render_mode = None
+        super().__init__(num_envs, self.obs_spec.space(), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32))
+        self._cmd = CommandTracker(self.obs_spec, num_envs)
+        self._actions = np.zeros((num_envs, 2), np.float32)
+        self.env_step_time = 0.0  #: seconds spent in the native env's step (for benchmarks)
+
+    def reset(self) -> np.ndarray:
+        seeds = self._seeds if any(s is not None for s in self._seeds) else None
+        obs, _ = self.venv.reset(seed=seeds)
+        self._reset_seeds()
+        self._reset_options()
+        self._cmd.reset()
+        return self.obs_spec.flatten(obs, self._cmd.command)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.clip(np.asarray(actions, np.float32).reshape(self.num_envs, 2), -1.0, 1.0) * self.obs_spec.scale
+
+    def step_wait(self):
+        import time
+
+        self._cmd.update(self._actions)
+        t0 = time.perf_counter()
+        obs, reward, term, trunc, info = self.venv.step(self._actions)
+        self.env_step_time += time.perf_counter() - t0
+        done = term | trunc
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if done.any():
+            final_obs, final_info = info["final_obs"], info["final_info"]
+            idx = np.flatnonzero(done)
+            last = {k: np.stack([final_obs[i][k] for i in idx]) for k in final_obs[idx[0]]}
+            term_flat = self.obs_spec.flatten(last, self._cmd.command[idx])
+            for j, i in enumerate(idx):
+                fi = final_info[i]
+                infos[i] = {k: fi[k] for k in self.INFO_KEYS}
+                infos[i]["is_success"] = bool(fi["is_success"])
+                infos[i]["terminal_observation"] = term_flat[j]
+                infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            self._cmd.reset(done)
+        flat = self.obs_spec.flatten(obs, self._cmd.command)
+        return flat, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    # attribute access: one native env stands for all of them
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        target = self if attr_name in ("render_mode", "obs_spec") else self.venv.unwrapped
+        return [getattr(target, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.venv.unwrapped, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        out = getattr(self.venv.unwrapped, method_name)(*method_args, **method_kwargs)
+        return [out for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self):  # pragma: no cover - rendering is done by the single env
+        return [None for _ in range(self.num_envs)]
+
+
+# --------------------------------------------------------------------------- factories
+def single_env_fn(
+    env_id: str, env_kwargs: dict[str, Any], spec: ObsSpec, dr: dict[str, Sequence[float]] | None = None
+) -> Callable[[], gym.Env]:
+    """A thunk for ``DummyVecEnv``: ``gym.make`` + optional DR + :class:`ParkingRLWrapper`."""
+
+    def make() -> gym.Env:
+        env = gym.make(env_id, **env_kwargs)
+        if dr:
+            env = DomainRandomization(env, dr)
+        return ParkingRLWrapper(env, spec)
+
+    return make
+
+
+def make_vec_env(
+    n_envs: int,
+    env_kwargs: dict[str, Any] | None = None,
+    seed: int = TRAIN_SEED,
+    env_id: str = "vservo/Parking-v0",
+    native: bool = True,
+    command: bool = True,
+    domain_randomization: dict[str, Sequence[float]] | None = None,
+):
+    """``VecMonitor(SB3VecEnv)`` (native) or ``VecMonitor(DummyVecEnv)`` (fallback, and
+    always with domain randomization), seeded ``seed + i`` on the first reset."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    env_kwargs = dict(env_kwargs or {})
+    spec = ObsSpec.from_env_kwargs(env_kwargs, command=command)
+    if native and not domain_randomization and env_id == "vservo/Parking-v0":
+        venv = SB3VecEnv(n_envs, spec, env_id, **env_kwargs)
+    else:
+        venv = DummyVecEnv([single_env_fn(env_id, env_kwargs, spec, domain_randomization) for _ in range(n_envs)])
+    venv.seed(seed)
+    return VecMonitor(venv, info_keywords=("is_success",))
+
+
+def _normalize_kwargs(normalize: bool | dict[str, Any]) -> dict[str, Any] | None:
+    if not normalize:
+        return None
+    kw = {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0, "gamma": 0.99}
+    if isinstance(normalize, dict):
+        kw.update(normalize)
+    return kw
+
+
+def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str = "vservo/Parking-v0"):
+    """Training VecEnv from one RL-Zoo-style hyperparameter block (keys ``n_envs``,
+    ``normalize``, ``env_kwargs``, ``native_vec_env``, ``command_obs``,
+    ``domain_randomization``); wrapped in ``VecNormalize`` when ``normalize`` is set."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = make_vec_env(
+        int(config.get("n_envs", 1)),
+        config.get("env_kwargs"),
+        seed,
+        env_id,
+        bool(config.get("native_vec_env", True)),
+        bool(config.get("command_obs", True)),
+        config.get("domain_randomization"),
+    )
+    kw = _normalize_kwargs(config.get("normalize", False))
+    if kw is not None:
+        kw.setdefault("gamma", config.get("gamma", 0.99))
+        venv = VecNormalize(venv, **kw)
+    return venv
+
+
+def make_eval_env(config: dict[str, Any], n_envs: int = 10, seed: int = EVAL_SEED, env_id: str = "vservo/Parking-v0"):
+    """Evaluation VecEnv on held-out seeds (no DR, ``VecNormalize`` frozen: ``training=False``,
+    rewards not normalized; its statistics are synced from the training env by SB3)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = make_vec_env(
+        n_envs, config.get("env_kwargs"), seed, env_id, bool(config.get("native_vec_env", True)), bool(config.get("command_obs", True))
+    )
+    kw = _normalize_kwargs(config.get("normalize", False))
+    if kw is not None:
+        kw.update(norm_reward=False, training=False)
+        venv = VecNormalize(venv, **kw)
+    return venv

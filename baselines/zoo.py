@@ -1,0 +1,225 @@
+"""Load shipped (or any trained) agents as policies on the raw env observation.
+
+``load(name="ppo")`` reads ``baselines/agents/<name>.zip`` (an SB3 model) and its sidecar
+``<name>.json`` (algorithm, env id and kwargs it was trained on, the :class:`ObsSpec`, the
+``VecNormalize`` observation statistics), and returns an :class:`Agent` whose ``predict``
+has Stable-Baselines3's signature but takes the **raw** ``vservo/Parking-v0`` dict
+observation (``features`` ``(N, 2)`` or ``(B, N, 2)``, ``visible``, ``desired``) and returns
+``(v, w)`` in the env's units (m/s, rad/s), like :mod:`vservo_gym.policies`.  No network.
+
+Example::
+
+    >>> import gymnasium as gym, vservo_gym
+    >>> from baselines.zoo import load
+    >>> agent = load("ppo")                                   # doctest: +SKIP
+    >>> env = gym.make("vservo/Parking-v0", scene="random")   # doctest: +SKIP
+    >>> obs, info = env.reset(seed=10_000_000)                # doctest: +SKIP
+    >>> action, _ = agent.predict(obs, episode_start=True)   # doctest: +SKIP
+
+The agent keeps, per env, the command it last applied (an input of the network); it
+resets that memory where ``episode_start[b]`` is true, when the batch size changes, or on
+:meth:`Agent.reset`.  Without ``episode_start`` a call continues the current episode:
+call :meth:`Agent.reset` (or pass ``episode_start=True``) at the start of each episode.
+
+``python -m baselines.zoo ppo --episodes 200`` evaluates an agent on held-out seeds.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .common import EVAL_SEED, CommandTracker, ObsSpec
+
+__all__ = ["Agent", "load", "save_sidecar", "evaluate", "AGENTS_DIR"]
+
+AGENTS_DIR = Path(__file__).resolve().parent / "agents"
+_ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
+
+
+class Agent:
+    """A trained SB3 model as a policy on raw observations (see the module docstring).
+
+    Attributes: ``name``, ``algo``, ``env_id``, ``env_kwargs`` (what it was trained on),
+    ``spec`` (:class:`ObsSpec`), ``model`` (the SB3 model), ``meta`` (the sidecar dict).
+    """
+
+    def __init__(self, model: Any, spec: ObsSpec, obs_rms: dict[str, Any] | None = None, meta: dict[str, Any] | None = None) -> None:
+        self.model, self.spec = model, spec
+        self.meta = dict(meta or {})
+        self.name = self.meta.get("name", "agent")
+        self.algo = self.meta.get("algo", type(model).__name__.lower())
+        self.env_id = self.meta.get("env_id", "vservo/Parking-v0")
+        self.env_kwargs: dict[str, Any] = dict(self.meta.get("env_kwargs", {}))
+        if obs_rms is not None:
+            self._mean = np.asarray(obs_rms["mean"], np.float64)
+            self._std = np.sqrt(np.asarray(obs_rms["var"], np.float64) + float(obs_rms.get("epsilon", 1e-8)))
+            self._clip = float(obs_rms.get("clip_obs", 10.0))
+        else:
+            self._mean = None
+        self._tracker: CommandTracker | None = None
+
+    def reset(self) -> None:
+        """Forget the per-env memory (the last commands): the next call starts episodes."""
+        self._tracker = None
+
+    def normalize(self, flat: np.ndarray) -> np.ndarray:
+        """Apply the training ``VecNormalize`` observation statistics."""
+        if self._mean is None:
+            return flat.astype(np.float32)
+        return np.clip((flat - self._mean) / self._std, -self._clip, self._clip).astype(np.float32)
+
+    def predict(
+        self,
+        obs: dict[str, np.ndarray],
+        state: Any = None,
+        episode_start: np.ndarray | bool | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """``(action, state)``: ``action`` ``(2,)`` or ``(B, 2)`` float32 ``(v, w)`` in env units."""
+        feats = np.asarray(obs["features"])
+        single = feats.ndim == 2
+        batch = {k: (np.asarray(v)[None] if single else np.asarray(v)) for k, v in obs.items() if k in ("features", "visible", "desired")}
+        B = batch["features"].shape[0]
+        if self._tracker is None or self._tracker.command.shape[0] != B:
+            self._tracker = CommandTracker(self.spec, B)
+        elif episode_start is not None:
+            self._tracker.reset(np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,)))
+        flat = self.normalize(self.spec.flatten(batch, self._tracker.command))
+        act, _ = self.model.predict(flat, deterministic=deterministic)
+        act = np.clip(np.asarray(act, np.float32).reshape(B, 2), -1.0, 1.0) * self.spec.scale
+        self._tracker.update(act)
+        return (act[0] if single else act), state
+
+    def __repr__(self) -> str:
+        return f"Agent(name={self.name!r}, algo={self.algo!r}, env_id={self.env_id!r}, obs_dim={self.spec.dim})"
+
+
+def _resolve(name: str, path: str | Path | None) -> tuple[Path, Path]:
+    if path is None:
+        zip_path = AGENTS_DIR / f"{name}.zip"
+    else:
+        p = Path(path)
+        zip_path = p if p.suffix == ".zip" else (p / f"{name}.zip" if p.is_dir() else p.with_suffix(".zip"))
+    return zip_path, zip_path.with_suffix(".json")
+
+
+def load(name: str = "ppo", path: str | Path | None = None, device: str = "cpu") -> Agent:
+    """Load agent ``name`` from ``baselines/agents/<name>.zip`` (+ ``<name>.json``), or from
+    ``path`` (a ``.zip`` file, or a folder holding ``<name>.zip``).
+
+    Raises ``FileNotFoundError`` (listing the shipped agents) when the files are missing.
+    """
+    zip_path, meta_path = _resolve(name, path)
+    if not zip_path.is_file() or not meta_path.is_file():
+        shipped = sorted(p.stem for p in AGENTS_DIR.glob("*.zip")) if AGENTS_DIR.is_dir() else []
+        raise FileNotFoundError(f"agent {name!r}: need {zip_path} and {meta_path}; shipped agents: {shipped}")
+    meta = json.loads(meta_path.read_text())
+    algo = meta.get("algo", name).lower()
+    if algo not in _ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r} in {meta_path}; known: {_ALGOS}")
+    import stable_baselines3 as sb3
+
+    cls = getattr(sb3, algo.upper())
+    model = cls.load(str(zip_path), device=device)
+    meta.setdefault("name", name)
+    return Agent(model, ObsSpec(**meta["obs_spec"]), meta.get("obs_rms"), meta)
+
+
+def save_sidecar(zip_path: str | Path, algo: str, env_id: str, env_kwargs: dict[str, Any], spec: ObsSpec, vecnorm: Any = None, **extra: Any) -> Path:
+    """Write the ``.json`` next to ``zip_path`` that :func:`load` needs (``vecnorm``: a
+    ``VecNormalize`` whose observation statistics are stored, or ``None``)."""
+    from dataclasses import asdict
+
+    meta: dict[str, Any] = {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "obs_spec": asdict(spec), **extra}
+    if vecnorm is not None and getattr(vecnorm, "norm_obs", False):
+        rms = vecnorm.obs_rms
+        meta["obs_rms"] = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "epsilon": vecnorm.epsilon, "clip_obs": vecnorm.clip_obs}
+    out = Path(zip_path).with_suffix(".json")
+    out.write_text(json.dumps(meta, indent=1, default=str))
+    return out
+
+
+def evaluate(
+    agent: Any,
+    n_episodes: int = 100,
+    seed: int = EVAL_SEED,
+    env_kwargs: dict[str, Any] | None = None,
+    n_envs: int = 50,
+    deterministic: bool = True,
+) -> dict[str, Any]:
+    """Run ``n_episodes`` held-out episodes (seeds ``seed .. seed + n_episodes - 1``, one
+    episode per seed) of ``vservo/Parking-v0`` on the native vector env and return
+    ``success_rate``, median final ``position_error`` (m) / ``heading_error`` (deg), the
+    failure counts and the per-episode arrays.  ``agent``: anything with the ``predict``
+    signature on raw observations (an :class:`Agent`, a :mod:`vservo_gym.policies` policy)."""
+    import gymnasium as gym
+
+    kw = dict(getattr(agent, "env_kwargs", {}) or {}) if env_kwargs is None else dict(env_kwargs)
+    succ: list[bool] = []
+    pos: list[float] = []
+    head: list[float] = []
+    fail: list[str] = []
+    lengths: list[int] = []
+    start = 0
+    while start < n_episodes:
+        B = min(n_envs, n_episodes - start)
+        envs = gym.make_vec("vservo/Parking-v0", num_envs=B, vectorization_mode="vector_entry_point", **kw)
+        obs, _ = envs.reset(seed=[seed + start + i for i in range(B)])
+        done = np.zeros(B, bool)
+        first = np.ones(B, bool)
+        steps = np.zeros(B, int)
+        final: list[dict[str, Any] | None] = [None] * B
+        while not done.all():
+            act, _ = agent.predict(obs, episode_start=first, deterministic=deterministic)
+            first[:] = False
+            obs, _, term, trunc, info = envs.step(act)
+            steps += ~done
+            for i in np.flatnonzero((term | trunc) & ~done):
+                final[i] = {k: info[k][i] for k in ("is_success", "position_error", "heading_error", "failure")}
+            done |= term | trunc
+        envs.close()
+        for i, f in enumerate(final):
+            assert f is not None
+            succ.append(bool(f["is_success"]))
+            pos.append(float(f["position_error"]))
+            head.append(float(np.rad2deg(abs(f["heading_error"]))))
+            fail.append(str(f["failure"]))
+            lengths.append(int(steps[i]))
+        start += B
+    names, counts = np.unique(fail, return_counts=True)
+    return {
+        "n_episodes": n_episodes,
+        "seeds": [seed, seed + n_episodes - 1],
+        "success_rate": float(np.mean(succ)),
+        "median_position_error": float(np.median(pos)),
+        "median_heading_error_deg": float(np.median(head)),
+        "mean_length": float(np.mean(lengths)),
+        "failures": dict(zip(names.tolist(), counts.tolist())),
+        "is_success": succ,
+        "position_error": pos,
+        "heading_error_deg": head,
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description="Evaluate an agent on held-out seeds of vservo/Parking-v0")
+    p.add_argument("name", nargs="?", default="ppo")
+    p.add_argument("--path", default=None, help="a .zip (with its .json) instead of baselines/agents/<name>.zip")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seed", type=int, default=EVAL_SEED)
+    p.add_argument("--env-kwargs", default=None, help="JSON dict overriding the agent's env kwargs")
+    a = p.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    agent = load(a.name, a.path)
+    res = evaluate(agent, a.episodes, a.seed, json.loads(a.env_kwargs) if a.env_kwargs else None)
+    print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list) or k == "seeds"}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
