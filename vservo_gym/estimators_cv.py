@@ -118,6 +118,8 @@ def estimate_homography(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray |
         score = off + abs(t_cv[1]) / (np.linalg.norm(t_cv) + 1e-12)
         if score < best_score:
             best, best_score = (theta, t_cv, np.ravel(ns[k])), score
+    if best is None:
+        return _fail(n, "degenerate", "no valid homography decomposition", prev_theta)
     theta, t_cv, nrm = best
     t = (_C.T @ t_cv) * float(nrm @ mref_cv)  # T/d -> T/X_ref*
     return _finish(theta, t[:2], m, ms, vis, ref)

@@ -1,0 +1,173 @@
+"""Tests of the paper's estimator (Section III) and the heading CRLB."""
+import numpy as np
+import pytest
+
+from vservo_gym.camera import normalize, points_in_camera
+from vservo_gym.crlb import heading_crlb, pixel_jacobian
+from vservo_gym.estimation import (STATUS_NAMES, closed_form_motion, estimate_motion,
+                                   estimate_motion_batch, pair_coefficients, predict_image,
+                                   two_point_roots)
+
+
+def _scene(rng, n):
+    X = rng.uniform(2, 3, n)
+    return np.stack([X, rng.uniform(-.4, .4, n) * X / 2.5,
+                     rng.choice([-1, 1], n) * rng.uniform(.15, .5, n)], 1)
+
+
+def _pose(rng):
+    return np.array([rng.uniform(-2, .5), rng.uniform(-.5, .5), rng.uniform(-.4, .4)])
+
+
+def _obs(P, pose):
+    m, _ = normalize(points_in_camera(P, pose))
+    ms, Xs = normalize(P)
+    return m, ms, Xs
+
+
+def _T(pose):
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return -np.array([[c, s], [-s, c]]) @ pose[:2]
+
+
+def test_noise_free_exact_refined_and_closed_form():
+    rng = np.random.default_rng(1)
+    for _ in range(150):
+        P, pose = _scene(rng, rng.integers(3, 9)), _pose(rng)
+        if np.hypot(*pose[:2]) < 0.2:
+            continue
+        m, ms, Xs = _obs(P, pose)
+        e = estimate_motion(m, ms)
+        assert e.status == "ok"
+        assert abs(e.theta + pose[2]) < 1e-9
+        np.testing.assert_allclose(e.t_scaled, _T(pose) / Xs[e.ref_index], atol=1e-9)
+        np.testing.assert_allclose(e.depth_ratios, Xs[e.ref_index] / Xs, atol=1e-6)
+        c = closed_form_motion(m, ms)
+        assert abs(c.theta + pose[2]) < 1e-6  # closed form: conditioning-limited
+        np.testing.assert_allclose(predict_image(e.theta, e.t_scaled, e.depth_ratios, ms), m, atol=1e-9)
+
+
+def test_pair_coefficients_satisfy_eq21():
+    rng = np.random.default_rng(2)
+    P, pose = _scene(rng, 5), _pose(rng)
+    m, ms, _ = _obs(P, pose)
+    a, b, c = pair_coefficients(m, ms, 0)
+    th = -pose[2]
+    np.testing.assert_allclose(a * np.sin(th) + b * np.cos(th) + c, 0, atol=1e-12)
+    assert np.abs(a).max() > 1e-3
+
+
+def test_two_point_roots_and_continuity():
+    rng = np.random.default_rng(3)
+    n_checked = 0
+    for _ in range(40):
+        P, pose = _scene(rng, 2), _pose(rng)
+        m, ms, _ = _obs(P, pose)
+        a, b, c = pair_coefficients(m, ms, 0)
+        r1, r2 = two_point_roots(a[1], b[1], c[1])
+        for r in (r1, r2):  # both are roots of (25)
+            assert abs(a[1] * np.sin(r) + b[1] * np.cos(r) + c[1]) < 1e-9
+        truth, other = (r1, r2) if abs(r1 + pose[2]) < abs(r2 + pose[2]) else (r2, r1)
+        assert abs(truth + pose[2]) < 1e-9
+        if abs(np.angle(np.exp(1j * (truth - other)))) < 0.05:
+            continue
+        n_checked += 1
+        e = estimate_motion(m, ms, prev_theta=truth + 0.01)
+        assert e.status == "two_point" and abs(e.theta - truth) < 1e-9
+        e2 = estimate_motion(m, ms, prev_theta=other + 0.01)
+        assert abs(np.angle(np.exp(1j * (e2.theta - other)))) < 1e-6
+        e0 = estimate_motion(m, ms)  # no prev: root nearer 0
+        near0 = truth if abs(truth) <= abs(other) else other
+        assert abs(np.angle(np.exp(1j * (e0.theta - near0)))) < 1e-6
+    assert n_checked > 10
+
+
+def _check_no_nan(e):
+    assert np.isfinite(e.theta) and np.all(np.isfinite(e.t_scaled)) and not np.isnan(e.residual)
+    assert not np.any(np.isnan(e.depth_ratios))
+
+
+def test_degeneracies():
+    rng = np.random.default_rng(4)
+    pose = np.array([-1.0, 0.3, 0.2])
+    # Property 1: two points on one vertical line
+    P = np.array([[2.5, 0.1, -0.4], [2.5, 0.1, 0.3]])
+    e = estimate_motion(*_obs(P, pose)[:2], prev_theta=0.1)
+    assert e.status == "degenerate" and "Property 1" in e.message and e.theta == 0.1
+    _check_no_nan(e)
+    # Property 2: vertical wall
+    Y = rng.uniform(-.4, .4, 6)
+    P = np.stack([2.5 + 0.5 * Y, Y, rng.choice([-1, 1], 6) * rng.uniform(.15, .5, 6)], 1)
+    e = estimate_motion(*_obs(P, pose)[:2])
+    assert e.status == "degenerate" and "Property 2" in e.message and e.theta == 0.0
+    _check_no_nan(e)
+    # points at the camera height
+    P = _scene(rng, 4)
+    P[:, 2] = [0.0, 0.0, 0.0, -0.3]
+    e = estimate_motion(*_obs(P, pose)[:2])
+    assert e.status == "insufficient"
+    _check_no_nan(e)
+    # pure rotation: closed form singular, still answered
+    P = _scene(rng, 4)
+    m, ms, _ = _obs(P, np.array([0.0, 0.0, 0.25]))
+    e = estimate_motion(m, ms)
+    assert e.status == "ok" and abs(e.theta + 0.25) < 1e-9 and np.abs(e.t_scaled).max() < 1e-9
+    m = m + rng.normal(0, 0.3 / 700, m.shape)
+    e = estimate_motion(m, ms)
+    assert e.status == "ok" and abs(e.theta + 0.25) < 0.01
+    # < 2 points and NaN input: treated as invisible -> insufficient
+    m, ms, _ = _obs(_scene(rng, 3), pose)
+    e = estimate_motion(m, ms, visible=np.array([True, False, False]), prev_theta=-0.2)
+    assert e.status == "insufficient" and e.theta == -0.2
+    m[1:] = np.nan
+    e = estimate_motion(m, ms)
+    assert e.status == "insufficient"
+    _check_no_nan(e)
+    with pytest.raises(ValueError):
+        estimate_motion(m[:, :1], ms)
+
+
+def test_batch_matches_single():
+    rng = np.random.default_rng(5)
+    B, N = 60, 5
+    P = np.stack([_scene(rng, N) for _ in range(B)])
+    poses = np.stack([_pose(rng) for _ in range(B)])
+    m, _ = normalize(points_in_camera(P, poses))
+    ms, _ = normalize(P)
+    m += rng.normal(0, 0.5 / 700, m.shape)
+    vis = rng.random((B, N)) > 0.2
+    prev = np.where(rng.random(B) > 0.5, -poses[:, 2], np.nan)
+    b = estimate_motion_batch(m, ms, vis, prev)
+    assert set(np.unique(b.status)) >= {0}
+    for k in range(B):
+        e = estimate_motion(m[k], ms[k], vis[k], None if np.isnan(prev[k]) else prev[k])
+        assert e.status == STATUS_NAMES[b.status[k]]
+        assert abs(e.theta - b.theta[k]) < 1e-12
+        np.testing.assert_allclose(e.t_scaled, b.t_scaled[k], atol=1e-12)
+
+
+def test_refined_beats_closed_form_under_noise():
+    rng = np.random.default_rng(6)
+    B = 400
+    P = np.stack([_scene(rng, 4) for _ in range(B)])
+    poses = np.stack([_pose(rng) for _ in range(B)])
+    m, _ = normalize(points_in_camera(P, poses))
+    ms, _ = normalize(P)
+    m += rng.normal(0, 0.5 / 700, m.shape)
+    ms += rng.normal(0, 0.5 / 700, ms.shape)
+    er = np.abs(estimate_motion_batch(m, ms).theta + poses[:, 2])
+    ec = np.abs(estimate_motion_batch(m, ms, refine=False).theta + poses[:, 2])
+    assert np.mean(er) < np.mean(ec) and np.percentile(er, 95) < np.percentile(ec, 95)
+
+
+def test_crlb_properties():
+    rng = np.random.default_rng(7)
+    pose = np.array([-1.0, 0.2, 0.15])
+    P8 = _scene(rng, 8)
+    b4, b8 = heading_crlb(P8[:4], pose, 0.3, 700, 700), heading_crlb(P8, pose, 0.3, 700, 700)
+    assert 0 < b8 < b4 < 0.1
+    assert heading_crlb(P8, pose, 0.9, 700, 700) == pytest.approx(3 * b8, rel=1e-6)
+    # gauge fixing equals the pseudo-inverse on the identifiable subspace
+    J = pixel_jacobian(P8, pose, 700, 700)
+    F = J.T @ J / 0.09
+    assert np.sqrt(np.linalg.pinv(F, rcond=1e-12)[0, 0]) == pytest.approx(b8, rel=1e-5)
