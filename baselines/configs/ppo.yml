@@ -1,0 +1,22 @@
+# PPO on the default benchmark setting (random scenes, 4 features, 0.3 px, no dropout).
+# RL Zoo format: env id -> hyperparameters.  See baselines/train.py for our extra keys.
+vservo/Parking-v0:
+  n_timesteps: 6000000
+  policy: MlpPolicy
+  n_envs: 64
+  normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.99)"
+  n_steps: 256
+  batch_size: 2048
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: 3.0e-4
+  ent_coef: 0.0
+  clip_range: 0.2
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-0.5)"
+  env_kwargs:
+    scene: random
+    n_features: 4
+    noise_px: 0.3
+    dropout: 0.0
