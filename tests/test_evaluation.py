@@ -1,0 +1,86 @@
+"""Tests of the batched evaluator and the ``vservo-gym evaluate`` command."""
+from __future__ import annotations
+
+import json
+from dataclasses import astuple
+
+import numpy as np
+import pytest
+
+from vservo_gym import cli
+from vservo_gym.evaluation import EvaluationResult, evaluate
+
+KW = {"scene": "paper", "noise_px": 0.3, "dropout": 0.1, "terminate_on_success": True}
+
+
+def _rows(res: EvaluationResult):
+    return [astuple(r) for r in res.records]
+
+
+def _same(a, b) -> bool:
+    if len(a) != len(b):
+        return False
+    for ra, rb in zip(a, b):
+        for x, y in zip(ra, rb):
+            if isinstance(x, float) and np.isnan(x):
+                if not (isinstance(y, float) and np.isnan(y)):
+                    return False
+            elif x != y:
+                return False
+    return True
+
+
+def test_results_do_not_depend_on_num_envs():
+    # 5 episodes: waves of 4 + 1 with num_envs=4, and a truncation short enough to be fast
+    one = evaluate("analytic", KW, episodes=5, seed=7, num_envs=1, progress=False, max_episode_steps=120)
+    four = evaluate("analytic", KW, episodes=5, seed=7, num_envs=4, progress=False, max_episode_steps=120)
+    assert [r.seed for r in four.records] == [7, 8, 9, 10, 11]
+    assert _same(_rows(one), _rows(four))
+    assert one.summary() == four.summary() or json.dumps(one.summary(), default=str) == json.dumps(four.summary(), default=str)
+
+
+def test_records_follow_the_episode_and_are_deterministic():
+    a = evaluate("oracle", {"scene": "paper", "noise_px": 0.0}, episodes=2, num_envs=2, progress=False)
+    r = a.records[0]
+    assert r.success and r.reached and r.failure == "none" and not r.truncated
+    assert r.steps == round(r.time_to_success / 0.1)  # terminates at first success
+    assert 3.5 < r.path_length < 8.0 and r.control_effort > 0
+    assert 0.0 <= r.low_visibility_fraction <= 1.0
+    s = a.summary()
+    assert s["success_rate"] == 1.0 and s["final_position_error_m"]["median"] <= 0.05
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(ValueError, match="episodes"):
+        evaluate("analytic", KW, episodes=0, progress=False)
+    with pytest.raises(ValueError, match="unknown policy"):
+        evaluate("nope", KW, episodes=1, progress=False)
+    with pytest.raises(ValueError, match="noise_px"):
+        evaluate("analytic", {"noise_px": -1.0}, episodes=1, progress=False)
+
+
+def test_cli_json(tmp_path, capsys):
+    out = tmp_path / "sub" / "out.json"
+    rc = cli.main(["evaluate", "--policy", "analytic", "--scene", "paper", "--episodes", "2", "--noise-px", "0.3",
+                   "--dropout", "0.1", "--seed", "0", "--num-envs", "2", "--max-steps", "50", "--json", str(out),
+                   "--no-progress"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "success rate" in text and "final position err" in text and "time to success" in text
+    data = json.loads(out.read_text())
+    assert data["summary"]["episodes"] == 2 and len(data["episodes"]) == 2
+    assert data["env_kwargs"]["dropout"] == 0.1
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".tmp-")]
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--episodes", "0"], "positive integer"),
+    (["--dropout", "1.5"], "in [0.0, 1.0]"),
+    (["--policy", "magic"], "invalid choice"),
+    (["--noise-px", "abc"], "expected a number"),
+])
+def test_cli_bad_args(argv, msg, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["evaluate", *argv])
+    assert exc.value.code == 2
+    assert msg in capsys.readouterr().err

@@ -1,0 +1,461 @@
+"""``vservo-gym evaluate``: batched evaluation of a policy over many seeded episodes.
+
+:func:`evaluate` runs ``episodes`` episodes of ``vservo/Parking-v0`` on the native vector
+env (:class:`~vservo_gym.envs.vector.ParkingVectorEnv`) with ``num_envs`` robots at once.
+
+Episode bookkeeping ("waves")
+-----------------------------
+Episode ``k`` (``k = 0 .. episodes-1``) always runs with seed ``seed + k``, whatever
+``num_envs`` is.  The episodes are split into consecutive *waves* of ``num_envs`` (the last
+one smaller); each wave starts with ``reset(seed=[seed + k for k in wave])``, which seeds
+sub-env ``i`` with its own seed (the vector env then reproduces exactly the single env
+reset with that seed), and the policy gets ``episode_start = True`` for every env.  The
+wave is stepped until every one of its episodes has terminated or been truncated; a
+sub-env whose episode is over keeps stepping (the vector env's next-step autoreset starts
+a new episode there) but nothing it does afterwards is recorded.  The policy acts on each
+env independently, so the records are the same for any ``num_envs`` (tested).  Wasted
+steps are at most those of the longest episode of a wave; with
+``terminate_on_success=False`` all episodes run the full ``max_episode_steps`` anyway.
+
+Per-episode record (:class:`EpisodeRecord`): success (``is_success`` at the last step:
+position error <= ``position_tol`` and heading error <= ``heading_tol``), whether and when
+the tolerance was first reached (``time_to_success``, s), final position error (m) and
+heading error (rad, wrapped), steps, failure name, truncation, path length (m, sum of the
+camera's displacements), control effort ``sum((v/v_max)^2 + (w/w_max)^2) * dt`` (s) of the
+commands actually applied after the speed/acceleration limits, and the fraction of steps
+with fewer than 3 measured features.
+
+Example::
+
+    >>> from vservo_gym.evaluation import evaluate
+    >>> res = evaluate("analytic", {"scene": "paper", "noise_px": 0.3}, episodes=4,
+    ...                num_envs=4, progress=False)                       # doctest: +SKIP
+    >>> res.summary()["success_rate"]                                   # doctest: +SKIP
+
+Command line::
+
+    vservo-gym evaluate --policy analytic --scene paper --episodes 100 --noise-px 0.3 \\
+        --dropout 0.1 --seed 0 --num-envs 32 --json out.json
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "POLICIES",
+    "EpisodeRecord",
+    "EvaluationResult",
+    "make_policy",
+    "evaluate",
+    "atomic_write_text",
+    "main",
+]
+
+POLICIES = ("analytic", "oracle", "pbvs")
+LOW_VISIBILITY = 3  #: a step counts as "low visibility" with fewer measured features than this
+
+
+# --------------------------------------------------------------------------- records
+@dataclass
+class EpisodeRecord:
+    """Outcome of one episode (see the module docstring for the definitions)."""
+
+    episode: int
+    seed: int
+    success: bool
+    reached: bool
+    time_to_success: float  # s, NaN if the tolerance was never reached
+    final_position_error: float  # m
+    final_heading_error: float  # rad, wrapped
+    steps: int
+    failure: str
+    truncated: bool
+    path_length: float  # m
+    control_effort: float  # s
+    low_visibility_fraction: float
+
+
+def _stats(values: Sequence[float]) -> dict[str, float | None]:
+    a = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    if a.size == 0:
+        return {"median": None, "p95": None, "mean": None, "max": None}
+    return {
+        "median": float(np.median(a)),
+        "p95": float(np.percentile(a, 95)),
+        "mean": float(np.mean(a)),
+        "max": float(np.max(a)),
+    }
+
+
+@dataclass
+class EvaluationResult:
+    """Per-episode :attr:`records` plus the run's configuration; :meth:`summary` aggregates."""
+
+    policy: str
+    env_kwargs: dict[str, Any]
+    seed: int
+    num_envs: int
+    records: list[EpisodeRecord] = field(default_factory=list)
+
+    def array(self, name: str) -> np.ndarray:
+        """One record field over all episodes, e.g. ``res.array("final_position_error")``."""
+        return np.array([getattr(r, name) for r in self.records])
+
+    def summary(self) -> dict[str, Any]:
+        """Success rate, final errors (median/p95; heading in degrees), time to success over
+        the episodes that reached the tolerance, failures by name, and means of the rest."""
+        recs = self.records
+        n = len(recs)
+        failures: dict[str, int] = {}
+        for r in recs:
+            if r.failure != "none":
+                failures[r.failure] = failures.get(r.failure, 0) + 1
+        return {
+            "episodes": n,
+            "successes": int(sum(r.success for r in recs)),
+            "success_rate": (sum(r.success for r in recs) / n) if n else None,
+            "reached_rate": (sum(r.reached for r in recs) / n) if n else None,
+            "final_position_error_m": _stats([r.final_position_error for r in recs]),
+            "final_heading_error_deg": _stats([abs(math.degrees(r.final_heading_error)) for r in recs]),
+            "time_to_success_s": _stats([r.time_to_success for r in recs]),
+            "steps": _stats([r.steps for r in recs]),
+            "path_length_m": _stats([r.path_length for r in recs]),
+            "control_effort_s": _stats([r.control_effort for r in recs]),
+            "low_visibility_fraction": _stats([r.low_visibility_fraction for r in recs]),
+            "failures": failures,
+            "truncated": int(sum(r.truncated for r in recs)),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "policy": self.policy,
+            "env_kwargs": {k: _jsonable(v) for k, v in self.env_kwargs.items()},
+            "seed": self.seed,
+            "num_envs": self.num_envs,
+            "summary": self.summary(),
+            "episodes": [asdict(r) for r in self.records],
+        }
+
+    def format(self) -> str:
+        """Human-readable summary (what the CLI prints)."""
+        s = self.summary()
+        pos, head, tts = s["final_position_error_m"], s["final_heading_error_deg"], s["time_to_success_s"]
+        f = lambda v, scale=1.0, fmt="{:.4g}": "n/a" if v is None else fmt.format(v * scale)  # noqa: E731
+        kw = ", ".join(f"{k}={v}" for k, v in self.env_kwargs.items())
+        lines = [
+            f"policy {self.policy} on vservo/Parking-v0 ({kw}); {s['episodes']} episodes, seeds "
+            f"{self.seed}..{self.seed + s['episodes'] - 1}",
+            f"success rate        {s['successes']}/{s['episodes']} = {f(s['success_rate'], 100, '{:.1f}')} %"
+            f"  (tolerance reached at some step: {f(s['reached_rate'], 100, '{:.1f}')} %)",
+            f"final position err  median {f(pos['median'], 100, '{:.2f}')} cm, p95 {f(pos['p95'], 100, '{:.2f}')} cm",
+            f"final heading err   median {f(head['median'], 1, '{:.3f}')} deg, p95 {f(head['p95'], 1, '{:.3f}')} deg",
+            f"time to success     median {f(tts['median'], 1, '{:.1f}')} s, p95 {f(tts['p95'], 1, '{:.1f}')} s"
+            f"  (over episodes that reached it)",
+            f"failures            {s['failures'] or 'none'}; truncated {s['truncated']}",
+        ]
+        return "\n".join(lines)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, (str, int, bool)) or v is None:
+        return v
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating,)):
+        return _jsonable(float(v))
+    if isinstance(v, np.ndarray):
+        return [_jsonable(x) for x in v.tolist()]
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return repr(v)
+
+
+# --------------------------------------------------------------------------- policies
+def make_policy(name: str, envs: Any) -> Any:
+    """A policy by name for the vector env ``envs``: ``analytic`` (estimator + controller of
+    the paper), ``oracle`` (same controller on the true state, read from ``envs.sim``) or
+    ``pbvs`` (polar-coordinate PBVS on the estimate)."""
+    from . import policies
+
+    dt = float(envs.config.dt)
+    space = envs.single_action_space
+    if name == "analytic":
+        return policies.AnalyticPolicy(dt=dt, action_space=space)
+    if name == "pbvs":
+        return policies.PolarPBVSPolicy(dt=dt, action_space=space)
+    if name == "oracle":
+        sim = envs.sim
+        return policies.OraclePolicy(lambda: sim.points[0], lambda: sim.pose, dt=dt, action_space=space)
+    raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}")
+
+
+PolicyLike = Any  # a name in POLICIES, an object with SB3 predict, or a callable(envs) -> policy
+
+
+def _resolve_policy(policy: PolicyLike, envs: Any) -> tuple[Any, str]:
+    if isinstance(policy, str):
+        return make_policy(policy, envs), policy
+    if hasattr(policy, "predict"):
+        return policy, type(policy).__name__
+    if callable(policy):
+        pol = policy(envs)
+        if not hasattr(pol, "predict"):
+            raise ValueError("a policy factory must return an object with predict(obs, state, episode_start, deterministic)")
+        return pol, getattr(policy, "__name__", type(pol).__name__)
+    raise ValueError(f"policy must be one of {POLICIES}, an object with predict(), or a factory; got {policy!r}")
+
+
+# --------------------------------------------------------------------------- evaluation
+def _make_envs(env_kwargs: Mapping[str, Any], n: int, max_episode_steps: int | None) -> Any:
+    import gymnasium as gym
+
+    import vservo_gym  # noqa: F401  (registers the env)
+
+    kw = dict(env_kwargs)
+    if max_episode_steps is not None:
+        kw["max_episode_steps"] = int(max_episode_steps)
+    envs = gym.make_vec("vservo/Parking-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    return envs.unwrapped
+
+
+def _run_wave(policy: Any, envs: Any, seeds: list[int], first_episode: int, records: list[EpisodeRecord],
+              on_done: Callable[[], None]) -> None:
+    n = len(seeds)
+    cfg = envs.config
+    dt, vmax, wmax = float(cfg.dt), float(cfg.limits.v_max), float(cfg.limits.w_max)
+    obs, info = envs.reset(seed=list(seeds))
+    if hasattr(policy, "reset"):
+        policy.reset()
+    active = np.ones(n, dtype=bool)
+    steps = np.zeros(n, dtype=int)
+    path = np.zeros(n)
+    effort = np.zeros(n)
+    lowvis = np.zeros(n, dtype=int)
+    tts = np.full(n, np.nan)
+    prev_xy = np.asarray(info["pose"], dtype=float)[:, :2].copy()
+    start = np.ones(n, dtype=bool)
+    while active.any():
+        action, _ = policy.predict(obs, episode_start=start, deterministic=True)
+        start = np.zeros(n, dtype=bool)
+        obs, _, term, trunc, info = envs.step(np.asarray(action, dtype=np.float32).reshape(n, 2))
+        xy = np.asarray(info["pose"], dtype=float)[:, :2]
+        cmd = np.asarray(envs.sim.command, dtype=float)
+        a = active
+        steps[a] += 1
+        path[a] += np.hypot(*(xy - prev_xy)[a].T)
+        effort[a] += ((cmd[a, 0] / vmax) ** 2 + (cmd[a, 1] / wmax) ** 2) * dt
+        lowvis[a] += np.asarray(info["n_visible"])[a] < LOW_VISIBILITY
+        succ = np.asarray(info["is_success"], dtype=bool)
+        newly = a & succ & np.isnan(tts)
+        tts[newly] = np.asarray(info["time"], dtype=float)[newly]
+        prev_xy = xy.copy()
+        done = a & (np.asarray(term) | np.asarray(trunc))
+        for i in np.flatnonzero(done):
+            records.append(EpisodeRecord(
+                episode=first_episode + int(i),
+                seed=int(seeds[i]),
+                success=bool(succ[i]),
+                reached=bool(np.isfinite(tts[i])),
+                time_to_success=float(tts[i]),
+                final_position_error=float(info["position_error"][i]),
+                final_heading_error=float(info["heading_error"][i]),
+                steps=int(steps[i]),
+                failure=str(info["failure"][i]),
+                truncated=bool(trunc[i]),
+                path_length=float(path[i]),
+                control_effort=float(effort[i]),
+                low_visibility_fraction=float(lowvis[i] / max(steps[i], 1)),
+            ))
+            on_done()
+        active &= ~done
+
+
+def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, episodes: int = 100, seed: int = 0,
+             num_envs: int = 32, progress: bool = True, max_episode_steps: int | None = None) -> EvaluationResult:
+    """Run ``episodes`` episodes, episode ``k`` with seed ``seed + k``; see the module docstring.
+
+    Args:
+        policy: ``"analytic"``, ``"oracle"``, ``"pbvs"``; an object with SB3's
+            ``predict(obs, state, episode_start, deterministic)`` acting on batched dict
+            observations; or a factory ``f(vector_env) -> policy``.
+        env_kwargs: keyword arguments of ``vservo/Parking-v0`` (``scene``, ``noise_px``, ...).
+        episodes, seed: number of episodes and the first seed.
+        num_envs: robots simulated at once (results do not depend on it).
+        progress: show a tqdm progress bar (stderr).
+        max_episode_steps: truncation (default: the env's 1000 steps = 100 s).
+
+    Raises:
+        ValueError: bad arguments or environment parameters.
+    """
+    env_kwargs = dict(env_kwargs or {})
+    if int(episodes) < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes!r}")
+    if int(num_envs) < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
+    episodes, seed, num_envs = int(episodes), int(seed), int(num_envs)
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    if policy == "oracle" and env_kwargs.get("scene", "paper") == "random":
+        # the oracle holds one scene for the whole batch: one env at a time on random scenes
+        num_envs = 1
+    B = min(num_envs, episodes)
+    records: list[EpisodeRecord] = []
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=episodes, desc="evaluate", unit="ep", disable=not progress, file=sys.stderr)
+    envs = _make_envs(env_kwargs, B, max_episode_steps)
+    pol, name = _resolve_policy(policy, envs)
+    try:
+        for first in range(0, episodes, B):
+            n = min(B, episodes - first)
+            if n != envs.num_envs:
+                envs.close()
+                envs = _make_envs(env_kwargs, n, max_episode_steps)
+                if isinstance(policy, str) or (callable(policy) and not hasattr(policy, "predict")):
+                    pol, _ = _resolve_policy(policy, envs)  # the oracle reads this env's state
+            _run_wave(pol, envs, [seed + first + i for i in range(n)], first, records, lambda: bar.update(1))
+    finally:
+        envs.close()
+        bar.close()
+    records.sort(key=lambda r: r.episode)
+    return EvaluationResult(policy=name, env_kwargs=env_kwargs, seed=seed, num_envs=num_envs, records=records)
+
+
+# --------------------------------------------------------------------------- files
+def atomic_write_text(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same folder and
+    :func:`os.replace`, so that readers never see a half-written file."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix="-" + os.path.basename(path), dir=d)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_bytes(path: str, data: bytes) -> None:
+    """Binary counterpart of :func:`atomic_write_text`."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix="-" + os.path.basename(path), dir=d)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# --------------------------------------------------------------------------- CLI
+def _positive_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
+    return v
+
+
+def _nonneg_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {s!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {s!r}")
+    return v
+
+
+def _float_in(lo: float, hi: float | None) -> Callable[[str], float]:
+    def parse(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
+        if not math.isfinite(v) or v < lo or (hi is not None and v > hi):
+            rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+            raise argparse.ArgumentTypeError(f"expected a number {rng}, got {s!r}")
+        return v
+
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .scenes import SCENE_NAMES
+
+    p = argparse.ArgumentParser(prog="vservo-gym evaluate",
+                                description="Evaluate a policy on vservo/Parking-v0 over seeded episodes.")
+    p.add_argument("--policy", default="analytic", choices=POLICIES, help="policy (default: analytic)")
+    p.add_argument("--scene", default="paper", choices=SCENE_NAMES, help="scene (default: paper)")
+    p.add_argument("--episodes", type=_positive_int, default=100, help="number of episodes (default: 100)")
+    p.add_argument("--noise-px", type=_float_in(0.0, None), default=0.3, help="pixel noise std (default: 0.3)")
+    p.add_argument("--dropout", type=_float_in(0.0, 1.0), default=0.0,
+                   help="per-feature, per-frame dropout probability (default: 0)")
+    p.add_argument("--no-terminate-on-success", action="store_true",
+                   help="run every episode to the time limit instead of ending it on success")
+    p.add_argument("--max-steps", type=_positive_int, default=None,
+                   help="truncate episodes after this many steps (default: the env's 1000 = 100 s)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="seed of episode 0; episode k uses seed+k (default: 0)")
+    p.add_argument("--num-envs", type=_positive_int, default=32, help="robots simulated at once (default: 32)")
+    p.add_argument("--json", metavar="PATH", default=None, help="also write the summary and per-episode records here")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    if args.json is not None:
+        d = os.path.dirname(os.path.abspath(args.json))
+        if os.path.isdir(args.json):
+            p.error(f"--json {args.json!r} is a directory; give a file name")
+        if os.path.exists(d) and not os.path.isdir(d):
+            p.error(f"--json: {d!r} is not a directory")
+    env_kwargs = {"scene": args.scene, "noise_px": args.noise_px, "dropout": args.dropout,
+                  "terminate_on_success": not args.no_terminate_on_success}
+    try:
+        res = evaluate(args.policy, env_kwargs, args.episodes, seed=args.seed, num_envs=args.num_envs,
+                       progress=not args.no_progress, max_episode_steps=args.max_steps)
+    except (ValueError, TypeError) as exc:
+        print(f"vservo-gym evaluate: error: {exc}", file=sys.stderr)
+        return 2
+    print(res.format())
+    if args.json is not None:
+        try:
+            atomic_write_text(args.json, json.dumps(_jsonable(res.to_dict()), indent=2, allow_nan=False) + "\n")
+        except OSError as exc:
+            print(f"vservo-gym evaluate: error: cannot write --json {args.json!r}: {exc}", file=sys.stderr)
+            return 2
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
