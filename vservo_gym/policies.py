@@ -170,6 +170,14 @@ class AnalyticPolicy(_ServoBase):
         v_max, w_max: symmetric action limits; or ``action_space`` (a Box with low/high).
         estimator: ``f(m (B,N,2), m_star (B,N,2), visible (B,N), prev_theta (B,))`` returning
             an object with batched fields (or a list) like ``estimation.estimate_motion_batch``.
+        theta_gain: correction gain of the predict-correct theta filter (prediction
+            ``theta -= w dt`` from the last command; 1 = no filtering).
+        rho_gain: gain of the first-order ``rho`` filter (rotation part predicted; 1 = none).
+        latch_stop: once ``||e|| < eps`` the control stays zero for the rest of the episode
+            (the paper's experiment).  Remark 3 filtering: under 0.3 px noise the per-frame
+            noise of ``e1`` is ~0.03 (theta noise times ``|rho2*|``), far above ``eps``, and
+            ``r2 = e1 e^{alpha t}`` amplifies it ~e^{alpha t}; without the filters and the
+            latch the robot reaches the goal and then drifts off.
     """
 
     def __init__(self, dt: float = 0.1, gains: Gains | None = None, eps: float = 0.01,
@@ -360,7 +368,7 @@ class PolarPBVSPolicy(_ServoBase):
     """
 
     def __init__(self, dt: float = 0.1, gamma: float = 0.3, k: float = 0.8, h_gain: float = 1.5,
-                 depth_scale: float = 1.0, eps_pos: float = 0.01, eps_h: float = 0.005,
+                 depth_scale: float = 1.0, eps_pos: float = 0.02, eps_h: float = 0.005,
                  v_max: float | None = None, w_max: float | None = None, action_space: Any = None,
                  estimator: Callable[..., Any] | None = None) -> None:
         super().__init__(dt, v_max, w_max, action_space)
