@@ -77,8 +77,10 @@ def integrate_arc(
     dh = np.asarray(w, dtype=float) * dt
     if offset:
         x, y = x - offset * np.cos(h), y - offset * np.sin(h)
-    chord = np.asarray(v, dtype=float) * dt * np.sinc(dh / (2 * np.pi))  # np.sinc(x) = sin(pi x)/(pi x)
-    mid = h + 0.5 * dh
+    half = 0.5 * dh
+    sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0)
+    chord = np.asarray(v, dtype=float) * dt * sinc
+    mid = h + half
     out = np.empty(np.broadcast_shapes(x.shape, dh.shape) + (3,))
     out[..., 0] = x + chord * np.cos(mid)
     out[..., 1] = y + chord * np.sin(mid)

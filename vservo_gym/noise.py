@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["draw_key", "uniform", "normal"]
+__all__ = ["draw_key", "uniform", "uniform32", "normal"]
 
 _M1 = np.uint32(0x85EBCA6B)
 _M2 = np.uint32(0xC2B2AE35)
@@ -29,8 +29,10 @@ _GOLD = np.uint32(0x9E3779B9)
 
 
 def draw_key(rng: np.random.Generator) -> np.ndarray:
-    """One episode key, ``(2,)`` uint32, drawn from ``rng``."""
-    return rng.integers(0, 2**32, size=2, dtype=np.uint32)
+    """One episode key, ``(2,)`` uint32: one raw 64-bit draw of ``rng``'s bit generator
+    (20x cheaper than ``rng.integers``, which matters when thousands of envs reset)."""
+    raw = int(rng.bit_generator.random_raw())
+    return np.array([raw & 0xFFFFFFFF, raw >> 32], dtype=np.uint32)
 
 
 def _fmix32(h: np.ndarray) -> np.ndarray:
@@ -44,16 +46,23 @@ def _fmix32(h: np.ndarray) -> np.ndarray:
 
 def _bits(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
     """``(B, n)`` uint32 hashes of (key ``(B, 2)``, counter ``(B,)``, slot ``0..n-1``)."""
-    slots = np.arange(n, dtype=np.uint32) * _GOLD
-    h = (counter.astype(np.uint32) * np.uint32(0x27D4EB2F) ^ key[:, 0])[:, None] + slots
-    h = _fmix32(h)
-    h ^= key[:, 1, None]
-    return _fmix32(h)
+    # One finalizer round per env (cheap, (B,)) mixes key and counter; one round per
+    # slot decorrelates the n outputs.
+    base = _fmix32(counter.astype(np.uint32) * np.uint32(0x27D4EB2F) ^ key[:, 0]) ^ key[:, 1]
+    return _fmix32(base[:, None] + np.arange(n, dtype=np.uint32) * _GOLD)
 
 
 def uniform(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
     """``(B, n)`` float64 uniform in the open interval (0, 1)."""
     return (_bits(key, counter, n) >> np.uint32(8)).astype(np.float64) * (1.0 / 16777216.0) + (0.5 / 16777216.0)
+
+
+def uniform32(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
+    """``(B, n)`` float32 uniform in (0, 1) with 24 random bits (exact in float32)."""
+    u = (_bits(key, counter, n) >> np.uint32(8)).astype(np.float32)
+    u += np.float32(0.5)
+    u *= np.float32(1.0 / 16777216.0)
+    return u
 
 
 def normal(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:

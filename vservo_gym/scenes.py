@@ -32,7 +32,15 @@ import numpy as np
 
 from .camera import CameraIntrinsics, in_field_of_view, normalize, points_in_camera
 
-__all__ = ["Scene", "RandomSceneSpec", "SCENE_NAMES", "make_scene", "sample_random_scene", "validate_scene"]
+__all__ = [
+    "Scene",
+    "RandomSceneSpec",
+    "SCENE_NAMES",
+    "make_scene",
+    "sample_random_points",
+    "sample_random_scene",
+    "validate_scene",
+]
 
 PAPER_CAMERA = CameraIntrinsics(fu=700.0, fv=700.0, u0=340.0, v0=210.0, width=680, height=420)
 EXPERIMENT_CAMERA = CameraIntrinsics(
@@ -86,6 +94,8 @@ class RandomSceneSpec:
             raise ValueError(f"random scene min_abs_height must lie in [0, max|z_range|), got {self.min_abs_height!r}")
 
 
+_SCENE_COUNTER = 0xFFFFFFF0  # counters below it are reserved for scene candidates
+
 SCENE_NAMES = ("paper", "experiment", "floor", "random", "vertical_wall", "vertical_line")
 
 
@@ -121,6 +131,54 @@ def _visible_from(points: np.ndarray, pose: np.ndarray, cam: CameraIntrinsics, m
     return in_field_of_view(cam.to_pixels(m), X, cam, min_depth)
 
 
+def sample_random_points(
+    keys: np.ndarray,
+    n_features: int = 4,
+    spec: RandomSceneSpec = RandomSceneSpec(),
+    camera: CameraIntrinsics = PAPER_CAMERA,
+    min_depth: float = 0.2,
+    batch: int = 4,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Draw one ``random`` scene per key (``(n, 2)`` uint32 keys of :mod:`vservo_gym.noise`),
+    vectorized over the keys: points ``(n, N, 3)`` and starts ``(n, 3)``.
+
+    Each key yields ``batch`` candidates at a time (counter-based, so the result depends
+    only on the key) and keeps the first with every point visible at the goal and at the
+    start.  ``ValueError`` when a key finds none in ``spec.max_tries`` candidates."""
+    from .noise import uniform
+
+    keys = np.asarray(keys, dtype=np.uint32).reshape(-1, 2)
+    n, N = keys.shape[0], n_features
+    lo = np.array([spec.x_range[0], spec.y_range[0], spec.z_range[0]])
+    span = np.array([spec.x_range[1], spec.y_range[1], spec.z_range[1]]) - lo
+    slo = np.array([spec.start_x[0], spec.start_y[0], spec.start_h[0]])
+    sspan = np.array([spec.start_x[1], spec.start_y[1], spec.start_h[1]]) - slo
+    points, starts = np.zeros((n, N, 3)), np.zeros((n, 3))
+    todo = np.arange(n)
+    for k in range(max(1, -(-spec.max_tries // batch))):
+        counter = np.full(todo.size, _SCENE_COUNTER - k, dtype=np.uint32)
+        u = uniform(keys[todo], counter, batch * (3 * N + 3)).reshape(todo.size, batch, 3 * N + 3)
+        pts = lo + span * u[..., : 3 * N].reshape(todo.size, batch, N, 3)
+        st = slo + sspan * u[..., 3 * N :]
+        z = pts[..., 2]
+        z[...] = np.where(np.abs(z) < spec.min_abs_height, np.where(z >= 0, 1.0, -1.0) * spec.min_abs_height, z)
+        poses = np.stack([np.zeros_like(st), st], axis=2)  # (todo, batch, 2, 3): goal, start
+        m, X = normalize(points_in_camera(pts[:, :, None], poses))
+        ok = in_field_of_view(camera.to_pixels(m), X, camera, min_depth).all(axis=(2, 3))
+        found = ok.any(axis=1)
+        first = np.argmax(ok, axis=1)
+        rows = np.flatnonzero(found)
+        points[todo[rows]] = pts[rows, first[rows]]
+        starts[todo[rows]] = st[rows, first[rows]]
+        todo = todo[~found]
+        if todo.size == 0:
+            return points, starts
+    raise ValueError(
+        f"random scene: no draw in {spec.max_tries} tries had all {n_features} points visible at the goal "
+        "and at the start; widen the image or narrow RandomSceneSpec"
+    )
+
+
 def sample_random_scene(
     rng: np.random.Generator,
     n_features: int = 4,
@@ -128,24 +186,11 @@ def sample_random_scene(
     camera: CameraIntrinsics = PAPER_CAMERA,
     min_depth: float = 0.2,
 ) -> Scene:
-    """Draw a ``random`` scene from ``rng``: non-coplanar points, all visible at the goal
-    and at the start.  Raises ``ValueError`` when ``spec.max_tries`` draws all fail."""
-    zero = np.zeros(3)
-    for _ in range(spec.max_tries):
-        pts = np.column_stack(
-            [rng.uniform(*spec.x_range, n_features), rng.uniform(*spec.y_range, n_features), rng.uniform(*spec.z_range, n_features)]
-        )
-        low = np.abs(pts[:, 2]) < spec.min_abs_height
-        pts[low, 2] = np.copysign(spec.min_abs_height, pts[low, 2] + 1e-12)
-        if not _visible_from(pts, zero, camera, min_depth).all():
-            continue
-        start = np.array([rng.uniform(*spec.start_x), rng.uniform(*spec.start_y), rng.uniform(*spec.start_h)])
-        if _visible_from(pts, start, camera, min_depth).all():
-            return Scene("random", pts, start, camera)
-    raise ValueError(
-        f"random scene: no draw in {spec.max_tries} tries had all {n_features} points visible at the goal "
-        "and at the start; widen the image or narrow RandomSceneSpec"
-    )
+    """One ``random`` :class:`Scene` drawn from ``rng`` (see :func:`sample_random_points`)."""
+    from .noise import draw_key
+
+    pts, start = sample_random_points(draw_key(rng)[None], n_features, spec, camera, min_depth)
+    return Scene("random", pts[0], start[0], camera)
 
 
 def validate_scene(scene: Scene, min_depth: float = 0.2) -> Scene:

@@ -19,14 +19,16 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from . import noise
-from .camera import CameraIntrinsics, in_field_of_view, normalize, points_in_camera
-from .kinematics import RobotLimits, integrate_arc, limit_command
-from .scenes import PAPER_CAMERA, RandomSceneSpec, Scene, make_scene, sample_random_scene
+from .camera import CameraIntrinsics
+from .kinematics import RobotLimits, integrate_arc
+from .scenes import PAPER_CAMERA, RandomSceneSpec, Scene, make_scene, sample_random_points
 
 __all__ = ["ParkingConfig", "ParkingSim", "wrap_angle", "FAILURE_NAMES"]
 
 FAILURE_NAMES = ("none", "features_lost", "collision")
-_DESIRED_COUNTER = np.uint32(0xFFFFFFFF)  # reserved counter for the desired image's noise
+# Counters reserved for the episode's one-off draws (steps count from 0 far below them).
+_DESIRED_COUNTER = np.uint32(0xFFFFFFFF)  # noise of the desired image
+_JITTER_COUNTER = np.uint32(0xFFFFFFFE)  # start jitter
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -123,65 +125,104 @@ class ParkingConfig:
 
 
 class ParkingSim:
-    """State and physics of ``num_envs`` robots; see the module docstring."""
+    """State and physics of ``num_envs`` robots; see the module docstring.
+
+    Randomness: a reset draws one key per env from that env's generator (its
+    ``np_random``); the random scene, the start jitter and all measurement noise are then
+    counter-based functions of the key (:mod:`vservo_gym.noise`), so that envs being
+    reset or stepped are processed together in numpy and the result for an env does not
+    depend on the batch it is in.  The points are held as contiguous ``(B, N)``
+    coordinate arrays and the noise trigonometry runs in float32, for speed.
+    """
 
     def __init__(self, config: ParkingConfig, num_envs: int = 1) -> None:
         self.cfg = config
-        self.B = int(num_envs)
-        self.camera = config.effective_camera
-        self.N = config.num_features
+        self.B = B = int(num_envs)
+        self.camera = cam = config.effective_camera
+        self.N = N = config.num_features
         self._fixed_scene = config.fixed_scene()
-        self.low, self.high = self.camera.normalized_bounds()
-        B, N = self.B, self.N
-        self.points = np.zeros((B, N, 3))
+        self.low, self.high = cam.normalized_bounds()
+        self._Px, self._Py, self._Pz = (np.zeros((B, N)) for _ in range(3))
         if self._fixed_scene is not None:
-            self.points[:] = self._fixed_scene.points
+            for k, arr in enumerate((self._Px, self._Py, self._Pz)):
+                arr[:] = self._fixed_scene.points[:, k]
         self.pose = np.zeros((B, 3))
         self.command = np.zeros((B, 2))
         self.steps = np.zeros(B, dtype=np.int64)
         self.lost = np.zeros(B, dtype=np.int64)
         self.key = np.zeros((B, 2), dtype=np.uint32)
         self.potential = np.zeros(B)
-        self.desired = np.zeros((B, N, 2))
-        self.desired_uv = np.zeros((B, N, 2))
-        self.features = np.zeros((B, N, 2))  # observed (after latency)
+        self.desired = np.zeros((B, N, 2), dtype=np.float32)
+        self.features = np.zeros((B, N, 2), dtype=np.float32)  # observed (after latency)
         self.visible = np.zeros((B, N), dtype=bool)
-        self.uv = np.zeros((B, N, 2))  # observed pixels, for rendering
-        self._pending = (np.zeros((B, N, 2)), np.zeros((B, N), dtype=bool), np.zeros((B, N, 2)))
         self.in_fov = np.zeros((B, N), dtype=bool)
+        self._pending = (np.zeros((B, N, 2), dtype=np.float32), np.zeros((B, N), dtype=bool))
+        self._nearest_x = np.zeros(B)  # x* of the nearest feature: beyond it = collision
+        self._min_dist2 = np.zeros(B)  # squared planar distance to the nearest feature
+        lim = config.limits
+        self._vmax = np.array([lim.v_max, lim.w_max])
+        self._dv = np.array([lim.a_v_max, lim.a_w_max]) * config.dt
+        mu, mv = cam.margin_px
+        self._box = ((cam.u0 - mu) / cam.fu, (cam.u0 - cam.width + mu) / cam.fu,
+                     (cam.v0 - mv) / cam.fv, (cam.v0 - cam.height + mv) / cam.fv)  # y_hi, y_lo, z_hi, z_lo
+
+    # ----------------------------------------------------------------- views
+    @property
+    def points(self) -> np.ndarray:
+        """``(B, N, 3)`` feature points of each env's episode in ``F*`` (a copy)."""
+        return np.stack([self._Px, self._Py, self._Pz], axis=-1)
+
+    def pixels(self, features: np.ndarray, visible: np.ndarray) -> np.ndarray:
+        """Pixel coordinates of normalized features, NaN where not visible (for rendering)."""
+        uv = self.camera.to_pixels(features.astype(np.float64))
+        uv[~visible] = np.nan
+        return uv
 
     # ----------------------------------------------------------------- measurement
-    def _measure(self, idx: np.ndarray | slice, counter: np.ndarray, with_dropout: bool = True):
-        cam, cfg = self.camera, self.cfg
-        m, X = normalize(points_in_camera(self.points[idx], self.pose[idx]))
-        uv = cam.to_pixels(m)
-        in_fov = in_field_of_view(uv, X, cam, cfg.min_depth)
-        n = in_fov.shape[0]
-        need_u = (cfg.noise_px > 0) or (with_dropout and cfg.dropout > 0)
-        if need_u:
-            u = noise.uniform(self.key[idx], counter, 3 * self.N)
-        if cfg.noise_px > 0:
-            N = self.N
-            r = np.sqrt(-2.0 * np.log(u[:, :N])) * cfg.noise_px
-            a = (2.0 * np.pi) * u[:, N : 2 * N]
-            uv = uv + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
-        visible = in_fov
-        if with_dropout and cfg.dropout > 0:
-            visible = in_fov & (u[:, 2 * self.N :] >= cfg.dropout)
-        feats = np.clip(cam.to_normalized(uv), self.low, self.high)
-        feats[~visible] = 0.0
-        uv[~visible] = np.nan
-        return feats.reshape(n, self.N, 2), visible, uv, in_fov
+    def _measure(self, idx, pose: np.ndarray, counter: np.ndarray, with_dropout: bool = True):
+        """Measure the envs ``idx`` (a slice or an index array) from ``pose`` (n, 3):
+        float32 features ``(n, N, 2)`` (0 where not visible), visibility, field of view."""
+        cam, cfg, N = self.camera, self.cfg, self.N
+        h = pose[:, 2:3]
+        c, s = np.cos(h), np.sin(h)
+        dx = self._Px[idx] - pose[:, 0:1]
+        dy = self._Py[idx] - pose[:, 1:2]
+        X = c * dx + s * dy
+        Y = c * dy - s * dx
+        in_front = X > cfg.min_depth
+        inv = 1.0 / np.where(in_front, X, 1.0)
+        y = Y * inv  # Eq. (4)
+        z = self._Pz[idx] * inv
+        y_hi, y_lo, z_hi, z_lo = self._box
+        in_fov = in_front & (y <= y_hi) & (y >= y_lo) & (z <= z_hi) & (z >= z_lo)
+        drop = with_dropout and cfg.dropout > 0
+        if cfg.noise_px > 0 or drop:
+            rnd = noise.uniform32(self.key[idx], counter, 3 * N)
+        if cfg.noise_px > 0:  # Box-Muller pixel noise, mapped to normalized units by Eq. (5)
+            r = np.log(rnd[:, :N])
+            r *= np.float32(-2.0)
+            np.sqrt(r, out=r)
+            a = rnd[:, N : 2 * N]
+            a *= np.float32(2.0 * np.pi)
+            y -= r * np.cos(a) * (cfg.noise_px / cam.fu)
+            z -= r * np.sin(a) * (cfg.noise_px / cam.fv)
+        visible = in_fov & (rnd[:, 2 * N :] >= cfg.dropout) if drop else in_fov
+        feats = np.empty(y.shape + (2,), dtype=np.float32)
+        feats[..., 0] = np.clip(y, self.low[0], self.high[0])
+        feats[..., 1] = np.clip(z, self.low[1], self.high[1])
+        feats *= visible[..., None]
+        return feats, visible, in_fov, dx, dy
 
-    def _observe(self, idx, fresh: bool) -> None:
-        feats, vis, uv, fov = self._measure(idx, self.steps[idx].astype(np.uint32))
+    def _observe(self, idx, fresh: bool) -> tuple[np.ndarray, np.ndarray]:
+        feats, vis, fov, dx, dy = self._measure(idx, self.pose[idx], self.steps[idx].astype(np.uint32))
         self.in_fov[idx] = fov
-        if self.cfg.latency_steps and not fresh:
-            self.features[idx], self.visible[idx], self.uv[idx] = (p[idx] for p in self._pending)
-        else:
-            self.features[idx], self.visible[idx], self.uv[idx] = feats, vis, uv
-        for buf, val in zip(self._pending, (feats, vis, uv)):
-            buf[idx] = val
+        if self.cfg.latency_steps:
+            if not fresh:
+                self.features[idx], self.visible[idx] = self._pending[0][idx], self._pending[1][idx]
+            self._pending[0][idx], self._pending[1][idx] = feats, vis
+        if fresh or not self.cfg.latency_steps:
+            self.features[idx], self.visible[idx] = feats, vis
+        return dx, dy
 
     # ----------------------------------------------------------------- errors
     def errors(self) -> tuple[np.ndarray, np.ndarray]:
@@ -194,57 +235,71 @@ class ParkingSim:
     # ----------------------------------------------------------------- reset / step
     def reset_env(self, i: int, rng: np.random.Generator) -> None:
         """Start episode ``i`` with randomness from ``rng`` (that env's ``np_random``)."""
+        self.reset_envs(np.array([i]), [rng])
+
+    def reset_envs(self, idx: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """Start new episodes in the envs ``idx``, env ``idx[k]`` drawing its key from
+        ``rngs[k]``; the scene (``random`` only), the start jitter and the noise of the
+        desired image (measured at the goal, no dropout) follow from the key."""
         cfg = self.cfg
-        if self._fixed_scene is None:
-            scene = sample_random_scene(rng, cfg.n_features, cfg.random_spec, self.camera, cfg.min_depth)
+        idx = np.asarray(idx, dtype=np.intp)
+        keys = np.stack([noise.draw_key(rng) for rng in rngs]) if len(rngs) else np.zeros((0, 2), np.uint32)
+        self.key[idx] = keys
+        scene = self._fixed_scene
+        if scene is None:
+            pts, start = sample_random_points(keys, cfg.n_features, cfg.random_spec, self.camera, cfg.min_depth)
+            self._Px[idx], self._Py[idx], self._Pz[idx] = pts[..., 0], pts[..., 1], pts[..., 2]
+            self.pose[idx] = start
         else:
-            scene = self._fixed_scene
-        jitter = np.asarray(scene.start_jitter)
-        start = scene.start_pose + (rng.uniform(-jitter, jitter) if jitter.any() else 0.0)
-        self.points[i] = scene.points
-        self.pose[i] = start
-        self.command[i] = 0.0
-        self.steps[i] = 0
-        self.lost[i] = 0
-        self.key[i] = noise.draw_key(rng)
-        sl = slice(i, i + 1)
-        saved = self.pose[i].copy()
-        self.pose[i] = 0.0  # the desired image: measured once at the goal, noise but no dropout
-        feats, _, uv, _ = self._measure(sl, np.array([_DESIRED_COUNTER]), with_dropout=False)
-        self.desired[i], self.desired_uv[i] = feats[0], uv[0]
-        self.pose[i] = saved
-        self._observe(sl, fresh=True)
-        self.potential[i] = self._potential(*(e[i] for e in self.errors()))
+            jitter = np.asarray(scene.start_jitter)
+            self.pose[idx] = scene.start_pose
+            if jitter.any():
+                u = noise.uniform(keys, np.full(idx.size, _JITTER_COUNTER), 3)
+                self.pose[idx] += (2.0 * u - 1.0) * jitter
+        self.command[idx] = 0.0
+        self.steps[idx] = 0
+        self.lost[idx] = 0
+        self._nearest_x[idx] = self._Px[idx].min(axis=1)
+        goal = np.zeros((idx.size, 3))
+        self.desired[idx] = self._measure(idx, goal, np.full(idx.size, _DESIRED_COUNTER), with_dropout=False)[0]
+        self._observe(idx, fresh=True)
+        pos, head = self.errors()
+        self.potential[idx] = self._potential(pos[idx], head[idx])
 
     def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
         """Advance all envs by ``dt`` with commands ``action`` ``(B, 2)`` (v, w).
 
         Out-of-range commands are clipped to the speed limits, then to what the
         acceleration limits allow.  Returns per-env arrays: ``reward``, ``terminated``,
-        ``is_success``, ``failure`` (index into :data:`FAILURE_NAMES`), ``effort``.
+        ``is_success``, ``failure`` (index into :data:`FAILURE_NAMES`), ``effort``,
+        ``position_error``, ``heading_error``.
         """
         cfg = self.cfg
         action = np.asarray(action, dtype=np.float64).reshape(self.B, 2)
         if not np.isfinite(action).all():
             raise ValueError(f"action must be finite (v, w), got {action.tolist()}")
-        cmd = limit_command(action, self.command, cfg.limits, cfg.dt)
+        cmd = np.clip(action, -self._vmax, self._vmax)
+        np.clip(cmd, self.command - self._dv, self.command + self._dv, out=cmd)
         self.command = cmd
         self.pose = integrate_arc(self.pose, cmd[:, 0], cmd[:, 1], cfg.dt, cfg.camera_offset)
         self.steps += 1
-        self._observe(slice(None), fresh=False)
+        dx, dy = self._observe(slice(None), fresh=False)
 
         pos_err, head_err = self.errors()
         success = (pos_err <= cfg.position_tol) & (np.abs(head_err) <= cfg.heading_tol)
-        n_fov = self.in_fov.sum(axis=1)
+        n_fov = np.count_nonzero(self.in_fov, axis=1)
         self.lost = np.where(n_fov < cfg.min_visible, self.lost + 1, 0)
-        rel = self.points[:, :, :2] - self.pose[:, None, :2]
-        too_close = (np.hypot(rel[..., 0], rel[..., 1]) < cfg.min_distance).any(axis=1)
-        passed = self.pose[:, 0] >= self.points[:, :, 0].min(axis=1)
-        failure = np.where(self.lost >= cfg.lost_steps, 1, np.where(too_close | passed, 2, 0))
-        terminated = (failure > 0) | (success & cfg.terminate_on_success)
+        dx *= dx
+        dy *= dy
+        dx += dy
+        collided = (dx.min(axis=1) < cfg.min_distance**2) | (self.pose[:, 0] >= self._nearest_x)
+        failure = np.where(self.lost >= cfg.lost_steps, 1, 2 * collided)
+        failed = failure > 0
+        terminated = failed | success if cfg.terminate_on_success else failed
 
-        lim = cfg.limits
-        effort = (cmd[:, 0] / lim.v_max) ** 2 + (cmd[:, 1] / lim.w_max) ** 2
+        vw = cmd / self._vmax
+        vw *= vw
+        effort = vw[:, 0] + vw[:, 1]
         if cfg.reward_mode == "dense":
             potential = self._potential(pos_err, head_err)
             reward = (self.potential - potential) - cfg.dt * (
@@ -252,8 +307,8 @@ class ParkingSim:
             )
             self.potential = potential
         else:
-            reward = success.astype(np.float64) - 1.0
-        reward = reward + cfg.success_bonus * success - cfg.failure_penalty * (failure > 0)
+            reward = success - 1.0
+        reward += cfg.success_bonus * success - cfg.failure_penalty * failed
         return {
             "reward": reward,
             "terminated": terminated,

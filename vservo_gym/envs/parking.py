@@ -136,9 +136,9 @@ class ParkingEnv(gym.Env):
     def _obs(self) -> dict[str, np.ndarray]:
         s = self.sim
         return {
-            "features": s.features[0].astype(np.float32),
+            "features": s.features[0].copy(),
             "visible": s.visible[0].astype(np.int8),
-            "desired": s.desired[0].astype(np.float32),
+            "desired": s.desired[0].copy(),
         }
 
     def _info(self, failure: int = 0, is_success: bool | None = None) -> dict[str, Any]:
@@ -181,9 +181,8 @@ class ParkingEnv(gym.Env):
         s = self.sim
         pos, head = s.errors()
         text = f"t={s.steps[0] * self.config.dt:5.1f}s  d={pos[0]:.3f}m  h={np.rad2deg(head[0]):+.1f}deg"
-        return render_frame(
-            s.camera, s.points[0], s.pose[0], np.array(self._trail), s.uv[0], s.visible[0], s.desired_uv[0], text
-        )
+        uv, uv_star = s.pixels(s.features[0], s.visible[0]), s.pixels(s.desired[0], np.ones(s.N, bool))
+        return render_frame(s.camera, s.points[0], s.pose[0], np.array(self._trail), uv, s.visible[0], uv_star, text)
 
 
 class ParkingGoalEnv(ParkingEnv):

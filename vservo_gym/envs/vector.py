@@ -75,9 +75,9 @@ class ParkingVectorEnv(VectorEnv):
     def _obs(self) -> dict[str, np.ndarray]:
         s = self.sim
         return {
-            "features": s.features.astype(np.float32),
+            "features": s.features.copy(),
             "visible": s.visible.astype(np.int8),
-            "desired": s.desired.astype(np.float32),
+            "desired": s.desired.copy(),
         }
 
     def _info(self, is_success: np.ndarray, failure: np.ndarray) -> dict[str, Any]:
@@ -110,7 +110,7 @@ class ParkingVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
-            self.sim.reset_env(i, self._rngs[i])
+        self.sim.reset_envs(np.arange(self.num_envs), self._rngs)
         self._needs_reset[:] = False
         pos, head = self.sim.errors()
         ok = (pos <= self.config.position_tol) & (np.abs(head) <= self.config.heading_tol)
@@ -128,8 +128,7 @@ class ParkingVectorEnv(VectorEnv):
         if self.max_episode_steps is not None:
             truncated = (self.sim.steps >= self.max_episode_steps) & ~terminated
         if resetting.size:
-            for i in resetting:
-                self.sim.reset_env(int(i), self._rngs[i])
+            self.sim.reset_envs(resetting, [self._rngs[i] for i in resetting])
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False
@@ -152,7 +151,7 @@ class ParkingVectorEnv(VectorEnv):
         for i in idx:
             final_obs[i] = {k: v[i] for k, v in last.items()}
             final_info[i] = {k: info[k][i] for k in keys}
-            self.sim.reset_env(int(i), self._rngs[i])
+        self.sim.reset_envs(idx, [self._rngs[i] for i in idx])
         out["is_success"][idx] = False
         out["failure"][idx] = 0
         info = self._info(out["is_success"], out["failure"])
@@ -167,8 +166,9 @@ class ParkingVectorEnv(VectorEnv):
             return None
         from .rendering import render_frame
 
-        s = self.sim
+        s, points, all_visible = self.sim, self.sim.points, np.ones(self.sim.N, bool)
         return tuple(
-            render_frame(s.camera, s.points[i], s.pose[i], s.pose[i : i + 1, :2], s.uv[i], s.visible[i], s.desired_uv[i])
+            render_frame(s.camera, points[i], s.pose[i], s.pose[i : i + 1, :2], s.pixels(s.features[i], s.visible[i]),
+                         s.visible[i], s.pixels(s.desired[i], all_visible))
             for i in range(self.num_envs)
         )

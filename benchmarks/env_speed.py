@@ -1,0 +1,77 @@
+"""Environment throughput against Gymnasium's CartPole, measured in one process.
+
+    python benchmarks/env_speed.py [--seconds 2] [--quick]
+
+Prints steps/s of ``vservo/Parking-v0`` (single env via ``gym.make``, 4 features) and of
+the native vector env at 256 and 4096 envs, beside ``CartPole-v1`` (single, via
+``gym.make``) and CartPole's native vector env at 256, with the ratios the targets are
+stated in.  Actions are random and pre-drawn; episodes reset as they end.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import vservo_gym  # noqa: F401
+
+PARKING = dict(scene="random", n_features=4)
+
+
+def single_rate(env_id: str, seconds: float, **kwargs) -> float:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(1000)]
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        n += len(actions)
+    return n / (time.perf_counter() - t0)
+
+
+def vector_rate(env_id: str, num_envs: int, seconds: float, **kwargs) -> float:
+    envs = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    envs.reset(seed=0)
+    envs.action_space.seed(0)
+    actions = [envs.action_space.sample() for _ in range(16)]
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for a in actions:
+            envs.step(a)
+        n += len(actions) * num_envs
+    return n / (time.perf_counter() - t0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    ap.add_argument("--quick", action="store_true", help="0.3 s per measurement")
+    args = ap.parse_args(argv)
+    sec = 0.3 if args.quick else args.seconds
+    cart = single_rate("CartPole-v1", sec)
+    ours = single_rate("vservo/Parking-v0", sec, **PARKING)
+    cart_vec = vector_rate("CartPole-v1", 256, sec)
+    vec256 = vector_rate("vservo/Parking-v0", 256, sec, **PARKING)
+    vec4096 = vector_rate("vservo/Parking-v0", 4096, sec, **PARKING)
+    rows = [
+        ("CartPole-v1, single", cart, "", ""),
+        ("Parking-v0, single (4 features)", ours, f"{ours / cart:.2f}x CartPole", ">= 0.5x"),
+        ("CartPole-v1, vector 256", cart_vec, "", ""),
+        ("Parking-v0, vector 256", vec256, f"{vec256 / cart_vec:.2f}x CartPole vector", ">= 1x"),
+        ("Parking-v0, vector 4096", vec4096, f"{vec4096 / 1e7:.2f}x 10M", ">= 10M steps/s"),
+    ]
+    print(f"| {'env':<34} | {'env-steps/s':>12} | {'ratio':<24} | {'target':<14} |")
+    print(f"|{'-' * 36}|{'-' * 14}|{'-' * 26}|{'-' * 16}|")
+    for name, rate, ratio, target in rows:
+        print(f"| {name:<34} | {rate:>12,.0f} | {ratio:<24} | {target:<14} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
