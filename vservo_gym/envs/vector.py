@@ -14,6 +14,8 @@ from .parking import make_spaces
 
 __all__ = ["ParkingVectorEnv"]
 
+_FAILURE_OBJ = np.asarray(FAILURE_NAMES, dtype=object)
+
 
 class ParkingVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~vservo_gym.envs.parking.ParkingEnv` in one
@@ -71,6 +73,7 @@ class ParkingVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._all = np.ones(self.num_envs, dtype=bool)  # info masks: every env reports every key
 
     def _obs(self) -> dict[str, np.ndarray]:
         s = self.sim
@@ -89,13 +92,12 @@ class ParkingVectorEnv(VectorEnv):
             "pose": pose,
             "position_error": pos,
             "heading_error": head,
-            "n_visible": s.visible.sum(axis=1),
+            "n_visible": np.count_nonzero(s.visible, axis=1),
             "is_success": is_success,
-            "failure": np.asarray(FAILURE_NAMES, dtype=object)[failure],
+            "failure": _FAILURE_OBJ[failure],
             "time": s.steps * self.config.dt,
         }
-        mask = np.ones(self.num_envs, dtype=bool)
-        info.update({f"_{k}": mask for k in list(info)})
+        info.update({f"_{k}": self._all for k in list(info)})
         return info
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
