@@ -128,7 +128,7 @@ class ParkingVectorEnv(VectorEnv):
         terminated, reward = out["terminated"], out["reward"]
         truncated = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is not None:
-            truncated = (self.sim.steps >= self.max_episode_steps) & ~terminated
+            truncated = self.sim.steps >= self.max_episode_steps  # as TimeLimit: may coincide with terminated
         if resetting.size:
             self.sim.reset_envs(resetting, [self._rngs[i] for i in resetting])
             reward[resetting] = 0.0
