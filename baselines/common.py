@@ -63,7 +63,8 @@ class ObsSpec:
     @classmethod
     def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True) -> "ObsSpec":
         """Spec for ``gym.make("vservo/Parking-v0", **env_kwargs)`` (limits and dt from its config)."""
-        cfg = ParkingConfig.from_kwargs(**dict(env_kwargs or {}))
+        kw = {k: v for k, v in dict(env_kwargs or {}).items() if k not in ("max_episode_steps", "render_mode")}
+        cfg = ParkingConfig.from_kwargs(**kw)
         lim = cfg.limits
         return cls(cfg.num_features, command, lim.v_max, lim.w_max, lim.a_v_max, lim.a_w_max, cfg.dt)
 

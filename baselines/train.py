@@ -150,11 +150,10 @@ def _callbacks(out: Path, block: dict[str, Any], env_id: str, eval_env: Any, tot
         """Progress bar over env steps (SB3's ``progress_bar=True`` needs ``rich``)."""
 
         def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, initial=self.model.num_timesteps, unit="step", dynamic_ncols=True, mininterval=2.0)
+            self.bar = tqdm(total=total, initial=self.model.num_timesteps, unit="step", dynamic_ncols=True, mininterval=5.0)
 
         def _on_step(self) -> bool:
-            self.bar.n = self.model.num_timesteps
-            self.bar.refresh() if self.n_calls % 50 == 0 else None
+            self.bar.update(self.model.num_timesteps - self.bar.n)  # redraws at most every mininterval
             return True
 
         def _on_training_end(self) -> None:
@@ -178,10 +177,14 @@ def _callbacks(out: Path, block: dict[str, Any], env_id: str, eval_env: Any, tot
             return True
 
         def _apply(self, kw: dict[str, Any]) -> None:
+            from stable_baselines3.common.vec_env import VecEnvWrapper
+
+            from .common import SB3VecEnv
+
             venv = self.training_env
-            while hasattr(venv, "venv") and not hasattr(venv, "obs_spec"):
+            while isinstance(venv, VecEnvWrapper):
                 venv = venv.venv
-            targets = [venv.venv.unwrapped] if hasattr(venv, "obs_spec") else [e.unwrapped for e in venv.envs]
+            targets = [venv.venv.unwrapped] if isinstance(venv, SB3VecEnv) else [e.unwrapped for e in venv.envs]
             for t in targets:
                 cfg = dataclasses.replace(t.config, **kw)
                 t.config = cfg

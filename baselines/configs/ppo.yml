@@ -1,15 +1,15 @@
 # PPO on the default benchmark setting (random scenes, 4 features, 0.3 px, no dropout).
 # RL Zoo format: env id -> hyperparameters.  See baselines/train.py for our extra keys.
 vservo/Parking-v0:
-  n_timesteps: 6000000
+  n_timesteps: 15000000
   policy: MlpPolicy
   n_envs: 64
-  normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.99)"
+  normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.995)"
   n_steps: 256
   batch_size: 2048
   n_epochs: 5
-  gamma: 0.99
-  gae_lambda: 0.95
+  gamma: 0.995
+  gae_lambda: 0.98
   learning_rate: 3.0e-4
   ent_coef: 0.0
   clip_range: 0.2
@@ -20,3 +20,10 @@ vservo/Parking-v0:
     n_features: 4
     noise_px: 0.3
     dropout: 0.0
+  # tolerance curriculum on the training env only (evaluation: default 5 cm / 2 deg)
+  curriculum:
+    - [0.0, {position_tol: 0.30, heading_tol: 0.26}]
+    - [0.15, {position_tol: 0.20, heading_tol: 0.14}]
+    - [0.30, {position_tol: 0.12, heading_tol: 0.087}]
+    - [0.50, {position_tol: 0.08, heading_tol: 0.052}]
+    - [0.70, {position_tol: 0.05, heading_tol: 0.0349}]

@@ -1,0 +1,156 @@
+"""Fast tests of the RL baselines (``baselines/``): the SB3 VecEnv adapter, learning on an
+easy setting, ``--resume`` and the shipped agent.  Skipped without stable_baselines3."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip("torch")
+torch.set_num_threads(1)
+
+import gymnasium as gym  # noqa: E402
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
+
+import vservo_gym  # noqa: E402,F401
+from baselines.common import EVAL_SEED, DomainRandomization, ObsSpec, SB3VecEnv, make_vec_env  # noqa: E402
+from vservo_gym.scenes import RandomSceneSpec  # noqa: E402
+
+SHORT = {"scene": "random", "max_episode_steps": 40}
+
+
+def test_adapter_contract_and_matches_dummy():
+    B = 4
+    native = make_vec_env(B, SHORT, seed=7, native=True)
+    dummy = make_vec_env(B, SHORT, seed=7, native=False)
+    assert isinstance(native.venv, SB3VecEnv)
+    spec = ObsSpec.from_env_kwargs(SHORT)
+    assert native.observation_space.shape == (spec.dim,) == dummy.observation_space.shape
+    assert native.action_space.shape == (2,) and native.num_envs == B
+    on, od = native.reset(), dummy.reset()
+    assert on.shape == (B, spec.dim) and on.dtype == np.float32
+    np.testing.assert_allclose(on, od, atol=1e-6)
+    rng = np.random.default_rng(0)
+    n_done = n_trunc = 0
+    for _ in range(90):
+        act = rng.uniform(-1, 1, (B, 2)).astype(np.float32)
+        on, rn, dn, inf_n = native.step(act)
+        od, rd, dd, inf_d = dummy.step(act)
+        assert on.shape == (B, spec.dim) and rn.shape == (B,) and dn.shape == (B,) and len(inf_n) == B
+        np.testing.assert_allclose(on, od, atol=1e-5)
+        np.testing.assert_allclose(rn, rd, atol=1e-5)
+        np.testing.assert_array_equal(dn, dd)
+        for i in np.flatnonzero(dn):
+            n_done += 1
+            assert "terminal_observation" in inf_n[i] and inf_n[i]["terminal_observation"].shape == (spec.dim,)
+            np.testing.assert_allclose(inf_n[i]["terminal_observation"], inf_d[i]["terminal_observation"], atol=1e-5)
+            assert inf_n[i]["TimeLimit.truncated"] == inf_d[i]["TimeLimit.truncated"]
+            assert inf_n[i]["is_success"] == inf_d[i]["is_success"]
+            assert "episode" in inf_n[i]  # VecMonitor on top
+            n_trunc += inf_n[i]["TimeLimit.truncated"]
+    assert n_done >= B and n_trunc >= 1
+
+
+def test_domain_randomization_sets_sim_config():
+    env = DomainRandomization(gym.make("vservo/Parking-v0", scene="random"), {"noise_px": (0.5, 1.5), "dropout": (0.0, 0.2)})
+    seen = set()
+    for s in range(3):
+        env.reset(seed=s)
+        cfg = env.unwrapped.sim.cfg
+        assert cfg is env.unwrapped.config and 0.5 <= cfg.noise_px <= 1.5 and 0 <= cfg.dropout <= 0.2
+        seen.add(cfg.noise_px)
+    assert len(seen) == 3
+    with pytest.raises(ValueError):
+        DomainRandomization(gym.make("vservo/Parking-v0"), {"n_features": (3, 5)})
+
+
+EASY = {
+    "scene": "random",
+    "random_spec": RandomSceneSpec(start_x=(-0.6, -0.3), start_y=(-0.15, 0.15), start_h=(-0.15, 0.15)),
+    "position_tol": 0.1,
+    "heading_tol": 0.15,
+    "max_episode_steps": 100,
+}
+
+
+def _mean_return(model) -> float:
+    env = make_vec_env(10, EASY, seed=EVAL_SEED)
+    r, _ = evaluate_policy(model, env, n_eval_episodes=40, return_episode_rewards=True)
+    return float(np.mean(r))
+
+
+def test_short_ppo_improves_over_random():
+    class Random:
+        rng = np.random.default_rng(0)
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return self.rng.uniform(-1, 1, (len(obs), 2)).astype(np.float32), None
+
+    base = _mean_return(Random())
+    model = PPO("MlpPolicy", make_vec_env(16, EASY, seed=0), n_steps=64, batch_size=256, n_epochs=5, learning_rate=1e-3,
+                gamma=0.98, seed=0, device="cpu", policy_kwargs={"net_arch": [64, 64]})
+    model.learn(8192)
+    trained = _mean_return(model)
+    assert trained > base + 3.0, (base, trained)
+
+
+def _tiny_config(tmp_path: Path, algo: str) -> Path:
+    body = {
+        "ppo": "  n_envs: 8\n  n_steps: 64\n  batch_size: 256\n  n_epochs: 2\n  normalize: true\n",
+        "sac": "  n_envs: 2\n  learning_starts: 100\n  buffer_size: 10000\n  batch_size: 64\n  normalize: true\n"
+               "  policy_kwargs: \"dict(net_arch=[32, 32])\"\n",
+    }[algo]
+    p = tmp_path / f"{algo}.yml"
+    p.write_text("vservo/Parking-v0:\n  n_timesteps: 1024\n  policy: MlpPolicy\n" + body
+                 + "  env_kwargs:\n    scene: random\n    max_episode_steps: 50\n  eval_n_envs: 2\n")
+    return p
+
+
+@pytest.mark.parametrize("algo,first,total,freq", [("ppo", 1024, 2048, 512), ("sac", 300, 500, 200)])
+def test_resume_continues_step_count(tmp_path, algo, first, total, freq):
+    from baselines import train
+    from baselines.zoo import load
+
+    cfg, out = _tiny_config(tmp_path, algo), tmp_path / "run"
+    common = ["--algo", algo, "--config", str(cfg), "--out", str(out), "--save-freq", str(freq),
+              "--eval-freq", str(freq), "--eval-episodes", "2"]
+    m1 = train.train(train.parse_args(common + ["--timesteps", str(first)]))
+    before = m1.num_timesteps
+    ckpts = sorted((out / "checkpoints").glob("model_*_steps.zip"))
+    assert ckpts and (out / "checkpoints").glob("model_vecnormalize_*_steps.pkl")
+    last_ckpt = max(int(p.stem.split("_")[1]) for p in ckpts)
+    m2 = train.train(train.parse_args(common + ["--timesteps", str(total), "--resume"]))
+    assert m2.num_timesteps > before and m2.num_timesteps >= total
+    # no reset: the counter went on from the checkpoint (not from 0 + total)
+    assert m2.num_timesteps < last_ckpt + total
+    if algo == "sac":
+        assert m2.replay_buffer.size() > 0 and m2.replay_buffer.size() >= last_ckpt // 2 - 1
+    agent = load(algo, out / "final.zip")
+    obs, _ = gym.make("vservo/Parking-v0", scene="random").reset(seed=1)
+    a, _ = agent.predict(obs, episode_start=True)
+    assert a.shape == (2,)
+
+
+def test_shipped_ppo_agent_loads_and_runs():
+    from baselines.zoo import evaluate, load
+
+    try:
+        agent = load("ppo")
+    except FileNotFoundError:
+        pytest.skip("no shipped PPO agent")
+    env = gym.make("vservo/Parking-v0", **agent.env_kwargs)
+    obs, _ = env.reset(seed=EVAL_SEED)
+    a, state = agent.predict(obs, episode_start=True)
+    assert a.shape == (2,) and a.dtype == np.float32 and np.all(np.abs(a) <= 1.0)
+    envs = gym.make_vec("vservo/Parking-v0", num_envs=3, vectorization_mode="vector_entry_point", **agent.env_kwargs)
+    bobs, _ = envs.reset(seed=EVAL_SEED)
+    ab, _ = agent.predict(bobs, episode_start=np.ones(3, bool))
+    assert ab.shape == (3, 2)
+    agent.reset()
+    a1, _ = agent.predict(obs, episode_start=True)
+    np.testing.assert_allclose(a1, ab[0], atol=1e-6)  # batched row 0 == single env with the same seed
+    res = evaluate(agent, n_episodes=4, n_envs=4)
+    assert res["n_episodes"] == 4 and 0.0 <= res["success_rate"] <= 1.0 and len(res["is_success"]) == 4
