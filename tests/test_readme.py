@@ -1,0 +1,40 @@
+"""The README's two set-up commands stay true: CI runs the test command verbatim."""
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _bash_blocks(text: str) -> list[str]:
+    blocks, inside, cur = [], False, []
+    for line in text.splitlines():
+        if line.strip() == "```bash":
+            inside, cur = True, []
+        elif inside and line.strip() == "```":
+            inside = False
+            blocks.append("\n".join(cur).strip())
+        elif inside:
+            cur.append(line)
+    return blocks
+
+
+def test_readme_has_exactly_two_setup_commands_and_ci_runs_the_test_one():
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Set-up: two commands", 1)[1].split("\n## ", 1)[0]
+    blocks = _bash_blocks(section)
+    assert len(blocks) == 2, blocks
+    main_job, tests = blocks
+    assert "pytest" in tests and "torch==2.13.0" in tests
+    assert "vservo-gym" in main_job
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert tests in ci.splitlines()
+
+
+def test_main_job_commands_exist():
+    from vservo_gym.cli import COMMANDS
+
+    text = (ROOT / "README.md").read_text()
+    main_job = _bash_blocks(text.split("## Set-up: two commands", 1)[1])[0]
+    for part in main_job.split("&&"):
+        words = part.split()
+        if words and words[0].endswith("vservo-gym"):
+            assert words[1] in COMMANDS
