@@ -1,0 +1,542 @@
+"""Comparison study: the paper's analytic policy vs its oracle, PBVS and learned agents.
+
+``python -m baselines.compare [--grid default|small] [--episodes 100] [--policies all]
+[--out results/compare] [--scene random]`` evaluates every policy on every cell of a grid
+
+* pixel noise ``noise_px`` in {0, 0.3, 1, 2} px  x  ``dropout`` in {0, 0.1, 0.3}
+* x field of view: ``default`` (the scene's 680x420 image, f = 700 px, 52 deg) or
+  ``narrow``: the same intrinsics with ``margin_px = (140, 60)``, i.e. a usable
+  400x300 px window (32 deg x 24 deg).  A margin, not a longer focal length, so that
+  a pixel of noise is the same angle in both FOVs (a longer lens would also shrink the
+  noise in normalized coordinates and mix two effects).  Because the ``random`` scene
+  is redrawn until every point is visible at the start and at the goal, the narrow
+  cells also have points nearer the optical axis: the FOV changes the scene
+  distribution as a real narrower camera would.
+
+and writes to ``--out``: ``summary.csv`` (one row per policy x cell; every metric with
+``_ci_low``/``_ci_high``), ``summary.md`` (tables and auto-generated findings), and PNG
+plots (:mod:`baselines.report`).
+
+Episodes and seeds
+------------------
+Episode ``k`` of **every** cell and policy is ``reset(seed=20_000_000 + k)``
+(:data:`SEED_BASE`; training uses seeds from 0, the RL eval callbacks from 10_000_000),
+so that all policies face the same scenes, starts and noise draws (counter-based noise;
+paired comparisons).  All cells of one policy run as **one batch** (one native vector env
+per cell, their observations concatenated: the batched estimator costs ~linear in the
+batch only beyond a few hundred envs), one episode per env.
+
+One pass gives both the task metrics and the final precision: each env runs with
+``terminate_on_success=False`` up to ``max_episode_steps`` (1000 = 100 s) or a failure.
+The env, its noise and the policies are deterministic given the seed, so the trajectory
+up to the first success is exactly the episode that ``terminate_on_success=True`` would
+have run (checked in ``tests/test_compare.py``).  Metrics (per cell and policy, each with a
+95 % percentile-bootstrap CI over episodes, 1000 resamples, fixed seed):
+
+==========================  =============================================================
+``success_rate``            fraction of episodes reaching 5 cm / 2 deg before a failure or 100 s
+``time_to_success_s``       median over successful episodes
+``path_length_m``           median over successful episodes, path of the camera to success
+``effort``                  median over successful episodes of the integral of
+                            ``(v/v_max)^2 + (w/w_max)^2`` (applied commands) dt up to success (s)
+``frac_lt3_visible``        mean over episodes of the fraction of steps with fewer than 3
+                            features measured (after dropout), up to success or the end
+``failure_rate``            fraction ending in ``features_lost`` or ``collision`` (before success)
+``final_pos_err_m_*``       position error where the standard episode ends (success,
+                            failure or 100 s): ``_median``, ``_p95``
+``final_head_err_deg_*``    the same for |heading error| (deg)
+``settled_pos_err_m_*``     final precision: position error after 100 s without
+                            termination on success (or at a failure)
+``settled_head_err_deg_*``  the same for |heading error| (deg)
+==========================  =============================================================
+
+Policies: ``analytic`` (:class:`vservo_gym.policies.AnalyticPolicy`), ``oracle`` (the same
+controller on the true state, batched here as :class:`BatchOracle`), ``pbvs``
+(:class:`~vservo_gym.policies.PolarPBVSPolicy`), every agent shipped in
+``baselines/agents`` (``<name>.zip`` + ``.json``, loaded by :func:`baselines.zoo.load`) and the
+behaviour-cloned ``bc`` (``baselines/agents/bc.pt``, :mod:`baselines.imitation`).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+import gymnasium as gym
+import vservo_gym  # noqa: F401  (registers the envs)
+from vservo_gym.camera import normalize, points_in_camera
+from vservo_gym.sim import FAILURE_NAMES, ParkingConfig
+
+__all__ = [
+    "SEED_BASE", "NARROW_MARGIN_PX", "GRIDS", "BUILTIN_POLICIES", "METRICS", "Cell", "grid_cells",
+    "CellBatch", "BatchOracle", "available_agents", "make_policy", "run_policy", "bootstrap_ci",
+    "cell_metrics", "run_comparison", "atomic_write_text", "main",
+]
+
+SEED_BASE = 20_000_000  #: episode k of every cell uses seed SEED_BASE + k (no training used these)
+NARROW_MARGIN_PX = (140.0, 60.0)  #: narrow FOV: 400x300 px usable of the 680x420 image
+GRIDS: dict[str, dict[str, tuple]] = {
+    "default": {"noise_px": (0.0, 0.3, 1.0, 2.0), "dropout": (0.0, 0.1, 0.3), "fov": ("default", "narrow")},
+    "small": {"noise_px": (0.3,), "dropout": (0.0, 0.3), "fov": ("default",)},
+}
+BUILTIN_POLICIES = ("analytic", "oracle", "pbvs")
+AGENTS_DIR = Path(__file__).resolve().parent / "agents"
+
+#: (column, per-episode field, statistic, description)
+METRICS: tuple[tuple[str, str, str, str], ...] = (
+    ("success_rate", "success", "mean", "fraction reaching 5 cm / 2 deg"),
+    ("time_to_success_s", "t_success", "median", "median time to success (successes), s"),
+    ("path_length_m", "path_success", "median", "median path length to success (successes), m"),
+    ("effort", "effort_success", "median", "median integral of (v/vmax)^2+(w/wmax)^2 dt to success (successes), s"),
+    ("frac_lt3_visible", "frac_lt3", "mean", "mean fraction of steps with < 3 features measured"),
+    ("failure_rate", "failed", "mean", "fraction ending in features_lost or collision"),
+    ("final_pos_err_m_median", "final_pos", "median", "position error at episode end (m), median"),
+    ("final_pos_err_m_p95", "final_pos", "p95", "position error at episode end (m), p95"),
+    ("final_head_err_deg_median", "final_head", "median", "|heading error| at episode end (deg), median"),
+    ("final_head_err_deg_p95", "final_head", "p95", "|heading error| at episode end (deg), p95"),
+    ("settled_pos_err_m_median", "settled_pos", "median", "position error after 100 s, no stop on success (m), median"),
+    ("settled_pos_err_m_p95", "settled_pos", "p95", "position error after 100 s, no stop on success (m), p95"),
+    ("settled_head_err_deg_median", "settled_head", "median", "|heading error| after 100 s (deg), median"),
+    ("settled_head_err_deg_p95", "settled_head", "p95", "|heading error| after 100 s (deg), p95"),
+)
+
+
+# ----------------------------------------------------------------------------- grid
+@dataclass(frozen=True)
+class Cell:
+    """One condition of the grid."""
+
+    noise_px: float
+    dropout: float
+    fov: str = "default"
+
+    def __post_init__(self) -> None:
+        if self.fov not in ("default", "narrow"):
+            raise ValueError(f"fov must be 'default' or 'narrow', got {self.fov!r}")
+
+    @property
+    def label(self) -> str:
+        return f"noise={self.noise_px:g}px dropout={self.dropout:g} fov={self.fov}"
+
+    def env_kwargs(self, scene: str = "random", n_features: int = 4, max_steps: int = 1000) -> dict[str, Any]:
+        kw: dict[str, Any] = {"scene": scene, "noise_px": float(self.noise_px), "dropout": float(self.dropout),
+                              "terminate_on_success": False, "max_episode_steps": int(max_steps)}
+        if scene == "random":
+            kw["n_features"] = int(n_features)
+        if self.fov == "narrow":
+            cam = ParkingConfig.from_kwargs(**{k: v for k, v in kw.items() if k != "max_episode_steps"}).effective_camera
+            kw["camera"] = dataclasses.replace(cam, margin_px=NARROW_MARGIN_PX)
+        return kw
+
+
+def grid_cells(grid: str | dict[str, Sequence]) -> list[Cell]:
+    """The cells of a named grid (:data:`GRIDS`) or of a dict with the same keys."""
+    g = GRIDS[grid] if isinstance(grid, str) else grid
+    return [Cell(float(n), float(d), f) for f in g["fov"] for d in g["dropout"] for n in g["noise_px"]]
+
+
+# ----------------------------------------------------------------------------- batch of cells
+class CellBatch:
+    """One native vector env per cell, ``episodes`` envs each, stepped as one batch.
+
+    Slot ``j * episodes + k`` is episode ``k`` (seed ``seed + k``) of cell ``j``.  Exposes the
+    true state for the oracle and the metrics (``pose``, ``points``, ``command``, ``uv``).
+    """
+
+    def __init__(self, cells: Sequence[Cell], episodes: int, scene: str = "random", n_features: int = 4,
+                 max_steps: int = 1000, seed: int = SEED_BASE) -> None:
+        self.cells, self.episodes, self.seed = list(cells), int(episodes), int(seed)
+        self.envs = [gym.make_vec("vservo/Parking-v0", num_envs=self.episodes, vectorization_mode="vector_entry_point",
+                                  **c.env_kwargs(scene, n_features, max_steps)) for c in self.cells]
+        self.sims = [e.unwrapped.sim for e in self.envs]
+        self.num_envs = self.episodes * len(self.cells)
+        self.single_action_space = self.envs[0].single_action_space
+        self.dt = self.sims[0].cfg.dt
+        lim = self.sims[0].cfg.limits
+        self.v_max, self.w_max = lim.v_max, lim.w_max
+        self.cell_index = np.repeat(np.arange(len(self.cells)), self.episodes)
+        self.cameras = [s.camera for s in self.sims]
+
+    @staticmethod
+    def _cat_obs(obs: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+        return {k: np.concatenate([o[k] for o in obs]) for k in obs[0]}
+
+    @staticmethod
+    def _cat_info(infos: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+        keys = ("position_error", "heading_error", "is_success", "failure", "n_visible", "time")
+        return {k: np.concatenate([np.asarray(i[k]) for i in infos]) for k in keys}
+
+    def reset(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        out = [e.reset(seed=self.seed) for e in self.envs]
+        return self._cat_obs([o for o, _ in out]), self._cat_info([i for _, i in out])
+
+    def step(self, actions: np.ndarray):
+        a = np.asarray(actions, dtype=np.float32).reshape(len(self.cells), self.episodes, 2)
+        out = [e.step(a[j]) for j, e in enumerate(self.envs)]
+        obs = self._cat_obs([o[0] for o in out])
+        term = np.concatenate([o[2] for o in out])
+        trunc = np.concatenate([o[3] for o in out])
+        return obs, term, trunc, self._cat_info([o[4] for o in out])
+
+    def _cat(self, name: str) -> np.ndarray:
+        return np.concatenate([getattr(s, name) for s in self.sims])
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self._cat("pose")
+
+    @property
+    def points(self) -> np.ndarray:
+        return self._cat("points")
+
+    @property
+    def command(self) -> np.ndarray:
+        return self._cat("command")
+
+    @property
+    def uv(self) -> np.ndarray:
+        """Observed pixels ``(B, N, 2)``, NaN where not measured."""
+        return np.concatenate([s.pixels(s.features, s.visible) for s in self.sims])
+
+    @property
+    def desired_uv(self) -> np.ndarray:
+        return np.concatenate([s.pixels(s.desired, np.ones(s.desired.shape[:2], bool)) for s in self.sims])
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()
+
+
+class BatchOracle:
+    """:class:`vservo_gym.policies.OraclePolicy` for a batch whose envs have different scenes.
+
+    The same controller (Secs. IV-V) on the true heading and the noise-free projection of
+    the true scene point; ``OraclePolicy`` itself holds one scene, so it cannot drive a batch
+    of ``random`` scenes.  ``state_fn()`` returns ``(points (B, N, 3), pose (B, 3))``.
+    """
+
+    def __init__(self, state_fn: Callable[[], tuple[np.ndarray, np.ndarray]], dt: float = 0.1, eps: float = 0.01,
+                 low: Sequence[float] = (-1.0, -1.0), high: Sequence[float] = (1.0, 1.0)) -> None:
+        self.state_fn, self.dt, self.eps = state_fn, float(dt), float(eps)
+        self.low, self.high = np.asarray(low, float), np.asarray(high, float)
+        self._B = 0
+
+    def reset(self) -> None:
+        self._B = 0
+
+    def predict(self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_image, servo_command, servo_errors
+        from vservo_gym.policies import select_point
+
+        points, pose = self.state_fn()
+        B = pose.shape[0]
+        start = np.ones(B, bool) if B != self._B else np.zeros(B, bool)
+        if episode_start is not None:
+            start |= np.broadcast_to(np.asarray(episode_start, bool).reshape(-1), (B,))
+        if B != self._B:
+            self._B, self.t, self.index = B, np.zeros(B), np.zeros(B, int)
+            self.m_star = np.zeros(points.shape[:2] + (2,))
+            self._gains: list[Any] = [gains_for_sign(-1)] * B
+        if start.any():
+            m, _ = normalize(points_in_camera(points, pose))
+            ms, _ = normalize(points_in_camera(points, np.zeros((B, 3))))
+            for b in np.flatnonzero(start):
+                self.m_star[b] = ms[b]
+                i = select_point(m[b], ms[b], np.ones(points.shape[1]))
+                sign = float(np.sign(points[b, i, 2])) or 1.0
+                g = gains_for_sign(sign)
+                check_gains(g, sign, abs_Z=abs(points[b, i, 2]))
+                self.index[b], self._gains[b], self.t[b] = i, g, 0.0
+            self._stacked = Gains.stack(self._gains)
+        ar = np.arange(B)
+        P = points_in_camera(points[ar, self.index][:, None, :], pose)[:, 0]
+        rho = np.stack([P[:, 1] / P[:, 2], P[:, 0] / P[:, 2]], axis=1)
+        e = servo_errors(pose[:, 2], rho, rho_from_image(self.m_star[ar, self.index]))
+        u = servo_command(e, self.t, self._stacked, self.eps)
+        u = np.clip(np.nan_to_num(u), self.low, self.high).astype(np.float32)
+        self.t = self.t + self.dt
+        return u, state
+
+
+# ----------------------------------------------------------------------------- policies
+def available_agents(agents_dir: str | Path = AGENTS_DIR) -> list[str]:
+    """Learned agents shipped in ``agents_dir``: SB3 ``<name>.zip`` with a ``<name>.json``
+    sidecar (loaded by :func:`baselines.zoo.load`) and ``bc*.pt`` (:mod:`baselines.imitation`)."""
+    d = Path(agents_dir)
+    if not d.is_dir():
+        return []
+    sb3 = [p.stem for p in sorted(d.glob("*.zip")) if p.with_suffix(".json").is_file()]
+    bc = [p.stem for p in sorted(d.glob("bc*.pt"))]
+    return sb3 + [b for b in bc if b not in sb3]
+
+
+def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR) -> Any:
+    """A policy with SB3's ``predict`` on the raw batched observation of ``batch``."""
+    space = batch.single_action_space
+    if name == "analytic":
+        from vservo_gym.policies import AnalyticPolicy
+
+        return AnalyticPolicy(dt=batch.dt, action_space=space)
+    if name == "pbvs":
+        from vservo_gym.policies import PolarPBVSPolicy
+
+        return PolarPBVSPolicy(dt=batch.dt, action_space=space)
+    if name == "oracle":
+        return BatchOracle(lambda: (batch.points, batch.pose), dt=batch.dt, low=space.low, high=space.high)
+    d = Path(agents_dir)
+    if (d / f"{name}.pt").is_file():
+        from baselines.imitation import load_bc
+
+        return load_bc(d / f"{name}.pt")
+    from baselines.zoo import load
+
+    return load(name, d if (d / f"{name}.zip").is_file() else None)
+
+
+def run_policy(policy: Any, batch: CellBatch, trace_slots: Sequence[int] = (), progress: Any = None) -> dict[str, np.ndarray]:
+    """Run one episode in every slot of ``batch`` (see the module docstring for the metric
+    definitions); returns per-episode arrays ``(B,)`` and ``trace`` (dict slot -> arrays)."""
+    obs, info = batch.reset()
+    B, dt = batch.num_envs, batch.dt
+    done = np.zeros(B, bool)
+    succ = np.zeros(B, bool)
+    t_succ = np.full(B, np.nan)
+    path, effort = np.zeros(B), np.zeros(B)
+    steps_std, lt3 = np.zeros(B), np.zeros(B)
+    final_pos, final_head = np.full(B, np.nan), np.full(B, np.nan)
+    settled_pos, settled_head = np.full(B, np.nan), np.full(B, np.nan)
+    failure = np.full(B, "", dtype=object)
+    episode_start = np.ones(B, bool)
+    pose = batch.pose
+    traces = {int(s): {"pose": [pose[s].copy()], "uv": [batch.uv[s].copy()], "points": batch.points[s].copy(),
+                       "desired_uv": batch.desired_uv[s].copy(), "camera": batch.cameras[batch.cell_index[s]]}
+              for s in trace_slots}
+    n = 0
+    while not done.all():
+        action, _ = policy.predict(obs, episode_start=episode_start, deterministic=True)
+        action = np.asarray(action, np.float32).reshape(B, 2)
+        if not np.isfinite(action).all():
+            raise ValueError(f"policy {policy!r} returned a non-finite action")
+        obs, term, trunc, info = batch.step(action)
+        n += 1
+        new_pose = batch.pose
+        live = ~done
+        std = live & ~succ  # still inside the terminate_on_success=True episode
+        cmd = batch.command
+        path += np.where(std, np.hypot(*(new_pose[:, :2] - pose[:, :2]).T), 0.0)
+        effort += np.where(std, ((cmd[:, 0] / batch.v_max) ** 2 + (cmd[:, 1] / batch.w_max) ** 2) * dt, 0.0)
+        steps_std += std
+        lt3 += std & (info["n_visible"] < 3)
+        hit = std & info["is_success"].astype(bool)
+        t_succ[hit] = n * dt
+        final_pos[hit], final_head[hit] = info["position_error"][hit], np.abs(info["heading_error"][hit])
+        succ |= hit
+        ended = live & (term | trunc)
+        fail_name = np.where(trunc, "timeout", info["failure"].astype(object))
+        std_end = ended & ~succ
+        final_pos[std_end] = info["position_error"][std_end]
+        final_head[std_end] = np.abs(info["heading_error"][std_end])
+        failure[std_end] = fail_name[std_end]
+        failure[hit] = "none"
+        settled_pos[ended] = info["position_error"][ended]
+        settled_head[ended] = np.abs(info["heading_error"][ended])
+        for s, tr in traces.items():
+            if live[s]:
+                tr["pose"].append(new_pose[s].copy())
+                tr["uv"].append(batch.uv[s].copy())
+        done |= ended
+        episode_start = term | trunc
+        pose = new_pose
+        if progress is not None:
+            progress.update(1)
+    for tr in traces.values():
+        tr["pose"], tr["uv"] = np.array(tr["pose"]), np.array(tr["uv"])
+    return {
+        "cell": batch.cell_index.copy(),
+        "success": succ.astype(float),
+        "t_success": t_succ,
+        "path_success": np.where(succ, path, np.nan),
+        "effort_success": np.where(succ, effort, np.nan),
+        "path": path,
+        "effort": effort,
+        "frac_lt3": lt3 / np.maximum(steps_std, 1),
+        "failed": np.isin(failure, ("features_lost", "collision")).astype(float),
+        "failure": failure,
+        "final_pos": final_pos,
+        "final_head": np.rad2deg(final_head),
+        "settled_pos": settled_pos,
+        "settled_head": np.rad2deg(settled_head),
+        "steps": np.full(B, n),
+        "trace": traces,
+    }
+
+
+# ----------------------------------------------------------------------------- statistics
+def _stat(x: np.ndarray, stat: str) -> np.ndarray:
+    """Statistic along the last axis, ignoring NaN (NaN where all are NaN)."""
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if stat == "mean":
+            return np.nanmean(x, axis=-1)
+        if stat == "median":
+            return np.nanmedian(x, axis=-1)
+        if stat == "p95":
+            return np.nanpercentile(x, 95, axis=-1)
+    raise ValueError(f"unknown statistic {stat!r}")
+
+
+def bootstrap_ci(values: Sequence[float], stat: str = "mean", n_boot: int = 1000, seed: int = 0,
+                 level: float = 0.95) -> tuple[float, float, float]:
+    """``(value, ci_low, ci_high)``: the statistic (``mean``/``median``/``p95``, NaN ignored) and
+    its percentile-bootstrap CI (``n_boot`` resamples of the episodes with replacement, with a
+    fixed ``seed``).  The interval is widened to contain the point estimate when (rarely, for
+    a skewed quantile) it does not.  All NaN (e.g. time to success without a success): NaNs.
+
+    >>> bootstrap_ci([1.0] * 10)
+    (1.0, 1.0, 1.0)
+    """
+    x = np.asarray(values, dtype=float).ravel()
+    if x.size == 0 or np.isnan(x).all():
+        return float("nan"), float("nan"), float("nan")
+    value = float(_stat(x, stat))
+    rng = np.random.default_rng(seed)
+    boots = _stat(x[rng.integers(0, x.size, size=(int(n_boot), x.size))], stat)
+    boots = boots[np.isfinite(boots)]
+    a = (1.0 - level) / 2.0
+    lo, hi = np.percentile(boots, [100 * a, 100 * (1 - a)]) if boots.size else (value, value)
+    return value, float(min(lo, value)), float(max(hi, value))
+
+
+def cell_metrics(ep: dict[str, np.ndarray], n_boot: int = 1000, seed: int = 0) -> list[dict[str, float]]:
+    """One dict per cell index in ``ep["cell"]``: every metric of :data:`METRICS` with CI."""
+    rows = []
+    for j in np.unique(ep["cell"]):
+        sel = ep["cell"] == j
+        row: dict[str, float] = {"n_episodes": int(sel.sum())}
+        for col, field, stat, _ in METRICS:
+            v, lo, hi = bootstrap_ci(ep[field][sel], stat, n_boot, seed)
+            row[col], row[f"{col}_ci_low"], row[f"{col}_ci_high"] = v, lo, hi
+        for name in ("features_lost", "collision", "timeout"):
+            row[f"n_{name}"] = int(np.sum(ep["failure"][sel] == name))
+        rows.append(row)
+    return rows
+
+
+# ----------------------------------------------------------------------------- files
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and
+    ``os.replace``, so that a reader never sees half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+# ----------------------------------------------------------------------------- driver
+def run_comparison(
+    policies: Sequence[str] | None = None,
+    grid: str | dict = "default",
+    episodes: int = 100,
+    scene: str = "random",
+    n_features: int = 4,
+    max_steps: int = 1000,
+    out: str | Path | None = "results/compare",
+    n_boot: int = 1000,
+    seed: int = SEED_BASE,
+    plots: bool = True,
+    progress: bool = True,
+    trace_episodes: int = 2,
+    agents_dir: str | Path = AGENTS_DIR,
+) -> dict[str, Any]:
+    """Evaluate ``policies`` (default: built-ins + every shipped agent) over the grid;
+    write the outputs to ``out`` (unless ``None``); return rows, per-episode data and timing."""
+    import torch
+    from tqdm.auto import tqdm
+
+    torch.set_num_threads(1)
+    if policies is None:
+        policies = list(BUILTIN_POLICIES) + available_agents(agents_dir)
+    cells = grid_cells(grid)
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    episodes_by_policy: dict[str, dict[str, np.ndarray]] = {}
+    timing: dict[str, float] = {}
+    # trace the first episodes of a representative cell (noise 0.3 px, dropout 0.1, default FOV if present)
+    ref = next((j for j, c in enumerate(cells) if (c.noise_px, c.dropout, c.fov) == (0.3, 0.1, "default")), 0)
+    slots = [ref * episodes + k for k in range(min(trace_episodes, episodes))]
+    bar = tqdm(total=len(policies) * max_steps, desc="compare", unit="step", disable=not progress, file=sys.stderr)
+    for name in policies:
+        tp = time.perf_counter()
+        batch = CellBatch(cells, episodes, scene, n_features, max_steps, seed)
+        pol = make_policy(name, batch, agents_dir)
+        bar.set_postfix_str(f"{name} ({batch.num_envs} envs)")
+        before = bar.n
+        ep = run_policy(pol, batch, slots, bar)
+        batch.close()
+        bar.update(before + max_steps - bar.n)
+        episodes_by_policy[name] = ep
+        for j, m in enumerate(cell_metrics(ep, n_boot)):
+            c = cells[j]
+            rows.append({"policy": name, "noise_px": c.noise_px, "dropout": c.dropout, "fov": c.fov, **m})
+        timing[name] = time.perf_counter() - tp
+    bar.close()
+    runtime = time.perf_counter() - t0
+    result = {"rows": rows, "episodes": episodes_by_policy, "cells": cells, "policies": list(policies),
+              "timing": timing, "runtime_s": runtime, "trace_cell": cells[ref], "settings": {
+                  "grid": grid if isinstance(grid, str) else "custom", "episodes": episodes, "scene": scene,
+                  "n_features": n_features, "max_steps": max_steps, "n_boot": n_boot, "seed_base": seed,
+                  "narrow_margin_px": list(NARROW_MARGIN_PX)}}
+    if out is not None:
+        from baselines import report
+
+        result["files"] = report.write_all(result, out, plots=plots)
+    return result
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    p = argparse.ArgumentParser(description="Compare the analytic policy, its oracle, PBVS and learned agents over a noise x dropout x FOV grid")
+    p.add_argument("--grid", default="default", choices=sorted(GRIDS))
+    p.add_argument("--episodes", type=int, default=100, help="episodes per cell (seeds 20_000_000 + k)")
+    p.add_argument("--policies", default="all", help="comma list, or 'all' = analytic,oracle,pbvs + shipped agents")
+    p.add_argument("--out", default="results/compare")
+    p.add_argument("--scene", default="random")
+    p.add_argument("--n-features", type=int, default=4)
+    p.add_argument("--max-steps", type=int, default=1000, help="episode length limit (1000 = 100 s)")
+    p.add_argument("--boot", type=int, default=1000, help="bootstrap resamples")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    if a.episodes < 1:
+        p.error("--episodes must be >= 1")
+    pols = None if a.policies == "all" else [s.strip() for s in a.policies.split(",") if s.strip()]
+    res = run_comparison(pols, a.grid, a.episodes, a.scene, a.n_features, a.max_steps, a.out, a.boot,
+                         plots=not a.no_plots, progress=not a.no_progress)
+    print(f"policies: {', '.join(res['policies'])}; {len(res['cells'])} cells x {a.episodes} episodes")
+    for k, v in res["timing"].items():
+        print(f"  {k:10s} {v:7.1f} s")
+    print(f"total runtime {res['runtime_s']:.1f} s ({res['runtime_s'] / 60:.1f} min); wrote {', '.join(str(f) for f in res.get('files', []))}")
+    return res
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,503 @@
+"""Outputs of :mod:`baselines.compare`: CSV, markdown summary, plots, and the notebook.
+
+Every file is written atomically (a temporary file in the same folder, then
+``os.replace``).  ``python -m baselines.report --notebook notebooks/02_rl_vs_analytic.ipynb``
+(re)builds the notebook with nbformat.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from baselines.compare import BUILTIN_POLICIES, METRICS, atomic_write_text
+
+__all__ = ["CSV_COLUMNS", "write_all", "rows_to_csv", "read_csv", "markdown_summary", "findings",
+           "plot_success", "plot_trajectories", "build_notebook", "main"]
+
+KEY = ("policy", "noise_px", "dropout", "fov")
+CSV_COLUMNS = list(KEY) + ["n_episodes"] + [c for m in METRICS for c in (m[0], f"{m[0]}_ci_low", f"{m[0]}_ci_high")] \
+    + ["n_features_lost", "n_collision", "n_timeout"]
+LEARNED_HINT = "learned"  # any policy not in BUILTIN_POLICIES is a learned agent
+
+
+# ----------------------------------------------------------------------------- CSV
+def rows_to_csv(rows: Sequence[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def read_csv(path: str | Path) -> list[dict[str, Any]]:
+    """Rows of ``summary.csv`` with numbers parsed (``nan`` stays NaN)."""
+    out = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            row: dict[str, Any] = {}
+            for k, v in r.items():
+                if k in ("policy", "fov"):
+                    row[k] = v
+                else:
+                    try:
+                        row[k] = float(v)
+                    except ValueError:
+                        row[k] = v
+            out.append(row)
+    return out
+
+
+# ----------------------------------------------------------------------------- markdown
+def _fmt(v: float, digits: int = 2) -> str:
+    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
+
+
+def _ci(r: dict[str, Any], col: str, digits: int = 2) -> str:
+    return f"{_fmt(r[col], digits)} [{_fmt(r[col + '_ci_low'], digits)}, {_fmt(r[col + '_ci_high'], digits)}]"
+
+
+def _cells(rows: Sequence[dict[str, Any]]) -> list[tuple[float, float, str]]:
+    seen: list[tuple[float, float, str]] = []
+    for r in rows:
+        c = (float(r["noise_px"]), float(r["dropout"]), str(r["fov"]))
+        if c not in seen:
+            seen.append(c)
+    return seen
+
+
+def _policies(rows: Sequence[dict[str, Any]]) -> list[str]:
+    out: list[str] = []
+    for r in rows:
+        if r["policy"] not in out:
+            out.append(r["policy"])
+    return out
+
+
+def _index(rows: Sequence[dict[str, Any]]) -> dict[tuple, dict[str, Any]]:
+    return {(r["policy"], float(r["noise_px"]), float(r["dropout"]), str(r["fov"])): r for r in rows}
+
+
+def _table(rows: Sequence[dict[str, Any]], col: str, digits: int = 2) -> str:
+    pols, idx = _policies(rows), _index(rows)
+    lines = ["| noise px | dropout | FOV | " + " | ".join(pols) + " |", "|---|---|---|" + "---|" * len(pols)]
+    for n, d, f in _cells(rows):
+        vals = [(_ci(idx[(p, n, d, f)], col, digits) if (p, n, d, f) in idx else "") for p in pols]
+        lines.append(f"| {n:g} | {d:g} | {f} | " + " | ".join(vals) + " |")
+    return "\n".join(lines)
+
+
+def findings(rows: Sequence[dict[str, Any]], reference: str = "analytic") -> list[str]:
+    """Plain sentences: for each other policy, the cells where its success rate is above or
+    below ``reference``'s with disjoint 95 % CIs, its mean success over the grid, and the
+    same for the settled (final-precision) position error."""
+    idx, pols, cells = _index(rows), _policies(rows), _cells(rows)
+    if reference not in pols:
+        return [f"No `{reference}` rows: nothing to compare against."]
+    out = []
+    learned = [p for p in pols if p not in BUILTIN_POLICIES]
+    if not learned:
+        out.append("No learned agent was evaluated (none shipped in `baselines/agents`).")
+    for p in [q for q in pols if q != reference]:
+        better, worse, same = [], [], []
+        s_p, s_r, prec_b, prec_w = [], [], [], []
+        for c in cells:
+            a, b = idx.get((p,) + c), idx.get((reference,) + c)
+            if a is None or b is None:
+                continue
+            lab = f"{c[0]:g} px/{c[1]:g}/{c[2]}"
+            s_p.append(a["success_rate"])
+            s_r.append(b["success_rate"])
+            if a["success_rate_ci_low"] > b["success_rate_ci_high"]:
+                better.append(lab)
+            elif a["success_rate_ci_high"] < b["success_rate_ci_low"]:
+                worse.append(lab)
+            else:
+                same.append(lab)
+            pa, pb = a["settled_pos_err_m_median"], b["settled_pos_err_m_median"]
+            if np.isfinite(pa) and np.isfinite(pb):
+                if a["settled_pos_err_m_median_ci_high"] < b["settled_pos_err_m_median_ci_low"]:
+                    prec_b.append(lab)
+                elif a["settled_pos_err_m_median_ci_low"] > b["settled_pos_err_m_median_ci_high"]:
+                    prec_w.append(lab)
+        kind = "learned agent" if p not in BUILTIN_POLICIES else "baseline"
+        s = (f"**{p}** ({kind}) vs **{reference}**: mean success over the grid {np.mean(s_p):.2f} vs {np.mean(s_r):.2f}; "
+             f"higher success (disjoint 95 % CIs) in {len(better)}/{len(s_p)} cells"
+             + (f" ({', '.join(better)})" if better else "")
+             + f", lower in {len(worse)}" + (f" ({', '.join(worse)})" if worse else "")
+             + f", no clear difference in {len(same)}.")
+        s += (f" Settled position error (at the time limit, no stop on success): smaller in {len(prec_b)} cells, "
+              f"larger in {len(prec_w)} cells.")
+        out.append(s)
+    return out
+
+
+def markdown_summary(result: dict[str, Any]) -> str:
+    rows, st = result["rows"], result["settings"]
+    lines = [
+        "# RL vs analytic: comparison grid",
+        "",
+        f"Generated by `python -m baselines.compare --grid {st['grid']} --episodes {st['episodes']} --scene {st['scene']}`"
+        f" ({st['episodes']} episodes per cell, seeds {st['seed_base']} + k shared by all cells and policies; "
+        f"{st['max_steps']} steps max = {st['max_steps'] / 10:g} s; narrow FOV = margin {tuple(st['narrow_margin_px'])} px "
+        "on the 680x420 image).",
+        f"Runtime {result['runtime_s']:.0f} s ({result['runtime_s'] / 60:.1f} min) on this machine: "
+        + ", ".join(f"{k} {v:.0f} s" for k, v in result.get("timing", {}).items()) + ".",
+        "",
+        "Values are `estimate [95 % CI]`, percentile bootstrap over episodes "
+        f"({st['n_boot']} resamples, fixed seed). Success: 5 cm and 2 deg before a failure or the time limit.",
+        "",
+        "## Findings (auto-generated from the numbers)",
+        "",
+        *[f"- {s}" for s in findings(rows)],
+        "",
+        "## Success rate",
+        "",
+        _table(rows, "success_rate"),
+        "",
+        "## Final precision: settled position error (m), median, at the time limit without stopping on success",
+        "",
+        _table(rows, "settled_pos_err_m_median", 3),
+        "",
+        "## Settled |heading error| (deg), median",
+        "",
+        _table(rows, "settled_head_err_deg_median", 2),
+        "",
+        "## Time to success (s), median over successes",
+        "",
+        _table(rows, "time_to_success_s", 1),
+        "",
+        "## Fraction of steps with fewer than 3 features measured",
+        "",
+        _table(rows, "frac_lt3_visible", 2),
+        "",
+        "## Metric definitions",
+        "",
+        *[f"- `{c}`: {desc}" for c, _, _, desc in METRICS],
+        "",
+        "All metrics with CIs (and p95 columns, path length, effort, failure counts) are in `summary.csv`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- plots
+def _atomic_savefig(fig: Any, path: Path) -> Path:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=90)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def plot_success(rows: Sequence[dict[str, Any]], out_dir: str | Path, x: str = "noise_px") -> Path:
+    """Success rate vs ``x`` (``noise_px`` or ``dropout``) per policy with 95 % CI bars; one
+    panel per value of the other factor and FOV."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    other = "dropout" if x == "noise_px" else "noise_px"
+    fovs = sorted({r["fov"] for r in rows}, key=lambda f: f != "default")
+    others = sorted({float(r[other]) for r in rows})
+    pols = _policies(rows)
+    fig, axes = plt.subplots(len(fovs), len(others), figsize=(3.2 * len(others), 2.8 * len(fovs)),
+                             squeeze=False, sharey=True)
+    offs = np.linspace(-0.015, 0.015, len(pols)) * (1 if x == "dropout" else 3)
+    for i, f in enumerate(fovs):
+        for j, o in enumerate(others):
+            ax = axes[i, j]
+            for k, p in enumerate(pols):
+                sel = sorted((r for r in rows if r["policy"] == p and r["fov"] == f and float(r[other]) == o),
+                             key=lambda r: float(r[x]))
+                if not sel:
+                    continue
+                xs = np.array([float(r[x]) for r in sel]) + offs[k]
+                ys = np.array([r["success_rate"] for r in sel])
+                err = np.array([[y - r["success_rate_ci_low"] for y, r in zip(ys, sel)],
+                                [r["success_rate_ci_high"] - y for y, r in zip(ys, sel)]])
+                ax.errorbar(xs, ys, yerr=np.clip(err, 0, None), marker="o", ms=3, capsize=2, label=p,
+                            ls="--" if p not in BUILTIN_POLICIES else "-")
+            ax.set_title(f"{f} FOV, {other.replace('_px', '')}={o:g}", fontsize=9)
+            ax.set_ylim(-0.03, 1.03)
+            ax.grid(alpha=0.3)
+            if i == len(fovs) - 1:
+                ax.set_xlabel("pixel noise sigma (px)" if x == "noise_px" else "dropout probability")
+            if j == 0:
+                ax.set_ylabel("success rate")
+    axes[0, -1].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    path = _atomic_savefig(fig, Path(out_dir) / f"success_vs_{'noise' if x == 'noise_px' else 'dropout'}.png")
+    plt.close(fig)
+    return path
+
+
+def plot_trajectories(result: dict[str, Any], out_dir: str | Path, policies: Sequence[str] | None = None) -> Path | None:
+    """Top-down paths and image trajectories of the same traced episodes (same seeds) for
+    the analytic policy and the learned agents (or PBVS when no agent ran)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    eps = result["episodes"]
+    if policies is None:
+        learned = [p for p in eps if p not in BUILTIN_POLICIES]
+        policies = [p for p in ["analytic"] + (learned[:2] or ["pbvs"]) if p in eps]
+    policies = [p for p in policies if eps[p]["trace"]]
+    if not policies:
+        return None
+    slots = sorted(eps[policies[0]]["trace"])
+    fig, axes = plt.subplots(len(slots), 2 * len(policies), figsize=(3.6 * 2 * len(policies), 3.0 * len(slots)), squeeze=False)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    cell = result.get("trace_cell")
+    for i, s in enumerate(slots):
+        for k, p in enumerate(policies):
+            tr, ep = eps[p]["trace"][s], eps[p]
+            ok = "success" if ep["success"][s] else (ep["failure"][s] or "?")
+            ax = axes[i, 2 * k]
+            pose, pts = tr["pose"], tr["points"]
+            ax.plot(pose[:, 0], pose[:, 1], "-", color="C0", lw=1.2)
+            ax.plot(*pose[0, :2], "o", color="C2", ms=4, label="start")
+            ax.quiver(pose[0, 0], pose[0, 1], np.cos(pose[0, 2]), np.sin(pose[0, 2]), scale=12, width=0.006, color="C2")
+            ax.plot(0, 0, "*", color="k", ms=9, label="goal")
+            ax.scatter(pts[:, 0], pts[:, 1], c=colors[: len(pts)], marker="s", s=14, label="features")
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.grid(alpha=0.3)
+            ax.set_title(f"{p}, seed +{s % result['settings']['episodes']}: {ok}", fontsize=9)
+            ax.set_xlabel("x* (m)")
+            ax.set_ylabel("y* (m)")
+            if i == 0 and k == 0:
+                ax.legend(fontsize=6, loc="best")
+            ax = axes[i, 2 * k + 1]
+            cam = tr["camera"]
+            uv = tr["uv"]
+            for j in range(uv.shape[1]):
+                c = colors[j % len(colors)]
+                ax.plot(uv[:, j, 0], uv[:, j, 1], "-", color=c, lw=0.8)
+                ax.plot(*tr["desired_uv"][j], "x", color=c, ms=7, mew=2)
+            mu, mv = cam.margin_px
+            ax.add_patch(plt.Rectangle((mu, mv), cam.width - 2 * mu, cam.height - 2 * mv, fill=False, ls="--", lw=0.8))
+            ax.set_xlim(0, cam.width)
+            ax.set_ylim(cam.height, 0)
+            ax.set_aspect("equal")
+            ax.set_title(f"{p}: image (x = desired)", fontsize=9)
+            ax.set_xlabel("u (px)")
+            ax.set_ylabel("v (px)")
+    if cell is not None:
+        fig.suptitle(f"Same episodes, {cell.label}", fontsize=10)
+    fig.tight_layout()
+    path = _atomic_savefig(fig, Path(out_dir) / "trajectories.png")
+    plt.close(fig)
+    return path
+
+
+def plot_precision(rows: Sequence[dict[str, Any]], out_dir: str | Path) -> Path:
+    """Settled position error (median, CI) vs pixel noise per policy, dropout 0, per FOV."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fovs = sorted({r["fov"] for r in rows}, key=lambda f: f != "default")
+    d0 = min(float(r["dropout"]) for r in rows)
+    fig, axes = plt.subplots(1, len(fovs), figsize=(4.2 * len(fovs), 3.2), squeeze=False)
+    for i, f in enumerate(fovs):
+        ax = axes[0, i]
+        for p in _policies(rows):
+            sel = sorted((r for r in rows if r["policy"] == p and r["fov"] == f and float(r["dropout"]) == d0),
+                         key=lambda r: float(r["noise_px"]))
+            xs = [float(r["noise_px"]) for r in sel]
+            ys = np.array([r["settled_pos_err_m_median"] for r in sel])
+            lo = np.array([r["settled_pos_err_m_median_ci_low"] for r in sel])
+            hi = np.array([r["settled_pos_err_m_median_ci_high"] for r in sel])
+            ax.errorbar(xs, ys, yerr=np.clip([ys - lo, hi - ys], 0, None), marker="o", ms=3, capsize=2, label=p)
+        ax.set_yscale("log")
+        ax.set_title(f"{f} FOV, dropout {d0:g}", fontsize=9)
+        ax.set_xlabel("pixel noise sigma (px)")
+        ax.set_ylabel("settled position error (m), median")
+        ax.grid(alpha=0.3, which="both")
+    axes[0, -1].legend(fontsize=7)
+    fig.tight_layout()
+    path = _atomic_savefig(fig, Path(out_dir) / "precision_vs_noise.png")
+    plt.close(fig)
+    return path
+
+
+def write_all(result: dict[str, Any], out: str | Path, plots: bool = True) -> list[Path]:
+    """``summary.csv``, ``summary.md``, ``meta.json`` and (``plots``) the PNGs in ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = [atomic_write_text(out / "summary.csv", rows_to_csv(result["rows"])),
+             atomic_write_text(out / "summary.md", markdown_summary(result))]
+    meta = {"settings": result["settings"], "policies": result["policies"], "runtime_s": result["runtime_s"],
+            "timing_s": result.get("timing", {}), "cells": [c.label for c in result["cells"]]}
+    files.append(atomic_write_text(out / "meta.json", json.dumps(meta, indent=1) + "\n"))
+    if plots:
+        files += [plot_success(result["rows"], out, "noise_px"), plot_success(result["rows"], out, "dropout"),
+                  plot_precision(result["rows"], out)]
+        t = plot_trajectories(result, out)
+        if t is not None:
+            files.append(t)
+    return files
+
+
+# ----------------------------------------------------------------------------- notebook
+_NB_INTRO = """# RL vs the analytic controller: where does learning help?
+
+This notebook tells the story of the comparison grid of `baselines/compare.py`:
+the paper's motion-estimation-based controller (**analytic**: Zhang, Fang, Liu, T-RO 2011),
+the same controller on the true state (**oracle**, an upper reference that cheats), a
+classical polar position-based controller on the estimated pose (**pbvs**), and the
+learned agents shipped in `baselines/agents` (PPO, behaviour cloning of the analytic policy
+`bc`, and a domain-randomized PPO `ppo_dr` if one is shipped).
+
+The grid: pixel noise sigma in {0, 0.3, 1, 2} px x feature dropout in {0, 0.1, 0.3} x field
+of view (default 680x420 at f = 700 px, or *narrow*: a 140/60 px margin, i.e. 400x300 px
+usable). Every policy sees the same episodes (seeds 20,000,000 + k, never used in training),
+100 per cell, on random scenes of 4 non-coplanar points.
+
+By default the notebook reads the precomputed `results/compare/summary.csv`. With
+`VSERVO_NOTEBOOK_SMALL=1` (CI), or when that file is missing, it runs a 2-cell grid with
+a few short episodes instead, so that it always executes."""
+
+_NB_SETUP = """import os, sys, json
+from pathlib import Path
+ROOT = Path.cwd()
+while not (ROOT / "baselines").is_dir() and ROOT.parent != ROOT:
+    ROOT = ROOT.parent
+sys.path.insert(0, str(ROOT))
+import numpy as np
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from IPython.display import Image, Markdown, display
+from baselines import compare, report
+
+SMALL = os.environ.get("VSERVO_NOTEBOOK_SMALL", "0") not in ("", "0")
+RESULTS = ROOT / "results" / "compare"
+if SMALL or not (RESULTS / "summary.csv").is_file():
+    import tempfile
+    RESULTS = Path(tempfile.mkdtemp(prefix="vservo_nb_"))
+    res = compare.run_comparison(["analytic", "oracle"], grid="small",
+                                 episodes=int(os.environ.get("VSERVO_NOTEBOOK_EPISODES", "3")),
+                                 max_steps=int(os.environ.get("VSERVO_NOTEBOOK_STEPS", "150")),
+                                 out=RESULTS, n_boot=200, progress=False)
+    print(f"small run: {len(res['rows'])} rows in {res['runtime_s']:.1f} s -> {RESULTS}")
+rows = report.read_csv(RESULTS / "summary.csv")
+meta = json.loads((RESULTS / "meta.json").read_text())
+print("policies:", sorted({r['policy'] for r in rows}), "| cells:", len({(r['noise_px'], r['dropout'], r['fov']) for r in rows}))
+print("settings:", meta["settings"], "| runtime %.0f s" % meta["runtime_s"])"""
+
+_NB_TABLE_MD = """## 1. Success rate per cell
+
+Each entry is `success rate [95 % bootstrap CI]`. The oracle ignores the image (it reads
+the true pose), so it changes only through the field of view (features leaving the
+image end an episode as `features_lost`)."""
+
+_NB_TABLE = """display(Markdown(report._table(rows, "success_rate")))"""
+
+_NB_FIND_MD = """## 2. Where does RL win, where does it lose?
+
+Sentences generated from the numbers: a cell counts as a win (loss) only when the two 95 %
+confidence intervals of the success rate do not overlap."""
+
+_NB_FIND = """for s in report.findings(rows):
+    display(Markdown("- " + s))"""
+
+_NB_PLOTS_MD = """## 3. Success vs noise and vs dropout
+
+Solid lines: hand-designed controllers; dashed: learned agents."""
+
+_NB_PLOTS = """for name in ("success_vs_noise.png", "success_vs_dropout.png"):
+    if (RESULTS / name).is_file():
+        display(Image(filename=str(RESULTS / name)))"""
+
+_NB_PREC_MD = """## 4. Final precision
+
+The success criterion (5 cm, 2 deg) says nothing about how well a policy *settles*. The
+same episodes, run for 100 s without stopping at success, give the settled error: the
+analytic controller latches its command to zero once its image error is below eps
+(Remark 3 of the paper), so its precision is set by the estimator's noise; a learned
+policy has no such stop and may keep dithering around the goal."""
+
+_NB_PREC = """display(Markdown(report._table(rows, "settled_pos_err_m_median", 3)))
+if (RESULTS / "precision_vs_noise.png").is_file():
+    display(Image(filename=str(RESULTS / "precision_vs_noise.png")))"""
+
+_NB_TRAJ_MD = """## 5. The same episode, analytic vs learned
+
+Top-down path in the goal frame (left of each pair) and the feature trajectories in the
+image (right; x = desired image, dashed box = usable image)."""
+
+_NB_TRAJ = """if (RESULTS / "trajectories.png").is_file():
+    display(Image(filename=str(RESULTS / "trajectories.png")))"""
+
+_NB_OTHER_MD = """## 6. Cost of success and visibility
+
+Time to success, and the fraction of steps in which fewer than 3 features were measured
+(the estimator needs 3 for its closed form; with 2 it falls back on motion continuity)."""
+
+_NB_OTHER = """display(Markdown(report._table(rows, "time_to_success_s", 1)))
+display(Markdown(report._table(rows, "frac_lt3_visible", 2)))"""
+
+_NB_READ_MD = """## 7. Reading
+
+See `results/compare/summary.md` for the full tables with CIs. The points to look for:
+
+* **Noise.** The analytic policy's estimator is near the Cramer-Rao bound at 0.3 px, but its
+  time-varying controller amplifies noise as `e^{alpha t}` grows (Remark 3); at 1-2 px
+  it is the estimator noise, not the control law, that limits success.
+* **Dropout.** Dropping features costs the analytic policy little while 3 remain, but a
+  dropped controlled point forces it onto the motion-predicted `rho` (Eqs. (11)-(14)).
+* **Narrow FOV.** Nonholonomic parking requires turning away from the target; with a narrow
+  image the features leave the image and the episode fails. A policy that learned to keep
+  the features in view can win here; the paper's controller has no visibility constraint.
+* **Learned agents** see only the image (plus their own last command), are trained at one
+  noise level unless domain-randomized, and have no explicit stop: compare their settled
+  precision, not only their success rate."""
+
+
+def build_notebook(path: str | Path = "notebooks/02_rl_vs_analytic.ipynb") -> Path:
+    """Write the notebook (nbformat v4, no outputs) atomically."""
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+    cells = []
+    for md, code in ((_NB_INTRO, _NB_SETUP), (_NB_TABLE_MD, _NB_TABLE), (_NB_FIND_MD, _NB_FIND),
+                     (_NB_PLOTS_MD, _NB_PLOTS), (_NB_PREC_MD, _NB_PREC), (_NB_TRAJ_MD, _NB_TRAJ),
+                     (_NB_OTHER_MD, _NB_OTHER), (_NB_READ_MD, None)):
+        cells.append(new_markdown_cell(md))
+        if code:
+            cells.append(new_code_cell(code))
+    nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
+                                              "language_info": {"name": "python"}})
+    return atomic_write_text(path, nbformat.writes(nb))
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description="Build the comparison notebook / regenerate the summary from a CSV")
+    p.add_argument("--notebook", default=None, help="write the notebook here (e.g. notebooks/02_rl_vs_analytic.ipynb)")
+    a = p.parse_args(argv)
+    if a.notebook:
+        print(build_notebook(a.notebook))
+
+
+if __name__ == "__main__":
+    main()
