@@ -62,3 +62,10 @@ def test_bad_vector_sizes():
     envs.reset(seed=0)
     with pytest.raises(ValueError, match="finite"):
         envs.step(np.array([[0, 0], [np.nan, 0], [0, 0]], np.float32))
+
+
+def test_action_of_wrong_shape():
+    env = gym.make("vservo/Parking-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(1, 2\)"):
+        env.step(np.zeros(3, np.float32))

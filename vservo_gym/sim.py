@@ -275,7 +275,10 @@ class ParkingSim:
         ``position_error``, ``heading_error``.
         """
         cfg = self.cfg
-        action = np.asarray(action, dtype=np.float64).reshape(self.B, 2)
+        action = np.asarray(action, dtype=np.float64)
+        if action.size != 2 * self.B:
+            raise ValueError(f"action must have shape ({self.B}, 2) (v, w) per env, got shape {action.shape}")
+        action = action.reshape(self.B, 2)
         if not np.isfinite(action).all():
             raise ValueError(f"action must be finite (v, w), got {action.tolist()}")
         cmd = np.clip(action, -self._vmax, self._vmax)
