@@ -119,7 +119,10 @@ class ParkingVectorEnv(VectorEnv):
         return self._obs(), self._info(ok, np.zeros(self.num_envs, dtype=np.int64))
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.size != 2 * self.num_envs:
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got shape {actions.shape}")
+        actions = actions.reshape(self.num_envs, 2)
         resetting = np.flatnonzero(self._needs_reset)
         if resetting.size:
             actions = actions.copy()
