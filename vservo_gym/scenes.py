@@ -107,7 +107,9 @@ def _fixed(name: str) -> Scene:
         # Target about 2.2 m ahead and 0.4 m to the left of the goal, seen 3 deg off-axis;
         # the start is 1 m in front of it, facing it: the robot has to back away.
         centre, phi = np.array([2.2, 0.4]), np.deg2rad(3.0)
-        offsets = np.array([[0.00, 0.30, -0.18], [0.20, -0.30, -0.32], [-0.15, -0.05, 0.20], [0.10, 0.12, -0.26]])
+        # Features 1 and 3 sit far right and behind: they leave the image (u > 750 px) for
+        # several seconds while the robot turns during the manoeuvre, as in Fig. 7.
+        offsets = np.array([[0.00, 0.30, -0.18], [0.35, -0.52, -0.32], [-0.15, -0.05, 0.20], [0.10, -0.45, -0.26]])
         c, s = np.cos(phi), np.sin(phi)
         pts = np.column_stack(
             [centre[0] + c * offsets[:, 0] - s * offsets[:, 1], centre[1] + s * offsets[:, 0] + c * offsets[:, 1], offsets[:, 2]]

@@ -1,0 +1,547 @@
+"""``vservo-gym reproduce``: the figures and numbers of Section VI of Zhang, Fang, Liu (T-RO 2011).
+
+Writes under ``--out`` (default ``outputs/paper``), every file atomically (temporary file in
+the same folder + :func:`os.replace`):
+
+=========================  ==================================================================
+``fig2_trajectory.png``    simulation (66)-(67): robot path in the plane (``paper`` scene)
+``fig3_image.png``         its image trajectories (circles: initial, diamonds: desired)
+``fig8_errors.png``        its system errors ``e0`` (heading), ``e1``, ``e2`` vs time
+``fig9_controls.png``      its commands ``v``, ``w``
+``stats_final_errors.png`` final errors of ``--seeds`` noise seeds (100 s each) vs the target
+``fig5_rotation.png``      rotation experiment: estimated vs true angle, and the error
+``exp_fig6_image.png``     second experiment (``experiment`` scene): image trajectories
+``exp_fig7_u.png``         its ``u`` coordinates vs time with the 30 / 750 px bounds
+``exp_fig8_errors.png``    its system errors
+``exp_fig9_controls.png``  its commands
+``summary.md``             every number, and whether each target of the paper is met
+``results.json``           the same numbers, machine readable
+=========================  ==================================================================
+
+Sign conventions follow ``shared/notes/conventions.md``: the estimator's ``theta`` of Eq.
+(7) is minus the heading, the controller is fed ``e0 = -theta_hat = h``, and the printed
+gains (67) are replaced by the sign-consistent ones of :func:`vservo_gym.control.gains_for_sign`
+(same magnitudes).  ``e0`` is plotted as "theta" in Fig. 8 with that sign.
+
+``--quick`` (tests, CI) uses 5 noise seeds for the statistics; the single runs are the same.
+
+Library use (the notebook does this)::
+
+    from vservo_gym.reproduce import reproduce
+    results = reproduce("outputs/paper", seeds=100)
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .evaluation import _jsonable, atomic_write_bytes, atomic_write_text, evaluate
+
+__all__ = [
+    "Trace",
+    "simulate",
+    "rotation_experiment",
+    "statistics",
+    "reproduce",
+    "ROTATION_TARGET",
+    "main",
+]
+
+#: the rotation experiment's target: 4 features (m) in the frame of the camera at rest
+#: (x forward, y left, z up), about 1.5 m ahead, not on one vertical plane
+ROTATION_TARGET = np.array([[1.50, 0.30, -0.18], [1.70, -0.30, -0.32], [1.35, -0.05, 0.20], [1.60, 0.12, -0.26]])
+POSITION_TARGET_M = 0.01  #: statistics target: final position error <= 1 cm ...
+HEADING_TARGET_DEG = 0.5  #: ... and heading error <= 0.5 deg ...
+COUNT_TARGET = 0.95  #: ... in >= 95 % of the noise seeds
+ROTATION_TARGET_DEG = 0.3  #: rotation experiment: estimation error <= 0.3 deg at every frame
+SETTLE_POS_M, SETTLE_HEAD_DEG = 0.05, 2.0  #: convergence time: errors stay below these
+
+
+# --------------------------------------------------------------------------- single runs
+@dataclass
+class Trace:
+    """One closed-loop run, sampled at every frame ``k = 0..T`` (``T`` steps).
+
+    ``pose`` (T+1, 3) true camera pose in ``F*``; ``uv`` (T+1, N, 2) measured pixels (NaN
+    where not measured); ``uv_true`` noise-free projections (also outside the image);
+    ``in_fov`` (T+1, N); ``desired_uv`` (N, 2) the desired image; ``command`` (T, 2) the
+    applied (v, w); ``errors`` (T, 3) the policy's ``(e0, e1, e2)`` (NaN if it exposes none).
+    """
+
+    scene: str
+    policy: str
+    seed: int
+    noise_px: float
+    dt: float
+    camera: Any
+    points: np.ndarray
+    time: np.ndarray
+    pose: np.ndarray
+    uv: np.ndarray
+    uv_true: np.ndarray
+    in_fov: np.ndarray
+    desired_uv: np.ndarray
+    command: np.ndarray
+    errors: np.ndarray
+    failure: str = "none"
+
+    @property
+    def position_error(self) -> np.ndarray:
+        return np.hypot(self.pose[:, 0], self.pose[:, 1])
+
+    @property
+    def heading_error_deg(self) -> np.ndarray:
+        return np.rad2deg(np.angle(np.exp(1j * self.pose[:, 2])))
+
+    def convergence_time(self, pos_tol: float = SETTLE_POS_M, head_tol_deg: float = SETTLE_HEAD_DEG) -> float:
+        """First time after which the position and heading errors stay within the
+        tolerances until the end (NaN if they are not within them at the end)."""
+        ok = (self.position_error <= pos_tol) & (np.abs(self.heading_error_deg) <= head_tol_deg)
+        if not ok[-1]:
+            return float("nan")
+        bad = np.flatnonzero(~ok)
+        return float(self.time[bad[-1] + 1]) if bad.size else 0.0
+
+    def features_left(self) -> list[int]:
+        """Indices of the features that left the field of view at some frame."""
+        return [int(j) for j in np.flatnonzero((~self.in_fov).any(axis=0))]
+
+    def numbers(self) -> dict[str, Any]:
+        out = (~self.in_fov).sum(axis=0) * self.dt
+        return {
+            "scene": self.scene, "policy": self.policy, "seed": self.seed, "noise_px": self.noise_px,
+            "duration_s": float(self.time[-1]),
+            "final_position_error_m": float(self.position_error[-1]),
+            "final_heading_error_deg": float(self.heading_error_deg[-1]),
+            "convergence_time_s": self.convergence_time(),
+            "features_left_image": self.features_left(),
+            "time_outside_image_s": [float(x) for x in out],
+            "min_features_in_image": int(self.in_fov.sum(axis=1).min()),
+            "failure": self.failure,
+        }
+
+
+def _make_policy(name: str, env: Any) -> Any:
+    from . import policies
+
+    dt = float(env.unwrapped.config.dt)
+    if name == "analytic":
+        return policies.AnalyticPolicy(dt=dt, action_space=env.action_space)
+    if name == "oracle":
+        return policies.OraclePolicy.from_env(env, dt=dt)
+    if name == "pbvs":
+        return policies.PolarPBVSPolicy(dt=dt, action_space=env.action_space)
+    raise ValueError(f"unknown policy {name!r}")
+
+
+def simulate(scene: str = "paper", policy: str = "analytic", noise_px: float = 0.3, seed: int = 0,
+             steps: int = 1000, **env_kwargs: Any) -> Trace:
+    """Run ``policy`` for ``steps`` frames (10 Hz: 1000 = 100 s) without stopping at success."""
+    import gymnasium as gym
+
+    import vservo_gym  # noqa: F401
+    from .camera import normalize, points_in_camera
+
+    env = gym.make("vservo/Parking-v0", scene=scene, noise_px=noise_px, terminate_on_success=False,
+                   max_episode_steps=steps, **env_kwargs)
+    base = env.unwrapped
+    pol = _make_policy(policy, env)
+    obs, info = env.reset(seed=seed)
+    pol.reset()
+    sim = base.sim
+    cam = sim.camera
+    def pix(o: dict) -> np.ndarray:
+        uv = cam.to_pixels(np.asarray(o["features"], dtype=float))
+        uv[~np.asarray(o["visible"], dtype=bool)] = np.nan
+        return uv
+
+    desired_uv = cam.to_pixels(np.asarray(obs["desired"], dtype=float))
+    poses, uvs, fovs, cmds, errs = [base.pose], [pix(obs)], [sim.in_fov[0].copy()], [], []
+    failure = "none"
+    for _ in range(steps):
+        action, _ = pol.predict(obs, deterministic=True)
+        e = getattr(pol, "last_errors", None)
+        errs.append(np.asarray(e, dtype=float).reshape(-1)[:3] if e is not None else np.full(3, np.nan))
+        obs, _, term, trunc, info = env.step(action)
+        poses.append(base.pose)
+        uvs.append(pix(obs))
+        fovs.append(sim.in_fov[0].copy())
+        cmds.append(sim.command[0].copy())
+        if term or trunc:
+            failure = info["failure"]
+            break
+    pose = np.array(poses)
+    pts = np.asarray(base.scene_points, dtype=float).copy()
+    m, _ = normalize(points_in_camera(np.broadcast_to(pts, (len(pose),) + pts.shape), pose))
+    T = len(pose)
+    env.close()
+    return Trace(scene=scene if isinstance(scene, str) else scene.name, policy=policy, seed=seed,
+                 noise_px=noise_px, dt=float(base.config.dt), camera=cam, points=pts,
+                 time=np.arange(T) * float(base.config.dt), pose=pose, uv=np.array(uvs),
+                 uv_true=cam.to_pixels(m), in_fov=np.array(fovs), desired_uv=desired_uv,
+                 command=np.array(cmds), errors=np.array(errs), failure=failure)
+
+
+# --------------------------------------------------------------------------- rotation (Fig. 5)
+def rotation_experiment(seed: int = 0, noise_px: float = 0.3, amplitude_deg: float = 10.0, freq_hz: float = 0.25,
+                        fps: float = 50.0, duration_s: float = 8.0, points: np.ndarray | None = None,
+                        camera: Any = None) -> dict[str, Any]:
+    """Fig. 5: the robot stands still, the camera pans ``amplitude * sin(2 pi f t)`` about
+    its vertical axis; the desired image is the (noisy) image at zero pan.  Each frame is
+    estimated with :func:`vservo_gym.estimation.estimate_motion_batch` (closed form + LM)
+    with motion continuity (``prev_theta`` = the previous frame's estimate).  The true
+    ``theta`` of Eq. (7) is minus the pan angle.  Noise: ``numpy.random.default_rng(seed)``.
+    """
+    from .camera import in_field_of_view, normalize, points_in_camera
+    from .estimation import estimate_motion_batch
+    from .scenes import EXPERIMENT_CAMERA
+
+    cam = camera or EXPERIMENT_CAMERA
+    P0 = np.asarray(ROTATION_TARGET if points is None else points, dtype=float)
+    t = np.arange(int(round(duration_s * fps)) + 1) / fps
+    pan = np.deg2rad(amplitude_deg) * np.sin(2 * np.pi * freq_hz * t)
+    poses = np.column_stack([np.zeros_like(t), np.zeros_like(t), pan])
+    m, X = normalize(points_in_camera(np.broadcast_to(P0, (len(t),) + P0.shape), poses))
+    uv = cam.to_pixels(m)
+    vis = in_field_of_view(uv, X, cam)
+    rng = np.random.default_rng(seed)
+    m0, _ = normalize(P0)
+    ms = cam.to_normalized(cam.to_pixels(m0) + rng.normal(0.0, noise_px, m0.shape))
+    mn = cam.to_normalized(uv + rng.normal(0.0, noise_px, uv.shape))
+    theta = np.empty(len(t))
+    prev = np.nan
+    for k in range(len(t)):  # online: one frame at a time, continuity with the previous one
+        est = estimate_motion_batch(mn[k:k + 1], ms[None], vis[k:k + 1], np.array([prev]))
+        theta[k] = prev = float(est.theta[0])
+    true = -pan
+    err = np.rad2deg(np.abs(np.angle(np.exp(1j * (theta - true)))))
+    return {"time": t, "true_deg": np.rad2deg(true), "estimated_deg": np.rad2deg(theta), "error_deg": err,
+            "all_visible": bool(vis.all()), "max_error_deg": float(err.max()),
+            "median_error_deg": float(np.median(err)), "p95_error_deg": float(np.percentile(err, 95)),
+            "frames_within_target": float(np.mean(err <= ROTATION_TARGET_DEG)), "n_frames": int(len(t)),
+            "seed": seed, "noise_px": noise_px, "fps": fps}
+
+
+# --------------------------------------------------------------------------- statistics
+def statistics(seeds: int = 100, noise_px: float = 0.3, num_envs: int = 32, progress: bool = True) -> dict[str, Any]:
+    """``seeds`` noise seeds of the simulation (66)-(67), 100 s each (no stop at success):
+    how many end within 1 cm and 0.5 deg."""
+    res = evaluate("analytic", {"scene": "paper", "noise_px": noise_px, "terminate_on_success": False},
+                   episodes=seeds, seed=0, num_envs=num_envs, progress=progress)
+    pos = res.array("final_position_error")
+    head = np.abs(np.rad2deg(res.array("final_heading_error")))
+    ok = (pos <= POSITION_TARGET_M) & (head <= HEADING_TARGET_DEG)
+    return {"seeds": seeds, "count": int(ok.sum()), "needed": int(math.ceil(COUNT_TARGET * seeds)),
+            "met": bool(ok.sum() >= math.ceil(COUNT_TARGET * seeds)), "position_error_m": pos,
+            "heading_error_deg": head, "within": ok, "summary": res.summary()}
+
+
+# --------------------------------------------------------------------------- figures
+def _plt():
+    import matplotlib
+
+    if "matplotlib.pyplot" not in sys.modules:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: str) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    _plt().close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def fig_trajectory(tr: Trace, path: str, title: str) -> str:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    ax.plot(tr.pose[:, 0], tr.pose[:, 1], "b-", lw=1.5, label="camera path")
+    for k in np.linspace(0, len(tr.pose) - 1, 12).astype(int):
+        x, y, h = tr.pose[k]
+        ax.arrow(x, y, 0.18 * np.cos(h), 0.18 * np.sin(h), head_width=0.05, color="0.3", lw=0.8)
+    ax.plot(*tr.pose[0, :2], "ko", ms=7, label="start")
+    ax.plot(0, 0, "r*", ms=12, label="goal (0, 0, 0)")
+    ax.plot(tr.points[:, 0], tr.points[:, 1], "gs", ms=6, label="features (top view)")
+    ax.set(xlabel="x (m)", ylabel="y (m)", title=title)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return _save(fig, path)
+
+
+def fig_image(tr: Trace, path: str, title: str) -> str:
+    plt = _plt()
+    cam = tr.camera
+    fig, ax = plt.subplots(figsize=(6.5, 6.5 * cam.height / cam.width + 0.6))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    ax.add_patch(plt.Rectangle((0, 0), cam.width, cam.height, fill=False, color="k", lw=1.5))
+    mu = cam.margin_px[0]
+    if mu > 0:
+        for u in (mu, cam.width - mu):
+            ax.axvline(u, color="k", ls="-.", lw=0.8)
+    for j in range(tr.uv.shape[1]):
+        col = colors[j % len(colors)]
+        ut = tr.uv_true[:, j]
+        ax.plot(ut[:, 0], ut[:, 1], color=col, ls=":", lw=0.8)
+        ax.plot(tr.uv[:, j, 0], tr.uv[:, j, 1], color=col, lw=1.2, label=f"feature {j + 1}")
+        ax.plot(*tr.uv_true[0, j], "o", color=col, ms=8, mfc="none", mew=2)
+        ax.plot(*tr.desired_uv[j], "D", color=col, ms=7)
+    ax.set(xlim=(-0.25 * cam.width, 1.25 * cam.width), ylim=(1.15 * cam.height, -0.15 * cam.height),
+           xlabel="u (pixels)", ylabel="v (pixels)", title=title)
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8, loc="upper right", ncol=2)
+    ax.text(0.01, 0.01, "solid: measured; dotted: true projection (also outside the image)\n"
+            "circles: initial image; diamonds: desired image", transform=ax.transAxes, fontsize=7, va="bottom")
+    return _save(fig, path)
+
+
+def fig_u(tr: Trace, path: str, title: str) -> str:
+    plt = _plt()
+    cam = tr.camera
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    for j in range(tr.uv.shape[1]):
+        col = colors[j % len(colors)]
+        ax.plot(tr.time, tr.uv[:, j, 0], color=col, lw=1.2, label=f"feature {j + 1}")
+        ax.plot(tr.time, tr.uv_true[:, j, 0], color=col, lw=0.6, ls=":")
+        ax.axhline(tr.desired_uv[j, 0], color=col, ls="--", lw=0.8)
+    mu = cam.margin_px[0]
+    for u in (mu, cam.width - mu):
+        ax.axhline(u, color="k", ls="-.", lw=1.0)
+    ax.set(xlabel="time (s)", ylabel="u (pixels)", title=title)
+    ax.legend(fontsize=8, ncol=4, loc="lower right")
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def fig_errors(tr: Trace, path: str, title: str) -> str:
+    plt = _plt()
+    t = tr.time[1:][: len(tr.errors)]
+    fig, axs = plt.subplots(3, 1, figsize=(6.5, 6.0), sharex=True)
+    axs[0].plot(t, np.rad2deg(tr.errors[:, 0]), label="e0 = -theta_hat (estimated heading)")
+    axs[0].plot(tr.time, np.rad2deg(tr.pose[:, 2]), "k--", lw=0.8, label="true heading h")
+    axs[0].set_ylabel("theta (deg)")
+    axs[0].legend(fontsize=8)
+    axs[1].plot(t, tr.errors[:, 1])
+    axs[1].set_ylabel("e1")
+    axs[2].plot(t, tr.errors[:, 2])
+    axs[2].set_ylabel("e2")
+    axs[2].set_xlabel("time (s)")
+    for a in axs:
+        a.grid(alpha=0.3)
+    axs[0].set_title(title)
+    return _save(fig, path)
+
+
+def fig_controls(tr: Trace, path: str, title: str) -> str:
+    plt = _plt()
+    t = tr.time[1:][: len(tr.command)]
+    fig, axs = plt.subplots(2, 1, figsize=(6.5, 4.5), sharex=True)
+    axs[0].plot(t, tr.command[:, 0])
+    axs[0].set_ylabel("v (m/s)")
+    axs[1].plot(t, np.rad2deg(tr.command[:, 1]))
+    axs[1].set_ylabel("w (deg/s)")
+    axs[1].set_xlabel("time (s)")
+    for a in axs:
+        a.grid(alpha=0.3)
+    axs[0].set_title(title)
+    return _save(fig, path)
+
+
+def fig_rotation(rot: dict[str, Any], path: str) -> str:
+    plt = _plt()
+    fig, axs = plt.subplots(2, 1, figsize=(6.5, 4.8), sharex=True)
+    axs[0].plot(rot["time"], rot["true_deg"], "k--", label="true theta (= -pan)")
+    axs[0].plot(rot["time"], rot["estimated_deg"], "b-", lw=1.0, label="estimated theta")
+    axs[0].set_ylabel("theta (deg)")
+    axs[0].legend(fontsize=8)
+    axs[0].set_title("Fig. 5: pan of 10 deg at 0.25 Hz, robot still")
+    axs[1].plot(rot["time"], rot["error_deg"], "r-", lw=0.8)
+    axs[1].axhline(ROTATION_TARGET_DEG, color="k", ls="-.", lw=0.8, label="0.3 deg target")
+    axs[1].set(xlabel="time (s)", ylabel="|error| (deg)")
+    axs[1].legend(fontsize=8)
+    for a in axs:
+        a.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def fig_stats(st: dict[str, Any], path: str) -> str:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    pos, head, ok = 100 * st["position_error_m"], st["heading_error_deg"], st["within"]
+    ax.scatter(pos[ok], head[ok], s=14, c="g", label=f"within target ({ok.sum()})")
+    ax.scatter(pos[~ok], head[~ok], s=14, c="r", label=f"outside ({(~ok).sum()})")
+    ax.axvline(100 * POSITION_TARGET_M, color="k", ls="--", lw=0.8)
+    ax.axhline(HEADING_TARGET_DEG, color="k", ls="--", lw=0.8)
+    ax.set(xscale="log", yscale="log", xlabel="final position error (cm)", ylabel="final |heading error| (deg)",
+           title=f"paper scene, 0.3 px, {st['seeds']} seeds, 100 s")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------- summary
+def _f(v: Any, fmt: str = "{:.3g}") -> str:
+    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
+
+
+def summary_markdown(results: dict[str, Any]) -> str:
+    sim, st, rot, exp = results["simulation"], results["statistics"], results["rotation"], results["experiment"]
+    yes = lambda b: "**met**" if b else "**not met**"  # noqa: E731
+    L = [
+        "# Reproduction of Zhang, Fang, Liu (T-RO 2011), Section VI",
+        "",
+        "Conventions: frames x forward, y left, z up; `e0 = -theta_hat = h` and sign-consistent gains with the",
+        "magnitudes of (67) (`shared/notes/conventions.md`).  Policy: `AnalyticPolicy` (estimator of Sec. III +",
+        "controller of Sec. IV-V), images only.",
+        "",
+        "## Simulation (66)-(67): `paper` scene, 10 Hz, 680x420, 0.3 px noise, seed 0",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| final position error | {_f(100 * sim['final_position_error_m'], '{:.2f}')} cm |",
+        f"| final heading error | {_f(sim['final_heading_error_deg'], '{:.3f}')} deg |",
+        f"| convergence time (errors stay < {SETTLE_POS_M * 100:.0f} cm, {SETTLE_HEAD_DEG:g} deg) | "
+        f"{_f(sim['convergence_time_s'], '{:.1f}')} s |",
+        f"| features that left the image | {[j + 1 for j in sim['features_left_image']]} "
+        f"(time outside: {', '.join(_f(x, '{:.1f}') for x in sim['time_outside_image_s'])} s) |",
+        f"| failure | {sim['failure']} |",
+        "",
+        "Figures: `fig2_trajectory.png`, `fig3_image.png`, `fig8_errors.png`, `fig9_controls.png`.",
+        "",
+        f"## Statistics: {st['seeds']} noise seeds, 100 s each",
+        "",
+        f"Target: final position error <= 1 cm and heading error <= 0.5 deg in >= 95 % of the seeds.  "
+        f"Achieved: **{st['count']}/{st['seeds']}** (needed {st['needed']}): {yes(st['met'])}.",
+        "",
+        "| | median | p95 |",
+        "|---|---|---|",
+        f"| final position error (cm) | {_f(100 * st['summary']['final_position_error_m']['median'], '{:.2f}')} | "
+        f"{_f(100 * st['summary']['final_position_error_m']['p95'], '{:.2f}')} |",
+        f"| final heading error (deg) | {_f(st['summary']['final_heading_error_deg']['median'], '{:.3f}')} | "
+        f"{_f(st['summary']['final_heading_error_deg']['p95'], '{:.3f}')} |",
+        "",
+        f"Failures: {st['summary']['failures'] or 'none'}.  Figure: `stats_final_errors.png`.",
+        "",
+        "## Rotation experiment (Fig. 5)",
+        "",
+        f"Robot still, camera panned 10 deg at 0.25 Hz, {rot['n_frames']} frames at {rot['fps']:g} fps, 4 features",
+        f"1.35-1.7 m ahead, experiment intrinsics (f = 800 px), {rot['noise_px']} px noise on both images.",
+        f"Max estimation error **{_f(rot['max_error_deg'], '{:.3f}')} deg** (median {_f(rot['median_error_deg'], '{:.3f}')},"
+        f" p95 {_f(rot['p95_error_deg'], '{:.3f}')}; {100 * rot['frames_within_target']:.1f} % of frames <= 0.3 deg).",
+        f"Target <= 0.3 deg at every frame: {yes(rot['max_error_deg'] <= ROTATION_TARGET_DEG)}.  Figure: `fig5_rotation.png`.",
+        "",
+        "## Second experiment (Figs. 6-9): `experiment` scene, 4 features, 0.3 px noise, seed 0",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| final position error | {_f(100 * exp['final_position_error_m'], '{:.2f}')} cm |",
+        f"| final heading error | {_f(exp['final_heading_error_deg'], '{:.3f}')} deg |",
+        f"| convergence time | {_f(exp['convergence_time_s'], '{:.1f}')} s |",
+        f"| features that left the image (u < 30 or u > 750) | {[j + 1 for j in exp['features_left_image']]} "
+        f"(time outside: {', '.join(_f(x, '{:.1f}') for x in exp['time_outside_image_s'])} s) |",
+        f"| failure | {exp['failure']} |",
+        "",
+        "Figures: `exp_fig6_image.png`, `exp_fig7_u.png`, `exp_fig8_errors.png`, `exp_fig9_controls.png`.",
+        "",
+        f"Wall time: {results['wall_time_s']:.1f} s.",
+        "",
+    ]
+    return "\n".join(L)
+
+
+# --------------------------------------------------------------------------- driver
+def reproduce(out: str = "outputs/paper", seeds: int = 100, quick: bool = False, num_envs: int = 32,
+              progress: bool = True, sim_seed: int = 0) -> dict[str, Any]:
+    """Write every figure, ``summary.md`` and ``results.json`` under ``out``; return the
+    numbers (and, under ``"traces"``, the runs themselves)."""
+    t0 = time.time()
+    if quick:
+        seeds = min(seeds, 5)
+    if int(seeds) < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds!r}")
+    os.makedirs(out, exist_ok=True)
+    p = lambda name: os.path.join(out, name)  # noqa: E731
+    figs: list[str] = []
+
+    tr = simulate("paper", "analytic", noise_px=0.3, seed=sim_seed)
+    figs += [fig_trajectory(tr, p("fig2_trajectory.png"), "Fig. 2: trajectory of the robot (paper scene)"),
+             fig_image(tr, p("fig3_image.png"), "Fig. 3: image trajectories (680x420)"),
+             fig_errors(tr, p("fig8_errors.png"), "Fig. 8 (simulation): system errors"),
+             fig_controls(tr, p("fig9_controls.png"), "Fig. 9 (simulation): control inputs")]
+
+    st = statistics(seeds, num_envs=num_envs, progress=progress)
+    figs.append(fig_stats(st, p("stats_final_errors.png")))
+
+    rot = rotation_experiment()
+    figs.append(fig_rotation(rot, p("fig5_rotation.png")))
+
+    ex = simulate("experiment", "analytic", noise_px=0.3, seed=sim_seed)
+    figs += [fig_image(ex, p("exp_fig6_image.png"), "Fig. 6: image trajectories (780x582)"),
+             fig_u(ex, p("exp_fig7_u.png"), "Fig. 7: u coordinates (bounds 30 / 750 px)"),
+             fig_errors(ex, p("exp_fig8_errors.png"), "Fig. 8 (experiment): system errors"),
+             fig_controls(ex, p("exp_fig9_controls.png"), "Fig. 9 (experiment): control inputs"),
+             fig_trajectory(ex, p("exp_trajectory.png"), "Experiment scene: trajectory of the robot")]
+
+    results: dict[str, Any] = {
+        "simulation": tr.numbers(),
+        "statistics": {k: v for k, v in st.items() if k not in ("position_error_m", "heading_error_deg", "within")},
+        "rotation": {k: v for k, v in rot.items() if not isinstance(v, np.ndarray)},
+        "experiment": ex.numbers(),
+        "figures": [os.path.basename(f) for f in figs],
+    }
+    results["statistics"]["position_error_m"] = st["position_error_m"]
+    results["statistics"]["heading_error_deg"] = st["heading_error_deg"]
+    results["wall_time_s"] = time.time() - t0
+    md = summary_markdown(results)
+    atomic_write_text(p("summary.md"), md)
+    atomic_write_text(p("results.json"), json.dumps(_jsonable(results), indent=2, allow_nan=False) + "\n")
+    results["summary_markdown"] = md
+    results["traces"] = {"simulation": tr, "experiment": ex, "rotation": rot}
+    results["out"] = out
+    return results
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .evaluation import _positive_int
+
+    ap = argparse.ArgumentParser(prog="vservo-gym reproduce",
+                                 description="Reproduce the figures and numbers of Section VI of the paper.")
+    ap.add_argument("--out", default="outputs/paper", help="output folder (default: outputs/paper)")
+    ap.add_argument("--seeds", type=_positive_int, default=100, help="noise seeds for the statistics (default: 100)")
+    ap.add_argument("--quick", action="store_true", help="5 seeds only (tests/CI; under a minute)")
+    ap.add_argument("--num-envs", type=_positive_int, default=32, help="robots simulated at once (default: 32)")
+    ap.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        ap.error(f"--out {args.out!r} exists and is not a directory")
+    try:
+        res = reproduce(args.out, seeds=args.seeds, quick=args.quick, num_envs=args.num_envs,
+                        progress=not args.no_progress)
+    except (ValueError, OSError) as exc:
+        print(f"vservo-gym reproduce: error: {exc}", file=sys.stderr)
+        return 2
+    print(res["summary_markdown"])
+    print(f"wrote {len(res['figures'])} figures, summary.md and results.json to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
