@@ -486,6 +486,8 @@ def build_notebook(path: str | Path = "notebooks/02_rl_vs_analytic.ipynb") -> Pa
         cells.append(new_markdown_cell(md))
         if code:
             cells.append(new_code_cell(code))
+    for i, c in enumerate(cells):
+        c["id"] = f"cell-{i:02d}"  # fixed ids: the build is reproducible byte for byte
     nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
                                               "language_info": {"name": "python"}})
     return atomic_write_text(path, nbformat.writes(nb))

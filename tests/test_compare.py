@@ -123,3 +123,33 @@ def test_available_agents(tmp_path):
     (tmp_path / "bc.pt").write_bytes(b"")
     assert compare.available_agents(tmp_path) == ["x", "bc"]
     assert compare.available_agents(tmp_path / "missing") == []
+
+
+def test_notebook_executes_small(tmp_path, monkeypatch):
+    """notebooks/02_rl_vs_analytic.ipynb runs with VSERVO_NOTEBOOK_SMALL=1 (a 2-cell grid,
+    a few short episodes), and the committed notebook is what baselines.report builds."""
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    committed = root / "notebooks" / "02_rl_vs_analytic.ipynb"
+    built = report.build_notebook(tmp_path / "nb.ipynb")
+    assert committed.read_text() == built.read_text(), "rebuild with: python -m baselines.report --notebook notebooks/02_rl_vs_analytic.ipynb"
+    try:
+        from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
+
+        KernelSpecManager().get_kernel_spec("python3")
+    except (ImportError, NoSuchKernel) as e:  # pragma: no cover
+        pytest.skip(f"no python3 Jupyter kernel ({e}); install one with `python -m ipykernel install --user`")
+    monkeypatch.setenv("VSERVO_NOTEBOOK_SMALL", "1")
+    monkeypatch.setenv("VSERVO_NOTEBOOK_EPISODES", "2")
+    monkeypatch.setenv("VSERVO_NOTEBOOK_STEPS", "80")
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    nb = nbformat.read(str(built), as_version=4)
+    nbclient.NotebookClient(nb, timeout=120, kernel_name="python3",
+                            resources={"metadata": {"path": str(root / "notebooks")}}).execute()
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    assert "small run: 4 rows" in text
+    shown = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "display_data"]
+    assert any("image/png" in o["data"] for o in shown) and any("text/markdown" in o["data"] for o in shown)

@@ -1,0 +1,266 @@
+"""Behaviour cloning (and DAgger) of the analytic policy into a small MLP agent.
+
+The student sees exactly what the RL agents see (:class:`baselines.common.ObsSpec`: the
+current and desired image, visibility, their masked difference and the robot's own last
+command; no clock, no estimator state) and outputs ``(v/v_max, w/w_max)`` through a tanh.
+The teacher is :class:`vservo_gym.policies.AnalyticPolicy` (estimator + time-varying
+controller of the paper), run on the native vector env of ``vservo/Parking-v0``.
+
+* **BC**: roll the teacher out (``--envs`` envs x ``--steps`` steps, autoreset), record
+  ``(flattened obs, teacher action)``, fit by MSE.
+* **DAgger** (``--dagger R`` rounds): roll the *student* out (with probability ``beta``
+  per step the teacher's action is executed instead, ``beta`` halving each round), label
+  every visited observation with the teacher's action, aggregate and refit.  The teacher
+  is stateful (filters, clock, latched stop): it is stepped on the same observation stream
+  as the student, so its labels are what it would do having seen that history.
+
+Training seeds: the data envs are reset with seeds from :data:`BC_SEED` (1,000,000 + ...),
+disjoint from the comparison's 20,000,000 + k and the RL evaluation's 10,000,000 + k.
+
+``python -m baselines.imitation --out baselines/agents/bc.pt`` (defaults: 64 envs x 1000
+steps, 2 DAgger rounds, 40 epochs; a few minutes on one core) writes a ``.pt`` of ~30 kB
+that :func:`load_bc` (and ``python -m baselines.compare``, which picks up
+``baselines/agents/bc*.pt``) loads as an agent with SB3's ``predict`` on raw observations.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import io
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+import gymnasium as gym
+import vservo_gym  # noqa: F401
+
+from baselines.common import CommandTracker, ObsSpec
+
+__all__ = ["BC_SEED", "DEFAULT_ENV_KWARGS", "BCAgent", "make_net", "collect", "fit", "train_bc", "load_bc", "main"]
+
+BC_SEED = 1_000_000
+DEFAULT_ENV_KWARGS: dict[str, Any] = {"scene": "random", "n_features": 4, "noise_px": 0.3, "dropout": 0.1}
+
+
+def make_net(dim: int, hidden: Sequence[int] = (128, 128)):
+    import torch.nn as nn
+
+    layers: list[Any] = []
+    last = dim
+    for h in hidden:
+        layers += [nn.Linear(last, h), nn.Tanh()]
+        last = h
+    layers += [nn.Linear(last, 2), nn.Tanh()]
+    return nn.Sequential(*layers)
+
+
+class BCAgent:
+    """An MLP on the flattened observation, with the zoo agents' ``predict`` on **raw**
+    env observations (single or batched) returning ``(v, w)`` in env units."""
+
+    def __init__(self, net: Any, spec: ObsSpec, mean: np.ndarray, std: np.ndarray, meta: dict[str, Any] | None = None) -> None:
+        self.net, self.spec = net.eval(), spec
+        self.mean, self.std = np.asarray(mean, np.float32), np.asarray(std, np.float32)
+        self.meta = dict(meta or {})
+        self.name = self.meta.get("name", "bc")
+        self.env_kwargs = dict(self.meta.get("env_kwargs", {}))
+        self._tracker: CommandTracker | None = None
+
+    def reset(self) -> None:
+        self._tracker = None
+
+    def act_flat(self, flat: np.ndarray) -> np.ndarray:
+        """Normalized actions in ``[-1, 1]^2`` for flattened observations ``(B, dim)``."""
+        import torch
+
+        with torch.no_grad():
+            x = torch.as_tensor((np.asarray(flat, np.float32) - self.mean) / self.std)
+            return self.net(x).numpy().astype(np.float32)
+
+    def predict(self, obs: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        feats = np.asarray(obs["features"])
+        single = feats.ndim == 2
+        batch = {k: (np.asarray(obs[k])[None] if single else np.asarray(obs[k])) for k in ("features", "visible", "desired")}
+        B = batch["features"].shape[0]
+        if self._tracker is None or self._tracker.command.shape[0] != B:
+            self._tracker = CommandTracker(self.spec, B)
+        elif episode_start is not None:
+            self._tracker.reset(np.broadcast_to(np.asarray(episode_start, bool).reshape(-1), (B,)))
+        act = self.act_flat(self.spec.flatten(batch, self._tracker.command)) * self.spec.scale
+        self._tracker.update(act)
+        return (act[0] if single else act), state
+
+    def save(self, path: str | Path) -> Path:
+        """Atomically write the weights, normalization and spec (``torch.save``)."""
+        import torch
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        torch.save({"state_dict": self.net.state_dict(), "hidden": self.meta.get("hidden", [128, 128]),
+                    "spec": dataclasses.asdict(self.spec), "mean": self.mean, "std": self.std,
+                    "meta": json.loads(json.dumps(self.meta, default=str))}, buf)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(buf.getvalue())
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+
+def load_bc(path: str | Path) -> BCAgent:
+    """Load a :class:`BCAgent` written by :meth:`BCAgent.save`."""
+    import torch
+
+    d = torch.load(str(path), map_location="cpu", weights_only=False)
+    spec = ObsSpec(**d["spec"])
+    net = make_net(spec.dim, d["hidden"])
+    net.load_state_dict(d["state_dict"])
+    meta = dict(d.get("meta", {}))
+    meta.setdefault("name", Path(path).stem)
+    return BCAgent(net, spec, d["mean"], d["std"], meta)
+
+
+def collect(n_envs: int, steps: int, env_kwargs: dict[str, Any], seed: int, student: BCAgent | None = None,
+            beta: float = 1.0, teacher_kwargs: dict[str, Any] | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    """Roll out ``n_envs`` envs for ``steps`` steps (autoreset); execute the teacher's action
+    (``student is None``) or the student's, replaced by the teacher's with probability
+    ``beta`` per env and step.  Returns flattened observations ``(n, dim)``, teacher actions
+    in ``[-1, 1]^2`` ``(n, 2)`` and rollout statistics (success rate of finished episodes)."""
+    from vservo_gym.policies import AnalyticPolicy
+
+    envs = gym.make_vec("vservo/Parking-v0", num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
+    spec = ObsSpec.from_env_kwargs(env_kwargs)
+    teacher = AnalyticPolicy(dt=spec.dt, action_space=envs.single_action_space, **(teacher_kwargs or {}))
+    tracker = CommandTracker(spec, n_envs)
+    rng = np.random.default_rng([seed, 0xBC])
+    obs, _ = envs.reset(seed=seed)
+    start = np.ones(n_envs, bool)
+    X, Y = [], []
+    n_done = n_succ = 0
+    for _ in range(steps):
+        flat = spec.flatten(obs, tracker.command)
+        a_t, _ = teacher.predict(obs, episode_start=start)
+        a_t = np.asarray(a_t, np.float32)
+        X.append(flat)
+        Y.append(a_t / spec.scale)
+        if student is None:
+            act = a_t
+        else:
+            a_s = student.act_flat(flat) * spec.scale
+            act = np.where((rng.random(n_envs) < beta)[:, None], a_t, a_s).astype(np.float32)
+        tracker.update(act)
+        obs, _, term, trunc, info = envs.step(act)
+        done = term | trunc
+        n_done += int(done.sum())
+        n_succ += int((info["is_success"] & done).sum())
+        tracker.reset(done)
+        start = done
+    envs.close()
+    stats = {"episodes_finished": n_done, "success_rate": n_succ / max(n_done, 1)}
+    return np.concatenate(X), np.clip(np.concatenate(Y), -1, 1), stats
+
+
+def fit(X: np.ndarray, Y: np.ndarray, epochs: int = 40, hidden: Sequence[int] = (128, 128), lr: float = 1e-3,
+        batch_size: int = 512, seed: int = 0, net: Any = None, mean: np.ndarray | None = None,
+        std: np.ndarray | None = None) -> tuple[Any, np.ndarray, np.ndarray, list[float]]:
+    """Fit (or keep fitting ``net``) by MSE on ``(X, Y)``; returns ``(net, mean, std, losses)``."""
+    import torch
+
+    torch.manual_seed(seed)
+    if mean is None:
+        mean = X.mean(0).astype(np.float32)
+        std = (X.std(0) + 1e-3).astype(np.float32)
+    if net is None:
+        net = make_net(X.shape[1], hidden)
+    net.train()
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    xt = torch.as_tensor((X - mean) / std, dtype=torch.float32)
+    yt = torch.as_tensor(Y, dtype=torch.float32)
+    g = torch.Generator().manual_seed(seed)
+    losses = []
+    for _ in range(int(epochs)):
+        perm = torch.randperm(len(xt), generator=g)
+        tot = 0.0
+        for i in range(0, len(xt), batch_size):
+            b = perm[i : i + batch_size]
+            loss = torch.mean((net(xt[b]) - yt[b]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            tot += float(loss.detach()) * len(b)
+        losses.append(tot / len(xt))
+    net.eval()
+    return net, mean, std, losses
+
+
+def mse(agent: BCAgent, X: np.ndarray, Y: np.ndarray) -> float:
+    """Mean squared error of ``agent``'s normalized actions against the teacher's."""
+    return float(np.mean((agent.act_flat(X) - Y) ** 2))
+
+
+def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: int = 1000, dagger: int = 2,
+             epochs: int = 40, hidden: Sequence[int] = (128, 128), seed: int = BC_SEED, verbose: bool = True) -> BCAgent:
+    """BC on teacher rollouts, then ``dagger`` DAgger rounds; returns the agent."""
+    import torch
+
+    torch.set_num_threads(1)
+    kw = dict(DEFAULT_ENV_KWARGS if env_kwargs is None else env_kwargs)
+    spec = ObsSpec.from_env_kwargs(kw)
+    t0 = time.perf_counter()
+    X, Y, st = collect(n_envs, steps, kw, seed)
+    if verbose:
+        print(f"teacher rollouts: {len(X)} samples, success {st['success_rate']:.2f} of {st['episodes_finished']} episodes "
+              f"({time.perf_counter() - t0:.0f} s)")
+    net, mean, std, losses = fit(X, Y, epochs, hidden, seed=seed)
+    history = [{"round": 0, "samples": len(X), "loss": losses[-1], **st}]
+    agent = BCAgent(net, spec, mean, std)
+    for r in range(1, dagger + 1):
+        beta = 0.5 ** r
+        Xr, Yr, st = collect(n_envs, steps, kw, seed + r * 100_000, student=agent, beta=beta)
+        X, Y = np.concatenate([X, Xr]), np.concatenate([Y, Yr])
+        net, _, _, losses = fit(X, Y, max(epochs // 2, 1), hidden, seed=seed + r, net=net, mean=mean, std=std)
+        agent = BCAgent(net, spec, mean, std)
+        history.append({"round": r, "beta": beta, "samples": len(X), "loss": losses[-1], **st})
+        if verbose:
+            print(f"DAgger round {r} (beta {beta:.2f}): student-driven success {st['success_rate']:.2f}; "
+                  f"{len(X)} samples, loss {losses[-1]:.4f} ({time.perf_counter() - t0:.0f} s)")
+    agent.meta = {"name": "bc", "algo": "bc+dagger" if dagger else "bc", "teacher": "AnalyticPolicy()",
+                  "env_id": "vservo/Parking-v0", "env_kwargs": kw, "hidden": list(hidden), "n_envs": n_envs,
+                  "steps": steps, "dagger": dagger, "epochs": epochs, "seed": seed, "history": history,
+                  "train_time_s": time.perf_counter() - t0}
+    return agent
+
+
+def main(argv: list[str] | None = None) -> BCAgent:
+    p = argparse.ArgumentParser(description="Behaviour cloning / DAgger of the analytic policy into an MLP agent")
+    p.add_argument("--out", default="baselines/agents/bc.pt")
+    p.add_argument("--envs", type=int, default=64)
+    p.add_argument("--steps", type=int, default=1000, help="steps per data round (per env)")
+    p.add_argument("--dagger", type=int, default=2, help="DAgger rounds after BC (0 = plain BC)")
+    p.add_argument("--epochs", type=int, default=40)
+    p.add_argument("--hidden", default="128,128")
+    p.add_argument("--noise-px", type=float, default=DEFAULT_ENV_KWARGS["noise_px"])
+    p.add_argument("--dropout", type=float, default=DEFAULT_ENV_KWARGS["dropout"])
+    p.add_argument("--seed", type=int, default=BC_SEED)
+    a = p.parse_args(argv)
+    kw = {**DEFAULT_ENV_KWARGS, "noise_px": a.noise_px, "dropout": a.dropout}
+    agent = train_bc(kw, a.envs, a.steps, a.dagger, a.epochs, tuple(int(h) for h in a.hidden.split(",")), a.seed)
+    path = agent.save(a.out)
+    print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB) in {agent.meta['train_time_s']:.0f} s")
+    return agent
+
+
+if __name__ == "__main__":
+    main()
