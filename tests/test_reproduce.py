@@ -44,9 +44,11 @@ def test_paper_scene_one_feature_leaves_the_image(quick_run):
     assert res["simulation"]["min_features_in_image"] == 2
 
 
-def test_experiment_scene_two_features_leave_the_image(quick_run):
-    res = json.loads((quick_run / "results.json").read_text())
-    assert len(res["experiment"]["features_left_image"]) == 2
+def test_experiment_scene_two_features_leave_the_image():
+    # the controller's path on the true state (noise free): features 2 and 4 leave (u > 750)
+    tr = simulate("experiment", "oracle", noise_px=0.0, steps=400)
+    assert tr.features_left() == [1, 3] and tr.in_fov[0].all()
+    assert tr.in_fov.sum(axis=1).min() == 2
 
 
 def test_paper_scene_visibility_record_noise_free():
