@@ -46,6 +46,7 @@ Example::
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -187,151 +188,659 @@ def predict_image(theta: np.ndarray, t_scaled: np.ndarray, depth_ratios: np.ndar
     return np.stack([(s + ys * c + rho * t[..., 1:2]) / D, zs / D], axis=-1)
 
 
-# ----------------------------------------------------------------------------- internals
-def _take(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    return np.take_along_axis(a, idx[:, None], axis=1)[:, 0]
+# ----------------------------------------------------------------------------- scalar path
+# The same algorithm as the batched code above, written with Python floats for one problem:
+# for N up to a few dozen points this is far cheaper than ~60 numpy calls per LM iteration.
+# Invisible points contribute exact zeros to every sum of the batched code and are dropped.
+_SINGLE_MAX_N = 48  # above this the batched numpy code (B = 1) is used
+_SINGLE_MAX_B = 8  # batches up to this size run the scalar path row by row
 
 
-def _closed_form_theta(y, ys, q, use, r):
-    """LS of (27) over pairs (r, j); returns theta, sigma ratio of (28), the summed pair
-    (a, b, c) (the single pair when only two points are usable) and the min-norm theta."""
-    qi, yi, ysi = _take(q, r)[:, None], _take(y, r)[:, None], _take(ys, r)[:, None]
-    a = qi * (yi * ys + 1.0) - q * (ysi * y + 1.0)
-    b = q * (y - ysi) - qi * (yi - ys)
-    c = (yi - y) * qi * q + (ysi - ys)
-    w = use.copy()
-    np.put_along_axis(w, r[:, None], False, axis=1)
-    a, b, c = a * w, b * w, c * w
-    M11, M12, M22 = (a * a).sum(1), (a * b).sum(1), (b * b).sum(1)
-    r1, r2 = -(a * c).sum(1), -(b * c).sum(1)
+def _cf_single(r, y, ys, q, use, N):
+    """Scalar :func:`_closed_form_theta` with reference r."""
+    qi, yi, ysi = q[r], y[r], ys[r]
+    A, Bc, C = [], [], []
+    for j in range(N):
+        if use[j] and j != r:
+            qj, yj, ysj = q[j], y[j], ys[j]
+            A.append(qi * (yi * ysj + 1.0) - qj * (ysi * yj + 1.0))
+            Bc.append(qj * (yj - ysi) - qi * (yi - ysj))
+            C.append((yi - yj) * qi * qj + (ysi - ysj))
+    M11 = M12 = M22 = r1 = r2 = a2 = b2 = c2 = 0.0
+    for a, b, c in zip(A, Bc, C):
+        a2 += a
+        b2 += b
+        c2 += c
+        M11 += a * a
+        M12 += a * b
+        M22 += b * b
+        r1 += a * c
+        r2 += b * c
+    r1, r2 = -r1, -r2
     det = M11 * M22 - M12 * M12
     half_tr = 0.5 * (M11 + M22)
-    disc = np.sqrt(np.maximum(0.25 * (M11 - M22) ** 2 + M12 * M12, 0.0))
-    lmax = half_tr + disc
-    with np.errstate(divide="ignore", invalid="ignore"):
-        good = det > 0
-        xi1 = np.where(good, (M22 * r1 - M12 * r2) / np.where(good, det, 1.0), 0.0)
-        xi2 = np.where(good, (M11 * r2 - M12 * r1) / np.where(good, det, 1.0), 1.0)
-        # dominant right singular vector of the stacked [a b]
-        ev = np.stack([M12, lmax - M11], -1)
-        ev_alt = np.stack([lmax - M22, M12], -1)
-        ev = np.where((np.abs(ev).sum(-1) > np.abs(ev_alt).sum(-1))[:, None], ev, ev_alt)
-        nrm = np.hypot(ev[:, 0], ev[:, 1])
-        ev = np.where((nrm > 0)[:, None], ev / np.where(nrm > 0, nrm, 1.0)[:, None], [1.0, 0.0])
-        # sigma ratio of (28) from the projections themselves (no cancellation in M)
-        p_par = a * ev[:, 0:1] + b * ev[:, 1:2]
-        p_perp = b * ev[:, 0:1] - a * ev[:, 1:2]
-        s_par = np.sqrt((p_par * p_par).sum(1))
-        ratio = np.where(s_par > 0, np.sqrt((p_perp * p_perp).sum(1)) / np.where(s_par > 0, s_par, 1.0), 0.0)
-        # min-norm solution along the dominant direction (exact for pure rotation)
-        proj = np.where(lmax > 0, (ev[:, 0] * r1 + ev[:, 1] * r2) / np.where(lmax > 0, lmax, 1.0), 0.0)
-    theta = np.arctan2(xi1, xi2)
-    theta_mn = np.arctan2(proj * ev[:, 0], proj * ev[:, 1])
-    return theta, ratio, (a.sum(1), b.sum(1), c.sum(1)), theta_mn
+    dM = M11 - M22
+    lmax = half_tr + math.sqrt(max(0.25 * (dM * dM) + M12 * M12, 0.0))
+    if det > 0:
+        xi1, xi2 = (M22 * r1 - M12 * r2) / det, (M11 * r2 - M12 * r1) / det
+    else:
+        xi1, xi2 = 0.0, 1.0
+    e0, e1 = M12, lmax - M11
+    f0, f1 = lmax - M22, M12
+    if not abs(e0) + abs(e1) > abs(f0) + abs(f1):
+        e0, e1 = f0, f1
+    nrm = math.hypot(e0, e1)
+    if nrm > 0:
+        e0, e1 = e0 / nrm, e1 / nrm
+    else:
+        e0, e1 = 1.0, 0.0
+    s_par = s_perp = 0.0
+    for a, b in zip(A, Bc):
+        p = a * e0 + b * e1
+        s_par += p * p
+        p = b * e0 - a * e1
+        s_perp += p * p
+    ratio = math.sqrt(s_perp) / math.sqrt(s_par) if s_par > 0 else 0.0
+    proj = (e0 * r1 + e1 * r2) / lmax if lmax > 0 else 0.0
+    return (math.atan2(xi1, xi2), ratio, (a2, b2, c2),
+            math.atan2(proj * e0, proj * e1))
 
 
-def _translation(theta, y, ys, q, k):
-    """``T / X_k*`` from Eqs. (15)-(16) at point k (per batch element)."""
-    c, s = np.cos(theta), np.sin(theta)
-    qk, yk, ysk = _take(q, k), _take(y, k), _take(ys, k)
-    return np.stack([qk - c + ysk * s, yk * qk - s - ysk * c], -1)
+def _init_single(theta, y, ys, q, use, r, N):
+    """Scalar :func:`_init_from_theta`: (tx, ty, rho list)."""
+    c, s = math.cos(theta), math.sin(theta)
+    tx = q[r] - c + ys[r] * s
+    ty = y[r] * q[r] - s - ys[r] * c
+    tt = tx * tx + ty * ty
+    rho = [1.0] * N
+    if tt > 1e-12:
+        for j in range(N):
+            if use[j]:
+                v = ((q[j] - c + ys[j] * s) * tx + (y[j] * q[j] - s - ys[j] * c) * ty) / tt
+                rho[j] = 0.05 if v < 0.05 else (20.0 if v > 20.0 else v)
+    rho[r] = 1.0
+    return tx, ty, rho
 
 
-def _init_from_theta(theta, y, ys, q, use, r):
-    """Full LM start from a theta guess: t at the reference (15)-(16), rho_j by projecting
-    each point's own ``T/X_j*`` on ``t``."""
-    t = _translation(theta, y, ys, q, r)
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    tj = np.stack([q - c + ys * s, y * q - s - ys * c], -1)
-    tt = (t * t).sum(-1)[:, None]
-    rho = np.where(use & (tt > 1e-12), (tj * t[:, None, :]).sum(-1) / np.maximum(tt, 1e-12), 1.0)
-    rho = np.clip(rho, 0.05, 20.0)
-    np.put_along_axis(rho, r[:, None], 1.0, axis=1)
-    return t, rho
+def _cost_single(theta, tx, ty, rho, pts):
+    """Scalar :func:`_cost` over the visible points ``pts`` = [(j, y, z, ys, zs, free)]."""
+    c, s = math.cos(theta), math.sin(theta)
+    tot = 0.0
+    for j, yj, zj, ysj, zsj, _ in pts:
+        rj = rho[j]
+        D = c - ysj * s + rj * tx
+        if D <= 1e-9:
+            return math.inf
+        ry = yj - (s + ysj * c + rj * ty) / D
+        rz = zj - zsj / D
+        tot += ry * ry + rz * rz
+    return tot
 
 
-def _cost(theta, t, rho, y, z, ys, zs, w):
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    D = c - ys * s + rho * t[:, 0:1]
-    N = s + ys * c + rho * t[:, 1:2]
-    bad = ((D <= 1e-9) & w).any(1)
-    D = np.where(D > 1e-9, D, 1.0)
-    ry, rz = (y - N / D) * w, (z - zs / D) * w
-    return np.where(bad, np.inf, (ry * ry + rz * rz).sum(1))
-
-
-def _lm_step(theta, t, rho, lam, y, z, ys, zs, wf, free):
-    """One damped Gauss-Newton step (Schur complement of the rho block); returns the
-    candidate parameters and the step size."""
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    tx, ty = t[:, 0:1], t[:, 1:2]
-    D = c - ys * s + rho * tx
-    iD = wf / np.where(D > 1e-9, D, 1.0)  # visibility weight folded into 1/D
-    yh = (s + ys * c + rho * ty) * iD
-    zh = zs * iD
-    r = np.concatenate([y * wf - yh, z * wf - zh], 1)  # (B, 2N)
-    dD = -s - ys * c
-    # Jacobian of (11)-(12) w.r.t. (theta, tx, ty); rows y_1..y_N, z_1..z_N
-    J = np.empty(r.shape + (3,))
-    n = y.shape[1]
-    J[:, :n, 0] = (c - ys * s) * iD - yh * dD * iD
-    J[:, :n, 1] = -yh * rho * iD
-    J[:, :n, 2] = rho * iD
-    J[:, n:, 0] = -zh * dD * iD
-    J[:, n:, 1] = -zh * rho * iD
-    J[:, n:, 2] = 0.0
-    Jry = (ty * iD - yh * tx * iD) * free
-    Jrz = -zh * tx * iD * free
-    Jt = J.transpose(0, 2, 1)
-    U = Jt @ J
-    gg = (Jt @ r[..., None])[..., 0]
-    W = J[:, :n] * Jry[..., None] + J[:, n:] * Jrz[..., None]  # (B, N, 3)
-    V = Jry * Jry + Jrz * Jrz
-    gr = Jry * r[:, :n] + Jrz * r[:, n:]
-    l1 = lam[:, None]
-    Vd = V * (1.0 + l1) + l1 * 1e-9 + (~free)
-    dgU = U[:, [0, 1, 2], [0, 1, 2]]
-    Wv = W / Vd[..., None]
-    S = U - Wv.transpose(0, 2, 1) @ W
-    S[:, [0, 1, 2], [0, 1, 2]] += lam[:, None] * (dgU + 1e-9)
-    rhs = gg - (Wv * gr[..., None]).sum(1)
-    dg = np.linalg.solve(S, rhs[..., None])[..., 0]
-    dr = (gr - (W @ dg[..., None])[..., 0]) / Vd * free
-    step = np.abs(dg).max(1)  # rho may crawl along flat directions: judge (theta, t)
-    return theta + dg[:, 0], t + dg[:, 1:], np.clip(rho + dr, 1e-3, 1e3), step
-
-
-def _lm(theta, t, rho, y, z, ys, zs, w, free, max_iter):
-    """Vectorised LM on (29); iterates only on the problems not yet converged.
-
-    ``w`` (B, N) visibility, ``free`` (B, N) where rho_j is a free parameter.
-    """
-    theta, t, rho = theta.copy(), t.copy(), rho.copy()
-    lam = np.full(theta.shape[0], 1e-4)
-    cost = _cost(theta, t, rho, y, z, ys, zs, w)
-    act = np.flatnonzero(np.isfinite(cost))
-    wf = w.astype(float)
+def _lm_single(theta, tx, ty, rho, pts, max_iter):
+    """Scalar :func:`_lm` (same steps, acceptance and stopping rules); rho is updated in
+    place.  Returns theta, tx, ty, rho, cost, converged."""
+    lam = 1e-4
+    cost = _cost_single(theta, tx, ty, rho, pts)
+    if not math.isfinite(cost):
+        return theta, tx, ty, rho, cost, True
+    cos, sin = math.cos, math.sin
     for _ in range(max_iter):
-        if act.size == 0:
-            break
-        th_a, t_a, rho_a, c_a, l_a = theta[act], t[act], rho[act], cost[act], lam[act]
-        data = (y[act], z[act], ys[act], zs[act])
-        th_n, t_n, rho_n, step = _lm_step(th_a, t_a, rho_a, l_a, *data, wf[act], free[act])
-        c_n = _cost(th_n, t_n, rho_n, *data, w[act])
+        c, s = cos(theta), sin(theta)
+        U00 = U01 = U02 = U11 = U12 = U22 = g0 = g1 = g2 = 0.0
+        Wd = []
+        l1 = 1.0 + lam
+        l9 = lam * 1e-9
+        for j, yj, zj, ysj, zsj, fr in pts:
+            rj = rho[j]
+            D = c - ysj * s + rj * tx
+            iD = 1.0 / D if D > 1e-9 else 1.0
+            yh = (s + ysj * c + rj * ty) * iD
+            zh = zsj * iD
+            ry, rz = yj - yh, zj - zh
+            dD = -s - ysj * c
+            Jy0 = (c - ysj * s) * iD - yh * dD * iD
+            Jy1 = -yh * rj * iD
+            Jy2 = rj * iD
+            Jz0 = -zh * dD * iD
+            Jz1 = -zh * rj * iD
+            U00 += Jy0 * Jy0 + Jz0 * Jz0
+            U01 += Jy0 * Jy1 + Jz0 * Jz1
+            U02 += Jy0 * Jy2
+            U11 += Jy1 * Jy1 + Jz1 * Jz1
+            U12 += Jy1 * Jy2
+            U22 += Jy2 * Jy2
+            g0 += Jy0 * ry + Jz0 * rz
+            g1 += Jy1 * ry + Jz1 * rz
+            g2 += Jy2 * ry
+            if fr:
+                Jry = ty * iD - yh * tx * iD
+                Jrz = -zh * tx * iD
+                Wd.append((j, Jy0 * Jry + Jz0 * Jrz, Jy1 * Jry + Jz1 * Jrz, Jy2 * Jry,
+                           Jry * ry + Jrz * rz, (Jry * Jry + Jrz * Jrz) * l1 + l9))
+        T00 = T01 = T02 = T11 = T12 = T22 = h0 = h1 = h2 = 0.0
+        for _j, W0, W1, W2, gr, Vd in Wd:
+            v0, v1, v2 = W0 / Vd, W1 / Vd, W2 / Vd
+            T00 += v0 * W0
+            T01 += v0 * W1
+            T02 += v0 * W2
+            T11 += v1 * W1
+            T12 += v1 * W2
+            T22 += v2 * W2
+            h0 += v0 * gr
+            h1 += v1 * gr
+            h2 += v2 * gr
+        S00 = U00 - T00 + lam * (U00 + 1e-9)
+        S01, S02 = U01 - T01, U02 - T02
+        S11 = U11 - T11 + lam * (U11 + 1e-9)
+        S12 = U12 - T12
+        S22 = U22 - T22 + lam * (U22 + 1e-9)
+        g0, g1, g2 = g0 - h0, g1 - h1, g2 - h2
+        # symmetric 3x3 solve by the adjugate (Cramer's rule)
+        C00 = S11 * S22 - S12 * S12
+        C01 = S02 * S12 - S01 * S22
+        C02 = S01 * S12 - S02 * S11
+        det = S00 * C00 + S01 * C01 + S02 * C02
+        if det != 0.0 and math.isfinite(det):
+            C11 = S00 * S22 - S02 * S02
+            C12 = S01 * S02 - S00 * S12
+            C22 = S00 * S11 - S01 * S01
+            d0 = (C00 * g0 + C01 * g1 + C02 * g2) / det
+            d1 = (C01 * g0 + C11 * g1 + C12 * g2) / det
+            d2 = (C02 * g0 + C12 * g1 + C22 * g2) / det
+        else:
+            d0 = d1 = d2 = 0.0
+        rho_n = rho.copy()
+        for j, W0, W1, W2, gr, Vd in Wd:
+            v = rho[j] + (gr - (W0 * d0 + W1 * d1 + W2 * d2)) / Vd
+            rho_n[j] = 1e-3 if v < 1e-3 else (1e3 if v > 1e3 else v)
+        step = max(abs(d0), abs(d1), abs(d2))
+        th_n, tx_n, ty_n = theta + d0, tx + d1, ty + d2
+        c_n = _cost_single(th_n, tx_n, ty_n, rho_n, pts)
+        c_a = cost
         acc = c_n < c_a
-        theta[act] = np.where(acc, th_n, th_a)
-        t[act] = np.where(acc[:, None], t_n, t_a)
-        rho[act] = np.where(acc[:, None], rho_n, rho_a)
-        cost[act] = np.where(acc, c_n, c_a)
-        l_a = np.where(acc, l_a * 0.2, l_a * 8.0)
-        lam[act] = l_a
-        # converged: tiny decrease, tiny step, or a rejection within rounding of the cost
-        done = (acc & (((c_a - c_n) <= 1e-10 * c_a + 1e-30) | (step < 1e-7))) | (
-            ~acc & (np.abs(c_n - c_a) <= 1e-9 * c_a)) | (l_a > 1e10) | (c_n < 1e-28)
-        act = act[~done]
-    conv = np.ones(theta.shape[0], bool)
-    conv[act] = False
-    return theta, t, rho, cost, conv
+        if acc:
+            theta, tx, ty, rho, cost = th_n, tx_n, ty_n, rho_n, c_n
+            lam *= 0.2
+            done = (c_a - c_n) <= 1e-10 * c_a + 1e-30 or step < 1e-7
+        else:
+            lam *= 8.0
+            done = abs(c_n - c_a) <= 1e-9 * c_a
+        if done or lam > 1e10 or c_n < 1e-28:
+            return theta, tx, ty, rho, cost, True
+    return theta, tx, ty, rho, cost, False
+
+
+def _wrap1(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def _estimate_single(m, m_star, visible, prev_theta, refine, o):
+    """One problem with Python floats; returns the fields of :class:`MotionEstimate` as
+    (theta, (tx, ty), ref_index, rho list, residual, status code, reason code)."""
+    N = len(m)
+    isf = math.isfinite
+    y, z, ys, zs = [0.0] * N, [0.0] * N, [0.0] * N, [0.0] * N
+    vis = [False] * N
+    for j in range(N):
+        (a, b), (c, d) = m[j], m_star[j]
+        if (visible is None or visible[j]) and isf(a) and isf(b) and isf(c) and isf(d):
+            vis[j] = True
+            y[j], z[j], ys[j], zs[j] = a, b, c, d
+    has_prev = prev_theta is not None and isf(prev_theta)
+    fallback = prev_theta if has_prev else 0.0
+    zmin = o.z_min
+    use = [vis[j] and abs(z[j]) >= zmin and abs(zs[j]) >= zmin for j in range(N)]
+    n_vis, n_use = sum(vis), sum(use)
+    if n_vis < 2:
+        return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_INSUFFICIENT, 1
+    if n_use < 2:
+        return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_INSUFFICIENT, 2
+    q = [zs[j] / z[j] if use[j] else 0.0 for j in range(N)]
+    score = [min(abs(z[j]), abs(zs[j])) if use[j] else -1.0 for j in range(N)]
+    order = sorted(range(N), key=lambda j: -score[j])  # stable, as the batched argsort
+    r0 = order[0]
+    theta0, ratio, (a2, b2, c2), theta_mn = _cf_single(r0, y, ys, q, use, N)
+    pts = [(j, y[j], z[j], ys[j], zs[j], j != r0) for j in range(N) if vis[j]]
+
+    def rot_fit():
+        sa = ca = 0.0
+        for j in range(N):
+            if vis[j]:
+                ang = math.atan(y[j]) - math.atan(ys[j])
+                sa += math.sin(ang)
+                ca += math.cos(ang)
+        return math.atan2(sa, ca)
+
+    status, reason = STATUS_OK, 0
+    two = n_use == 2
+    pure_rot = False
+    theta_rot = None
+    if two:
+        uy = [y[j] for j in range(N) if use[j]]
+        uys = [ys[j] for j in range(N) if use[j]]
+        rr = math.hypot(a2, b2)
+        if ((max(uy) - min(uy) < o.tol_vert and max(uys) - min(uys) < o.tol_vert)
+                or rr <= 1e-14):
+            return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_DEGENERATE, 3
+        phi = math.atan2(a2, b2)
+        v = -c2 / (rr if rr > 0 else 1.0)
+        dd = math.acos(-1.0 if v < -1.0 else (1.0 if v > 1.0 else v))
+        root_a, root_b = _wrap1(phi + dd), _wrap1(phi - dd)
+        ref_ang = prev_theta if has_prev else 0.0
+        if abs(_wrap1(root_a - ref_ang)) <= abs(_wrap1(root_b - ref_ang)):
+            theta_cf, root_far = root_a, root_b
+        else:
+            theta_cf, root_far = root_b, root_a
+        if n_vis == 2:
+            status = STATUS_TWO_POINT
+    else:
+        theta_cf = theta0
+        if ratio < o.tol_rank:  # n_use >= 3 here
+            theta_rot = rot_fit()
+            rot_cost = _cost_single(theta_rot, 0.0, 0.0, [1.0] * N, pts)
+            pure_rot = math.sqrt(rot_cost / max(2 * n_vis, 1)) < o.noise_tol
+            if not pure_rot:
+                return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_DEGENERATE, 4
+            theta_cf = theta_rot
+    if refine:
+        tx, ty, rho = _init_single(theta_cf, y, ys, q, use, r0, N)
+        theta, tx, ty, rho, cost, conv = _lm_single(theta_cf, tx, ty, rho, pts, o.max_iter)
+        doubt = status != STATUS_TWO_POINT and (
+            not conv or abs(_wrap1(theta - theta_cf)) > o.doubt_dtheta or ratio < o.doubt_ratio
+            or not isf(cost) or two)
+        if doubt:
+            starts = []
+            for k in range(1, o.n_refs):
+                starts.append(_cf_single(order[min(k, N - 1)], y, ys, q, use, N)[0]
+                              if n_use > k + 1 else theta_cf)
+            if two:
+                starts.append(root_far)
+            else:
+                starts.append(theta_rot if theta_rot is not None else rot_fit())
+            starts.append(prev_theta if has_prev else theta_mn)
+            best = None
+            for th_s in starts:
+                # a start equal to the first one repeats its run exactly: never better
+                if th_s == theta_cf:
+                    res = None
+                else:
+                    t_s = _init_single(th_s, y, ys, q, use, r0, N)
+                    res = _lm_single(th_s, *t_s, pts, o.max_iter)
+                    if not isf(res[4]):
+                        res = None
+                if res is not None and (best is None or res[4] < best[4]):
+                    best = res
+            if best is not None and best[4] < cost:
+                theta, tx, ty, rho, cost = best[:5]
+        if not isf(cost):
+            theta = theta_cf
+            tx, ty, rho = _init_single(theta_cf, y, ys, q, use, r0, N)
+            cost = _cost_single(theta, tx, ty, rho, pts)
+    else:
+        theta = theta_cf
+        tx, ty, rho = _init_single(theta, y, ys, q, use, r0, N)
+        if pure_rot:
+            tx = ty = 0.0
+        cost = _cost_single(theta, tx, ty, rho, pts)
+    residual = math.sqrt(cost / max(2 * n_vis, 1)) if isf(cost) else math.inf
+    if not isf(residual):
+        residual = math.inf
+    rho = [rho[j] if vis[j] else 0.0 for j in range(N)]
+    return _wrap1(theta), (tx, ty), r0, rho, residual, status, reason
+
+
+# ----------------------------------------------------------------------------- batched path
+# Point-major arrays (N, B): sums over points are numpy reductions over axis 0, which add the
+# rows in order, so every value is computed with the same operations in the same order as
+# the scalar path (invisible points contribute exact zeros).  The few transcendental
+# functions whose numpy and libm/Python results may differ in the last bit (atan2, atan,
+# acos, hypot) are evaluated with :mod:`math` on the (B,) vectors; sin and cos are numpy's.
+def _s0(a: np.ndarray) -> np.ndarray:
+    """Sum over points (axis 0) adding the rows in order, as the scalar path does (numpy
+    switches to pairwise summation when the array has a single column)."""
+    if a.shape[1] != 1:
+        return a.sum(0)
+    acc = 0.0
+    for v in a[:, 0].tolist():
+        acc += v
+    return np.array([acc])
+
+
+def _vm(f, *arrs) -> np.ndarray:
+    return np.array(list(map(f, *(a.ravel().tolist() for a in arrs))), float).reshape(arrs[0].shape)
+
+
+def _wrapv(a: np.ndarray) -> np.ndarray:
+    return _vm(math.atan2, np.sin(a), np.cos(a))
+
+
+def _cf_vec(r, y, ys, q, use):
+    """Vectorised :func:`_cf_single` with references r (B,)."""
+    N, B = y.shape
+    col = np.arange(B)
+    qi, yi, ysi = q[r, col], y[r, col], ys[r, col]
+    w = use.copy()
+    w[r, col] = False
+    a = np.where(w, qi * (yi * ys + 1.0) - q * (ysi * y + 1.0), 0.0)
+    b = np.where(w, q * (y - ysi) - qi * (yi - ys), 0.0)
+    c = np.where(w, (yi - y) * qi * q + (ysi - ys), 0.0)
+    M11, M12, M22 = _s0(a * a), _s0(a * b), _s0(b * b)
+    r1, r2 = -_s0(a * c), -_s0(b * c)
+    det = M11 * M22 - M12 * M12
+    half_tr = 0.5 * (M11 + M22)
+    dM = M11 - M22
+    lmax = half_tr + np.sqrt(np.maximum(0.25 * (dM * dM) + M12 * M12, 0.0))
+    good = det > 0
+    dsafe = np.where(good, det, 1.0)
+    xi1 = np.where(good, (M22 * r1 - M12 * r2) / dsafe, 0.0)
+    xi2 = np.where(good, (M11 * r2 - M12 * r1) / dsafe, 1.0)
+    e0, e1 = M12, lmax - M11
+    f0, f1 = lmax - M22, M12
+    pick = np.abs(e0) + np.abs(e1) > np.abs(f0) + np.abs(f1)
+    e0, e1 = np.where(pick, e0, f0), np.where(pick, e1, f1)
+    nrm = _vm(math.hypot, e0, e1)
+    pos = nrm > 0
+    ns = np.where(pos, nrm, 1.0)
+    e0, e1 = np.where(pos, e0 / ns, 1.0), np.where(pos, e1 / ns, 0.0)
+    p = a * e0 + b * e1
+    s_par = _s0(p * p)
+    p = b * e0 - a * e1
+    s_perp = _s0(p * p)
+    sp = s_par > 0
+    ratio = np.where(sp, np.sqrt(s_perp) / np.sqrt(np.where(sp, s_par, 1.0)), 0.0)
+    lp = lmax > 0
+    proj = np.where(lp, (e0 * r1 + e1 * r2) / np.where(lp, lmax, 1.0), 0.0)
+    return (_vm(math.atan2, xi1, xi2), ratio, (_s0(a), _s0(b), _s0(c)),
+            _vm(math.atan2, proj * e0, proj * e1))
+
+
+def _init_vec(theta, y, ys, q, use, r):
+    """Vectorised :func:`_init_single`: tx, ty (B,), rho (N, B)."""
+    B = theta.shape[0]
+    col = np.arange(B)
+    c, s = np.cos(theta), np.sin(theta)
+    qr, yr, ysr = q[r, col], y[r, col], ys[r, col]
+    tx = qr - c + ysr * s
+    ty = yr * qr - s - ysr * c
+    tt = tx * tx + ty * ty
+    ok = tt > 1e-12
+    v = ((q - c + ys * s) * tx + (y * q - s - ys * c) * ty) / np.where(ok, tt, 1.0)
+    rho = np.where(use & ok, np.clip(v, 0.05, 20.0), 1.0)
+    rho[r, col] = 1.0
+    return tx, ty, rho
+
+
+def _cost_vec(theta, tx, ty, rho, y, z, ys, zs, vis):
+    c, s = np.cos(theta), np.sin(theta)
+    D = c - ys * s + rho * tx
+    pos = D > 1e-9
+    Ds = np.where(pos, D, 1.0)
+    ry = y - (s + ys * c + rho * ty) / Ds
+    rz = z - zs / Ds
+    tot = _s0(np.where(vis, ry * ry + rz * rz, 0.0))
+    return np.where((~pos & vis).any(0), np.inf, tot)
+
+
+def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter):
+    """Vectorised :func:`_lm_single`; rows that stop are written back and dropped."""
+    B = theta.shape[0]
+    th_o, tx_o, ty_o, rho_o = theta.copy(), tx.copy(), ty.copy(), rho.copy()
+    cost_o = _cost_vec(theta, tx, ty, rho, y, z, ys, zs, vis)
+    conv_o = np.ones(B, bool)
+    act = np.flatnonzero(np.isfinite(cost_o))
+    conv_o[act] = False
+    if act.size == 0 or max_iter <= 0:
+        return th_o, tx_o, ty_o, rho_o, cost_o, conv_o
+    full = act.size == B
+    sub = (lambda a_: a_) if full else (lambda a_: a_[:, act])  # noqa: E731
+    th, txa, tya, cst = th_o[act], tx_o[act], ty_o[act], cost_o[act]
+    rh, Y, Z, YS, ZS, VIS, FR = (sub(a_) for a_ in (rho_o, y, z, ys, zs, vis, free))
+    if full:
+        rh = rh.copy()
+    lam = np.full(act.size, 1e-4)
+    for it in range(max_iter):
+        c, s = np.cos(th), np.sin(th)
+        D = c - YS * s + rh * txa
+        iD = np.where(VIS, 1.0 / np.where(D > 1e-9, D, 1.0), 0.0)
+        yh = (s + YS * c + rh * tya) * iD
+        zh = ZS * iD
+        ry, rz = Y - yh, Z - zh
+        dD = -s - YS * c
+        Jy0 = (c - YS * s) * iD - yh * dD * iD
+        Jy1 = -yh * rh * iD
+        Jy2 = rh * iD
+        Jz0 = -zh * dD * iD
+        Jz1 = -zh * rh * iD
+        U00 = _s0(Jy0 * Jy0 + Jz0 * Jz0)
+        U01 = _s0(Jy0 * Jy1 + Jz0 * Jz1)
+        U02 = _s0(Jy0 * Jy2)
+        U11 = _s0(Jy1 * Jy1 + Jz1 * Jz1)
+        U12 = _s0(Jy1 * Jy2)
+        U22 = _s0(Jy2 * Jy2)
+        g0 = _s0(Jy0 * ry + Jz0 * rz)
+        g1 = _s0(Jy1 * ry + Jz1 * rz)
+        g2 = _s0(Jy2 * ry)
+        Jry = np.where(FR, tya * iD - yh * txa * iD, 0.0)
+        Jrz = np.where(FR, -zh * txa * iD, 0.0)
+        W0 = Jy0 * Jry + Jz0 * Jrz
+        W1 = Jy1 * Jry + Jz1 * Jrz
+        W2 = Jy2 * Jry
+        gr = Jry * ry + Jrz * rz
+        Vd = (Jry * Jry + Jrz * Jrz) * (1.0 + lam) + lam * 1e-9
+        v0, v1, v2 = W0 / Vd, W1 / Vd, W2 / Vd
+        S00 = U00 - _s0(v0 * W0) + lam * (U00 + 1e-9)
+        S01 = U01 - _s0(v0 * W1)
+        S02 = U02 - _s0(v0 * W2)
+        S11 = U11 - _s0(v1 * W1) + lam * (U11 + 1e-9)
+        S12 = U12 - _s0(v1 * W2)
+        S22 = U22 - _s0(v2 * W2) + lam * (U22 + 1e-9)
+        g0 = g0 - _s0(v0 * gr)
+        g1 = g1 - _s0(v1 * gr)
+        g2 = g2 - _s0(v2 * gr)
+        C00 = S11 * S22 - S12 * S12
+        C01 = S02 * S12 - S01 * S22
+        C02 = S01 * S12 - S02 * S11
+        det = S00 * C00 + S01 * C01 + S02 * C02
+        okd = (det != 0.0) & np.isfinite(det)
+        det = np.where(okd, det, 1.0)
+        C11 = S00 * S22 - S02 * S02
+        C12 = S01 * S02 - S00 * S12
+        C22 = S00 * S11 - S01 * S01
+        d0 = np.where(okd, (C00 * g0 + C01 * g1 + C02 * g2) / det, 0.0)
+        d1 = np.where(okd, (C01 * g0 + C11 * g1 + C12 * g2) / det, 0.0)
+        d2 = np.where(okd, (C02 * g0 + C12 * g1 + C22 * g2) / det, 0.0)
+        rho_n = np.where(FR, np.clip(rh + (gr - (W0 * d0 + W1 * d1 + W2 * d2)) / Vd, 1e-3, 1e3), rh)
+        step = np.maximum(np.maximum(np.abs(d0), np.abs(d1)), np.abs(d2))
+        th_n, tx_n, ty_n = th + d0, txa + d1, tya + d2
+        c_n = _cost_vec(th_n, tx_n, ty_n, rho_n, Y, Z, YS, ZS, VIS)
+        acc = c_n < cst
+        done = np.where(acc, ((cst - c_n) <= 1e-10 * cst + 1e-30) | (step < 1e-7),
+                        np.abs(c_n - cst) <= 1e-9 * cst)
+        th = np.where(acc, th_n, th)
+        txa = np.where(acc, tx_n, txa)
+        tya = np.where(acc, ty_n, tya)
+        rh = np.where(acc, rho_n, rh)
+        cst = np.where(acc, c_n, cst)
+        lam = np.where(acc, lam * 0.2, lam * 8.0)
+        done |= (lam > 1e10) | (c_n < 1e-28)
+        last = it == max_iter - 1
+        if done.any() or last:
+            out = act if last else act[done]
+            sel = slice(None) if last else done
+            th_o[out], tx_o[out], ty_o[out], cost_o[out] = th[sel], txa[sel], tya[sel], cst[sel]
+            rho_o[:, out] = rh[:, sel]
+            conv_o[out] = done[sel]
+            if last:
+                break
+            keep = ~done
+            act = act[keep]
+            if act.size == 0:
+                break
+            th, txa, tya, cst, lam = th[keep], txa[keep], tya[keep], cst[keep], lam[keep]
+            rh, Y, Z, YS, ZS, VIS, FR = (a_[:, keep] for a_ in (rh, Y, Z, YS, ZS, VIS, FR))
+    return th_o, tx_o, ty_o, rho_o, cost_o, conv_o
+
+
+def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
+    """Vectorised :func:`_estimate_single` (inputs as cleaned by :func:`_as_batch`)."""
+    B, N, _ = m.shape
+    y, z = np.ascontiguousarray(m[..., 0].T), np.ascontiguousarray(m[..., 1].T)
+    ys, zs = np.ascontiguousarray(ms[..., 0].T), np.ascontiguousarray(ms[..., 1].T)
+    vis = np.ascontiguousarray(vis_b.T)
+    use = vis & (np.abs(z) >= o.z_min) & (np.abs(zs) >= o.z_min)
+    n_vis, n_use = vis.sum(0), use.sum(0)
+    has_prev = np.isfinite(prev)
+    status = np.full(B, STATUS_OK, np.int8)
+    reason = np.zeros(B, np.int8)
+    out_theta = np.where(has_prev, prev, 0.0)
+    out_t = np.zeros((B, 2))
+    out_r0 = np.zeros(B, np.intp)
+    out_rho = np.zeros((B, N))
+    out_res = np.full(B, np.inf)
+    few = n_use < 2
+    status[few] = STATUS_INSUFFICIENT
+    reason[few] = np.where(n_vis[few] < 2, 1, 2)
+    g = np.flatnonzero(~few)
+    if g.size == 0:
+        return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason)
+    # from here on: the rows with at least two usable points
+    y, z, ys, zs, vis, use = (a_[:, g] for a_ in (y, z, ys, zs, vis, use))
+    n_vis, n_use, prev_g, has_prev_g = n_vis[g], n_use[g], prev[g], has_prev[g]
+    G = g.size
+    col = np.arange(G)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = np.where(use, zs / np.where(use, z, 1.0), 0.0)
+    score = np.where(use, np.minimum(np.abs(z), np.abs(zs)), -1.0)
+    order = np.argsort(-score, axis=0, kind="stable")
+    r0 = order[0]
+    theta0, ratio, (a2, b2, c2), theta_mn = _cf_vec(r0, y, ys, q, use)
+    free = vis.copy()
+    free[r0, col] = False
+
+    def rot_fit(rows):
+        # (the previous code let invisible points add cos(0) = 1 to the sum: a bias to 0)
+        v = vis[:, rows]
+        ang = np.where(v, _vm(math.atan, y[:, rows]) - _vm(math.atan, ys[:, rows]), 0.0)
+        return _vm(math.atan2, _s0(np.where(v, np.sin(ang), 0.0)),
+                   _s0(np.where(v, np.cos(ang), 0.0)))
+
+    st = np.full(G, STATUS_OK, np.int8)
+    rs = np.zeros(G, np.int8)
+    two = n_use == 2
+    theta_cf = theta0.copy()
+    root_far = np.zeros(G)
+    theta_rot = np.full(G, np.nan)
+    pure_rot = np.zeros(G, bool)
+    tw = np.flatnonzero(two)
+    if tw.size:
+        u = use[:, tw]
+        yt, yst = y[:, tw], ys[:, tw]
+        rng_y = np.where(u, yt, -np.inf).max(0) - np.where(u, yt, np.inf).min(0)
+        rng_ys = np.where(u, yst, -np.inf).max(0) - np.where(u, yst, np.inf).min(0)
+        a_, b_, c_ = a2[tw], b2[tw], c2[tw]
+        rr = _vm(math.hypot, a_, b_)
+        vl = ((rng_y < o.tol_vert) & (rng_ys < o.tol_vert)) | (rr <= 1e-14)
+        phi = _vm(math.atan2, a_, b_)
+        dd = _vm(math.acos, np.clip(-c_ / np.where(rr > 0, rr, 1.0), -1.0, 1.0))
+        ra, rb = _wrapv(phi + dd), _wrapv(phi - dd)
+        ref_ang = np.where(has_prev_g[tw], prev_g[tw], 0.0)
+        pa = np.abs(_wrapv(ra - ref_ang)) <= np.abs(_wrapv(rb - ref_ang))
+        theta_cf[tw] = np.where(pa, ra, rb)
+        root_far[tw] = np.where(pa, rb, ra)
+        st[tw[n_vis[tw] == 2]] = STATUS_TWO_POINT
+        st[tw[vl]], rs[tw[vl]] = STATUS_DEGENERATE, 3
+    rk = np.flatnonzero(~two & (ratio < o.tol_rank))
+    if rk.size:
+        theta_rot[rk] = rot_fit(rk)
+        rc = _cost_vec(theta_rot[rk], np.zeros(rk.size), np.zeros(rk.size), np.ones((N, rk.size)),
+                       y[:, rk], z[:, rk], ys[:, rk], zs[:, rk], vis[:, rk])
+        pr = np.sqrt(rc / np.maximum(2 * n_vis[rk], 1)) < o.noise_tol
+        pure_rot[rk] = pr
+        theta_cf[rk[pr]] = theta_rot[rk[pr]]
+        st[rk[~pr]], rs[rk[~pr]] = STATUS_DEGENERATE, 4
+    status[g], reason[g] = st, rs
+    ok = np.flatnonzero(st <= STATUS_TWO_POINT)
+    if ok.size == 0:
+        return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason)
+    if ok.size < G:  # keep the answered rows only
+        sel = lambda a_: a_[..., ok]  # noqa: E731
+        y, z, ys, zs, vis, use, q, free, order = map(sel, (y, z, ys, zs, vis, use, q, free, order))
+        r0, theta0, ratio, theta_mn, theta_cf, root_far, theta_rot, pure_rot, two, st, n_vis, \
+            n_use, prev_g, has_prev_g = map(sel, (r0, theta0, ratio, theta_mn, theta_cf, root_far,
+                                                  theta_rot, pure_rot, two, st, n_vis, n_use,
+                                                  prev_g, has_prev_g))
+    if refine:
+        tx, ty, rho = _init_vec(theta_cf, y, ys, q, use, r0)
+        theta, tx, ty, rho, cost, conv = _lm_vec(theta_cf, tx, ty, rho, y, z, ys, zs, vis, free,
+                                                 o.max_iter)
+        doubt = (st != STATUS_TWO_POINT) & (
+            ~conv | (np.abs(_wrapv(theta - theta_cf)) > o.doubt_dtheta) | (ratio < o.doubt_ratio)
+            | ~np.isfinite(cost) | two)
+        d = np.flatnonzero(doubt)
+        if d.size:
+            starts = []
+            for k in range(1, o.n_refs):
+                thk = theta_cf[d].copy()
+                more = np.flatnonzero(n_use[d] > k + 1)
+                if more.size:
+                    dk = d[more]
+                    thk[more] = _cf_vec(order[min(k, N - 1), dk], y[:, dk], ys[:, dk], q[:, dk],
+                                        use[:, dk])[0]
+                starts.append(thk)
+            rot = theta_rot[d].copy()
+            miss = np.flatnonzero(np.isnan(rot) & ~two[d])
+            if miss.size:
+                rot[miss] = rot_fit(d[miss])
+            starts.append(np.where(two[d], root_far[d], rot))
+            starts.append(np.where(has_prev_g[d], prev_g[d], theta_mn[d]))
+            S = len(starts)
+            th_s = np.stack(starts)  # (S, nd)
+            run = th_s != theta_cf[d]  # a start equal to the first repeats its run exactly
+            ks, js = np.nonzero(run)
+            rows = d[js]
+            cost_s = np.full((S, d.size), np.inf)
+            if rows.size:
+                ts = th_s[ks, js]
+                sub = lambda a_: a_[:, rows]  # noqa: E731
+                Y, Z, YS, ZS, VIS, USE, Q, FREE = map(sub, (y, z, ys, zs, vis, use, q, free))
+                tx_s, ty_s, rho_s = _init_vec(ts, Y, YS, Q, USE, r0[rows])
+                ts, tx_s, ty_s, rho_s, c_s, _ = _lm_vec(ts, tx_s, ty_s, rho_s, Y, Z, YS, ZS, VIS,
+                                                        FREE, o.max_iter)
+                cost_s[ks, js] = np.where(np.isfinite(c_s), c_s, np.inf)
+                pos = np.full((S, d.size), -1)
+                pos[ks, js] = np.arange(rows.size)
+                best = np.argmin(cost_s, axis=0)
+                cb = cost_s[best, np.arange(d.size)]
+                better = np.flatnonzero(cb < cost[d])
+                if better.size:
+                    pb = pos[best[better], better]
+                    db = d[better]
+                    theta[db], tx[db], ty[db], cost[db] = ts[pb], tx_s[pb], ty_s[pb], c_s[pb]
+                    rho[:, db] = rho_s[:, pb]
+        fail = np.flatnonzero(~np.isfinite(cost))
+        if fail.size:
+            sub = lambda a_: a_[..., fail]  # noqa: E731
+            tf = theta_cf[fail]
+            txf, tyf, rhof = _init_vec(tf, *map(sub, (y, ys, q, use, r0)))
+            theta[fail], tx[fail], ty[fail], rho[:, fail] = tf, txf, tyf, rhof
+            cost[fail] = _cost_vec(tf, txf, tyf, rhof, *map(sub, (y, z, ys, zs, vis)))
+    else:
+        theta = theta_cf
+        tx, ty, rho = _init_vec(theta, y, ys, q, use, r0)
+        tx, ty = np.where(pure_rot, 0.0, tx), np.where(pure_rot, 0.0, ty)
+        cost = _cost_vec(theta, tx, ty, rho, y, z, ys, zs, vis)
+    fin = np.isfinite(cost)
+    with np.errstate(invalid="ignore"):
+        res = np.where(fin, np.sqrt(np.where(fin, cost, 0.0) / np.maximum(2 * n_vis, 1)), np.inf)
+    res = np.where(np.isfinite(res), res, np.inf)
+    rows = g[ok]
+    out_theta[rows] = _wrapv(theta)
+    out_t[rows, 0], out_t[rows, 1] = tx, ty
+    out_r0[rows] = r0
+    out_rho[rows] = np.where(vis, rho, 0.0).T
+    out_res[rows] = res
+    return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason)
 
 
 def _as_batch(m, m_star, visible, prev_theta):
@@ -351,6 +860,21 @@ def _as_batch(m, m_star, visible, prev_theta):
     return m, m_star, vis, prev
 
 
+def _batch_from_single(m, ms, vis, prev, refine, o) -> MotionEstimateBatch:
+    """Small B: the scalar path row by row (inputs as cleaned by :func:`_as_batch`)."""
+    B, N, _ = m.shape
+    out = [_estimate_single(m[b].tolist(), ms[b].tolist(), vis[b].tolist(),
+                            float(prev[b]), refine, o) for b in range(B)]
+    return MotionEstimateBatch(
+        theta=np.array([r[0] for r in out], float).reshape(B),
+        t_scaled=np.array([r[1] for r in out], float).reshape(B, 2),
+        ref_index=np.array([r[2] for r in out], np.intp).reshape(B),
+        depth_ratios=np.array([r[3] for r in out], float).reshape(B, N),
+        residual=np.array([r[4] for r in out], float).reshape(B),
+        status=np.array([r[5] for r in out], np.int8).reshape(B),
+        reason=np.array([r[6] for r in out], np.int8).reshape(B))
+
+
 def estimate_motion_batch(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
                           prev_theta: np.ndarray | None = None, *, refine: bool = True,
                           options: EstimatorOptions = DEFAULT_OPTIONS) -> MotionEstimateBatch:
@@ -365,116 +889,9 @@ def estimate_motion_batch(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray
     o = options
     m, ms, vis, prev = _as_batch(m, m_star, visible, prev_theta)
     B, N, _ = m.shape
-    y, z, ys, zs = m[..., 0], m[..., 1], ms[..., 0], ms[..., 1]
-    use = vis & (np.abs(z) >= o.z_min) & (np.abs(zs) >= o.z_min)
-    n_vis, n_use = vis.sum(1), use.sum(1)
-    q = np.where(use, zs / np.where(use, z, 1.0), 0.0)
-    has_prev = np.isfinite(prev)
-
-    # references: usable points by decreasing min(|z|, |z*|)
-    score = np.where(use, np.minimum(np.abs(z), np.abs(zs)), -1.0)
-    order = np.argsort(-score, axis=1, kind="stable")
-    r0 = order[:, 0]
-
-    theta0, ratio, (a2, b2, c2), theta_mn = _closed_form_theta(y, ys, q, use, r0)
-    # pure-rotation model: y = tan(theta + atan(y*)); mean angle over visible points
-    ang = np.where(vis, np.arctan(y) - np.arctan(ys), 0.0)
-    theta_rot = np.arctan2(np.sin(ang).sum(1), np.cos(ang).sum(1))
-    zero_rho = np.ones((B, N))
-    rot_rms = np.sqrt(_cost(theta_rot, np.zeros((B, 2)), zero_rho, y, z, ys, zs, vis)
-                      / np.maximum(2 * n_vis, 1))
-
-    status = np.full(B, STATUS_OK, np.int8)
-    reason = np.zeros(B, np.int8)
-    two = n_use == 2
-    # Property 1 for the usable pair
-    y_u = np.where(use, y, np.nan)
-    ys_u = np.where(use, ys, np.nan)
-    with np.errstate(invalid="ignore"):
-        vline = two & ((np.nanmax(y_u, 1, initial=-np.inf) - np.nanmin(y_u, 1, initial=np.inf) < o.tol_vert)
-                       & (np.nanmax(ys_u, 1, initial=-np.inf) - np.nanmin(ys_u, 1, initial=np.inf) < o.tol_vert)
-                       | (np.hypot(a2, b2) <= 1e-14))
-    rank_def = (n_use >= 3) & (ratio < o.tol_rank)
-    pure_rot = rank_def & (rot_rms < o.noise_tol)
-    # two usable points: both roots of (25)+(26), continuity with prev_theta
-    rr = np.hypot(a2, b2)
-    phi = np.arctan2(a2, b2)
-    dd = np.arccos(np.clip(-c2 / np.where(rr > 0, rr, 1.0), -1.0, 1.0))
-    root_a, root_b = _wrap(phi + dd), _wrap(phi - dd)
-    ref_ang = np.where(has_prev, prev, 0.0)
-    pick_a = np.abs(_wrap(root_a - ref_ang)) <= np.abs(_wrap(root_b - ref_ang))
-    root_near = np.where(pick_a, root_a, root_b)
-    root_far = np.where(pick_a, root_b, root_a)
-
-    theta_cf = np.where(two, root_near, np.where(pure_rot, theta_rot, theta0))
-    status[two & (n_vis == 2)] = STATUS_TWO_POINT
-    status[vline] = STATUS_DEGENERATE
-    reason[vline] = 3
-    degenerate = rank_def & ~pure_rot
-    status[degenerate] = STATUS_DEGENERATE
-    reason[degenerate] = 4
-    few = n_use < 2
-    status[few] = STATUS_INSUFFICIENT
-    reason[few] = 2
-    status[n_vis < 2] = STATUS_INSUFFICIENT
-    reason[n_vis < 2] = 1
-    good = status <= STATUS_TWO_POINT
-
-    r0 = np.where(good, r0, 0)
-    free = vis.copy()
-    np.put_along_axis(free, r0[:, None], False, axis=1)
-    if refine:
-        # LM starts (S, B): closed forms with other references, rotation fit, prev_theta
-        starts = [theta_cf]
-        for k in range(1, o.n_refs):
-            rk = order[:, min(k, N - 1)]
-            thk = _closed_form_theta(y, ys, q, use, rk)[0]
-            starts.append(np.where(n_use > k + 1, thk, theta_cf))
-        starts.append(np.where(two, root_far, theta_rot))
-        starts.append(np.where(has_prev, prev, theta_mn))
-        # with exactly two visible points the fit is exact: keep the continuity root
-        starts = [np.where(status == STATUS_TWO_POINT, theta_cf, s_) for s_ in starts]
-        # first start for all; the other starts only where it is doubtful
-        t_1, rho_1 = _init_from_theta(theta_cf, y, ys, q, use, r0)
-        theta, t, rho, cost, conv = _lm(theta_cf, t_1, rho_1, y, z, ys, zs, vis, free, o.max_iter)
-        doubt = good & (status != STATUS_TWO_POINT) & (
-            ~conv | (np.abs(_wrap(theta - theta_cf)) > o.doubt_dtheta) | (ratio < o.doubt_ratio)
-            | ~np.isfinite(cost) | two)
-        d = np.flatnonzero(doubt)
-        if d.size:
-            S = len(starts) - 1
-            th_s = np.concatenate([s_[d] for s_ in starts[1:]])
-            rep = lambda a_: np.concatenate([a_[d]] * S)  # noqa: E731
-            Y, Z, YS, ZS, Q, USE, VIS, FREE, R0 = map(rep, (y, z, ys, zs, q, use, vis, free, r0))
-            t_s, rho_s = _init_from_theta(th_s, Y, YS, Q, USE, R0)
-            th_s, t_s, rho_s, cost_s, _ = _lm(th_s, t_s, rho_s, Y, Z, YS, ZS, VIS, FREE, o.max_iter)
-            cost_s = np.where(np.isfinite(cost_s), cost_s, np.inf).reshape(S, d.size)
-            best = np.argmin(cost_s, axis=0)
-            idx = best * d.size + np.arange(d.size)
-            better = cost_s[best, np.arange(d.size)] < cost[d]
-            dd_ = d[better]
-            theta[dd_], t[dd_], rho[dd_] = th_s[idx][better], t_s[idx][better], rho_s[idx][better]
-            cost[dd_] = cost_s[best, np.arange(d.size)][better]
-        # a start that never left an infeasible region: fall back to the closed form
-        fail = ~np.isfinite(cost)
-        if fail.any():
-            t_c, rho_c = _init_from_theta(theta_cf, y, ys, q, use, r0)
-            theta, t, rho = np.where(fail, theta_cf, theta), np.where(fail[:, None], t_c, t), \
-                np.where(fail[:, None], rho_c, rho)
-            cost = np.where(fail, _cost(theta, t, rho, y, z, ys, zs, vis), cost)
-    else:
-        theta = theta_cf
-        t, rho = _init_from_theta(theta, y, ys, q, use, r0)
-        t = np.where(pure_rot[:, None], 0.0, t)
-        cost = _cost(theta, t, rho, y, z, ys, zs, vis)
-    residual = np.sqrt(cost / np.maximum(2 * n_vis, 1))
-    residual = np.where(np.isfinite(residual), residual, np.inf)
-    theta = np.where(good, _wrap(theta), np.where(has_prev, prev, 0.0))
-    t = np.where(good[:, None], t, 0.0)
-    rho = np.where(good[:, None] & vis, rho, 0.0)
-    residual = np.where(good, residual, np.inf)
-    return MotionEstimateBatch(theta=theta, t_scaled=t, ref_index=r0, depth_ratios=rho,
-                               residual=residual, status=status, reason=reason)
+    if B <= _SINGLE_MAX_B and N <= _SINGLE_MAX_N:
+        return _batch_from_single(m, ms, vis, prev, refine, o)
+    return _estimate_vec(m, ms, vis, prev, refine, o)
 
 
 def estimate_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
@@ -487,10 +904,19 @@ def estimate_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | Non
     m_star = np.asarray(m_star, dtype=float)
     if m.ndim != 2 or m.shape[-1] != 2 or m_star.shape != m.shape:
         raise ValueError(f"m and m_star must both have shape (N, 2), got {m.shape}, {m_star.shape}")
-    vis = None if visible is None else np.asarray(visible, bool)[None]
-    prev = None if prev_theta is None else np.array([float(prev_theta)])
-    return estimate_motion_batch(m[None], m_star[None], vis, prev, refine=refine,
-                                 options=options).item(0)
+    N = m.shape[0]
+    vis = None if visible is None else np.asarray(visible, bool)
+    if vis is not None and vis.shape != (N,):
+        raise ValueError(f"visible must have shape {(N,)}, got {vis.shape}")
+    if N > _SINGLE_MAX_N:
+        prev = None if prev_theta is None else np.array([float(prev_theta)])
+        return estimate_motion_batch(m[None], m_star[None], None if vis is None else vis[None],
+                                     prev, refine=refine, options=options).item(0)
+    th, t, r0, rho, res, st, rs = _estimate_single(
+        m.tolist(), m_star.tolist(), None if vis is None else vis.tolist(),
+        None if prev_theta is None else float(prev_theta), refine, options)
+    return MotionEstimate(theta=th, t_scaled=np.array(t), ref_index=r0, depth_ratios=np.array(rho),
+                          residual=res, status=STATUS_NAMES[st], message=REASONS[rs])
 
 
 def closed_form_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
