@@ -18,9 +18,15 @@ Training seeds: the data envs are reset with seeds from :data:`BC_SEED` (1,000,0
 disjoint from the comparison's 20,000,000 + k and the RL evaluation's 10,000,000 + k.
 
 ``python -m baselines.imitation --out baselines/agents/bc.pt`` (defaults: 64 envs x 1000
-steps, 2 DAgger rounds, 40 epochs; a few minutes on one core) writes a ``.pt`` of ~30 kB
+steps, 2 DAgger rounds, 40 epochs; about 2 minutes on one core) writes a ``.pt`` of ~85 kB
 that :func:`load_bc` (and ``python -m baselines.compare``, which picks up
 ``baselines/agents/bc*.pt``) loads as an agent with SB3's ``predict`` on raw observations.
+
+``--clock`` (``bc_clock.pt``) also feeds the student the episode clock ``t / 100 s``: the
+teacher's law (49)/(52) is time-varying (``e^{alpha t}``, a clock reset at each episode),
+which a memoryless policy on the image cannot reproduce; the variant measures how much
+of BC's gap that explains.  The clock is the agent's own counter (reset by
+``episode_start``), not part of the env observation.
 """
 from __future__ import annotations
 
@@ -63,13 +69,15 @@ class BCAgent:
     """An MLP on the flattened observation, with the zoo agents' ``predict`` on **raw**
     env observations (single or batched) returning ``(v, w)`` in env units."""
 
-    def __init__(self, net: Any, spec: ObsSpec, mean: np.ndarray, std: np.ndarray, meta: dict[str, Any] | None = None) -> None:
-        self.net, self.spec = net.eval(), spec
+    def __init__(self, net: Any, spec: ObsSpec, mean: np.ndarray, std: np.ndarray, meta: dict[str, Any] | None = None,
+                 clock: bool = False) -> None:
+        self.net, self.spec, self.clock = net.eval(), spec, bool(clock)
         self.mean, self.std = np.asarray(mean, np.float32), np.asarray(std, np.float32)
         self.meta = dict(meta or {})
         self.name = self.meta.get("name", "bc")
         self.env_kwargs = dict(self.meta.get("env_kwargs", {}))
         self._tracker: CommandTracker | None = None
+        self._t = np.zeros(0)
 
     def reset(self) -> None:
         self._tracker = None
@@ -90,10 +98,17 @@ class BCAgent:
         B = batch["features"].shape[0]
         if self._tracker is None or self._tracker.command.shape[0] != B:
             self._tracker = CommandTracker(self.spec, B)
+            self._t = np.zeros(B)
         elif episode_start is not None:
-            self._tracker.reset(np.broadcast_to(np.asarray(episode_start, bool).reshape(-1), (B,)))
-        act = self.act_flat(self.spec.flatten(batch, self._tracker.command)) * self.spec.scale
+            es = np.broadcast_to(np.asarray(episode_start, bool).reshape(-1), (B,))
+            self._tracker.reset(es)
+            self._t[es] = 0.0
+        flat = self.spec.flatten(batch, self._tracker.command)
+        if self.clock:
+            flat = with_clock(flat, self._t)
+        act = self.act_flat(flat) * self.spec.scale
         self._tracker.update(act)
+        self._t = self._t + self.spec.dt
         return (act[0] if single else act), state
 
     def save(self, path: str | Path) -> Path:
@@ -103,7 +118,7 @@ class BCAgent:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
-        torch.save({"state_dict": self.net.state_dict(), "hidden": self.meta.get("hidden", [128, 128]),
+        torch.save({"state_dict": self.net.state_dict(), "hidden": self.meta.get("hidden", [128, 128]), "clock": self.clock,
                     "spec": dataclasses.asdict(self.spec), "mean": self.mean, "std": self.std,
                     "meta": json.loads(json.dumps(self.meta, default=str))}, buf)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -125,15 +140,22 @@ def load_bc(path: str | Path) -> BCAgent:
 
     d = torch.load(str(path), map_location="cpu", weights_only=False)
     spec = ObsSpec(**d["spec"])
-    net = make_net(spec.dim, d["hidden"])
+    clock = bool(d.get("clock", False))
+    net = make_net(spec.dim + clock, d["hidden"])
     net.load_state_dict(d["state_dict"])
     meta = dict(d.get("meta", {}))
     meta.setdefault("name", Path(path).stem)
-    return BCAgent(net, spec, d["mean"], d["std"], meta)
+    return BCAgent(net, spec, d["mean"], d["std"], meta, clock)
+
+
+def with_clock(flat: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Append the episode clock ``min(t, 100 s) / 100 s`` (the ``--clock`` variant: the
+    teacher's control law is time-varying, Eqs. (49)/(52), which the image alone cannot tell)."""
+    return np.concatenate([flat, (np.minimum(t, 100.0) / 100.0).astype(np.float32)[:, None]], axis=1)
 
 
 def collect(n_envs: int, steps: int, env_kwargs: dict[str, Any], seed: int, student: BCAgent | None = None,
-            beta: float = 1.0, teacher_kwargs: dict[str, Any] | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+            beta: float = 1.0, teacher_kwargs: dict[str, Any] | None = None, clock: bool = False) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """Roll out ``n_envs`` envs for ``steps`` steps (autoreset); execute the teacher's action
     (``student is None``) or the student's, replaced by the teacher's with probability
     ``beta`` per env and step.  Returns flattened observations ``(n, dim)``, teacher actions
@@ -147,10 +169,13 @@ def collect(n_envs: int, steps: int, env_kwargs: dict[str, Any], seed: int, stud
     rng = np.random.default_rng([seed, 0xBC])
     obs, _ = envs.reset(seed=seed)
     start = np.ones(n_envs, bool)
+    t = np.zeros(n_envs)
     X, Y = [], []
     n_done = n_succ = 0
     for _ in range(steps):
         flat = spec.flatten(obs, tracker.command)
+        if clock:
+            flat = with_clock(flat, t)
         a_t, _ = teacher.predict(obs, episode_start=start)
         a_t = np.asarray(a_t, np.float32)
         X.append(flat)
@@ -166,6 +191,7 @@ def collect(n_envs: int, steps: int, env_kwargs: dict[str, Any], seed: int, stud
         n_done += int(done.sum())
         n_succ += int((info["is_success"] & done).sum())
         tracker.reset(done)
+        t = np.where(done, 0.0, t + spec.dt)
         start = done
     envs.close()
     stats = {"episodes_finished": n_done, "success_rate": n_succ / max(n_done, 1)}
@@ -211,7 +237,8 @@ def mse(agent: BCAgent, X: np.ndarray, Y: np.ndarray) -> float:
 
 
 def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: int = 1000, dagger: int = 2,
-             epochs: int = 40, hidden: Sequence[int] = (128, 128), seed: int = BC_SEED, verbose: bool = True) -> BCAgent:
+             epochs: int = 40, hidden: Sequence[int] = (128, 128), seed: int = BC_SEED, verbose: bool = True,
+             clock: bool = False) -> BCAgent:
     """BC on teacher rollouts, then ``dagger`` DAgger rounds; returns the agent."""
     import torch
 
@@ -219,24 +246,24 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
     kw = dict(DEFAULT_ENV_KWARGS if env_kwargs is None else env_kwargs)
     spec = ObsSpec.from_env_kwargs(kw)
     t0 = time.perf_counter()
-    X, Y, st = collect(n_envs, steps, kw, seed)
+    X, Y, st = collect(n_envs, steps, kw, seed, clock=clock)
     if verbose:
         print(f"teacher rollouts: {len(X)} samples, success {st['success_rate']:.2f} of {st['episodes_finished']} episodes "
               f"({time.perf_counter() - t0:.0f} s)")
     net, mean, std, losses = fit(X, Y, epochs, hidden, seed=seed)
     history = [{"round": 0, "samples": len(X), "loss": losses[-1], **st}]
-    agent = BCAgent(net, spec, mean, std)
+    agent = BCAgent(net, spec, mean, std, clock=clock)
     for r in range(1, dagger + 1):
         beta = 0.5 ** r
-        Xr, Yr, st = collect(n_envs, steps, kw, seed + r * 100_000, student=agent, beta=beta)
+        Xr, Yr, st = collect(n_envs, steps, kw, seed + r * 100_000, student=agent, beta=beta, clock=clock)
         X, Y = np.concatenate([X, Xr]), np.concatenate([Y, Yr])
         net, _, _, losses = fit(X, Y, max(epochs // 2, 1), hidden, seed=seed + r, net=net, mean=mean, std=std)
-        agent = BCAgent(net, spec, mean, std)
+        agent = BCAgent(net, spec, mean, std, clock=clock)
         history.append({"round": r, "beta": beta, "samples": len(X), "loss": losses[-1], **st})
         if verbose:
             print(f"DAgger round {r} (beta {beta:.2f}): student-driven success {st['success_rate']:.2f}; "
                   f"{len(X)} samples, loss {losses[-1]:.4f} ({time.perf_counter() - t0:.0f} s)")
-    agent.meta = {"name": "bc", "algo": "bc+dagger" if dagger else "bc", "teacher": "AnalyticPolicy()",
+    agent.meta = {"name": "bc", "algo": "bc+dagger" if dagger else "bc", "clock": clock, "teacher": "AnalyticPolicy()",
                   "env_id": "vservo/Parking-v0", "env_kwargs": kw, "hidden": list(hidden), "n_envs": n_envs,
                   "steps": steps, "dagger": dagger, "epochs": epochs, "seed": seed, "history": history,
                   "train_time_s": time.perf_counter() - t0}
@@ -254,9 +281,11 @@ def main(argv: list[str] | None = None) -> BCAgent:
     p.add_argument("--noise-px", type=float, default=DEFAULT_ENV_KWARGS["noise_px"])
     p.add_argument("--dropout", type=float, default=DEFAULT_ENV_KWARGS["dropout"])
     p.add_argument("--seed", type=int, default=BC_SEED)
+    p.add_argument("--clock", action="store_true", help="also feed the episode clock t/100 s (not in the env observation)")
     a = p.parse_args(argv)
     kw = {**DEFAULT_ENV_KWARGS, "noise_px": a.noise_px, "dropout": a.dropout}
-    agent = train_bc(kw, a.envs, a.steps, a.dagger, a.epochs, tuple(int(h) for h in a.hidden.split(",")), a.seed)
+    agent = train_bc(kw, a.envs, a.steps, a.dagger, a.epochs, tuple(int(h) for h in a.hidden.split(",")), a.seed,
+                     clock=a.clock)
     path = agent.save(a.out)
     print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB) in {agent.meta['train_time_s']:.0f} s")
     return agent
