@@ -505,12 +505,25 @@ def run_comparison(
               "timing": timing, "runtime_s": runtime, "trace_cell": cells[ref], "settings": {
                   "grid": grid if isinstance(grid, str) else "custom", "episodes": episodes, "scene": scene,
                   "n_features": n_features, "max_steps": max_steps, "n_boot": n_boot, "seed_base": seed,
-                  "narrow_margin_px": list(NARROW_MARGIN_PX)}}
+                  "narrow_margin_px": list(NARROW_MARGIN_PX), "code_rev": _code_rev()}}
     if out is not None:
         from baselines import report
 
         result["files"] = report.write_all(result, out, plots=plots)
     return result
+
+
+def _code_rev() -> str:
+    """The git commit of the code (``VSERVO_CODE_REV`` overrides, e.g. for a snapshot)."""
+    if os.environ.get("VSERVO_CODE_REV"):
+        return os.environ["VSERVO_CODE_REV"]
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                              text=True, timeout=10).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
