@@ -8,7 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..sim import FAILURE_NAMES, ParkingConfig, ParkingSim, wrap_angle
+from ..sim import ParkingConfig, ParkingSim
+from ..sim_scalar import ScalarParkingSim
 
 __all__ = ["ParkingEnv", "ParkingGoalEnv", "make_spaces"]
 
@@ -118,7 +119,7 @@ class ParkingEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
-        self.sim = ParkingSim(self.config, 1)
+        self.sim = ScalarParkingSim(self.config)  # a ParkingSim(config, 1) with a scalar fast step
         self.observation_space, self.action_space = make_spaces(self.sim)
         self._trail: list[np.ndarray] = []
 
@@ -134,43 +135,25 @@ class ParkingEnv(gym.Env):
         return self.sim.pose[0].copy()
 
     def _obs(self) -> dict[str, np.ndarray]:
-        s = self.sim
-        return {
-            "features": s.features[0].copy(),
-            "visible": s.visible[0].astype(np.int8),
-            "desired": s.desired[0].copy(),
-        }
+        features, visible, desired = self.sim.observation()
+        return {"features": features, "visible": visible, "desired": desired}
 
     def _info(self, failure: int = 0, is_success: bool | None = None) -> dict[str, Any]:
-        s = self.sim
-        pos, head = s.errors()
-        pose = s.pose[0].copy()
-        pose[2] = wrap_angle(pose[2])
-        if is_success is None:
-            is_success = bool(pos[0] <= self.config.position_tol and abs(head[0]) <= self.config.heading_tol)
-        return {
-            "pose": pose,
-            "position_error": float(pos[0]),
-            "heading_error": float(head[0]),
-            "n_visible": int(s.visible[0].sum()),
-            "is_success": bool(is_success),
-            "failure": FAILURE_NAMES[failure],
-            "time": float(s.steps[0] * self.config.dt),
-        }
+        return self.sim.info(failure, is_success)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.sim.reset_env(0, self.np_random)
-        self._trail = [self.sim.pose[0, :2].copy()]
+        self._trail = [np.array(self.sim.pose1[:2])]
         return self._obs(), self._info()
 
     def step(self, action):
-        out = self.sim.step(np.asarray(action, dtype=np.float64)[None])
+        reward, terminated, is_success, failure, effort = self.sim.step1(action)
         if self.render_mode is not None:
-            self._trail.append(self.sim.pose[0, :2].copy())
-        info = self._info(int(out["failure"][0]), bool(out["is_success"][0]))
-        info["effort"] = float(out["effort"][0])
-        return self._obs(), float(out["reward"][0]), bool(out["terminated"][0]), False, info
+            self._trail.append(np.array(self.sim.pose1[:2]))
+        info = self._info(failure, is_success)
+        info["effort"] = effort
+        return self._obs(), reward, terminated, False, info
 
     def render(self):
         if self.render_mode is None:
@@ -219,9 +202,7 @@ class ParkingGoalEnv(ParkingEnv):
         self.observation_space = spaces.Dict({"observation": box(), "achieved_goal": box(), "desired_goal": box()})
 
     def _obs(self) -> dict[str, np.ndarray]:
-        s = self.sim
-        cur = np.concatenate([s.features[0].ravel(), s.visible[0]]).astype(np.float32)
-        goal = np.concatenate([s.desired[0].ravel(), np.ones(s.N)]).astype(np.float32)
+        cur, goal = self.sim.goal_observation()
         return {"observation": cur, "achieved_goal": cur.copy(), "desired_goal": goal}
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray | float:
