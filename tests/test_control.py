@@ -153,5 +153,6 @@ def test_closed_loop_converges_features_above_camera():
 
 @pytest.mark.parametrize("P", [BELOW, ABOVE], ids=["below", "above"])
 def test_printed_gains_67_diverge(P):
-    pose, _ = closed_loop(P, gains=PAPER_GAINS, T=100.0)
+    with np.errstate(all="ignore"):  # the diverging loop overflows
+        pose, _ = closed_loop(P, gains=PAPER_GAINS, T=100.0)
     assert not (np.hypot(pose[0], pose[1]) < 0.1)
