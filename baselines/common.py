@@ -11,6 +11,7 @@ features              2N       current normalized image coordinates (0 where not
 visible               N        1 where measured this frame
 desired               2N       the desired image
 features - desired    2N       masked by ``visible`` (0 where not visible)
+log-scaled error      2N       optional (``obs_log_diff: s``): sign(e) log(1 + |e| / s), e the row above
 command (optional)    2        the last command ``(v / v_max, w / w_max)`` as the robot applied
                                it: the agent's own action passed through the known speed and
                                acceleration limits (:func:`vservo_gym.kinematics.limit_command`)
@@ -59,18 +60,24 @@ class ObsSpec:
     a_v_max: float = 0.5
     a_w_max: float = float(np.deg2rad(100.0))
     dt: float = 0.1
+    log_diff: float = 0.0  #: > 0: append sign(e) * log1p(|e| / log_diff) of e = features - desired
 
     @classmethod
-    def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True) -> "ObsSpec":
+    def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True, log_diff: float = 0.0) -> "ObsSpec":
         """Spec for ``gym.make("vservo/Parking-v0", **env_kwargs)`` (limits and dt from its config)."""
         kw = {k: v for k, v in dict(env_kwargs or {}).items() if k not in ("max_episode_steps", "render_mode")}
         cfg = ParkingConfig.from_kwargs(**kw)
         lim = cfg.limits
-        return cls(cfg.num_features, command, lim.v_max, lim.w_max, lim.a_v_max, lim.a_w_max, cfg.dt)
+        return cls(cfg.num_features, command, lim.v_max, lim.w_max, lim.a_v_max, lim.a_w_max, cfg.dt, float(log_diff))
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> "ObsSpec":
+        """Spec of a training config block (keys ``env_kwargs``, ``command_obs``, ``obs_log_diff``)."""
+        return cls.from_env_kwargs(config.get("env_kwargs"), bool(config.get("command_obs", True)), float(config.get("obs_log_diff", 0.0)))
 
     @property
     def dim(self) -> int:
-        return 7 * self.n_features + (2 if self.command else 0)
+        return (9 if self.log_diff > 0 else 7) * self.n_features + (2 if self.command else 0)
 
     @property
     def scale(self) -> np.ndarray:
@@ -92,7 +99,10 @@ class ObsSpec:
         vis = np.asarray(obs["visible"], dtype=np.float32).reshape(B, -1)
         d = np.asarray(obs["desired"], dtype=np.float32).reshape(B, -1, 2)
         f = f.reshape(B, -1, 2) * vis[..., None]
-        parts = [f.reshape(B, -1), vis, d.reshape(B, -1), ((f - d) * vis[..., None]).reshape(B, -1)]
+        e = ((f - d) * vis[..., None]).reshape(B, -1)
+        parts = [f.reshape(B, -1), vis, d.reshape(B, -1), e]
+        if self.log_diff > 0:  # magnifies small image errors (precision near the goal)
+            parts.append(np.sign(e) * np.log1p(np.abs(e) / self.log_diff))
         if self.command:
             c = np.zeros((B, 2), np.float32) if command is None else np.asarray(command, np.float32).reshape(B, 2)
             parts.append(c / self.scale)
@@ -290,13 +300,14 @@ def make_vec_env(
     native: bool = True,
     command: bool = True,
     domain_randomization: dict[str, Sequence[float]] | None = None,
+    log_diff: float = 0.0,
 ):
     """``VecMonitor(SB3VecEnv)`` (native) or ``VecMonitor(DummyVecEnv)`` (fallback, and
     always with domain randomization), seeded ``seed + i`` on the first reset."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     env_kwargs = dict(env_kwargs or {})
-    spec = ObsSpec.from_env_kwargs(env_kwargs, command=command)
+    spec = ObsSpec.from_env_kwargs(env_kwargs, command=command, log_diff=log_diff)
     if native and not domain_randomization and env_id == "vservo/Parking-v0":
         venv = SB3VecEnv(n_envs, spec, env_id, **env_kwargs)
     else:
@@ -328,6 +339,7 @@ def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str =
         bool(config.get("native_vec_env", True)),
         bool(config.get("command_obs", True)),
         config.get("domain_randomization"),
+        float(config.get("obs_log_diff", 0.0)),
     )
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:
@@ -342,7 +354,8 @@ def make_eval_env(config: dict[str, Any], n_envs: int = 10, seed: int = EVAL_SEE
     from stable_baselines3.common.vec_env import VecNormalize
 
     venv = make_vec_env(
-        n_envs, config.get("env_kwargs"), seed, env_id, bool(config.get("native_vec_env", True)), bool(config.get("command_obs", True))
+        n_envs, config.get("env_kwargs"), seed, env_id, bool(config.get("native_vec_env", True)), bool(config.get("command_obs", True)),
+        log_diff=float(config.get("obs_log_diff", 0.0)),
     )
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:

@@ -10,7 +10,8 @@ dict or ``"dict(...)"`` string), ``env_kwargs``, the algorithm's hyperparameters
 (``learning_rate: lin_3e-4`` is a linear schedule; ``policy_kwargs``/``replay_buffer_kwargs``
 may be ``"dict(...)"`` strings), plus our keys ``native_vec_env`` (default true: the
 :class:`~baselines.common.SB3VecEnv` adapter), ``command_obs`` (default true: the last
-applied command is an input), ``domain_randomization`` (``{field: [low, high]}`` drawn per
+applied command is an input), ``obs_log_diff`` (> 0: also log-scaled image errors),
+``domain_randomization`` (``{field: [low, high]}`` drawn per
 episode; uses ``DummyVecEnv``) and ``curriculum`` (``[[fraction_of_budget, {position_tol:
 ..., heading_tol: ...}], ...]``: tolerances applied to the *training* env from that fraction
 on; evaluation always uses the env's defaults unless ``env_kwargs`` set them).
@@ -45,7 +46,7 @@ from .zoo import AGENTS_DIR, save_sidecar
 
 __all__ = ["load_config", "build_model", "train", "main"]
 
-_OWN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "native_vec_env", "command_obs",
+_OWN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "native_vec_env", "command_obs", "obs_log_diff",
              "domain_randomization", "curriculum", "eval_n_envs")
 
 
@@ -227,7 +228,7 @@ def _write_sidecar(zip_path: Path, algo: str, env_id: str, block: dict[str, Any]
     if env_id != "vservo/Parking-v0":
         return  # goal-env agents take the flat goal obs directly; zoo.load is for Parking-v0
     env_kwargs = dict(block.get("env_kwargs") or {})
-    spec = ObsSpec.from_env_kwargs(env_kwargs, command=bool(block.get("command_obs", True)))
+    spec = ObsSpec.from_config(block)
     vn = model.get_vec_normalize_env()
     save_sidecar(zip_path, algo, env_id, env_kwargs, spec, vn if isinstance(vn, VecNormalize) else None,
                  num_timesteps=int(model.num_timesteps))

@@ -1,12 +1,13 @@
 # HER + SAC on the goal-conditioned env (flat image observation/goals, sparse image-space
 # reward, success = true-pose tolerance).  DummyVecEnv of single envs; no VecNormalize.
+# copy_info_dict=True: compute_reward needs info["penalty"] (SB3 passes {} otherwise).
 vservo/ParkingGoal-v0:
   n_timesteps: 300000
   policy: MultiInputPolicy
   n_envs: 4
   normalize: false
   replay_buffer_class: HerReplayBuffer
-  replay_buffer_kwargs: "dict(n_sampled_goal=4, goal_selection_strategy='future')"
+  replay_buffer_kwargs: "dict(n_sampled_goal=4, goal_selection_strategy='future', copy_info_dict=True)"
   learning_rate: 1.0e-3
   buffer_size: 300000
   batch_size: 256
