@@ -48,7 +48,6 @@ from typing import Any
 import numpy as np
 
 from . import noise
-from .scenes import sample_random_points
 from .sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 
 _DESIRED_COUNTER = 0xFFFFFFFF  # ParkingSim's counters of the episode's one-off draws
@@ -93,6 +92,64 @@ def uniform32(key: tuple[int, int], counter: int, n: int) -> list[float]:
         v = k + 0.5 if k < 0x800000 else float(k + (k & 1))  # round-half-even to 24 bits
         out.append(v * (1.0 / 16777216.0))
     return out
+
+
+# --------------------------------------------------------------------------- random scene
+_SCENE_COUNTER = 0xFFFFFFF0  # scenes._SCENE_COUNTER
+
+
+def sample_random_points1(key: tuple[int, int], n_features: int, spec, camera, min_depth: float, batch: int = 4):
+    """:func:`vservo_gym.scenes.sample_random_points` for one key, in scalars: the same
+    candidates (counter ``_SCENE_COUNTER - k``, ``batch`` per counter, ``3N + 3`` uniforms
+    each), the same visibility test (pixels, margins) at the goal and at the start, the
+    same first accepted candidate.  Returns ``(points [(x, y, z)] * N, (x, y, h))``."""
+    N = n_features
+    lo = (spec.x_range[0], spec.y_range[0], spec.z_range[0])
+    span = (spec.x_range[1] - lo[0], spec.y_range[1] - lo[1], spec.z_range[1] - lo[2])
+    slo = (spec.start_x[0], spec.start_y[0], spec.start_h[0])
+    sspan = (spec.start_x[1] - slo[0], spec.start_y[1] - slo[1], spec.start_h[1] - slo[2])
+    mah = spec.min_abs_height
+    fu, fv, u0, v0 = camera.fu, camera.fv, camera.u0, camera.v0
+    mu, mv = camera.margin_px
+    u_hi, v_hi = camera.width - mu, camera.height - mv
+    per = 3 * N + 3
+    k0, k1 = key
+    for k in range(max(1, -(-spec.max_tries // batch))):
+        counter = (_SCENE_COUNTER - k) & _MASK
+        base = _fmix32((counter * 0x27D4EB2F & _MASK) ^ k0) ^ k1
+        for b in range(batch):
+            u = [(_fmix32((base + j * 0x9E3779B9) & _MASK) >> 8) * (1.0 / 16777216.0) + (0.5 / 16777216.0)
+                 for j in range(b * per, (b + 1) * per)]
+            pts = []
+            for i in range(N):
+                px = lo[0] + span[0] * u[3 * i]
+                py = lo[1] + span[1] * u[3 * i + 1]
+                pz = lo[2] + span[2] * u[3 * i + 2]
+                if abs(pz) < mah:
+                    pz = (1.0 if pz >= 0 else -1.0) * mah
+                pts.append((px, py, pz))
+            start = (slo[0] + sspan[0] * u[3 * N], slo[1] + sspan[1] * u[3 * N + 1], slo[2] + sspan[2] * u[3 * N + 2])
+            ok = True
+            for x, y, h in ((0.0, 0.0, 0.0), start):  # camera.points_in_camera, normalize, in_field_of_view
+                c, s = _cos(h), _sin(h)
+                for px, py, pz in pts:
+                    dx, dy = px - x, py - y
+                    X = c * dx + s * dy
+                    Y = -s * dx + c * dy
+                    inv = 1.0 / X if X > 0 else 0.0
+                    uu = u0 - fu * (Y * inv)
+                    vv = v0 - fv * (pz * inv)
+                    if not (X > min_depth and uu >= mu and uu <= u_hi and vv >= mv and vv <= v_hi):
+                        ok = False
+                        break
+                if not ok:
+                    break
+            if ok:
+                return pts, start
+    raise ValueError(
+        f"random scene: no draw in {spec.max_tries} tries had all {n_features} points visible at the goal "
+        "and at the start; widen the image or narrow RandomSceneSpec"
+    )
 
 
 # --------------------------------------------------------------------------- libm
@@ -386,10 +443,7 @@ class ScalarParkingSim(ParkingSim):
         self._key = key = tuple(noise.draw_key(rng).tolist())
         scene = self._fixed_scene
         if scene is None:
-            pts, start = sample_random_points(np.array([key], dtype=np.uint32), cfg.n_features, cfg.random_spec,
-                                              self.camera, cfg.min_depth)
-            self._pts = [tuple(p) for p in pts[0].tolist()]
-            x, y, h = start[0].tolist()
+            self._pts, (x, y, h) = sample_random_points1(key, cfg.n_features, cfg.random_spec, self.camera, cfg.min_depth)
         else:  # the points stay those of the arrays (ParkingSim sets them at construction)
             if scene is not self._fixed_ref:
                 self._fixed_ref = scene
