@@ -83,7 +83,8 @@ class EstimatorOptions:
     max_iter: LM iterations; n_refs: reference points used for closed-form LM starts.
     doubt_dtheta, doubt_ratio: the first LM start (closed form, best reference) is doubtful,
         and the other starts are run, when LM moved theta by more than ``doubt_dtheta``
-        rad, did not converge, or the sigma ratio of (28) is below ``doubt_ratio``.
+        rad, did not converge, or the sigma ratio of (28) is below ``doubt_ratio``.  A further
+        start is cut short once it comes within ``_NEAR`` of the first solution.
     """
 
     z_min: float = 0.01
@@ -194,6 +195,10 @@ def predict_image(theta: np.ndarray, t_scaled: np.ndarray, depth_ratios: np.ndar
 # Invisible points contribute exact zeros to every sum of the batched code and are dropped.
 _SINGLE_MAX_N = 48  # above this the batched numpy code (B = 1) is used
 _SINGLE_MAX_B = 8  # batches up to this size run the scalar path row by row
+_FTOL = 1e-10  # LM stops when the cost decreased by less than this fraction
+_NEAR = 1e-3  # a further LM start within this of the first solution (theta, t) is cut short
+# LM stopping: cost decrease below _FTOL (relative), or a step below 1e-7 in (theta, t) while
+# the cost no longer halves (on noise-free data the cost keeps dropping fast: go on to exact)
 
 
 def _cf_single(r, y, ys, q, use, N):
@@ -277,9 +282,11 @@ def _cost_single(theta, tx, ty, rho, pts):
     return tot
 
 
-def _lm_single(theta, tx, ty, rho, pts, max_iter):
+def _lm_single(theta, tx, ty, rho, pts, max_iter, near=None):
     """Scalar :func:`_lm` (same steps, acceptance and stopping rules); rho is updated in
-    place.  Returns theta, tx, ty, rho, cost, converged."""
+    place.  Returns theta, tx, ty, rho, cost, converged.  ``near`` = (theta, tx, ty) of an
+    earlier solution: the run stops with cost inf once it comes within ``_NEAR`` of it
+    (another start falling into the basin already explored can only repeat it)."""
     lam = 1e-4
     cost = _cost_single(theta, tx, ty, rho, pts)
     if not math.isfinite(cost):
@@ -362,10 +369,13 @@ def _lm_single(theta, tx, ty, rho, pts, max_iter):
         if acc:
             theta, tx, ty, rho, cost = th_n, tx_n, ty_n, rho_n, c_n
             lam *= 0.2
-            done = (c_a - c_n) <= 1e-10 * c_a + 1e-30 or step < 1e-7
+            done = (c_a - c_n) <= _FTOL * c_a + 1e-30 or (step < 1e-7 and c_n > 0.5 * c_a)
         else:
             lam *= 8.0
             done = abs(c_n - c_a) <= 1e-9 * c_a
+        if (near is not None and abs(theta - near[0]) < _NEAR and abs(tx - near[1]) < _NEAR
+                and abs(ty - near[2]) < _NEAR):
+            return theta, tx, ty, rho, math.inf, True
         if done or lam > 1e10 or c_n < 1e-28:
             return theta, tx, ty, rho, cost, True
     return theta, tx, ty, rho, cost, False
@@ -450,6 +460,7 @@ def _estimate_single(m, m_star, visible, prev_theta, refine, o):
             not conv or abs(_wrap1(theta - theta_cf)) > o.doubt_dtheta or ratio < o.doubt_ratio
             or not isf(cost) or two)
         if doubt:
+            near = (theta, tx, ty) if conv else None  # not converged: let others polish it
             starts = []
             for k in range(1, o.n_refs):
                 starts.append(_cf_single(order[min(k, N - 1)], y, ys, q, use, N)[0]
@@ -466,7 +477,7 @@ def _estimate_single(m, m_star, visible, prev_theta, refine, o):
                     res = None
                 else:
                     t_s = _init_single(th_s, y, ys, q, use, r0, N)
-                    res = _lm_single(th_s, *t_s, pts, o.max_iter)
+                    res = _lm_single(th_s, *t_s, pts, o.max_iter, near)
                     if not isf(res[4]):
                         res = None
                 if res is not None and (best is None or res[4] < best[4]):
@@ -582,8 +593,9 @@ def _cost_vec(theta, tx, ty, rho, y, z, ys, zs, vis):
     return np.where((~pos & vis).any(0), np.inf, tot)
 
 
-def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter):
-    """Vectorised :func:`_lm_single`; rows that stop are written back and dropped."""
+def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter, near=None):
+    """Vectorised :func:`_lm_single`; rows that stop are written back and dropped.
+    ``near``: None or three (B,) arrays."""
     B = theta.shape[0]
     th_o, tx_o, ty_o, rho_o = theta.copy(), tx.copy(), ty.copy(), rho.copy()
     cost_o = _cost_vec(theta, tx, ty, rho, y, z, ys, zs, vis)
@@ -599,6 +611,8 @@ def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter):
     if full:
         rh = rh.copy()
     lam = np.full(act.size, 1e-4)
+    if near is not None:
+        n0, n1, n2 = (a_[act] for a_ in near)
     for it in range(max_iter):
         c, s = np.cos(th), np.sin(th)
         D = c - YS * s + rh * txa
@@ -655,7 +669,7 @@ def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter):
         th_n, tx_n, ty_n = th + d0, txa + d1, tya + d2
         c_n = _cost_vec(th_n, tx_n, ty_n, rho_n, Y, Z, YS, ZS, VIS)
         acc = c_n < cst
-        done = np.where(acc, ((cst - c_n) <= 1e-10 * cst + 1e-30) | (step < 1e-7),
+        done = np.where(acc, ((cst - c_n) <= _FTOL * cst + 1e-30) | ((step < 1e-7) & (c_n > 0.5 * cst)),
                         np.abs(c_n - cst) <= 1e-9 * cst)
         th = np.where(acc, th_n, th)
         txa = np.where(acc, tx_n, txa)
@@ -664,6 +678,10 @@ def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter):
         cst = np.where(acc, c_n, cst)
         lam = np.where(acc, lam * 0.2, lam * 8.0)
         done |= (lam > 1e10) | (c_n < 1e-28)
+        if near is not None:
+            nr = (np.abs(th - n0) < _NEAR) & (np.abs(txa - n1) < _NEAR) & (np.abs(tya - n2) < _NEAR)
+            cst = np.where(nr, np.inf, cst)
+            done |= nr
         last = it == max_iter - 1
         if done.any() or last:
             out = act if last else act[done]
@@ -678,6 +696,8 @@ def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter):
             if act.size == 0:
                 break
             th, txa, tya, cst, lam = th[keep], txa[keep], tya[keep], cst[keep], lam[keep]
+            if near is not None:
+                n0, n1, n2 = n0[keep], n1[keep], n2[keep]
             rh, Y, Z, YS, ZS, VIS, FR = (a_[:, keep] for a_ in (rh, Y, Z, YS, ZS, VIS, FR))
     return th_o, tx_o, ty_o, rho_o, cost_o, conv_o
 
@@ -806,7 +826,9 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
                 Y, Z, YS, ZS, VIS, USE, Q, FREE = map(sub, (y, z, ys, zs, vis, use, q, free))
                 tx_s, ty_s, rho_s = _init_vec(ts, Y, YS, Q, USE, r0[rows])
                 ts, tx_s, ty_s, rho_s, c_s, _ = _lm_vec(ts, tx_s, ty_s, rho_s, Y, Z, YS, ZS, VIS,
-                                                        FREE, o.max_iter)
+                                                        FREE, o.max_iter,
+                                                        (np.where(conv[rows], theta[rows], np.nan),
+                                                         tx[rows], ty[rows]))
                 cost_s[ks, js] = np.where(np.isfinite(c_s), c_s, np.inf)
                 pos = np.full((S, d.size), -1)
                 pos[ks, js] = np.arange(rows.size)
