@@ -224,8 +224,9 @@ class AnalyticPolicy(_ServoBase):
     ``episode_start`` directly (what SB3 passes).  See
     :func:`run_precision_batch`.
 
-    Precision (``benchmarks/analytic_precision.py``, paper scene, 0.3 px, 100 seeds, 100 s):
-    see that script.  The desired image is itself measured with noise once; the pose that
+    Precision (``benchmarks/analytic_precision.py --n 100``, paper scene, 0.3 px, seeds 0-99,
+    100 s): **49/100** within 1 cm / 0.5 deg (median 8.0 mm, 0.18 deg; p95 1.5 m -- some seeds
+    still diverge before the stop fires); the plain law: 2/100 (median 0.56 m).  The desired image is itself measured with noise once; the pose that
     best matches it (true structure, least squares) is within 1 cm / 0.5 deg for 94 of the
     seeds 0-99 -- no image-based policy can do better on average.
 
