@@ -220,3 +220,14 @@ def test_record_video_writes_a_file(tmp_path):
     frame.reset(seed=0)
     img = frame.render()
     assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
+
+
+def test_desired_noise_can_differ_from_frame_noise():
+    clean = ParkingEnv(noise_px=0.3, desired_noise_px=0.0)
+    obs, _ = clean.reset(seed=0)
+    m_star, _ = normalize(points_in_camera(clean.scene_points, np.zeros(3)))
+    np.testing.assert_allclose(obs["desired"], m_star, atol=1e-7)
+    noisy = ParkingEnv(noise_px=0.3)
+    assert np.abs(noisy.reset(seed=0)[0]["desired"] - m_star).max() > 1e-5
+    with pytest.raises(ValueError, match="desired_noise_px"):
+        ParkingEnv(desired_noise_px=-1.0)

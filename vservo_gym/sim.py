@@ -9,7 +9,8 @@ and its ``CartPoleVectorEnv``).
 Measurement model (Sec. II and VI): the points of the scene are projected with Eq. (3);
 a point is *in the field of view* when it lies in front of the camera (X > ``min_depth``)
 and inside the image less ``camera.margin_px``; Gaussian noise of ``noise_px`` pixels is
-added to ``(u, v)``; each visible point is then dropped with probability ``dropout``;
+added to ``(u, v)`` (to the desired image too: ``desired_noise_px``, default the same);
+each visible point is then dropped with probability ``dropout``;
 with ``latency_steps = 1`` the observation is that of the previous frame.
 """
 from __future__ import annotations
@@ -46,6 +47,7 @@ class ParkingConfig:
     random_spec: RandomSceneSpec = field(default_factory=RandomSceneSpec)
     camera: CameraIntrinsics | None = None
     noise_px: float = 0.3
+    desired_noise_px: float | None = None
     dropout: float = 0.0
     latency_steps: int = 0
     dt: float = 0.1
@@ -72,6 +74,8 @@ class ParkingConfig:
 
         finite = lambda name: np.isfinite(getattr(self, name))  # noqa: E731
         need(finite("noise_px") and self.noise_px >= 0, "noise_px", ">= 0 (pixels)")
+        if self.desired_noise_px is not None:
+            need(finite("desired_noise_px") and self.desired_noise_px >= 0, "desired_noise_px", ">= 0 (pixels) or None")
         need(finite("dropout") and 0 <= self.dropout <= 1, "dropout", "in [0, 1]")
         need(self.latency_steps in (0, 1), "latency_steps", "0 or 1")
         need(finite("dt") and self.dt > 0, "dt", "> 0 (seconds)")
@@ -106,6 +110,11 @@ class ParkingConfig:
         if bad:
             raise TypeError(f"unknown parameter(s) {sorted(bad)}; valid: {sorted(valid | set(lim) | {'v_max', 'w_max', 'a_v_max', 'a_w_max'})}")
         return cls(**kwargs)
+
+    @property
+    def desired_sigma(self) -> float:
+        """Pixel noise of the desired image: ``desired_noise_px``, or ``noise_px`` if None."""
+        return self.noise_px if self.desired_noise_px is None else self.desired_noise_px
 
     def fixed_scene(self) -> Scene | None:
         """The scene with ``camera`` applied, or ``None`` for ``random`` (drawn per episode)."""
@@ -179,10 +188,12 @@ class ParkingSim:
         return uv
 
     # ----------------------------------------------------------------- measurement
-    def _measure(self, idx, pose: np.ndarray, counter: np.ndarray, with_dropout: bool = True):
-        """Measure the envs ``idx`` (a slice or an index array) from ``pose`` (n, 3):
-        float32 features ``(n, N, 2)`` (0 where not visible), visibility, field of view."""
+    def _measure(self, idx, pose: np.ndarray, counter: np.ndarray, with_dropout: bool = True, sigma: float | None = None):
+        """Measure the envs ``idx`` (a slice or an index array) from ``pose`` (n, 3) with
+        pixel noise ``sigma`` (default ``noise_px``): float32 features ``(n, N, 2)`` (0
+        where not visible), visibility, field of view."""
         cam, cfg, N = self.camera, self.cfg, self.N
+        sigma = cfg.noise_px if sigma is None else sigma
         h = pose[:, 2:3]
         c, s = np.cos(h), np.sin(h)
         dx = self._Px[idx] - pose[:, 0:1]
@@ -196,16 +207,16 @@ class ParkingSim:
         y_hi, y_lo, z_hi, z_lo = self._box
         in_fov = in_front & (y <= y_hi) & (y >= y_lo) & (z <= z_hi) & (z >= z_lo)
         drop = with_dropout and cfg.dropout > 0
-        if cfg.noise_px > 0 or drop:
+        if sigma > 0 or drop:
             rnd = noise.uniform32(self.key[idx], counter, 3 * N)
-        if cfg.noise_px > 0:  # Box-Muller pixel noise, mapped to normalized units by Eq. (5)
+        if sigma > 0:  # Box-Muller pixel noise, mapped to normalized units by Eq. (5)
             r = np.log(rnd[:, :N])
             r *= np.float32(-2.0)
             np.sqrt(r, out=r)
             a = rnd[:, N : 2 * N]
             a *= np.float32(2.0 * np.pi)
-            y -= r * np.cos(a) * (cfg.noise_px / cam.fu)
-            z -= r * np.sin(a) * (cfg.noise_px / cam.fv)
+            y -= r * np.cos(a) * (sigma / cam.fu)
+            z -= r * np.sin(a) * (sigma / cam.fv)
         visible = in_fov & (rnd[:, 2 * N :] >= cfg.dropout) if drop else in_fov
         feats = np.empty(y.shape + (2,), dtype=np.float32)
         feats[..., 0] = np.clip(y, self.low[0], self.high[0])
@@ -261,7 +272,8 @@ class ParkingSim:
         self.lost[idx] = 0
         self._nearest_x[idx] = self._Px[idx].min(axis=1)
         goal = np.zeros((idx.size, 3))
-        self.desired[idx] = self._measure(idx, goal, np.full(idx.size, _DESIRED_COUNTER), with_dropout=False)[0]
+        counter = np.full(idx.size, _DESIRED_COUNTER)
+        self.desired[idx] = self._measure(idx, goal, counter, with_dropout=False, sigma=cfg.desired_sigma)[0]
         self._observe(idx, fresh=True)
         pos, head = self.errors()
         self.potential[idx] = self._potential(pos[idx], head[idx])

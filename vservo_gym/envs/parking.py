@@ -56,7 +56,7 @@ class ParkingEnv(gym.Env):
     |------------|----------------------|----------------------------------------------------------|
     | features   | Box(N, 2) float32    | current normalized ``(y, z) = (Y/X, Z/X)`` (Eq. 4), 0 where not visible |
     | visible    | MultiBinary(N)       | 1 where the feature is measured this frame               |
-    | desired    | Box(N, 2) float32    | the desired image, measured once at reset (same noise)   |
+    | desired    | Box(N, 2) float32    | the desired image, measured once at reset (``desired_noise_px``, default ``noise_px``) |
 
     A feature is measured when it is in front of the camera, inside the image less
     ``margin_px`` and not dropped (probability ``dropout`` per feature and frame);
@@ -92,7 +92,8 @@ class ParkingEnv(gym.Env):
     ``gym.make("vservo/Parking-v0", scene="paper", noise_px=0.3, dropout=0.0, ...)``; every
     field of :class:`vservo_gym.sim.ParkingConfig` is a keyword: ``scene`` (name or
     :class:`~vservo_gym.scenes.Scene`), ``n_features`` and ``random_spec`` (``random``
-    scene), ``camera`` (override the scene's intrinsics), ``noise_px``, ``dropout``,
+    scene), ``camera`` (override the scene's intrinsics), ``noise_px``,
+    ``desired_noise_px`` (noise of the desired image; ``None`` = ``noise_px``), ``dropout``,
     ``latency_steps``, ``dt`` (0.1 s), ``v_max``/``w_max``/``a_v_max``/``a_w_max``,
     ``camera_offset`` (camera ahead of the axle, m), ``min_depth``, ``position_tol``,
     ``heading_tol``, ``terminate_on_success``, ``min_visible``, ``lost_steps``,
