@@ -342,7 +342,8 @@ class ScalarParkingSim(ParkingSim):
     def _refill(self, t: int, desired: bool = False):
         """Noise of the steps ``t .. t + K - 1`` (and of the desired image first, if
         ``desired``) by the numpy code of ``ParkingSim._measure``; returns the desired
-        image's noise rows ``(ny, nz)`` (``None`` if not asked or noise-free)."""
+        image's noise rows ``(ny, nz)`` (of ``cfg.desired_sigma``; ``None`` if not asked
+        or noise-free)."""
         cfg, N, cam = self._cfg, self.N, self.camera
         K = self._blk_size
         self._blk_size = min(2 * K, _MAX_BLOCK)
@@ -352,24 +353,24 @@ class ScalarParkingSim(ParkingSim):
         keys = np.empty((counter.size, 2), dtype=np.uint32)
         keys[:] = self._key
         rnd = noise.uniform32(keys, counter.astype(np.uint32), 3 * N)
-        ny = nz = None
-        if cfg.noise_px > 0:
+        sigma, d_sigma = cfg.noise_px, cfg.desired_sigma if desired else 0.0
+        out = None
+        if sigma > 0 or d_sigma > 0:
             r = np.log(rnd[:, :N])
             r *= np.float32(-2.0)
             np.sqrt(r, out=r)
             a = rnd[:, N : 2 * N]
             a *= np.float32(2.0 * np.pi)
-            ny = (r * np.cos(a) * (cfg.noise_px / cam.fu)).tolist()
-            nz = (r * np.sin(a) * (cfg.noise_px / cam.fv)).tolist()
+            rc, rs = r * np.cos(a), r * np.sin(a)  # then * (sigma / f): the order of _measure
+            if sigma > 0:
+                self._ny = (rc[desired:] * (sigma / cam.fu)).tolist()
+                self._nz = (rs[desired:] * (sigma / cam.fv)).tolist()
+            if d_sigma > 0:
+                out = (rc[0] * (d_sigma / cam.fu)).tolist(), (rs[0] * (d_sigma / cam.fv)).tolist()
         if cfg.dropout > 0:
-            keep = (rnd[:, 2 * N :] >= cfg.dropout).tolist()
-            self._keep = keep[1:] if desired else keep
+            self._keep = (rnd[desired:, 2 * N :] >= cfg.dropout).tolist()
         self._blk_key, self._blk_cfg, self._blk_t0, self._blk_n = self._key, cfg, t, K
-        if ny is not None and desired:
-            self._ny, self._nz = ny[1:], nz[1:]
-            return ny[0], nz[0]
-        self._ny, self._nz = ny, nz
-        return None
+        return out
 
     def _noise_rows(self, t: int):
         """``(ny, nz, keep)`` rows of step ``t`` (``None`` where that noise is off)."""
@@ -460,10 +461,7 @@ class ScalarParkingSim(ParkingSim):
         self._t = self._lost = 0
         self._nx = min(p[0] for p in self._pts)
         self._blk_size = _FIRST_BLOCK
-        if self._noisy or self._drop:
-            des = self._refill(0, desired=True)
-        else:
-            des = None
+        des = self._refill(0, desired=True) if (self._noisy or self._drop or cfg.desired_sigma > 0) else None
         ny, nz = des if des is not None else (None, None)
         feat = self._measure1(0.0, 0.0, 0.0, ny, nz, None)[0]
         self._set_desired(np.array(feat, dtype=np.float32).reshape(self.N, 2))
@@ -521,8 +519,46 @@ class ScalarParkingSim(ParkingSim):
         self._x, self._y, self._h = x, y, h
         self._t = t = self._t + 1
         # measurement (ParkingSim._measure / _observe)
-        ny, nz, keep = self._noise_rows(t)
-        feat, vis, self._fov, n_fov, d2min = self._measure1(x, y, h, ny, nz, keep)
+        if self._noisy or self._drop:
+            ny, nz, keep = self._noise_rows(t)
+        else:
+            ny = nz = keep = None
+        # _measure1, inlined
+        c, s = _cos(h), _sin(h)
+        min_depth = cfg.min_depth
+        y_hi, y_lo, z_hi, z_lo = self._box
+        (lo_y, lo_z), (hi_y, hi_z) = self._lo, self._hi
+        feat, vis, fov = [], [], []
+        n_fov = 0
+        d2min = math.inf
+        k = 0
+        for px, py, pz in self._pts:
+            dx = px - x
+            dy = py - y
+            X = c * dx + s * dy
+            if X > min_depth:
+                inv = 1.0 / X
+                yy = (c * dy - s * dx) * inv
+                zz = pz * inv
+                f = yy <= y_hi and yy >= y_lo and zz <= z_hi and zz >= z_lo
+            else:
+                yy, zz, f = c * dy - s * dx, pz, False
+            if ny is not None:
+                yy -= ny[k]
+                zz -= nz[k]
+            fov.append(f)
+            if f:
+                n_fov += 1
+                if keep is not None:
+                    f = keep[k]
+            vis.append(f)
+            feat.append((lo_y if yy < lo_y else (hi_y if yy > hi_y else yy)) * f)
+            feat.append((lo_z if zz < lo_z else (hi_z if zz > hi_z else zz)) * f)
+            dx = dx * dx + dy * dy
+            if dx < d2min:
+                d2min = dx
+            k += 1
+        self._fov = fov
         if self._latency:
             self._feat, self._vis = self._pfeat, self._pvis
             self._pfeat, self._pvis = feat, vis
