@@ -300,17 +300,18 @@ def _lm_single(theta, tx, ty, rho, pts, max_iter, near=None):
         l9 = lam * 1e-9
         for j, yj, zj, ysj, zsj, fr in pts:
             rj = rho[j]
-            D = c - ysj * s + rj * tx
+            P, Q = s + ysj * c, c - ysj * s
+            D = Q + rj * tx
             iD = 1.0 / D if D > 1e-9 else 1.0
-            yh = (s + ysj * c + rj * ty) * iD
+            yh = (P + rj * ty) * iD
             zh = zsj * iD
             ry, rz = yj - yh, zj - zh
-            dD = -s - ysj * c
-            Jy0 = (c - ysj * s) * iD - yh * dD * iD
-            Jy1 = -yh * rj * iD
+            # Jacobian of (11)-(12) w.r.t. (theta, tx, ty) (dD/dtheta = -P)
             Jy2 = rj * iD
-            Jz0 = -zh * dD * iD
-            Jz1 = -zh * rj * iD
+            Jy0 = (Q + yh * P) * iD
+            Jy1 = -(yh * Jy2)
+            Jz0 = zh * P * iD
+            Jz1 = -(zh * Jy2)
             U00 += Jy0 * Jy0 + Jz0 * Jz0
             U01 += Jy0 * Jy1 + Jz0 * Jz1
             U02 += Jy0 * Jy2
@@ -320,9 +321,10 @@ def _lm_single(theta, tx, ty, rho, pts, max_iter, near=None):
             g0 += Jy0 * ry + Jz0 * rz
             g1 += Jy1 * ry + Jz1 * rz
             g2 += Jy2 * ry
-            if fr:
-                Jry = ty * iD - yh * tx * iD
-                Jrz = -zh * tx * iD
+            if fr:  # w.r.t. rho_j
+                TI = tx * iD
+                Jry = ty * iD - yh * TI
+                Jrz = -(zh * TI)
                 Wd.append((j, Jy0 * Jry + Jz0 * Jrz, Jy1 * Jry + Jz1 * Jrz, Jy2 * Jry,
                            Jry * ry + Jrz * rz, (Jry * Jry + Jrz * Jrz) * l1 + l9))
         T00 = T01 = T02 = T11 = T12 = T22 = h0 = h1 = h2 = 0.0
@@ -615,17 +617,17 @@ def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter, near=None):
         n0, n1, n2 = (a_[act] for a_ in near)
     for it in range(max_iter):
         c, s = np.cos(th), np.sin(th)
-        D = c - YS * s + rh * txa
+        P, Q = s + YS * c, c - YS * s
+        D = Q + rh * txa
         iD = np.where(VIS, 1.0 / np.where(D > 1e-9, D, 1.0), 0.0)
-        yh = (s + YS * c + rh * tya) * iD
+        yh = (P + rh * tya) * iD
         zh = ZS * iD
         ry, rz = Y - yh, Z - zh
-        dD = -s - YS * c
-        Jy0 = (c - YS * s) * iD - yh * dD * iD
-        Jy1 = -yh * rh * iD
         Jy2 = rh * iD
-        Jz0 = -zh * dD * iD
-        Jz1 = -zh * rh * iD
+        Jy0 = (Q + yh * P) * iD
+        Jy1 = -(yh * Jy2)
+        Jz0 = zh * P * iD
+        Jz1 = -(zh * Jy2)
         U00 = _s0(Jy0 * Jy0 + Jz0 * Jz0)
         U01 = _s0(Jy0 * Jy1 + Jz0 * Jz1)
         U02 = _s0(Jy0 * Jy2)
@@ -635,8 +637,9 @@ def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter, near=None):
         g0 = _s0(Jy0 * ry + Jz0 * rz)
         g1 = _s0(Jy1 * ry + Jz1 * rz)
         g2 = _s0(Jy2 * ry)
-        Jry = np.where(FR, tya * iD - yh * txa * iD, 0.0)
-        Jrz = np.where(FR, -zh * txa * iD, 0.0)
+        TI = txa * iD
+        Jry = np.where(FR, tya * iD - yh * TI, 0.0)
+        Jrz = np.where(FR, -(zh * TI), 0.0)
         W0 = Jy0 * Jry + Jz0 * Jrz
         W1 = Jy1 * Jry + Jz1 * Jrz
         W2 = Jy2 * Jry
