@@ -1,8 +1,10 @@
 """Benchmark of the two-view heading estimators against the Cramer-Rao bound.
 
-Run: ``python benchmarks/estimators.py [--trials N] [--quick]``.  Prints one markdown
-table (heading error in deg over answered trials; "fail" = error > 5 deg or no answer /
-non-ok status) and the timing figures.  Scenes: 680x420, f = 700 px, points X* in [2, 3] m,
+Run: ``python benchmarks/estimators.py [--trials N] [--quick] [--timing-only]``.  Prints one
+markdown table (heading error in deg over answered trials; "fail" = error > 5 deg or no answer /
+non-ok status) and the timing figures: time per call of the single-problem API (N = 4, refined)
+and per estimate of the batched one (B = 1000), their ratios to the targets (100 us, 5 us) and
+the speedup over the implementation before the speed work (loaded from git, same process).  Scenes: 680x420, f = 700 px, points X* in [2, 3] m,
 |Z* | >= 0.15 m; poses x in [-2, 0.5], |y| <= 0.5, |h| <= 0.4 with every point visible in
 both images; Gaussian pixel noise on both images.  N = 2 gets prev_theta = truth + N(0, 3 deg)
 (tracking), the others none.  The CRLB row is the |error| of an efficient unbiased estimator
@@ -80,10 +82,16 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=None)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--timing-only", action="store_true", help="skip the accuracy table")
+    ap.add_argument("--no-reference", action="store_true",
+                    help=f"do not time the reference implementation (git {REFERENCE_COMMIT})")
     a = ap.parse_args(argv)
     trials = a.trials or (40 if a.quick else 300)
     cv_trials = min(trials, 40 if a.quick else 150)
     rng = np.random.default_rng(20110401)
+    if a.timing_only:
+        timing(rng, quick=a.quick, with_reference=not a.no_reference)
+        return
     scenes = [("N=2", "general", 2), ("N=3", "general", 3), ("N=4", "general", 4),
               ("N=8", "general", 8), ("floor N=6", "floor", 6), ("wall N=6", "wall", 6)]
     sigmas = [0.0, 0.3, 1.0]
@@ -127,24 +135,79 @@ def main(argv=None) -> None:
     for r in rows:
         print("| " + " | ".join(str(x) for x in r) + " |")
 
-    # timing vs targets: N = 4 at 0.3 px
-    Ps, poses = make_trials(rng, "general", 4, 2000)
+    timing(rng, quick=a.quick, with_reference=not a.no_reference)
+
+
+#: the estimator before the speed work (single call = batched code with B = 1), for speedups
+REFERENCE_COMMIT = "b86b765"
+TARGET_SINGLE_US, TARGET_BATCH_US = 100.0, 5.0
+
+
+def load_reference(commit: str = REFERENCE_COMMIT):
+    """The previous ``vservo_gym.estimation`` as a module (from git), or None."""
+    import importlib.util
+    import subprocess
+    import tempfile
+    root = Path(__file__).resolve().parents[1]
+    try:
+        src = subprocess.run(["git", "show", f"{commit}:vservo_gym/estimation.py"], cwd=root,
+                             capture_output=True, text=True, check=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    path = Path(tempfile.mkdtemp()) / "estimation_reference.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location("estimation_reference", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses need the module registered
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _best_us(fn, reps, rounds):
+    """Best (least loaded) mean time per call in us over ``rounds`` rounds of ``reps`` calls."""
+    best = np.inf
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for k in range(reps):
+            fn(k)
+        best = min(best, (time.perf_counter() - t0) / reps)
+    return 1e6 * best
+
+
+def timing(rng, quick=False, with_reference=True) -> None:
+    """Time per call, single (N = 4, refined) and batched (B = 1000, per estimate), at 0.3 px,
+    with the ratio to the targets and the speedup over the reference implementation measured
+    in the same process, interleaved round by round (the machine may be shared)."""
+    B = 1000
+    Ps, poses = make_trials(rng, "general", 4, B)
     m, ms = observe(rng, Ps, poses, 0.3)
-    reps = 200 if a.quick else 1000
-    t0 = time.perf_counter()
-    for k in range(reps):
-        estimate_motion(m[k % 2000], ms[k % 2000])
-    single = (time.perf_counter() - t0) / reps * 1e6
-    t0 = time.perf_counter()
-    for k in range(reps):
-        closed_form_motion(m[k % 2000], ms[k % 2000])
-    single_cf = (time.perf_counter() - t0) / reps * 1e6
-    t0 = time.perf_counter()
-    estimate_motion_batch(m, ms)
-    batch = (time.perf_counter() - t0) / 2000 * 1e6
-    print(f"\nsingle call, N=4 refined: {single:.0f} us (target 100 us, ratio {single / 100:.1f}x); "
-          f"closed form alone: {single_cf:.0f} us")
-    print(f"batched (B=2000), N=4 refined: {batch:.1f} us/estimate (target 5 us, ratio {batch / 5:.1f}x)")
+    impls = [("current", sys.modules[estimate_motion.__module__])]
+    ref = load_reference() if with_reference else None
+    if ref is not None:
+        impls.append((f"reference {REFERENCE_COMMIT}", ref))
+    rounds = 3 if quick else 5
+    res = {}
+    for _ in range(rounds):  # interleave implementations so that both see the same load
+        for name, mod in impls:
+            r = res.setdefault(name, {"single": np.inf, "cf": np.inf, "batch": np.inf})
+            reps = (200 if quick else 1000) if name == "current" else (20 if quick else 60)
+            r["single"] = min(r["single"], _best_us(lambda k: mod.estimate_motion(m[k % B], ms[k % B]), reps, 1))
+            r["cf"] = min(r["cf"], _best_us(lambda k: mod.closed_form_motion(m[k % B], ms[k % B]), reps, 1))
+            r["batch"] = min(r["batch"], _best_us(lambda k: mod.estimate_motion_batch(m, ms), 1, 1) / B)
+    cur = res["current"]
+    print(f"\ntiming (N=4, 0.3 px; best of {rounds} rounds):")
+    print("| implementation | single N=4 refined, us/call | vs target 100 us | closed form alone, us/call "
+          "| batched B=1000 refined, us/estimate | vs target 5 us |")
+    print("|---|---|---|---|---|---|")
+    for name, r in res.items():
+        print(f"| {name} | {r['single']:.0f} | {r['single'] / TARGET_SINGLE_US:.2f}x | {r['cf']:.0f} "
+              f"| {r['batch']:.1f} | {r['batch'] / TARGET_BATCH_US:.2f}x |")
+    if ref is not None:
+        old = res[impls[1][0]]
+        print(f"speedup over the reference: single {old['single'] / cur['single']:.1f}x, "
+              f"closed form {old['cf'] / cur['cf']:.1f}x, batched {old['batch'] / cur['batch']:.1f}x")
+    else:
+        print("(reference implementation not available: no speedup column)")
 
 
 if __name__ == "__main__":
