@@ -170,3 +170,26 @@ def test_scalar_views_and_batched_step_on_scalar_sim():
         scal.step1(np.zeros(3))
     with pytest.raises(ValueError, match="one env"):
         ScalarParkingSim(cfg, 2)
+
+
+def test_numpy_fallbacks_stay_exact(monkeypatch):
+    """Where math.cos/sin or the glibc hypot transcription disagree with numpy (another
+    libm), sim_scalar calls numpy on the scalars; that path must be exact too."""
+    import vservo_gym.sim_scalar as ss
+
+    monkeypatch.setattr(ss, "_cos", lambda a: float(np.cos(a)))
+    monkeypatch.setattr(ss, "_sin", lambda a: float(np.sin(a)))
+    monkeypatch.setattr(ss, "hypot", lambda a, b: float(np.hypot(a, b)))
+    monkeypatch.setattr(ss, "_INLINE_HYPOT", False)
+    cfg = ParkingConfig.from_kwargs(scene="random", dropout=0.1, camera_offset=0.1)
+    ref, scal = ParkingSim(cfg, 1), ScalarParkingSim(cfg)
+    ref.reset_env(0, np.random.default_rng(9))
+    scal.reset_env(0, np.random.default_rng(9))
+    act = np.random.default_rng(0)
+    for t in range(60):
+        a = act.uniform(-1, 1, 2)
+        out, out1 = ref.step(a[None]), scal.step1(a)
+        if out["terminated"][0]:
+            ref.reset_env(0, np.random.default_rng(t))
+            scal.reset_env(0, np.random.default_rng(t))
+    compare(scal, ref, out1, out, "fallback")

@@ -210,6 +210,7 @@ def _calibrate():
 
 
 _cos, _sin, hypot = _calibrate()
+_INLINE_HYPOT = hypot is _glibc_hypot  # step1 inlines its common case
 
 
 def wrap(a: float) -> float:
@@ -493,13 +494,19 @@ class ScalarParkingSim(ParkingSim):
             raise ValueError(f"action must be finite (v, w), got {[[v, w]]}")
         cfg = self._cfg
         d["_numpy_ok"] = False
-        # commands: speed limits, then acceleration limits (np.clip = min(max(.)))
+        # commands: speed limits, then acceleration limits (np.clip: minimum(maximum(a, lo), hi))
         vm, wm = self._vm, self._wm
-        v = min(max(v, -vm), vm)
-        w = min(max(w, -wm), wm)
+        v = -vm if v < -vm else v
+        v = vm if v > vm else v
+        w = -wm if w < -wm else w
+        w = wm if w > wm else w
         pv, pw = self._v, self._w
-        v = min(max(v, pv - self._dvv), pv + self._dvv)
-        w = min(max(w, pw - self._dvw), pw + self._dvw)
+        lo, hi = pv - self._dvv, pv + self._dvv
+        v = lo if v < lo else v
+        v = hi if v > hi else v
+        lo, hi = pw - self._dvw, pw + self._dvw
+        w = lo if w < lo else w
+        w = hi if w > hi else w
         self._v, self._w = v, w
         # kinematics.integrate_arc
         dt, off = cfg.dt, cfg.camera_offset
@@ -565,7 +572,20 @@ class ScalarParkingSim(ParkingSim):
         else:
             self._feat, self._vis = feat, vis
         # errors, termination, reward
-        self._pos = pos = hypot(x, y)
+        ax, ay = abs(x), abs(y)  # hypot(x, y), its common case inlined
+        if ax < ay:
+            ax, ay = ay, ax
+        if _INLINE_HYPOT and ax <= _LARGE and ay >= _TINY and ay > ax * _EPS:
+            pos = math.sqrt(ax * ax + ay * ay)
+            if pos <= 2.0 * ay:
+                delta = pos - ay
+                pos -= (ax * (2.0 * delta - ax) + (delta - 2.0 * (ax - ay)) * delta) / (2.0 * pos)
+            else:
+                delta = pos - ax
+                pos -= (2.0 * delta * (ax - 2.0 * ay) + ((4.0 * delta - ay) * ay + delta * delta)) / (2.0 * pos)
+        else:
+            pos = hypot(x, y)
+        self._pos = pos
         self._head = head = (h + _PI) % _TWO_PI - _PI
         ahead = abs(head)
         success = pos <= cfg.position_tol and ahead <= cfg.heading_tol
