@@ -2,9 +2,11 @@
 
 :class:`ScalarParkingSim` is a ``ParkingSim`` with ``num_envs = 1`` whose :meth:`step1`
 advances the env with Python floats and the :mod:`math` module instead of numpy calls
-on ``(1, N)`` arrays (a batched step costs ~80 numpy calls; this one a few).  It is what
-the single env :class:`~vservo_gym.envs.parking.ParkingEnv` steps with; resets stay
-batched (:meth:`ParkingSim.reset_envs`, inherited).
+on ``(1, N)`` arrays (a batched step costs ~80 numpy calls; this one three, to build the
+observation).  It is what the single env :class:`~vservo_gym.envs.parking.ParkingEnv`
+steps with.  Resets are scalar too (:meth:`ScalarParkingSim.reset1`, with the scalar
+random-scene sampler :func:`sample_random_points1`): under a random policy episodes last
+~65 steps, and the batched reset (~500 us) would cost more per step than the step.
 
 State.  Two copies of the state are kept, and exactly one is authoritative at a time:
 
@@ -33,7 +35,8 @@ order and precision, so trajectories are bit-identical to ``ParkingSim(config, 1
   ~0.6 % of cases), also checked; on a platform where a check fails the numpy function
   is called on the scalar instead (slower, still exact);
 * measurement noise: it depends only on ``(key, step counter)``, not on the state, so it
-  is computed ahead in blocks of steps with the very numpy code of
+  is computed ahead in blocks of steps (64 at a reset, with the desired image's, then
+  doubling up to 512) with the very numpy code of
   :meth:`ParkingSim._measure` (:func:`vservo_gym.noise.uniform32`, float32 ``log``,
   ``sqrt``, ``cos``, ``sin``), which gives the same float32 values as the batched path
   (numpy's float32 transcendentals are not correctly rounded, so a float64 ``math``
