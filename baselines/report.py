@@ -457,21 +457,31 @@ Time to success, and the fraction of steps in which fewer than 3 features were m
 _NB_OTHER = """display(Markdown(report._table(rows, "time_to_success_s", 1)))
 display(Markdown(report._table(rows, "frac_lt3_visible", 2)))"""
 
-_NB_READ_MD = """## 7. Reading
+_NB_READ_MD = """## 7. Reading (of the committed full grid, `results/compare`, 100 episodes per cell)
 
-See `results/compare/summary.md` for the full tables with CIs. The points to look for:
-
-* **Noise.** The analytic policy's estimator is near the Cramer-Rao bound at 0.3 px, but its
-  time-varying controller amplifies noise as `e^{alpha t}` grows (Remark 3); at 1-2 px
-  it is the estimator noise, not the control law, that limits success.
-* **Dropout.** Dropping features costs the analytic policy little while 3 remain, but a
-  dropped controlled point forces it onto the motion-predicted `rho` (Eqs. (11)-(14)).
-* **Narrow FOV.** Nonholonomic parking requires turning away from the target; with a narrow
-  image the features leave the image and the episode fails. A policy that learned to keep
-  the features in view can win here; the paper's controller has no visibility constraint.
-* **Learned agents** see only the image (plus their own last command), are trained at one
-  noise level unless domain-randomized, and have no explicit stop: compare their settled
-  precision, not only their success rate."""
+* **The learned agents do not beat the analytic policy anywhere yet.** The shipped `ppo`
+  is the RL developer's placeholder (49k steps; success 1-3 %, mostly timeouts: it
+  learned to keep the features in view, `frac_lt3_visible` ~0.05, but not to park), so
+  *RL vs analytic* is not yet a fair comparison: rerun `python -m baselines.compare` when
+  the trained agent (and a domain-randomized `ppo_dr`) is shipped; the CLI picks them up.
+* **Behaviour cloning fails** (`bc`, `bc_clock`: 1-5 %, its rare successes are starts
+  already near the goal), and DAgger does not rescue it (student-driven success fell
+  from 0.2 to 0.02 over two rounds). Adding the episode clock (`bc_clock`) does not help
+  either: the teacher's behaviour depends on its internal estimator/filter state and
+  the latched stop, not only on the image and time.
+* **Noise** is what limits the analytic policy in the default FOV: 0.75 at 0 px,
+  0.63 at 0.3 px, 0.4 at 1 px, 0.2 at 2 px, while the oracle (same controller, true
+  state) stays at 0.75. PBVS on the same estimate degrades in the same way: the estimate,
+  not the control law, is the bottleneck. **Dropout** costs little (up to 0.3).
+* **Field of view** is the other limit: in the narrow FOV the oracle itself drops to 0.16
+  (84 of 100 episodes end with the features lost): the paper's controller has no
+  visibility constraint. PBVS, whose path keeps the target more centred, is better there
+  (0.26-0.45 at <= 0.3 px). This is where a learned policy could win.
+* **Final precision**: without stopping on success, the analytic policy keeps the goal
+  only when the image is noise-free (settled error ~1 cm); with >= 0.3 px noise its median
+  error after 100 s is 0.4-1.9 m: the `e^{alpha t}` term of the time-varying law (Remark 3)
+  amplifies noise once the stop threshold is not reached. PBVS settles within 3-13 cm
+  at every noise level. Report precision and not only the success rate."""
 
 
 def build_notebook(path: str | Path = "notebooks/02_rl_vs_analytic.ipynb") -> Path:
