@@ -295,6 +295,7 @@ def _lm_single(theta, tx, ty, rho, pts, max_iter, near=None):
     for _ in range(max_iter):
         c, s = cos(theta), sin(theta)
         U00 = U01 = U02 = U11 = U12 = U22 = g0 = g1 = g2 = 0.0
+        T00 = T01 = T02 = T11 = T12 = T22 = h0 = h1 = h2 = 0.0
         Wd = []
         l1 = 1.0 + lam
         l9 = lam * 1e-9
@@ -321,24 +322,24 @@ def _lm_single(theta, tx, ty, rho, pts, max_iter, near=None):
             g0 += Jy0 * ry + Jz0 * rz
             g1 += Jy1 * ry + Jz1 * rz
             g2 += Jy2 * ry
-            if fr:  # w.r.t. rho_j
+            if fr:  # w.r.t. rho_j, eliminated by the Schur complement
                 TI = tx * iD
                 Jry = ty * iD - yh * TI
                 Jrz = -(zh * TI)
-                Wd.append((j, Jy0 * Jry + Jz0 * Jrz, Jy1 * Jry + Jz1 * Jrz, Jy2 * Jry,
-                           Jry * ry + Jrz * rz, (Jry * Jry + Jrz * Jrz) * l1 + l9))
-        T00 = T01 = T02 = T11 = T12 = T22 = h0 = h1 = h2 = 0.0
-        for _j, W0, W1, W2, gr, Vd in Wd:
-            v0, v1, v2 = W0 / Vd, W1 / Vd, W2 / Vd
-            T00 += v0 * W0
-            T01 += v0 * W1
-            T02 += v0 * W2
-            T11 += v1 * W1
-            T12 += v1 * W2
-            T22 += v2 * W2
-            h0 += v0 * gr
-            h1 += v1 * gr
-            h2 += v2 * gr
+                W0, W1, W2 = Jy0 * Jry + Jz0 * Jrz, Jy1 * Jry + Jz1 * Jrz, Jy2 * Jry
+                gr = Jry * ry + Jrz * rz
+                Vd = (Jry * Jry + Jrz * Jrz) * l1 + l9
+                Wd.append((j, W0, W1, W2, gr, Vd))
+                v0, v1, v2 = W0 / Vd, W1 / Vd, W2 / Vd
+                T00 += v0 * W0
+                T01 += v0 * W1
+                T02 += v0 * W2
+                T11 += v1 * W1
+                T12 += v1 * W2
+                T22 += v2 * W2
+                h0 += v0 * gr
+                h1 += v1 * gr
+                h2 += v2 * gr
         S00 = U00 - T00 + lam * (U00 + 1e-9)
         S01, S02 = U01 - T01, U02 - T02
         S11 = U11 - T11 + lam * (U11 + 1e-9)
@@ -513,6 +514,8 @@ def _s0(a: np.ndarray) -> np.ndarray:
     """Sum over points (axis 0) adding the rows in order, as the scalar path does (numpy
     switches to pairwise summation when the array has a single column)."""
     if a.shape[1] != 1:
+        if a.shape[0] >= 8 and not a.flags.c_contiguous:  # pairwise on F order as well
+            a = np.ascontiguousarray(a)
         return a.sum(0)
     acc = 0.0
     for v in a[:, 0].tolist():
@@ -607,7 +610,7 @@ def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter, near=None):
     if act.size == 0 or max_iter <= 0:
         return th_o, tx_o, ty_o, rho_o, cost_o, conv_o
     full = act.size == B
-    sub = (lambda a_: a_) if full else (lambda a_: a_[:, act])  # noqa: E731
+    sub = (lambda a_: a_) if full else (lambda a_: a_.take(act, axis=1))  # noqa: E731
     th, txa, tya, cst = th_o[act], tx_o[act], ty_o[act], cost_o[act]
     rh, Y, Z, YS, ZS, VIS, FR = (sub(a_) for a_ in (rho_o, y, z, ys, zs, vis, free))
     if full:
@@ -701,7 +704,7 @@ def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter, near=None):
             th, txa, tya, cst, lam = th[keep], txa[keep], tya[keep], cst[keep], lam[keep]
             if near is not None:
                 n0, n1, n2 = n0[keep], n1[keep], n2[keep]
-            rh, Y, Z, YS, ZS, VIS, FR = (a_[:, keep] for a_ in (rh, Y, Z, YS, ZS, VIS, FR))
+            rh, Y, Z, YS, ZS, VIS, FR = (a_.compress(keep, axis=1) for a_ in (rh, Y, Z, YS, ZS, VIS, FR))
     return th_o, tx_o, ty_o, rho_o, cost_o, conv_o
 
 
@@ -728,7 +731,7 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
     if g.size == 0:
         return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason)
     # from here on: the rows with at least two usable points
-    y, z, ys, zs, vis, use = (a_[:, g] for a_ in (y, z, ys, zs, vis, use))
+    y, z, ys, zs, vis, use = (a_.take(g, axis=1) for a_ in (y, z, ys, zs, vis, use))
     n_vis, n_use, prev_g, has_prev_g = n_vis[g], n_use[g], prev[g], has_prev[g]
     G = g.size
     col = np.arange(G)
@@ -743,8 +746,8 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
 
     def rot_fit(rows):
         # (the previous code let invisible points add cos(0) = 1 to the sum: a bias to 0)
-        v = vis[:, rows]
-        ang = np.where(v, _vm(math.atan, y[:, rows]) - _vm(math.atan, ys[:, rows]), 0.0)
+        v = vis.take(rows, axis=1)
+        ang = np.where(v, _vm(math.atan, y.take(rows, axis=1)) - _vm(math.atan, ys.take(rows, axis=1)), 0.0)
         return _vm(math.atan2, _s0(np.where(v, np.sin(ang), 0.0)),
                    _s0(np.where(v, np.cos(ang), 0.0)))
 
@@ -757,8 +760,8 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
     pure_rot = np.zeros(G, bool)
     tw = np.flatnonzero(two)
     if tw.size:
-        u = use[:, tw]
-        yt, yst = y[:, tw], ys[:, tw]
+        u = use.take(tw, axis=1)
+        yt, yst = y.take(tw, axis=1), ys.take(tw, axis=1)
         rng_y = np.where(u, yt, -np.inf).max(0) - np.where(u, yt, np.inf).min(0)
         rng_ys = np.where(u, yst, -np.inf).max(0) - np.where(u, yst, np.inf).min(0)
         a_, b_, c_ = a2[tw], b2[tw], c2[tw]
@@ -777,7 +780,7 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
     if rk.size:
         theta_rot[rk] = rot_fit(rk)
         rc = _cost_vec(theta_rot[rk], np.zeros(rk.size), np.zeros(rk.size), np.ones((N, rk.size)),
-                       y[:, rk], z[:, rk], ys[:, rk], zs[:, rk], vis[:, rk])
+                       y.take(rk, axis=1), z.take(rk, axis=1), ys.take(rk, axis=1), zs.take(rk, axis=1), vis.take(rk, axis=1))
         pr = np.sqrt(rc / np.maximum(2 * n_vis[rk], 1)) < o.noise_tol
         pure_rot[rk] = pr
         theta_cf[rk[pr]] = theta_rot[rk[pr]]
@@ -787,7 +790,7 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
     if ok.size == 0:
         return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason)
     if ok.size < G:  # keep the answered rows only
-        sel = lambda a_: a_[..., ok]  # noqa: E731
+        sel = lambda a_: a_.take(ok, axis=-1)  # noqa: E731
         y, z, ys, zs, vis, use, q, free, order = map(sel, (y, z, ys, zs, vis, use, q, free, order))
         r0, theta0, ratio, theta_mn, theta_cf, root_far, theta_rot, pure_rot, two, st, n_vis, \
             n_use, prev_g, has_prev_g = map(sel, (r0, theta0, ratio, theta_mn, theta_cf, root_far,
@@ -808,8 +811,8 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
                 more = np.flatnonzero(n_use[d] > k + 1)
                 if more.size:
                     dk = d[more]
-                    thk[more] = _cf_vec(order[min(k, N - 1), dk], y[:, dk], ys[:, dk], q[:, dk],
-                                        use[:, dk])[0]
+                    thk[more] = _cf_vec(order[min(k, N - 1), dk], y.take(dk, axis=1), ys.take(dk, axis=1), q.take(dk, axis=1),
+                                        use.take(dk, axis=1))[0]
                 starts.append(thk)
             rot = theta_rot[d].copy()
             miss = np.flatnonzero(np.isnan(rot) & ~two[d])
@@ -825,7 +828,7 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
             cost_s = np.full((S, d.size), np.inf)
             if rows.size:
                 ts = th_s[ks, js]
-                sub = lambda a_: a_[:, rows]  # noqa: E731
+                sub = lambda a_: a_.take(rows, axis=1)  # noqa: E731
                 Y, Z, YS, ZS, VIS, USE, Q, FREE = map(sub, (y, z, ys, zs, vis, use, q, free))
                 tx_s, ty_s, rho_s = _init_vec(ts, Y, YS, Q, USE, r0[rows])
                 ts, tx_s, ty_s, rho_s, c_s, _ = _lm_vec(ts, tx_s, ty_s, rho_s, Y, Z, YS, ZS, VIS,
@@ -845,7 +848,7 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
                     rho[:, db] = rho_s[:, pb]
         fail = np.flatnonzero(~np.isfinite(cost))
         if fail.size:
-            sub = lambda a_: a_[..., fail]  # noqa: E731
+            sub = lambda a_: a_.take(fail, axis=-1)  # noqa: E731
             tf = theta_cf[fail]
             txf, tyf, rhof = _init_vec(tf, *map(sub, (y, ys, q, use, r0)))
             theta[fail], tx[fail], ty[fail], rho[:, fail] = tf, txf, tyf, rhof
