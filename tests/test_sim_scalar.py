@@ -8,7 +8,8 @@ from vservo_gym import noise
 from vservo_gym.camera import CameraIntrinsics
 from vservo_gym.scenes import EXPERIMENT_CAMERA, PAPER_CAMERA, RandomSceneSpec, make_scene, sample_random_points
 from vservo_gym.sim import ParkingConfig, ParkingSim, wrap_angle
-from vservo_gym.sim_scalar import ScalarParkingSim, bits, hypot, sample_random_points1, uniform, uniform32, wrap
+from vservo_gym.scalar_twins import bits, sample_random_points1, uniform, uniform32, wrap
+from vservo_gym.sim_scalar import ScalarParkingSim
 
 STATE = ("pose", "command", "steps", "lost", "key", "potential", "desired", "features", "visible", "in_fov",
          "_nearest_x", "_Px", "_Py", "_Pz")
@@ -36,9 +37,6 @@ def test_hash_and_uniforms_match_noise_module():
 
 def test_libm_transcriptions():
     rng = np.random.default_rng(1)
-    x = np.concatenate([rng.normal(0, 3, 20000), [0.0, -0.0, 1e-310, 5e-324, 1e200, -7.5]])
-    y = np.concatenate([rng.normal(0, 3, 20000), [0.0, 2.0, 3e-310, 1.0, 1e-200, 7.5]])
-    bitwise_equal(np.hypot(x, y), np.array([hypot(a, b) for a, b in zip(x.tolist(), y.tolist())]), "hypot")
     a = np.concatenate([rng.uniform(-50, 50, 20000), [np.pi, -np.pi, 3 * np.pi, 0.0, -0.0]])
     bitwise_equal(wrap_angle(a), np.array([wrap(v) for v in a.tolist()]), "wrap")
 
@@ -173,14 +171,12 @@ def test_scalar_views_and_batched_step_on_scalar_sim():
 
 
 def test_numpy_fallbacks_stay_exact(monkeypatch):
-    """Where math.cos/sin or the glibc hypot transcription disagree with numpy (another
-    libm), sim_scalar calls numpy on the scalars; that path must be exact too."""
+    """Where math.cos/sin disagree with numpy (another libm), sim_scalar calls numpy on
+    the scalars; that path must be exact too."""
     import vservo_gym.sim_scalar as ss
 
     monkeypatch.setattr(ss, "_cos", lambda a: float(np.cos(a)))
     monkeypatch.setattr(ss, "_sin", lambda a: float(np.sin(a)))
-    monkeypatch.setattr(ss, "hypot", lambda a, b: float(np.hypot(a, b)))
-    monkeypatch.setattr(ss, "_INLINE_HYPOT", False)
     cfg = ParkingConfig.from_kwargs(scene="random", dropout=0.1, camera_offset=0.1)
     ref, scal = ParkingSim(cfg, 1), ScalarParkingSim(cfg)
     ref.reset_env(0, np.random.default_rng(9))

@@ -238,7 +238,8 @@ class ParkingSim:
     # ----------------------------------------------------------------- errors
     def errors(self) -> tuple[np.ndarray, np.ndarray]:
         """True position error (m) and wrapped heading error (rad) of every env."""
-        return np.hypot(self.pose[:, 0], self.pose[:, 1]), wrap_angle(self.pose[:, 2])
+        x, y = self.pose[:, 0], self.pose[:, 1]
+        return np.sqrt(x * x + y * y), wrap_angle(self.pose[:, 2])
 
     def _potential(self, pos_err: np.ndarray, head_err: np.ndarray) -> np.ndarray:
         return pos_err + self.cfg.heading_weight * np.abs(head_err)

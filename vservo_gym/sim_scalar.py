@@ -29,11 +29,11 @@ Exactness.  ``step1`` reproduces the batched step operation by operation, in the
 order and precision, so trajectories are bit-identical to ``ParkingSim(config, 1)``
 (and hence to the vector env):
 
-* kinematics, projection, reward: float64 arithmetic in the same order; ``math.sin``,
-  ``math.cos`` are checked at import against ``np.sin``/``np.cos`` and ``np.hypot`` is
-  replaced by a transcription of glibc's ``hypot`` (``math.hypot`` rounds differently in
-  ~0.6 % of cases), also checked; on a platform where a check fails the numpy function
-  is called on the scalar instead (slower, still exact);
+* kinematics, projection, reward: float64 arithmetic in the same order (the position
+  error is ``sqrt(x*x + y*y)`` on both sides, not ``hypot``, whose libm and Python
+  versions round differently); ``math.sin``, ``math.cos`` are checked at import against
+  ``np.sin``/``np.cos``, and where they differ the numpy function is called on the scalar
+  instead (slower, still exact);
 * measurement noise: it depends only on ``(key, step counter)``, not on the state, so it
   is computed ahead in blocks of steps (64 at a reset, with the desired image's, then
   doubling up to 512) with the very numpy code of
@@ -51,174 +51,18 @@ from typing import Any
 import numpy as np
 
 from . import noise
+from .scalar_twins import bits, cos as _cos, sample_random_points1, sin as _sin, uniform, uniform32, wrap
+from . import sim as _batched
 from .sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 
-_DESIRED_COUNTER = 0xFFFFFFFF  # ParkingSim's counters of the episode's one-off draws
-_JITTER_COUNTER = 0xFFFFFFFE
 _FIRST_BLOCK = 64  # steps of noise computed ahead at a reset (doubling up to _MAX_BLOCK)
 _MAX_BLOCK = 512
 
-__all__ = ["ScalarParkingSim", "hypot", "wrap", "bits", "uniform", "uniform32"]
+__all__ = ["ScalarParkingSim"]
 
-_MASK = 0xFFFFFFFF
 _PI = math.pi
 _TWO_PI = 2 * math.pi
-
-
-# --------------------------------------------------------------------------- hash (reference)
-def _fmix32(h: int) -> int:
-    h ^= h >> 16
-    h = (h * 0x85EBCA6B) & _MASK
-    h ^= h >> 13
-    h = (h * 0xC2B2AE35) & _MASK
-    h ^= h >> 16
-    return h
-
-
-def bits(key: tuple[int, int], counter: int, n: int) -> list[int]:
-    """Pure-Python :func:`vservo_gym.noise._bits` for one env: ``n`` uint32 hashes."""
-    base = _fmix32(((counter & _MASK) * 0x27D4EB2F & _MASK) ^ key[0]) ^ key[1]
-    return [_fmix32((base + k * 0x9E3779B9) & _MASK) for k in range(n)]
-
-
-def uniform(key: tuple[int, int], counter: int, n: int) -> list[float]:
-    """Pure-Python :func:`vservo_gym.noise.uniform` (float64, exact)."""
-    return [(b >> 8) * (1.0 / 16777216.0) + (0.5 / 16777216.0) for b in bits(key, counter, n)]
-
-
-def uniform32(key: tuple[int, int], counter: int, n: int) -> list[float]:
-    """Pure-Python :func:`vservo_gym.noise.uniform32`: the float32 values as floats.
-    ``(k + 0.5)`` is rounded to float32 (24 bits: ties to even for ``k >= 2**23``)."""
-    out = []
-    for b in bits(key, counter, n):
-        k = b >> 8
-        v = k + 0.5 if k < 0x800000 else float(k + (k & 1))  # round-half-even to 24 bits
-        out.append(v * (1.0 / 16777216.0))
-    return out
-
-
-# --------------------------------------------------------------------------- random scene
-_SCENE_COUNTER = 0xFFFFFFF0  # scenes._SCENE_COUNTER
-
-
-def sample_random_points1(key: tuple[int, int], n_features: int, spec, camera, min_depth: float, batch: int = 4):
-    """:func:`vservo_gym.scenes.sample_random_points` for one key, in scalars: the same
-    candidates (counter ``_SCENE_COUNTER - k``, ``batch`` per counter, ``3N + 3`` uniforms
-    each), the same visibility test (pixels, margins) at the goal and at the start, the
-    same first accepted candidate.  Returns ``(points [(x, y, z)] * N, (x, y, h))``."""
-    N = n_features
-    lo = (spec.x_range[0], spec.y_range[0], spec.z_range[0])
-    span = (spec.x_range[1] - lo[0], spec.y_range[1] - lo[1], spec.z_range[1] - lo[2])
-    slo = (spec.start_x[0], spec.start_y[0], spec.start_h[0])
-    sspan = (spec.start_x[1] - slo[0], spec.start_y[1] - slo[1], spec.start_h[1] - slo[2])
-    mah = spec.min_abs_height
-    fu, fv, u0, v0 = camera.fu, camera.fv, camera.u0, camera.v0
-    mu, mv = camera.margin_px
-    u_hi, v_hi = camera.width - mu, camera.height - mv
-    per = 3 * N + 3
-    k0, k1 = key
-    for k in range(max(1, -(-spec.max_tries // batch))):
-        counter = (_SCENE_COUNTER - k) & _MASK
-        base = _fmix32((counter * 0x27D4EB2F & _MASK) ^ k0) ^ k1
-        for b in range(batch):
-            u = [(_fmix32((base + j * 0x9E3779B9) & _MASK) >> 8) * (1.0 / 16777216.0) + (0.5 / 16777216.0)
-                 for j in range(b * per, (b + 1) * per)]
-            pts = []
-            for i in range(N):
-                px = lo[0] + span[0] * u[3 * i]
-                py = lo[1] + span[1] * u[3 * i + 1]
-                pz = lo[2] + span[2] * u[3 * i + 2]
-                if abs(pz) < mah:
-                    pz = (1.0 if pz >= 0 else -1.0) * mah
-                pts.append((px, py, pz))
-            start = (slo[0] + sspan[0] * u[3 * N], slo[1] + sspan[1] * u[3 * N + 1], slo[2] + sspan[2] * u[3 * N + 2])
-            ok = True
-            for x, y, h in ((0.0, 0.0, 0.0), start):  # camera.points_in_camera, normalize, in_field_of_view
-                c, s = _cos(h), _sin(h)
-                for px, py, pz in pts:
-                    dx, dy = px - x, py - y
-                    X = c * dx + s * dy
-                    Y = -s * dx + c * dy
-                    inv = 1.0 / X if X > 0 else 0.0
-                    uu = u0 - fu * (Y * inv)
-                    vv = v0 - fv * (pz * inv)
-                    if not (X > min_depth and uu >= mu and uu <= u_hi and vv >= mv and vv <= v_hi):
-                        ok = False
-                        break
-                if not ok:
-                    break
-            if ok:
-                return pts, start
-    raise ValueError(
-        f"random scene: no draw in {spec.max_tries} tries had all {n_features} points visible at the goal "
-        "and at the start; widen the image or narrow RandomSceneSpec"
-    )
-
-
-# --------------------------------------------------------------------------- libm
-_SCALE = 2.0**-600
-_LARGE = 2.0**511
-_TINY = 2.0**-459
-_EPS = 2.0**-54
-
-
-def _kernel(ax: float, ay: float) -> float:
-    h = math.sqrt(ax * ax + ay * ay)
-    if h <= 2.0 * ay:
-        delta = h - ay
-        t1 = ax * (2.0 * delta - ax)
-        t2 = (delta - 2.0 * (ax - ay)) * delta
-    else:
-        delta = h - ax
-        t1 = 2.0 * delta * (ax - 2.0 * ay)
-        t2 = (4.0 * delta - ay) * ay + delta * delta
-    return h - (t1 + t2) / (2.0 * h)
-
-
-def _glibc_hypot(x: float, y: float) -> float:
-    """glibc >= 2.35 ``hypot`` (non-FMA build), which ``np.hypot`` calls on Linux."""
-    if not (math.isfinite(x) and math.isfinite(y)):
-        return math.inf if (math.isinf(x) or math.isinf(y)) else x + y
-    x, y = abs(x), abs(y)
-    ax, ay = (y, x) if x < y else (x, y)
-    if ax > _LARGE:
-        if ay <= ax * _EPS:
-            return ax + ay
-        return _kernel(ax * _SCALE, ay * _SCALE) / _SCALE
-    if ay < _TINY:
-        if ax >= ay / _EPS:
-            return ax + ay
-        return _kernel(ax / _SCALE, ay / _SCALE) * _SCALE
-    if ay <= ax * _EPS:
-        return ax + ay
-    return _kernel(ax, ay)
-
-
-def _agrees(f, g, *args: np.ndarray) -> bool:
-    ref = g(*args)
-    return all(f(*(float(a[i]) for a in args)) == ref[i] for i in range(ref.size))
-
-
-def _calibrate():
-    """The scalar functions that equal numpy's float64 ``cos``, ``sin``, ``hypot`` here."""
-    rng = np.random.default_rng(12345)
-    x = np.concatenate([rng.uniform(-8, 8, 1500), rng.uniform(-1e-3, 1e-3, 300), rng.uniform(-400, 400, 300),
-                        [0.0, -0.0, 1e-300, 2.0**-500, 3.0, 4.0, 1e300]])
-    y = np.concatenate([rng.uniform(-8, 8, 1500), rng.uniform(-8, 8, 300), rng.uniform(-1e-9, 1e-9, 300),
-                        [0.0, 1.0, 1e-300, 2.0**-520, 4.0, 3.0, 1e299]])
-    cos = math.cos if _agrees(math.cos, np.cos, x) else (lambda a: float(np.cos(a)))
-    sin = math.sin if _agrees(math.sin, np.sin, x) else (lambda a: float(np.sin(a)))
-    hyp = _glibc_hypot if _agrees(_glibc_hypot, np.hypot, x, y) else (lambda a, b: float(np.hypot(a, b)))
-    return cos, sin, hyp
-
-
-_cos, _sin, hypot = _calibrate()
-_INLINE_HYPOT = hypot is _glibc_hypot  # step1 inlines its common case
-
-
-def wrap(a: float) -> float:
-    """:func:`vservo_gym.sim.wrap_angle` of a float (Python's ``%`` is numpy's ``remainder``)."""
-    return (a + _PI) % _TWO_PI - _PI
+_DESIRED_COUNTER, _JITTER_COUNTER = int(_batched._DESIRED_COUNTER), int(_batched._JITTER_COUNTER)
 
 
 # --------------------------------------------------------------------------- the simulator
@@ -306,7 +150,7 @@ class ScalarParkingSim(ParkingSim):
         pf, pv = g("_np_pending")
         self._pfeat, self._pvis = pf[0].ravel().tolist(), pv[0].tolist()
         self._set_desired(g("_npdesired")[0].copy())
-        self._pos = hypot(self._x, self._y)
+        self._pos = math.sqrt(self._x * self._x + self._y * self._y)
         self._head = wrap(self._h)
         d["_scalar_ok"] = True
 
@@ -472,7 +316,7 @@ class ScalarParkingSim(ParkingSim):
         ny, nz, keep = self._noise_rows(0)
         self._feat, self._vis, self._fov = feat, vis, _ = self._measure1(x, y, h, ny, nz, keep)[:3]
         self._pfeat, self._pvis = (feat, vis) if self._latency else (self._pfeat, self._pvis)
-        self._pos = pos = hypot(x, y)
+        self._pos = pos = math.sqrt(x * x + y * y)
         self._head = head = wrap(h)
         self._pot = pos + cfg.heading_weight * abs(head)
 
@@ -575,19 +419,7 @@ class ScalarParkingSim(ParkingSim):
         else:
             self._feat, self._vis = feat, vis
         # errors, termination, reward
-        ax, ay = abs(x), abs(y)  # hypot(x, y), its common case inlined
-        if ax < ay:
-            ax, ay = ay, ax
-        if _INLINE_HYPOT and ax <= _LARGE and ay >= _TINY and ay > ax * _EPS:
-            pos = math.sqrt(ax * ax + ay * ay)
-            if pos <= 2.0 * ay:
-                delta = pos - ay
-                pos -= (ax * (2.0 * delta - ax) + (delta - 2.0 * (ax - ay)) * delta) / (2.0 * pos)
-            else:
-                delta = pos - ax
-                pos -= (2.0 * delta * (ax - 2.0 * ay) + ((4.0 * delta - ay) * ay + delta * delta)) / (2.0 * pos)
-        else:
-            pos = hypot(x, y)
+        pos = math.sqrt(x * x + y * y)  # as ParkingSim.errors: sqrt is correctly rounded in both
         self._pos = pos
         self._head = head = (h + _PI) % _TWO_PI - _PI
         ahead = abs(head)
