@@ -171,3 +171,60 @@ def test_crlb_properties():
     J = pixel_jacobian(P8, pose, 700, 700)
     F = J.T @ J / 0.09
     assert np.sqrt(np.linalg.pinv(F, rcond=1e-12)[0, 0]) == pytest.approx(b8, rel=1e-5)
+
+
+def _noisy_batch(rng, B, N, sigma_px):
+    P = np.stack([_scene(rng, N) for _ in range(B)])
+    poses = np.stack([_pose(rng) for _ in range(B)])
+    m, _ = normalize(points_in_camera(P, poses))
+    ms, _ = normalize(P)
+    return m + rng.normal(0, sigma_px / 700, m.shape), ms + rng.normal(0, sigma_px / 700, ms.shape), poses
+
+
+@pytest.mark.parametrize("N", [3, 4, 8, 12])
+def test_scalar_and_vectorised_paths_agree(N):
+    """The single call (Python floats) and the batched code (numpy) do the same operations in
+    the same order: equal results, also with hidden points, prev_theta and heavy noise."""
+    rng = np.random.default_rng(10 + N)
+    B = 40  # above the small-batch size, so the vectorised code runs
+    for sigma in (0.3, 1.5):
+        m, ms, poses = _noisy_batch(rng, B, N, sigma)
+        vis = rng.random((B, N)) > 0.15
+        prev = np.where(rng.random(B) > 0.5, -poses[:, 2] + 0.02, np.nan)
+        b = estimate_motion_batch(m, ms, vis, prev)
+        for k in range(B):
+            e = estimate_motion(m[k], ms[k], vis[k], None if np.isnan(prev[k]) else prev[k])
+            assert e.status == STATUS_NAMES[b.status[k]] and e.ref_index == b.ref_index[k]
+            assert abs(e.theta - b.theta[k]) < 1e-12
+            np.testing.assert_allclose(e.t_scaled, b.t_scaled[k], atol=1e-12)
+            np.testing.assert_allclose(e.depth_ratios, b.depth_ratios[k], atol=1e-10)
+            assert e.residual == pytest.approx(b.residual[k], rel=1e-9, abs=1e-15)
+
+
+def test_small_batches_and_many_points():
+    """Batches of a few rows (scalar path row by row) equal the same rows in a large batch;
+    many points (batched code with B = 1 behind the single call) equal the batch too."""
+    rng = np.random.default_rng(21)
+    m, ms, _ = _noisy_batch(rng, 30, 5, 0.3)
+    big = estimate_motion_batch(m, ms)
+    small = estimate_motion_batch(m[:3], ms[:3])
+    np.testing.assert_allclose(small.theta, big.theta[:3], atol=1e-12)
+    np.testing.assert_array_equal(small.status, big.status[:3])
+    m, ms, _ = _noisy_batch(rng, 12, 60, 0.3)
+    b = estimate_motion_batch(m, ms)
+    for k in (0, 5):
+        assert abs(estimate_motion(m[k], ms[k]).theta - b.theta[k]) < 1e-12
+
+
+def test_pure_rotation_with_hidden_points():
+    """The pure-rotation fit uses the visible points only (hidden rows must not pull it to 0)."""
+    rng = np.random.default_rng(22)
+    P = _scene(rng, 6)
+    m, ms, _ = _obs(P, np.array([0.0, 0.0, 0.25]))
+    vis = np.array([True, True, False, True, True, False])
+    for refine in (False, True):
+        e = estimate_motion(m, ms, vis, refine=refine)
+        assert e.status == "ok" and abs(e.theta + 0.25) < 1e-12
+        b = estimate_motion_batch(np.repeat(m[None], 20, 0), np.repeat(ms[None], 20, 0),
+                                  np.repeat(vis[None], 20, 0), refine=refine)
+        np.testing.assert_allclose(b.theta, e.theta, atol=1e-12)
