@@ -90,7 +90,7 @@ def main(argv=None) -> None:
     cv_trials = min(trials, 40 if a.quick else 150)
     rng = np.random.default_rng(20110401)
     if a.timing_only:
-        timing(rng, quick=a.quick, with_reference=not a.no_reference)
+        timing(quick=a.quick, with_reference=not a.no_reference)
         return
     scenes = [("N=2", "general", 2), ("N=3", "general", 3), ("N=4", "general", 4),
               ("N=8", "general", 8), ("floor N=6", "floor", 6), ("wall N=6", "wall", 6)]
@@ -135,7 +135,7 @@ def main(argv=None) -> None:
     for r in rows:
         print("| " + " | ".join(str(x) for x in r) + " |")
 
-    timing(rng, quick=a.quick, with_reference=not a.no_reference)
+    timing(quick=a.quick, with_reference=not a.no_reference)
 
 
 #: the estimator before the speed work (single call = batched code with B = 1), for speedups
@@ -174,11 +174,12 @@ def _best_us(fn, reps, rounds):
     return 1e6 * best
 
 
-def timing(rng, quick=False, with_reference=True) -> None:
+def timing(quick=False, with_reference=True, seed=4) -> None:
     """Time per call, single (N = 4, refined) and batched (B = 1000, per estimate), at 0.3 px,
     with the ratio to the targets and the speedup over the reference implementation measured
     in the same process, interleaved round by round (the machine may be shared)."""
     B = 1000
+    rng = np.random.default_rng(seed)  # the same scenes with and without the accuracy table
     Ps, poses = make_trials(rng, "general", 4, B)
     m, ms = observe(rng, Ps, poses, 0.3)
     impls = [("current", sys.modules[estimate_motion.__module__])]
