@@ -63,7 +63,6 @@ import dataclasses
 import json
 import os
 import sys
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass
@@ -74,13 +73,14 @@ import numpy as np
 
 import gymnasium as gym
 import vservo_gym  # noqa: F401  (registers the envs)
+from vservo_gym.atomic import write_text
 from vservo_gym.camera import normalize, points_in_camera
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig
 
 __all__ = [
     "SEED_BASE", "NARROW_MARGIN_PX", "GRIDS", "BUILTIN_POLICIES", "METRICS", "Cell", "grid_cells",
     "CellBatch", "BatchOracle", "available_agents", "make_policy", "run_policy", "bootstrap_ci",
-    "cell_metrics", "run_comparison", "atomic_write_text", "main",
+    "cell_metrics", "run_comparison", "main",
 ]
 
 SEED_BASE = 20_000_000  #: episode k of every cell uses seed SEED_BASE + k (no training used these)
@@ -434,24 +434,6 @@ def cell_metrics(ep: dict[str, np.ndarray], n_boot: int = 1000, seed: int = 0) -
 
 
 # ----------------------------------------------------------------------------- files
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and
-    ``os.replace``, so that a reader never sees half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 # ----------------------------------------------------------------------------- driver
 def run_comparison(
     policies: Sequence[str] | None = None,

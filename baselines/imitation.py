@@ -34,8 +34,6 @@ import argparse
 import dataclasses
 import io
 import json
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -44,6 +42,7 @@ import numpy as np
 
 import gymnasium as gym
 import vservo_gym  # noqa: F401
+from vservo_gym.atomic import write_bytes
 
 from baselines.common import CommandTracker, ObsSpec
 
@@ -121,16 +120,7 @@ class BCAgent:
         torch.save({"state_dict": self.net.state_dict(), "hidden": self.meta.get("hidden", [128, 128]), "clock": self.clock,
                     "spec": dataclasses.asdict(self.spec), "mean": self.mean, "std": self.std,
                     "meta": json.loads(json.dumps(self.meta, default=str))}, buf)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(buf.getvalue())
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        write_bytes(path, buf.getvalue())
         return path
 
 

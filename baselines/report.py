@@ -11,14 +11,13 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from baselines.compare import BUILTIN_POLICIES, METRICS, atomic_write_text
+from baselines.compare import BUILTIN_POLICIES, METRICS
+from vservo_gym.atomic import save_figure, write_text
 
 __all__ = ["CSV_COLUMNS", "write_all", "rows_to_csv", "read_csv", "markdown_summary", "findings",
            "plot_success", "plot_trajectories", "build_notebook", "main"]
@@ -191,20 +190,6 @@ def markdown_summary(result: dict[str, Any]) -> str:
 
 
 # ----------------------------------------------------------------------------- plots
-def _atomic_savefig(fig: Any, path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=90)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 def plot_success(rows: Sequence[dict[str, Any]], out_dir: str | Path, x: str = "noise_px") -> Path:
     """Success rate vs ``x`` (``noise_px`` or ``dropout``) per policy with 95 % CI bars; one
     panel per value of the other factor and FOV."""
@@ -243,7 +228,7 @@ def plot_success(rows: Sequence[dict[str, Any]], out_dir: str | Path, x: str = "
                 ax.set_ylabel("success rate")
     axes[0, -1].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
-    path = _atomic_savefig(fig, Path(out_dir) / f"success_vs_{'noise' if x == 'noise_px' else 'dropout'}.png")
+    path = save_figure(fig, Path(out_dir) / f"success_vs_{'noise' if x == 'noise_px' else 'dropout'}.png", dpi=90)
     plt.close(fig)
     return path
 
@@ -303,7 +288,7 @@ def plot_trajectories(result: dict[str, Any], out_dir: str | Path, policies: Seq
     if cell is not None:
         fig.suptitle(f"Same episodes, {cell.label}", fontsize=10)
     fig.tight_layout()
-    path = _atomic_savefig(fig, Path(out_dir) / "trajectories.png")
+    path = save_figure(fig, Path(out_dir) / "trajectories.png", dpi=90)
     plt.close(fig)
     return path
 
@@ -335,7 +320,7 @@ def plot_precision(rows: Sequence[dict[str, Any]], out_dir: str | Path) -> Path:
         ax.grid(alpha=0.3, which="both")
     axes[0, -1].legend(fontsize=7)
     fig.tight_layout()
-    path = _atomic_savefig(fig, Path(out_dir) / "precision_vs_noise.png")
+    path = save_figure(fig, Path(out_dir) / "precision_vs_noise.png", dpi=90)
     plt.close(fig)
     return path
 
@@ -344,11 +329,11 @@ def write_all(result: dict[str, Any], out: str | Path, plots: bool = True) -> li
     """``summary.csv``, ``summary.md``, ``meta.json`` and (``plots``) the PNGs in ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    files = [atomic_write_text(out / "summary.csv", rows_to_csv(result["rows"])),
-             atomic_write_text(out / "summary.md", markdown_summary(result))]
+    files = [write_text(out / "summary.csv", rows_to_csv(result["rows"])),
+             write_text(out / "summary.md", markdown_summary(result))]
     meta = {"settings": result["settings"], "policies": result["policies"], "runtime_s": result["runtime_s"],
             "timing_s": result.get("timing", {}), "cells": [c.label for c in result["cells"]]}
-    files.append(atomic_write_text(out / "meta.json", json.dumps(meta, indent=1) + "\n"))
+    files.append(write_text(out / "meta.json", json.dumps(meta, indent=1) + "\n"))
     if plots:
         files += [plot_success(result["rows"], out, "noise_px"), plot_success(result["rows"], out, "dropout"),
                   plot_precision(result["rows"], out)]
@@ -500,7 +485,7 @@ def build_notebook(path: str | Path = "notebooks/02_rl_vs_analytic.ipynb") -> Pa
         c["id"] = f"cell-{i:02d}"  # fixed ids: the build is reproducible byte for byte
     nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
                                               "language_info": {"name": "python"}})
-    return atomic_write_text(path, nbformat.writes(nb))
+    return write_text(path, nbformat.writes(nb))
 
 
 def main(argv: list[str] | None = None) -> None:

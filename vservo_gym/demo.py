@@ -28,34 +28,18 @@ import json
 import os
 import shutil
 import sys
-import tempfile
 import uuid
 from typing import Any
 
 import numpy as np
 
+from .atomic import write_bytes
+
 POLICIES = ("analytic", "oracle", "random", "zero")
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 class PolicyUnavailable(RuntimeError):
     """The requested policy cannot be built (e.g. its module is not importable)."""
-
-
-# --------------------------------------------------------------------------- atomic writes
-def _atomic_write_bytes(path: str, data: bytes) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.basename(path), dir=d)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def write_png(path: str, rgb: np.ndarray) -> None:
@@ -65,7 +49,7 @@ def write_png(path: str, rgb: np.ndarray) -> None:
     ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
     if not ok:
         raise RuntimeError(f"PNG encoding failed for {path}")
-    _atomic_write_bytes(path, buf.tobytes())
+    write_bytes(path, buf.tobytes())
 
 
 # --------------------------------------------------------------------------- policies
@@ -214,8 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         "truncated": bool(truncated),
         "files": [os.path.basename(p) for p in written],
     }
-    _atomic_write_bytes(os.path.join(args.out, "summary.json"),
-                        (json.dumps(summary, indent=2) + "\n").encode())
+    write_bytes(os.path.join(args.out, "summary.json"), (json.dumps(summary, indent=2) + "\n").encode())
     n_png = sum(p.endswith(".png") for p in written)
     extra = f", {os.path.basename(written[-1])}" if args.video and written[-1].endswith(".mp4") else ""
     print(
