@@ -4,7 +4,14 @@ Frames as in :mod:`vservo_gym.camera` (x forward, y left, z up).  The estimator 
 the paper's ``theta`` of Eq. (7), ``P = R(theta) P* + T``, which is **minus the heading**
 ``h`` of the current camera in ``F*``, and the scaled translation ``T / X_ref*``.
 
-Pipeline (all vectorised over a leading batch axis; the single-call API wraps B = 1):
+Two implementations of one algorithm: :func:`estimate_motion` (and batches of up to
+``_SINGLE_MAX_B`` rows) run a scalar path on Python floats, cheaper than numpy for one small
+problem; larger batches run a vectorised path on point-major ``(N, B)`` arrays (3x3 normal
+equations solved by Cramer's rule, finished rows dropped from the LM loop).  Both do the
+same floating-point operations in the same order, so they agree to the last bit where libm
+and numpy agree (sin, cos); see the comments at ``_s0`` and ``_vm``.
+
+Pipeline:
 
 1. Closed form, Eqs. (21)-(28): coefficients ``a_1j, b_1j, c_1j`` (22)-(24) over pairs
    ``(ref, j)``, the rank condition (28), least squares on ``[sin, cos]``, ``atan2``; the
@@ -19,6 +26,8 @@ Pipeline (all vectorised over a leading batch axis; the single-call API wraps B 
    Schur complement of the (diagonal) depth-ratio block.  LM starts from several
    ``theta`` guesses (closed forms with the three best reference points, the pure-rotation
    fit, ``prev_theta``) and keeps the lowest cost: one start leaves a heavy error tail.
+   The further starts run only where the first is doubtful (``EstimatorOptions``); one that
+   comes within ``_NEAR`` of a converged first solution is stopped (it can only repeat it).
 3. Two points (25)-(26): both roots; the one nearest ``prev_theta`` (angle-wrapped) is
    kept, or the one nearer 0 without ``prev_theta``.
 
