@@ -203,7 +203,7 @@ def predict_image(theta: np.ndarray, t_scaled: np.ndarray, depth_ratios: np.ndar
 # for N up to a few dozen points this is far cheaper than ~60 numpy calls per LM iteration.
 # Invisible points contribute exact zeros to every sum of the batched code and are dropped.
 _SINGLE_MAX_N = 48  # above this the batched numpy code (B = 1) is used
-_SINGLE_MAX_B = 8  # batches up to this size run the scalar path row by row
+_SINGLE_MAX_B = 24  # batches up to this size run the scalar path row by row (faster below ~30)
 _FTOL = 1e-10  # LM stops when the cost decreased by less than this fraction
 _NEAR = 1e-2  # a further LM start within this of the first solution (theta, t) is cut short
 # LM stopping: cost decrease below _FTOL (relative), or a step below 1e-7 in (theta, t) while
