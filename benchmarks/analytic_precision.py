@@ -6,6 +6,7 @@ within ``--pos-tol`` m and ``--head-tol`` deg, the median / p95 final errors and
 convergence time (first time after which the robot stays within the tolerances).
 
     .venv/bin/python benchmarks/analytic_precision.py --n 100 --noise 0.3
+    .venv/bin/python benchmarks/analytic_precision.py --n 100 --desired-noise 0   # off-line reference image
     .venv/bin/python benchmarks/analytic_precision.py --n 32 --plain      # the paper's plain law
 """
 from __future__ import annotations
@@ -24,13 +25,15 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--n", type=int, default=100, help="number of noise seeds (envs)")
     ap.add_argument("--seed", type=int, default=0, help="first seed")
     ap.add_argument("--noise", type=float, default=0.3, help="pixel noise (px)")
+    ap.add_argument("--desired-noise", type=float, default=None,
+                    help="pixel noise of the desired image (default: the env's, = --noise); 0 = off-line reference")
     ap.add_argument("--scene", default="paper")
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--pos-tol", type=float, default=0.01)
     ap.add_argument("--head-tol", type=float, default=0.5)
     ap.add_argument("--plain", action="store_true", help="AnalyticPolicy(paper_plain=True)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="AnalyticPolicy keyword (repeatable), e.g. --set hold_band=2.0")
+                    help="AnalyticPolicy keyword (repeatable), e.g. --set pos_hold=0.002")
     ap.add_argument("--json", help="write the summary here")
     a = ap.parse_args(argv)
     kw: dict = {"paper_plain": True} if a.plain else {}
@@ -39,18 +42,20 @@ def main(argv: list[str] | None = None) -> dict:
         kw[k] = {"true": True, "false": False, "none": None}.get(v.lower(), None) if v.lower() in (
             "true", "false", "none") else float(v)
     t0 = time.perf_counter()
+    env_kw = {} if a.desired_noise is None else {"desired_noise_px": a.desired_noise}
     r = run_precision_batch(n=a.n, seed=a.seed, noise_px=a.noise, scene=a.scene, steps=a.steps,
-                            pos_tol=a.pos_tol, head_tol_deg=a.head_tol, policy_kwargs=kw)
+                            pos_tol=a.pos_tol, head_tol_deg=a.head_tol, policy_kwargs=kw, **env_kw)
     wall = time.perf_counter() - t0
     pos, head, conv = r["position_error"], np.rad2deg(np.abs(r["heading_error"])), r["converged_time"]
     summary = {
-        "n": a.n, "noise_px": a.noise, "policy_kwargs": kw, "success": int(r["success"].sum()),
+        "n": a.n, "noise_px": a.noise, "desired_noise_px": a.desired_noise, "policy_kwargs": kw, "success": int(r["success"].sum()),
         "pos_median_mm": 1e3 * float(np.median(pos)), "pos_p95_mm": 1e3 * float(np.percentile(pos, 95)),
         "pos_max_mm": 1e3 * float(pos.max()),
         "head_median_deg": float(np.median(head)), "head_p95_deg": float(np.percentile(head, 95)),
         "head_max_deg": float(head.max()),
         "conv_time_median_s": float(np.nanmedian(conv)) if np.isfinite(conv).any() else None,
         "conv_time_p95_s": float(np.nanpercentile(conv, 95)) if np.isfinite(conv).any() else None,
+        "stopped": int(np.isfinite(r["stop_time"]).sum()),
         "stop_time_median_s": float(np.nanmedian(r["stop_time"])) if np.isfinite(r["stop_time"]).any() else None,
         "wall_s": wall,
         "failed_seeds": [int(a.seed + i) for i in np.flatnonzero(~r["success"])],

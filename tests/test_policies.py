@@ -227,16 +227,52 @@ def test_oracle_on_vector_env():
 
 
 def test_analytic_final_precision_under_noise_batched():
-    """Paper scene, 0.3 px, 16 seeds, full 100 s with terminate_on_success=False.
-
-    The desired image is measured once with the same noise, so no image-based policy can
-    end nearer than the pose that best fits it: for seeds 0-15 that pose is within
-    1 cm / 0.5 deg for 14 of 16 (seeds 14, 15 are 10.9 and 11.0 mm off).  The requested
-    15/16 is therefore not reachable on these seeds; this asserts the level reached."""
+    """Paper scene, 0.3 px, 16 seeds, full 100 s with terminate_on_success=False, noise-free
+    desired image (the off-line reference of the paper statistics target): 100/100 on seeds
+    0-99 (benchmarks/analytic_precision.py --desired-noise 0), so all 16 here."""
     import time
 
     t0 = time.perf_counter()
-    r = run_precision_batch(n=16, seed=0, noise_px=0.3)
+    r = run_precision_batch(n=16, seed=0, noise_px=0.3, desired_noise_px=0.0)
     assert time.perf_counter() - t0 < 60
-    assert r["success"].sum() >= 12
+    assert r["success"].sum() >= 15
+    assert np.isfinite(r["stop_time"]).sum() >= 15  # the stop fires
+    assert np.median(r["position_error"]) < 0.005
+
+
+def test_analytic_final_precision_noisy_desired_image():
+    """With the desired image measured once with 0.3 px, the goal itself moves: the pose that
+    best fits it is within 1 cm / 0.5 deg for 14 of seeds 0-15 (seeds 14, 15 are 10.9 and
+    11.0 mm off), so 14/16 is the bound; 92/100 on seeds 0-99 (bound 94)."""
+    r = run_precision_batch(n=16, seed=0, noise_px=0.3)
+    assert r["success"].sum() >= 13
     assert np.median(r["position_error"]) < 0.01
+
+
+def test_terminal_mechanisms_and_plain_switch():
+    """Docking / hold / stop: off under paper_plain; the stop rule validates its windows."""
+    pol = AnalyticPolicy()
+    assert pol.pos_hold == 0.003 and pol.dock_lateral == 0.003 and pol.stop_heading == 0.003
+    plain = AnalyticPolicy(paper_plain=True)
+    assert plain.pos_hold is None and plain.dock_lateral is None and plain.freeze_band is None
+    assert not plain.hold_excitation
+    with pytest.raises(ValueError, match="hold_window"):
+        AnalyticPolicy(hold_window=0)
+    with pytest.raises(ValueError, match="release_factor"):
+        AnalyticPolicy(release_factor=1.0)
+
+
+def test_hold_keeps_position_and_aligns_heading():
+    """Held (v = 0) the robot only turns with w = -k0 e0; stopped, both commands are zero."""
+    from vservo_gym.control import Gains, gains_for_sign
+
+    pol = AnalyticPolicy(dt=0.1)
+    pol._alloc(2, 3)
+    pol.held[:] = True
+    pol.stopped[1] = True
+    e = np.array([[0.01, 0.0, 0.0], [0.01, 0.0, 0.0]])
+    pol.t_f = np.zeros((2, 2))
+    G = Gains.stack([gains_for_sign(-1)] * 2)
+    u = pol._held_command(e, np.ones(2, bool), -e[:, 0], np.full(2, 80.0), G)
+    np.testing.assert_allclose(u[0], [0.0, -0.13 * 0.01])
+    np.testing.assert_allclose(u[1], [0.0, 0.0])

@@ -233,23 +233,29 @@ def servo_errors(e0: ArrayLike, rho: np.ndarray, rho_star: np.ndarray) -> np.nda
     return np.stack(np.broadcast_arrays(e0, e1, e2), axis=-1)
 
 
-def servo_command(errors: np.ndarray, t: ArrayLike, gains: Gains, eps: float = 0.01) -> np.ndarray:
+def servo_command(errors: np.ndarray, t: ArrayLike, gains: Gains, eps: float = 0.01,
+                  t_amp: ArrayLike | None = None) -> np.ndarray:
     """Eqs. (49), (52), (57) with the stop threshold of Remark 3; returns ``(..., 2)`` ``(v, w)``.
 
-    ``w = -k0 e0 + lambda exp(-alpha t)``, ``v = k1 e2 + k2 e1 exp(alpha t)``; both are zero
-    where ``||(e0, e1, e2)|| < eps`` (``r2`` amplifies noise as ``t`` grows).  The threshold
-    is not latched: control resumes if the error grows again.  Vectorized over leading axes
-    (``gains`` fields may be ``(B,)`` arrays).
+    ``w = -k0 e0 + lambda exp(-alpha t)``, ``v = k1 e2 + k2 e1 exp(alpha t_amp)``; both are zero
+    where ``||(e0, e1, e2)|| < eps`` (``r2`` amplifies noise as ``t`` grows; ``eps = 0``: never).
+    The threshold is not latched: control resumes if the error grows again.  ``t_amp`` is the
+    clock of the amplification ``exp(alpha t)`` of ``r2`` (52); ``None`` (the paper) = ``t``.
+    A caller may freeze it (Remark 3: bound the noise gain) while ``w`` keeps the running
+    clock.  Vectorized over leading axes (``gains`` fields may be ``(B,)`` arrays).
 
     >>> servo_command(np.zeros(3), 0.0, gains_for_sign(-1)).tolist()
     [0.0, 0.0]
     >>> servo_command(np.array([0.0, 0.0, 1.0]), 0.0, gains_for_sign(-1)).round(4).tolist()
     [-0.0995, 0.1]
+    >>> servo_command(np.array([0.0, 0.1, 0.0]), 10.0, gains_for_sign(-1), t_amp=0.0).round(4).tolist()
+    [-0.0105, 0.0497]
     """
     e = np.asarray(errors, dtype=float)
     t = np.asarray(t, dtype=float)
+    ta = t if t_amp is None else np.asarray(t_amp, dtype=float)
     g = gains
     w = -np.asarray(g.k0) * e[..., 0] + np.asarray(g.lam) * np.exp(-np.asarray(g.alpha) * t)
-    v = np.asarray(g.k1) * e[..., 2] + np.asarray(g.k2) * e[..., 1] * np.exp(np.asarray(g.alpha) * t)
+    v = np.asarray(g.k1) * e[..., 2] + np.asarray(g.k2) * e[..., 1] * np.exp(np.asarray(g.alpha) * ta)
     active = np.linalg.norm(e, axis=-1) >= eps
     return np.stack(np.broadcast_arrays(np.where(active, v, 0.0), np.where(active, w, 0.0)), axis=-1)

@@ -4,9 +4,13 @@
   :mod:`vservo_gym.estimation`) + the error system and controller of Sections IV-V
   (:mod:`vservo_gym.control`).
 * :class:`OraclePolicy` -- the same controller fed with the *true* heading and the
-  noise-free image of the true scene (an upper reference that cheats).
+  noise-free image of the true scene (an upper reference that cheats); in :mod:`vservo_gym.pbvs`.
 * :class:`PolarPBVSPolicy` -- classical position-based servoing in polar coordinates
-  (Aicardi et al., 1995) on the estimated pose.
+  (Aicardi et al., 1995) on the estimated pose; in :mod:`vservo_gym.pbvs`.
+
+Module layout: shared bookkeeping, the estimator adapter, :func:`select_point` and
+:func:`refine_known_structure` live in :mod:`vservo_gym.servo_base`; the precision study
+:func:`run_precision_batch` in :mod:`vservo_gym.precision`.  All are re-exported here.
 
 All take the environment's observation dict (``features`` ``(N, 2)`` or ``(B, N, 2)``,
 ``visible``, ``desired``) and return ``(action, state)`` with ``action`` ``(2,)`` or ``(B, 2)``
@@ -28,124 +32,13 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from vservo_gym.camera import normalize, points_in_camera
-from vservo_gym.control import (
-    Gains,
-    check_gains,
-    gains_for_sign,
-    rho_from_image,
-    rho_from_motion,
-    servo_command,
-    servo_errors,
-)
+from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_image, rho_from_motion, servo_command, \
+    servo_errors
+from vservo_gym.servo_base import (BatchEstimate, _default_estimator, _ServoBase, refine_known_structure,  # noqa: F401
+                                   select_point)
 
 __all__ = ["AnalyticPolicy", "OraclePolicy", "PolarPBVSPolicy", "BatchEstimate", "select_point",
-           "refine_known_structure", "run_precision_batch"]
-
-#: estimator statuses whose theta is trusted
-_GOOD = ("ok", "two_point")
-
-
-class BatchEstimate:
-    """Batched view of the estimator's output: ``theta`` ``(B,)``, ``t_scaled`` ``(B, 2)``,
-    ``ref_index`` ``(B,)``, ``depth_ratios`` ``(B, N)`` (``X_ref*/X_j*``, NaN if unknown),
-    ``ok`` ``(B,)`` (status in ``ok``/``two_point``)."""
-
-    def __init__(self, raw: Any, B: int, N: int) -> None:
-        items = raw if isinstance(raw, (list, tuple)) else None
-        get = (lambda name, default: np.array([getattr(r, name, default) for r in items], dtype=object)) \
-            if items is not None else (lambda name, default: getattr(raw, name, default))
-        self.theta = _float(get("theta", np.nan), (B,))
-        self.t_scaled = _float(get("t_scaled", np.nan), (B, 2))
-        self.ref_index = np.asarray(_float(get("ref_index", 0), (B,)), dtype=float)
-        dr = get("depth_ratios", None)
-        if dr is None or (items is not None and any(d is None for d in dr)):
-            self.depth_ratios = np.full((B, N), np.nan)
-            self.depth_ratios[np.arange(B), np.nan_to_num(self.ref_index).astype(int)] = 1.0
-        else:
-            d = _float(dr, (B, N))
-            self.depth_ratios = np.where(d > 0, d, np.nan)  # the estimator reports 0 = not estimated
-        status = np.broadcast_to(np.asarray(get("status", "ok"), dtype=object).reshape(-1), (B,))
-        # names ("ok", ...) or the batch estimator's int codes (0 = ok, 1 = two_point)
-        self.ok = np.array([s in _GOOD if isinstance(s, str) else int(s) in (0, 1) for s in status])
-        self.ok &= np.isfinite(self.theta)
-
-
-def _float(val: Any, shape: tuple[int, ...]) -> np.ndarray:
-    if isinstance(val, np.ndarray) and val.dtype == object:
-        val = np.stack([np.asarray(v, dtype=float) for v in val])
-    return np.broadcast_to(np.asarray(val, dtype=float), shape).astype(float)
-
-
-def _default_estimator(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray, prev_theta: np.ndarray) -> Any:
-    from vservo_gym import estimation  # imported lazily: it is heavy and optional for the oracle
-
-    if hasattr(estimation, "estimate_motion_batch"):
-        return estimation.estimate_motion_batch(m, m_star, visible, prev_theta)
-    return [estimation.estimate_motion(m[b], m_star[b], visible=visible[b],
-                                       prev_theta=None if np.isnan(prev_theta[b]) else float(prev_theta[b]))
-            for b in range(m.shape[0])]
-
-
-def select_point(yz: np.ndarray, yz_star: np.ndarray, visible: np.ndarray) -> int:
-    """Controlled point ``i``: visible now and in the desired image, with the largest
-    ``min(|z_i|, |z_i*|)`` -- ``rho = (y/z, 1/z)`` of Eq. (34) is best conditioned, and a
-    large ``|z|`` keeps ``|v| ~ |k1| X/|Z|`` moderate (Eq. (57)).  Falls back to the desired
-    image alone when no point qualifies.
-
-    >>> select_point(np.array([[0.1, -0.05], [0.0, -0.2]]), np.array([[0.1, -0.1], [0.0, -0.3]]), np.array([1, 1]))
-    1
-    """
-    z, zs = np.abs(yz[:, 1]), np.abs(yz_star[:, 1])
-    seen_star = np.any(yz_star != 0, axis=1)
-    score = np.where((np.asarray(visible) > 0) & seen_star, np.minimum(z, zs), -1.0)
-    if score.max() <= 0:
-        score = np.where(seen_star, zs, -1.0)
-    return int(np.argmax(score))
-
-
-class _ServoBase:
-    """Shared bookkeeping: batch handling, clocks, clipping, episode starts."""
-
-    def __init__(self, dt: float, v_max: float | None, w_max: float | None, action_space: Any) -> None:
-        if action_space is not None:
-            low, high = np.asarray(action_space.low, float), np.asarray(action_space.high, float)
-        else:
-            vm = np.inf if v_max is None else float(v_max)
-            wm = np.inf if w_max is None else float(w_max)
-            low, high = np.array([-vm, -wm]), np.array([vm, wm])
-        if not dt > 0:
-            raise ValueError(f"dt must be > 0, got {dt}")
-        self.dt, self.low, self.high = float(dt), low, high
-        self._B = 0
-
-    def reset(self) -> None:
-        """Forget all episodes: the next call starts a new one in every env."""
-        self._B = 0
-
-    def _alloc(self, B: int, N: int) -> None:
-        self._B = B
-        self.t = np.zeros(B)
-        self.index = np.zeros(B, dtype=int)
-        self._need_start = np.ones(B, dtype=bool)
-
-    def _batch(self, obs: Mapping[str, np.ndarray], episode_start: Any) -> tuple[dict[str, np.ndarray], bool]:
-        f = np.asarray(obs["features"], dtype=float)
-        single = f.ndim == 2
-        o = {k: np.asarray(obs[k])[None] if single else np.asarray(obs[k]) for k in ("features", "visible", "desired")}
-        o["features"], o["desired"] = o["features"].astype(float), o["desired"].astype(float)
-        B, N = o["features"].shape[:2]
-        if B != self._B:
-            self._alloc(B, N)
-        if episode_start is not None:
-            es = np.asarray(episode_start, dtype=bool).reshape(-1)
-            self._need_start |= np.broadcast_to(es if es.size != 1 else es[:1], (B,))
-        return o, single
-
-    def _finish(self, u: np.ndarray, single: bool, state: Any) -> tuple[np.ndarray, Any]:
-        u = np.clip(np.nan_to_num(u, nan=0.0), self.low, self.high).astype(np.float32)
-        self.t = self.t + self.dt
-        return (u[0] if single else u), state
+           "refine_known_structure", "polar_command", "run_precision_batch"]
 
 
 class AnalyticPolicy(_ServoBase):
@@ -190,23 +83,58 @@ class AnalyticPolicy(_ServoBase):
        scale is known (``sum (v dt)^2 < scale_min``), ``t`` is not filtered.  Gain 1 = off.
        In the image-error mode (``error_from_motion=False``) ``rho_gain`` filters ``rho``
        instead (rotation part predicted).
-    4. ``latch_stop`` (default True): once ``||e|| < eps`` (on the filtered error) the control
-       stays zero for the rest of the episode, as in the paper's experiment.  Without the
-       latch, noise re-crossing ``eps`` restarts the high-gain ``r2`` term.
-    5. ``stop_heading`` (default 0.0075 rad = 0.43 deg): the stop also requires ``|e0|``
-       below it.  ``eps = 0.01`` on ``||(e0, e1, e2)||`` alone allows 0.57 deg of heading.
-    6. ``accel_limits`` (default ``(0.5 m/s^2, 100 deg/s^2)``, the env's
+    4. ``accel_limits`` (default ``(0.5 m/s^2, 100 deg/s^2)``, the env's
        :class:`~vservo_gym.kinematics.RobotLimits`): the command is rate limited as the robot
        does, so the filters predict with the velocity actually applied (with the env's limits
        the robot otherwise coasts for several frames after the stop, and the online scale
        ``1/X_i*`` is biased by commands the robot never executed).  ``None``: off.
-    7. ``stop_speed`` (default 0.02 m/s): the latch fires only when the applied ``|v|`` is
-       below it, so the robot does not coast past the point where the stop fired (under the
-       acceleration limit it needs ``v^2/(2 a)``: 4 cm from 0.2 m/s).
-    8. ``clock_cap`` (default None = off): the clock of (49)/(52) is frozen at ``clock_cap`` s,
-       capping the ``e^{alpha t}`` amplification of Remark 3.  At 0.3 px (16 seeds) 75 s
-       cut the p95 final error from ~0.8 m to ~0.12 m but lowered the count within 1 cm
-       (11 vs 12 of 16): the frozen ``lambda e^{-alpha t}`` term leaves a slow residual turn.
+
+    The terminal phase (mechanisms 5-9; all need ``latch_stop=True``).  Near the goal the
+    lateral offset that ``r2 = e1 e^{alpha t}`` is there to remove is already sub-millimetre,
+    but ``e^{alpha t}`` is 150-1100 (70-100 s): the estimate error of ``e1`` (~0.002, i.e.
+    ~1 mm of lateral offset) then dominates ``v``.  Measured (100 seeds, noise-free desired
+    image, before 5-9): the robot either parked 5-10 cm short (``k1 e2 = -k2 e1 e^{alpha t}``)
+    or was driven 10-50 cm away as the clock grew, and the ``||e|| < eps`` stop often never
+    fired (75/100).  All quantities below are *estimates* (no true state is used).
+
+    5. ``dock_lateral`` (default 3 mm), ``dock_heading`` (0.02 rad), ``dock_window`` (3 frames):
+       **docking** -- once the estimated lateral offset ``|T_y| = |t_y| / s`` (``s`` the
+       online ``1/X_i*``) is below ``dock_lateral`` and ``|e0| < dock_heading`` for
+       ``dock_window`` frames, the amplification clock of ``r2`` is set to zero
+       (``r2 = e1``, :func:`~vservo_gym.control.servo_command`'s ``t_amp``): ``v = k1 e2 + k2 e1``
+       drives the remaining longitudinal error down at the rate ``|k1/Z_i|`` of (59); ``w``
+       keeps the paper's running clock.  Released (amplification back) if ``|T_y|`` exceeds
+       ``release_factor * dock_lateral`` for ``release_window`` frames.  This is what makes
+       the stop reachable: 97 -> 100/100 (noise-free desired), 85 -> 90 (noisy desired).
+    6. ``freeze_band`` (default 3.0): the amplification clock of ``r2`` is frozen at its value
+       on the first entry into ``||e|| < freeze_band * eps`` (Remark 3's noise gain bounded,
+       e.g. after a docking release).  Neutral on the benchmark (same counts with ``None``);
+       kept as a safeguard.
+    7. ``latch_stop`` (default True), ``pos_hold`` (3 mm), ``hold_window`` (3 frames):
+       **translation hold** -- once the estimated remaining translation (``|p|``,
+       ``p = -R(h) t / s``, plus the distance the robot still coasts under the acceleration
+       limit if ``v = 0`` is sent now) is below ``pos_hold`` for ``hold_window`` consecutive
+       frames, ``v = 0`` (latched).  During the hold ``w = -k0 e0`` (``hold_excitation=False``):
+       the ``lambda e^{-alpha t}`` excitation of (49) exists to steer the lateral error through
+       ``r2``, which no longer happens with ``v = 0``; without it the heading decays at ``k0``
+       instead of ``alpha``.  Rotating in place does not move the camera (``camera_offset = 0``).
+    8. ``stop_heading`` (default 0.003 rad = 0.17 deg), ``stop_window`` (5 frames): the
+       **stop** of Remark 3 / Sec. VI-B -- during the hold, once ``|e0| < stop_heading`` for
+       ``stop_window`` frames, ``(v, w) = 0`` (latched, ``stopped``).  If the heading estimate
+       never gets there the robot keeps aligning with ``w = -k0 e0`` (harmless: no translation).
+    9. ``release_factor`` (default 3.0), ``release_window`` (10 frames): hold and stop are
+       released (the law (49)-(57) resumes, amplification clock still frozen by 6) if the
+       estimated ``|p|`` stays above ``release_factor * pos_hold`` for ``release_window`` frames.
+
+    With ``pos_hold=None`` the stop is the earlier rule: latched once ``||e|| < eps`` and
+    ``|e0| < stop_heading``.  With ``latch_stop=False``: the paper's non-latched rule
+    (``(v, w) = 0`` while ``||e|| < eps``).  With ``latch_stop=True`` that non-latched zeroing is
+    *not* applied: it deadlocked runs whose ``||e||`` was below ``eps`` with ``|e0|`` still above
+    the stop heading (both commands zero, nothing changes).
+    10. ``clock_cap`` (default None = off): the clock of (49)/(52) is frozen at ``clock_cap`` s.
+       At 0.3 px (16 seeds, before 5-9) 75 s cut the p95 final error from ~0.8 m to ~0.12 m but
+       lowered the count within 1 cm: the frozen ``lambda e^{-alpha t}`` term leaves a slow
+       residual turn.
 
     When the estimator fails (status ``degenerate``/``insufficient``) the filters hold their
     prediction; when nothing can be predicted the **safe action is zero** (stand still; the
@@ -224,11 +152,20 @@ class AnalyticPolicy(_ServoBase):
     ``episode_start`` directly (what SB3 passes).  See
     :func:`run_precision_batch`.
 
-    Precision (``benchmarks/analytic_precision.py --n 100``, paper scene, 0.3 px, seeds 0-99,
-    100 s): **49/100** within 1 cm / 0.5 deg (median 8.0 mm, 0.18 deg; p95 1.5 m -- some seeds
-    still diverge before the stop fires); the plain law: 2/100 (median 0.56 m).  The desired image is itself measured with noise once; the pose that
-    best matches it (true structure, least squares) is within 1 cm / 0.5 deg for 94 of the
-    seeds 0-99 -- no image-based policy can do better on average.
+    Precision (``benchmarks/analytic_precision.py --n 100``, paper scene, 0.3 px on every
+    frame, seeds 0-99, 100 s, ``terminate_on_success=False``):
+
+    * desired image noise-free (``--desired-noise 0``: an off-line reference image, e.g.
+      averaged over many frames): **100/100** within 1 cm / 0.5 deg (median 2.7 mm, p95
+      3.4 mm, max 4.0 mm; heading median 0.16 deg, p95 0.18 deg); converged (stays within the
+      tolerances) at median 76 s, p95 78 s; all 100 stopped (median 87 s).  Seeds 100-299:
+      200/200.  Before mechanisms 5-9: 75/100.
+    * desired image noisy (the env's default, 0.3 px measured once): **92/100** (median
+      5.1 mm, p95 10.5 mm; heading median 0.13 deg).  The desired image then moves the goal
+      itself: the pose that best matches it (true structure, least squares) is within
+      1 cm / 0.5 deg for 94 of the seeds 0-99, the bound for any image-based policy.
+      Before mechanisms 5-9: 49/100.
+    * the plain law (``paper_plain=True``), noise-free desired image: 2/100 (median 0.63 m).
 
     Args:
         dt: control period (s); the clock ``t`` of (49)/(52) advances by ``dt`` per call.
@@ -239,9 +176,11 @@ class AnalyticPolicy(_ServoBase):
         estimator: ``f(m (B,N,2), m_star (B,N,2), visible (B,N), prev_theta (B,))`` returning
             an object with batched fields (or a list) like ``estimation.estimate_motion_batch``.
         paper_plain: the paper's plain law (overrides all of the following).
-        error_from_motion, structure_refine, theta_gain, t_gain, rho_gain, latch_stop,
-        stop_heading, accel_limits, stop_speed, clock_cap: the mechanisms 1-8 above
-            (``None``: off).
+        error_from_motion, structure_refine, theta_gain, t_gain, rho_gain, accel_limits,
+        dock_lateral, dock_heading, dock_window, freeze_band, latch_stop, pos_hold,
+        hold_window, hold_excitation, stop_heading, stop_window, release_factor,
+        release_window, clock_cap: the mechanisms 1-10 above (``None``: off).  The terminal
+            mechanisms 5, 7-9 use the motion estimate (``error_from_motion=True``).
         scale_min: ``sum (v dt)^2`` (m^2) before the online ``1/X_i*`` is used.
         depth_weight_min: weight ``sum |T/X*|^2`` before the averaged depth ratios are used.
     """
@@ -251,25 +190,37 @@ class AnalyticPolicy(_ServoBase):
                  estimator: Callable[..., Any] | None = None, magnitudes: Gains | None = None,
                  paper_plain: bool = False, error_from_motion: bool = True, structure_refine: bool = True,
                  theta_gain: float = 0.05, t_gain: float = 0.03, rho_gain: float = 0.5,
-                 latch_stop: bool = True, stop_heading: float | None = 0.0075, stop_speed: float | None = 0.02,
+                 latch_stop: bool = True, pos_hold: float | None = 0.003, hold_window: int = 3,
+                 stop_heading: float | None = 0.003, stop_window: int = 5, release_factor: float = 3.0,
+                 release_window: int = 10, hold_excitation: bool = False,
                  accel_limits: tuple[float, float] | None = (0.5, float(np.deg2rad(100.0))),
-                 clock_cap: float | None = None,
+                 freeze_band: float | None = 3.0, dock_lateral: float | None = 0.003,
+                 dock_heading: float = 0.02, dock_window: int = 3, clock_cap: float | None = None,
                  scale_min: float = 1e-3, depth_weight_min: float = 0.5) -> None:
         super().__init__(dt, v_max, w_max, action_space)
         if paper_plain:
-            error_from_motion = structure_refine = latch_stop = False
+            error_from_motion = structure_refine = latch_stop = hold_excitation = False
             theta_gain = t_gain = rho_gain = 1.0
-            stop_heading = accel_limits = stop_speed = clock_cap = None
+            pos_hold = stop_heading = accel_limits = freeze_band = dock_lateral = clock_cap = None
         for name, val in (("theta_gain", theta_gain), ("t_gain", t_gain), ("rho_gain", rho_gain)):
             if not 0 < val <= 1:
                 raise ValueError(f"{name} must lie in (0, 1], got {val}")
+        for name, val in (("hold_window", hold_window), ("stop_window", stop_window),
+                          ("release_window", release_window), ("dock_window", dock_window)):
+            if int(val) < 1:
+                raise ValueError(f"{name} must be >= 1 frame, got {val}")
+        if not release_factor > 1:
+            raise ValueError(f"release_factor must be > 1, got {release_factor}")
         self.gains, self.eps, self.paper_plain = gains, float(eps), bool(paper_plain)
         self.error_from_motion, self.structure_refine = bool(error_from_motion), bool(structure_refine)
         self.theta_gain, self.t_gain, self.rho_gain = float(theta_gain), float(t_gain), float(rho_gain)
-        self.latch_stop = bool(latch_stop)
-        self.stop_heading = None if stop_heading is None else float(stop_heading)
-        self.stop_speed = None if stop_speed is None else float(stop_speed)
-        self.clock_cap = None if clock_cap is None else float(clock_cap)
+        self.latch_stop, self.hold_excitation = bool(latch_stop), bool(hold_excitation)
+        opt = lambda x: None if x is None else float(x)  # noqa: E731
+        self.pos_hold, self.stop_heading = opt(pos_hold), opt(stop_heading)
+        self.freeze_band, self.clock_cap = opt(freeze_band), opt(clock_cap)
+        self.dock_lateral, self.dock_heading, self.dock_window = opt(dock_lateral), float(dock_heading), int(dock_window)
+        self.hold_window, self.stop_window, self.release_window = int(hold_window), int(stop_window), int(release_window)
+        self.release_factor = float(release_factor)
         self.scale_min, self.depth_weight_min = float(scale_min), float(depth_weight_min)
         self.accel_limits = None if accel_limits is None else np.asarray(accel_limits, dtype=float).reshape(2)
         self.magnitudes = magnitudes
@@ -288,7 +239,12 @@ class AnalyticPolicy(_ServoBase):
         self.scale_num, self.scale_den = np.zeros(B), np.zeros(B)
         self.u_prev = np.zeros((B, 2))
         self.stopped = np.zeros(B, dtype=bool)
+        self.held = np.zeros(B, dtype=bool)          # translation hold (v = 0)
+        self.t_freeze = np.full(B, np.nan)           # frozen clock of exp(alpha t) in r2 (NaN: running)
+        self.n_hold, self.n_stop, self.n_release = np.zeros(B, int), np.zeros(B, int), np.zeros(B, int)
+        self.docked, self.n_dock, self.n_undock = np.zeros(B, bool), np.zeros(B, int), np.zeros(B, int)
         self.last_errors = np.full((B, 3), np.nan)
+        self.remaining = np.full((B, 3), np.nan)     # estimated remaining motion: (m, rad)
 
     def _start(self, b: np.ndarray, yz: np.ndarray, yz_star: np.ndarray, vis: np.ndarray) -> None:
         for k in b:
@@ -305,7 +261,9 @@ class AnalyticPolicy(_ServoBase):
         self.kappa_sum[b], self.kappa_w[b] = 0.0, 0.0
         self.theta_f[b], self.rho_f[b], self.t_f[b], self.t_meas_prev[b] = np.nan, np.nan, np.nan, np.nan
         self.scale_num[b], self.scale_den[b] = 0.0, 0.0
-        self.u_prev[b], self.stopped[b] = 0.0, False
+        self.u_prev[b], self.stopped[b], self.held[b], self.t_freeze[b] = 0.0, False, False, np.nan
+        self.n_hold[b], self.n_stop[b], self.n_release[b] = 0, 0, 0
+        self.docked[b], self.n_dock[b], self.n_undock[b] = False, 0, 0
 
     # ------------------------------------------------------------------ filters
     def _filter_theta(self, meas: np.ndarray) -> np.ndarray:
@@ -369,6 +327,71 @@ class AnalyticPolicy(_ServoBase):
         inv[ar, self.index] = 1.0
         return ratio, inv
 
+    # ------------------------------------------------------------------ stop rule
+    def _remaining_motion(self, theta: np.ndarray) -> np.ndarray:
+        """``(|p| after coasting (m), |h| (rad), |lateral| = |T_y| (m))`` from the estimate: ``p = -R(h) T`` with
+        ``T = t / s`` (``s`` the online ``1/X_i*``), plus the distance the robot still coasts
+        under the acceleration limit if ``v = 0`` is commanded now.  NaN until ``s`` is known."""
+        known = (self.scale_den > self.scale_min) & (self.scale_num > 0)
+        s = np.where(known, self.scale_num / np.where(known, self.scale_den, 1.0), np.nan)
+        h = -theta
+        c, sn = np.cos(h), np.sin(h)
+        T = self.t_f / s[:, None]
+        p = -np.stack([c * T[:, 0] - sn * T[:, 1], sn * T[:, 0] + c * T[:, 1]], axis=1)
+        v = self.u_prev[:, 0]
+        if self.accel_limits is not None:  # sum_k max(|v| - k a dt, 0) dt
+            a = self.accel_limits[0] * self.dt
+            n = np.floor(np.abs(v) / a)
+            coast = self.dt * (n * np.abs(v) - a * n * (n + 1) / 2)
+        else:
+            coast = np.zeros_like(v)
+        p = p + (np.sign(v) * coast)[:, None] * np.stack([c, sn], axis=1)
+        return np.stack([np.hypot(p[:, 0], p[:, 1]), np.abs(np.angle(np.exp(1j * h))), np.abs(T[:, 1])], axis=1)
+
+    def _held_command(self, e: np.ndarray, good: np.ndarray, theta: np.ndarray, clock: np.ndarray,
+                      G: Gains) -> np.ndarray:
+        """Controller (49), (52), (57) with the hold / stop / release rules (mechanisms 4-9)."""
+        norm = np.linalg.norm(np.nan_to_num(e, nan=np.inf), axis=1)
+        if self.freeze_band is not None:  # freeze exp(alpha t) of r2 at first entry into the band
+            first = np.isnan(self.t_freeze) & good & (norm < self.freeze_band * self.eps)
+            self.t_freeze = np.where(first, clock, self.t_freeze)
+        t_amp = np.where(np.isnan(self.t_freeze), clock, np.minimum(clock, self.t_freeze))
+        rem = self._remaining_motion(theta) if self.error_from_motion else np.full((len(e), 3), np.nan)
+        self.remaining = rem
+        if self.dock_lateral is not None:  # lateral error at its noise floor: r2 = e1 (no amplification)
+            near = good & (rem[:, 2] < self.dock_lateral) & (np.abs(np.nan_to_num(e[:, 0], nan=np.inf)) < self.dock_heading)
+            self.n_dock = np.where(near, self.n_dock + 1, 0)
+            far = self.docked & ~(rem[:, 2] <= self.release_factor * self.dock_lateral)
+            self.n_undock = np.where(far, self.n_undock + 1, 0)
+            self.docked = (self.docked | (self.n_dock >= self.dock_window)) & ~(self.n_undock >= self.release_window)
+            t_amp = np.where(self.docked, 0.0, t_amp)
+        u = servo_command(np.nan_to_num(e), clock, G, 0.0, t_amp=t_amp)
+        if self.pos_hold is None:  # Remark 3 latched on ||e|| < eps (and |e0| < stop_heading)
+            below = good & (norm < self.eps)
+            if self.stop_heading is not None:
+                below &= np.abs(np.nan_to_num(e[:, 0], nan=np.inf)) < self.stop_heading
+            self.stopped |= below
+            self.held |= self.stopped
+        else:
+            inside = good & (rem[:, 0] < self.pos_hold)
+            self.n_hold = np.where(inside, self.n_hold + 1, 0)
+            self.held |= self.n_hold >= self.hold_window
+            out = self.held & (rem[:, 0] > self.release_factor * self.pos_hold)
+            self.n_release = np.where(out, self.n_release + 1, 0)
+            release = self.n_release >= self.release_window
+            head_ok = self.held & good & ((rem[:, 1] < self.stop_heading) if self.stop_heading is not None
+                                          else np.ones(len(e), bool))
+            self.n_stop = np.where(head_ok, self.n_stop + 1, 0)
+            self.stopped |= self.n_stop >= self.stop_window
+            self.held &= ~release
+            self.stopped &= ~release
+            self.n_release[release] = 0
+        if not self.hold_excitation:  # in the hold only -k0 e0 turns the robot
+            u[:, 1] = np.where(self.held, -np.asarray(G.k0) * np.nan_to_num(e[:, 0]), u[:, 1])
+        u[self.held, 0] = 0.0
+        u[~good | self.stopped] = 0.0  # safe action (and the latched stop): stand still
+        return u
+
     def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
                 episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """SB3-style predict for one obs dict or a batch; returns ``((B,) 2 actions, state)``.
@@ -402,17 +425,14 @@ class AnalyticPolicy(_ServoBase):
             rho = self._filter_rho(rho)
             e = servo_errors(-theta, rho, rho_from_image(des[ar, idx]))
         good = np.all(np.isfinite(e), axis=1)
-        clock = self.t if self.clock_cap is None else np.minimum(self.t, self.clock_cap)
-        u = servo_command(np.nan_to_num(e), clock, Gains.stack(self._gains), self.eps)
-        below = good & (np.linalg.norm(np.nan_to_num(e, nan=np.inf), axis=1) < self.eps)
-        if self.stop_heading is not None:
-            below &= np.abs(np.nan_to_num(e[:, 0], nan=np.inf)) < self.stop_heading
-        if self.stop_speed is not None:  # latch only once the robot (nearly) stands: no coasting
-            below &= np.abs(self.u_prev[:, 0]) < self.stop_speed
-        if self.latch_stop:  # Remark 3 / Sec. VI-B: control set to zero once ||e|| < eps
-            self.stopped |= below
-        u[~good | self.stopped] = 0.0  # safe action (and latched stop): stand still
         self.last_errors = e
+        G = Gains.stack(self._gains)
+        clock = self.t if self.clock_cap is None else np.minimum(self.t, self.clock_cap)
+        if not self.latch_stop:  # the paper's rule: zero while ||e|| < eps, not latched
+            u = servo_command(np.nan_to_num(e), clock, G, self.eps)
+            u[~good] = 0.0  # safe action: stand still
+        else:
+            u = self._held_command(e, good, theta, clock, G)
         u = np.clip(u, self.low, self.high)
         if self.accel_limits is not None:  # what the robot will apply (and the filters predict with)
             step = self.accel_limits * self.dt
@@ -421,261 +441,6 @@ class AnalyticPolicy(_ServoBase):
         return self._finish(u, single, state)
 
 
-def refine_known_structure(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray, inv_kappa: np.ndarray,
-                           theta: np.ndarray, t: np.ndarray, iters: int = 3) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Newton on the reprojection error (29) with the depth ratios **known**.
-
-    Unknowns ``(theta, t_x, t_y)`` with ``t = T/X_i*``; point ``j`` predicted by Eqs. (11)-(12)
-    with ``T/X_j* = inv_kappa[j] t`` (``inv_kappa = X_i*/X_j*``, NaN = unknown: the point is
-    left out).  Vectorized over ``B``.  Where fewer than 2 points are usable, the start is
-    not finite, or the fit does not lower the cost, the inputs are returned unchanged.
-
-    >>> ms = np.array([[[0.1, -0.15], [-0.1, -0.2], [0.05, -0.08]]])
-    >>> from vservo_gym.estimation import predict_image
-    >>> k = np.array([[1.0, 0.8, 0.7]]); m = predict_image(np.array([0.2]), np.array([[0.3, -0.1]]), k, ms)
-    >>> th, tt = refine_known_structure(m, ms, np.ones((1, 3), bool), k, np.array([0.15]), np.array([[0.2, 0.0]]))
-    >>> np.round(th, 6).tolist(), np.round(tt, 6).tolist()
-    ([0.2], [[0.3, -0.1]])
-    """
-    th0, t0 = np.asarray(theta, float), np.asarray(t, float)
-    k = np.asarray(inv_kappa, float)
-    use = np.asarray(visible, bool) & np.isfinite(k) & np.isfinite(m).all(-1)
-    ok = (use.sum(1) >= 2) & np.isfinite(th0) & np.isfinite(t0).all(1)
-    k = np.where(use, k, 0.0)
-    W = use.astype(float)
-    y, z = np.nan_to_num(m[..., 0]), np.nan_to_num(m[..., 1])
-    ys, zs = m_star[..., 0], m_star[..., 1]
-    th, tx, ty = np.nan_to_num(th0).copy(), np.nan_to_num(t0[:, 0]).copy(), np.nan_to_num(t0[:, 1]).copy()
-
-    def resid(th, tx, ty):
-        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-        D = c - ys * s + k * tx[:, None]
-        Ny = s + ys * c + k * ty[:, None]
-        Dn = np.where(np.abs(D) > 1e-9, D, 1e-9)
-        return c, s, D, Dn, Ny, (Ny / Dn - y) * W, (zs / Dn - z) * W
-
-    c, s, D, Dn, Ny, ry, rz = resid(th, tx, ty)
-    cost0 = np.sum(ry ** 2 + rz ** 2, axis=1)
-    for _ in range(iters):
-        dD = -s - ys * c
-        J = np.empty(ry.shape + (2, 3))
-        J[..., 0, 0] = ((c - ys * s) * Dn - Ny * dD) / Dn ** 2
-        J[..., 0, 1] = -Ny * k / Dn ** 2
-        J[..., 0, 2] = k / Dn
-        J[..., 1, 0] = -zs * dD / Dn ** 2
-        J[..., 1, 1] = -zs * k / Dn ** 2
-        J[..., 1, 2] = 0.0
-        J *= W[..., None, None]
-        Jf = J.reshape(J.shape[0], -1, 3)
-        r = np.stack([ry, rz], axis=-1).reshape(J.shape[0], -1)
-        H = np.einsum("bki,bkj->bij", Jf, Jf) + 1e-12 * np.eye(3)
-        g = np.einsum("bki,bk->bi", Jf, r)
-        step = np.linalg.solve(H, -g[..., None])[..., 0]
-        th, tx, ty = th + step[:, 0], tx + step[:, 1], ty + step[:, 2]
-        c, s, D, Dn, Ny, ry, rz = resid(th, tx, ty)
-    cost = np.sum(ry ** 2 + rz ** 2, axis=1)
-    ok &= np.isfinite(cost) & (cost <= cost0 + 1e-18) & np.all((np.abs(D) > 1e-6) | ~use, axis=1)
-    th_out = np.where(ok, th, th0)
-    t_out = np.where(ok[:, None], np.stack([tx, ty], axis=1), t0)
-    return th_out, t_out
-
-
-class OraclePolicy(_ServoBase):
-    """The controller of Sections IV-V on the **true** state: an upper reference that cheats.
-
-    ``e0`` is the true heading ``h`` and ``rho`` comes from the noise-free projection of the
-    true scene point (even outside the image); ``rho*`` from the noise-free desired image.
-    The pose comes from ``pose_fn()`` (``(3,)`` or ``(B, 3)``), e.g. the env's internal state
-    (:meth:`from_env`); the observation is used only for its batch size.
-
-    Args:
-        points_star: ``(N, 3)`` scene points in ``F*`` (``env.unwrapped.scene.points``), or
-            ``(B, N, 3)`` one scene per env (the native vector env's ``sim.points``); or a
-            callable returning them (re-read at every episode start).
-        pose_fn: returns ``(3,)`` or ``(B, 3)`` poses.  :meth:`from_env` detects the native
-            vector env and reads ``env.unwrapped.sim.points`` / ``sim.pose`` live.
-        dt, gains, eps, v_max, w_max, action_space: as in :class:`AnalyticPolicy`.
-    """
-
-    def __init__(self, points_star: np.ndarray | Callable[[], np.ndarray], pose_fn: Callable[[], np.ndarray],
-                 dt: float = 0.1, gains: Gains | None = None, eps: float = 0.01, v_max: float | None = None,
-                 w_max: float | None = None, action_space: Any = None) -> None:
-        super().__init__(dt, v_max, w_max, action_space)
-        self._points = points_star if callable(points_star) else (lambda P=np.asarray(points_star, float): P)
-        self.pose_fn, self.gains, self.eps = pose_fn, gains, float(eps)
-        self.points_star = np.asarray(self._points(), dtype=float)
-
-    @property
-    def m_star(self) -> np.ndarray:
-        """Noise-free desired image of the current scene(s) (``(N, 2)`` or ``(B, N, 2)``)."""
-        return normalize(points_in_camera(self.points_star, np.zeros(3)))[0]
-
-    @classmethod
-    def from_env(cls, env: Any, **kwargs: Any) -> "OraclePolicy":
-        """Oracle reading ``env.unwrapped``'s true pose (``pose``) and scene (``scene_points``,
-        re-read at each episode start), or the native vector env's ``sim.pose`` ``(B, 3)`` and
-        ``sim.points`` ``(B, N, 3)``.  ``evaluate_policy(oracle, env)`` must step that same env
-        object, so that the pose read is the one being stepped."""
-        base = env.unwrapped
-        kwargs.setdefault("action_space", getattr(env, "single_action_space", env.action_space))
-        kwargs.setdefault("dt", getattr(base, "dt", 0.1))
-        sim = getattr(base, "sim", None)
-        if hasattr(base, "num_envs") and sim is not None and np.ndim(getattr(sim, "points", None)) == 3:
-            # native vector env: per-env scenes (B, N, 3) and poses (B, 3), read live
-            return cls(lambda: np.asarray(sim.points, dtype=float), lambda: np.asarray(sim.pose, dtype=float), **kwargs)
-        points = (lambda: base.scene_points) if hasattr(base, "scene_points") else base.scene.points
-        return cls(points, lambda: np.asarray(base.pose, dtype=float), **kwargs)
-
-    def _alloc(self, B: int, N: int) -> None:
-        super()._alloc(B, N)
-        self._gains = [gains_for_sign(-1)] * B
-
-    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
-                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """SB3-style predict; see the class docstring."""
-        o, single = self._batch(observation, episode_start)
-        B = o["features"].shape[0]
-        pose = np.broadcast_to(np.asarray(self.pose_fn(), dtype=float).reshape(-1, 3), (B, 3))
-        if self._need_start.any():  # a random scene may change at reset
-            self.points_star = np.asarray(self._points(), dtype=float)
-        P_all = np.broadcast_to(self.points_star.reshape((-1,) + self.points_star.shape[-2:]),
-                                (B,) + self.points_star.shape[-2:])           # (B, N, 3) per env
-        m_star = normalize(points_in_camera(P_all, np.zeros((B, 3))))[0]
-        m, _ = normalize(points_in_camera(P_all, pose))
-        for b in np.flatnonzero(self._need_start):
-            i = select_point(m[b], m_star[b], np.ones(m_star.shape[1]))
-            sign = float(np.sign(P_all[b, i, 2])) or 1.0
-            g = self.gains if self.gains is not None else gains_for_sign(sign)
-            check_gains(g, sign, abs_Z=abs(P_all[b, i, 2]))  # the oracle knows |Z_i|
-            self.index[b], self._gains[b], self.t[b] = i, g, 0.0
-        self._need_start[:] = False
-        ar = np.arange(B)
-        P = points_in_camera(P_all[ar, self.index][:, None, :], pose)[:, 0]  # (B, 3)
-        rho = np.stack([P[:, 1] / P[:, 2], P[:, 0] / P[:, 2]], axis=1)          # (Y, X)/Z
-        e = servo_errors(pose[:, 2], rho, rho_from_image(m_star[ar, self.index]))
-        return self._finish(servo_command(e, self.t, Gains.stack(self._gains), self.eps), single, state)
-
-
-class PolarPBVSPolicy(_ServoBase):
-    """Position-based servoing in polar coordinates (Aicardi et al., 1995) on the estimate.
-
-    Pose from the estimate: ``h = -theta``, ``(x, y) = -R(h) T`` (Eq. (7) with the frames of
-    :mod:`vservo_gym.camera`).  The translation is known only up to ``X_c*``, the desired
-    depth of a point ``c`` fixed per episode (``T/X_c* = t_scaled * depth_ratios[c]``).
-    **Scale assumption**: position = ``depth_scale * T/X_c*`` with a nominal ``depth_scale``
-    (m).  Only ``v`` scales with it (the polar angles are scale free), so a wrong
-    ``depth_scale`` just rescales ``gamma``; convergence is unaffected.
-
-    With ``e`` the distance to the goal, ``a`` the bearing of the goal relative to the
-    heading and ``phi`` its direction in ``F*``: ``v = gamma cos(a) e``,
-    ``w = k a + gamma cos(a) sin(a)/a (a + h_gain phi)``.  Within ``eps_pos`` of the goal it
-    only turns to ``h = 0`` (``w = -k h``, zero once ``|h| < eps_h``): the bearing is noise there.
-    On estimator failure the safe action is zero.
-    """
-
-    def __init__(self, dt: float = 0.1, gamma: float = 0.3, k: float = 0.8, h_gain: float = 1.5,
-                 depth_scale: float = 1.0, eps_pos: float = 0.02, eps_h: float = 0.005,
-                 v_max: float | None = None, w_max: float | None = None, action_space: Any = None,
-                 estimator: Callable[..., Any] | None = None) -> None:
-        super().__init__(dt, v_max, w_max, action_space)
-        if not (gamma > 0 and k > 0 and h_gain > 0 and depth_scale > 0):
-            raise ValueError("gamma, k, h_gain and depth_scale must be > 0 (Lyapunov conditions)")
-        self.gamma, self.k, self.h_gain, self.depth_scale = gamma, k, h_gain, depth_scale
-        self.eps_pos, self.eps_h = eps_pos, eps_h
-        self.estimator = estimator or _default_estimator
-
-    def _alloc(self, B: int, N: int) -> None:
-        super()._alloc(B, N)
-        self.prev_theta = np.full(B, np.nan)
-
-    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
-                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """SB3-style predict; see the class docstring."""
-        o, single = self._batch(observation, episode_start)
-        f, vis, des = o["features"], o["visible"].astype(bool), o["desired"]
-        B, N = f.shape[:2]
-        for b in np.flatnonzero(self._need_start):
-            self.index[b] = select_point(f[b], des[b], vis[b])
-            self.prev_theta[b], self.t[b] = np.nan, 0.0
-        self._need_start[:] = False
-        est = BatchEstimate(self.estimator(f, des, vis.astype(np.int8), self.prev_theta.copy()), B, N)
-        ar = np.arange(B)
-        ratio = est.depth_ratios[ar, self.index]
-        ratio = np.where(np.isfinite(ratio), ratio, 1.0)  # unknown ratio: use the estimator's reference
-        T = est.t_scaled * ratio[:, None] * self.depth_scale
-        u = polar_command(-est.theta, T, self.gamma, self.k, self.h_gain, self.eps_pos, self.eps_h)
-        u[~(est.ok & np.all(np.isfinite(T), axis=1))] = 0.0
-        self.prev_theta = np.where(est.ok, est.theta, self.prev_theta)
-        return self._finish(u, single, state)
-
-
-def polar_command(h: np.ndarray, T: np.ndarray, gamma: float, k: float, h_gain: float,
-                  eps_pos: float = 0.01, eps_h: float = 0.005) -> np.ndarray:
-    """Aicardi et al. (1995) control from heading ``h`` ``(B,)`` and ``T = -R(h)^T p`` ``(B, 2)``.
-
-    >>> polar_command(np.zeros(1), np.array([[1.0, 0.0]]), 0.3, 0.8, 1.5).round(3).tolist()
-    [[0.3, 0.0]]
-    """
-    h = np.asarray(h, dtype=float)
-    T = np.asarray(T, dtype=float)
-    c, s = np.cos(h), np.sin(h)
-    x, y = -(c * T[:, 0] - s * T[:, 1]), -(s * T[:, 0] + c * T[:, 1])  # p = -R(h) T
-    e = np.hypot(x, y)
-    phi = np.arctan2(-y, -x)
-    a = np.angle(np.exp(1j * (phi - h)))
-    sinc_a = np.sinc(a / np.pi)  # sin(a)/a
-    v = gamma * np.cos(a) * e
-    w = k * a + gamma * np.cos(a) * sinc_a * (a + h_gain * phi)
-    near = e < eps_pos
-    hw = np.angle(np.exp(1j * h))
-    v = np.where(near, 0.0, v)
-    w = np.where(near, np.where(np.abs(hw) < eps_h, 0.0, -k * hw), w)
-    return np.stack([v, w], axis=1)
-
-
-def run_precision_batch(n: int = 100, seed: int = 0, noise_px: float = 0.3, scene: str = "paper",
-                        steps: int = 1000, pos_tol: float = 0.01, head_tol_deg: float = 0.5,
-                        policy: Any = None, policy_kwargs: Mapping[str, Any] | None = None,
-                        **env_kwargs: Any) -> dict[str, np.ndarray]:
-    """Closed-loop precision study on the native vector env (``n`` envs, seeds ``seed + i``).
-
-    Runs ``steps`` steps with ``terminate_on_success=False`` (the full episode) and the
-    NEXT_STEP episode-start convention (see :class:`AnalyticPolicy`).  Returns arrays of
-    length ``n``: ``position_error`` (m) and ``heading_error`` (rad) after the last step,
-    ``success`` (both within the tolerances), ``converged_time`` (s, the first time after
-    which the true pose stays within the tolerances to the end; NaN if never) and
-    ``stop_time`` (s, when the policy's latched stop first fired; NaN if never).
-    ``benchmarks/analytic_precision.py`` is its command line.
-    """
-    import gymnasium as gym
-
-    import vservo_gym  # noqa: F401  (registers the envs)
-
-    env = gym.make_vec("vservo/Parking-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                       scene=scene, noise_px=noise_px, terminate_on_success=False,
-                       max_episode_steps=steps, **env_kwargs)
-    pol = policy if policy is not None else AnalyticPolicy(action_space=env.single_action_space,
-                                                           dt=float(getattr(env.unwrapped, "dt", 0.1)),
-                                                           **dict(policy_kwargs or {}))
-    obs, _ = env.reset(seed=seed)
-    start, pending = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
-    inside_since = np.full(n, np.nan)
-    stop_time = np.full(n, np.nan)
-    head_tol = np.deg2rad(head_tol_deg)
-    pos = head = None
-    for k in range(steps):
-        a, _ = pol.predict(obs, episode_start=start)
-        obs, _, term, trunc, info = env.step(a)
-        # NEXT_STEP: obs returned with done is the old episode's last; the *next* step's obs
-        # is the new episode's first, so the done flags start the call after the next one
-        start, pending = pending, term | trunc
-        pos, head = np.asarray(info["position_error"], float), np.asarray(info["heading_error"], float)
-        inside = (pos <= pos_tol) & (np.abs(head) <= head_tol)
-        inside_since = np.where(inside, np.where(np.isnan(inside_since), (k + 1) * pol.dt, inside_since), np.nan)
-        stopped = getattr(pol, "stopped", None)
-        if stopped is not None:
-            stop_time = np.where(np.isnan(stop_time) & np.asarray(stopped), (k + 1) * pol.dt, stop_time)
-    env.close()
-    return {"position_error": pos, "heading_error": head,
-            "success": (pos <= pos_tol) & (np.abs(head) <= head_tol),
-            "converged_time": inside_since, "stop_time": stop_time}
+# re-exports (after AnalyticPolicy: vservo_gym.precision imports it lazily)
+from vservo_gym.pbvs import OraclePolicy, PolarPBVSPolicy, polar_command  # noqa: E402
+from vservo_gym.precision import run_precision_batch  # noqa: E402

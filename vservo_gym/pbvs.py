@@ -1,0 +1,175 @@
+"""Reference policies other than the paper's: the controller on the true state, and PBVS.
+
+* :class:`OraclePolicy` -- the controller of Sections IV-V fed with the *true* heading and
+  the noise-free image of the true scene (an upper reference that cheats).
+* :class:`PolarPBVSPolicy` -- classical position-based servoing in polar coordinates
+  (Aicardi et al., 1995) on the estimated pose.
+
+Same ``predict`` signature and episode-start rules as
+:class:`vservo_gym.policies.AnalyticPolicy`; both are re-exported by
+:mod:`vservo_gym.policies`.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from vservo_gym.camera import normalize, points_in_camera
+from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_image, servo_command, servo_errors
+from vservo_gym.servo_base import BatchEstimate, _default_estimator, _ServoBase, select_point
+
+__all__ = ["OraclePolicy", "PolarPBVSPolicy", "polar_command"]
+
+
+class OraclePolicy(_ServoBase):
+    """The controller of Sections IV-V on the **true** state: an upper reference that cheats.
+
+    ``e0`` is the true heading ``h`` and ``rho`` comes from the noise-free projection of the
+    true scene point (even outside the image); ``rho*`` from the noise-free desired image.
+    The pose comes from ``pose_fn()`` (``(3,)`` or ``(B, 3)``), e.g. the env's internal state
+    (:meth:`from_env`); the observation is used only for its batch size.
+
+    Args:
+        points_star: ``(N, 3)`` scene points in ``F*`` (``env.unwrapped.scene.points``), or
+            ``(B, N, 3)`` one scene per env (the native vector env's ``sim.points``); or a
+            callable returning them (re-read at every episode start).
+        pose_fn: returns ``(3,)`` or ``(B, 3)`` poses.  :meth:`from_env` detects the native
+            vector env and reads ``env.unwrapped.sim.points`` / ``sim.pose`` live.
+        dt, gains, eps, v_max, w_max, action_space: as in :class:`AnalyticPolicy`.
+    """
+
+    def __init__(self, points_star: np.ndarray | Callable[[], np.ndarray], pose_fn: Callable[[], np.ndarray],
+                 dt: float = 0.1, gains: Gains | None = None, eps: float = 0.01, v_max: float | None = None,
+                 w_max: float | None = None, action_space: Any = None) -> None:
+        super().__init__(dt, v_max, w_max, action_space)
+        self._points = points_star if callable(points_star) else (lambda P=np.asarray(points_star, float): P)
+        self.pose_fn, self.gains, self.eps = pose_fn, gains, float(eps)
+        self.points_star = np.asarray(self._points(), dtype=float)
+
+    @property
+    def m_star(self) -> np.ndarray:
+        """Noise-free desired image of the current scene(s) (``(N, 2)`` or ``(B, N, 2)``)."""
+        return normalize(points_in_camera(self.points_star, np.zeros(3)))[0]
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> "OraclePolicy":
+        """Oracle reading ``env.unwrapped``'s true pose (``pose``) and scene (``scene_points``,
+        re-read at each episode start), or the native vector env's ``sim.pose`` ``(B, 3)`` and
+        ``sim.points`` ``(B, N, 3)``.  ``evaluate_policy(oracle, env)`` must step that same env
+        object, so that the pose read is the one being stepped."""
+        base = env.unwrapped
+        kwargs.setdefault("action_space", getattr(env, "single_action_space", env.action_space))
+        kwargs.setdefault("dt", getattr(base, "dt", 0.1))
+        sim = getattr(base, "sim", None)
+        if hasattr(base, "num_envs") and sim is not None and np.ndim(getattr(sim, "points", None)) == 3:
+            # native vector env: per-env scenes (B, N, 3) and poses (B, 3), read live
+            return cls(lambda: np.asarray(sim.points, dtype=float), lambda: np.asarray(sim.pose, dtype=float), **kwargs)
+        points = (lambda: base.scene_points) if hasattr(base, "scene_points") else base.scene.points
+        return cls(points, lambda: np.asarray(base.pose, dtype=float), **kwargs)
+
+    def _alloc(self, B: int, N: int) -> None:
+        super()._alloc(B, N)
+        self._gains = [gains_for_sign(-1)] * B
+
+    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
+                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3-style predict; see the class docstring."""
+        o, single = self._batch(observation, episode_start)
+        B = o["features"].shape[0]
+        pose = np.broadcast_to(np.asarray(self.pose_fn(), dtype=float).reshape(-1, 3), (B, 3))
+        if self._need_start.any():  # a random scene may change at reset
+            self.points_star = np.asarray(self._points(), dtype=float)
+        P_all = np.broadcast_to(self.points_star.reshape((-1,) + self.points_star.shape[-2:]),
+                                (B,) + self.points_star.shape[-2:])           # (B, N, 3) per env
+        m_star = normalize(points_in_camera(P_all, np.zeros((B, 3))))[0]
+        m, _ = normalize(points_in_camera(P_all, pose))
+        for b in np.flatnonzero(self._need_start):
+            i = select_point(m[b], m_star[b], np.ones(m_star.shape[1]))
+            sign = float(np.sign(P_all[b, i, 2])) or 1.0
+            g = self.gains if self.gains is not None else gains_for_sign(sign)
+            check_gains(g, sign, abs_Z=abs(P_all[b, i, 2]))  # the oracle knows |Z_i|
+            self.index[b], self._gains[b], self.t[b] = i, g, 0.0
+        self._need_start[:] = False
+        ar = np.arange(B)
+        P = points_in_camera(P_all[ar, self.index][:, None, :], pose)[:, 0]  # (B, 3)
+        rho = np.stack([P[:, 1] / P[:, 2], P[:, 0] / P[:, 2]], axis=1)          # (Y, X)/Z
+        e = servo_errors(pose[:, 2], rho, rho_from_image(m_star[ar, self.index]))
+        return self._finish(servo_command(e, self.t, Gains.stack(self._gains), self.eps), single, state)
+
+
+class PolarPBVSPolicy(_ServoBase):
+    """Position-based servoing in polar coordinates (Aicardi et al., 1995) on the estimate.
+
+    Pose from the estimate: ``h = -theta``, ``(x, y) = -R(h) T`` (Eq. (7) with the frames of
+    :mod:`vservo_gym.camera`).  The translation is known only up to ``X_c*``, the desired
+    depth of a point ``c`` fixed per episode (``T/X_c* = t_scaled * depth_ratios[c]``).
+    **Scale assumption**: position = ``depth_scale * T/X_c*`` with a nominal ``depth_scale``
+    (m).  Only ``v`` scales with it (the polar angles are scale free), so a wrong
+    ``depth_scale`` just rescales ``gamma``; convergence is unaffected.
+
+    With ``e`` the distance to the goal, ``a`` the bearing of the goal relative to the
+    heading and ``phi`` its direction in ``F*``: ``v = gamma cos(a) e``,
+    ``w = k a + gamma cos(a) sin(a)/a (a + h_gain phi)``.  Within ``eps_pos`` of the goal it
+    only turns to ``h = 0`` (``w = -k h``, zero once ``|h| < eps_h``): the bearing is noise there.
+    On estimator failure the safe action is zero.
+    """
+
+    def __init__(self, dt: float = 0.1, gamma: float = 0.3, k: float = 0.8, h_gain: float = 1.5,
+                 depth_scale: float = 1.0, eps_pos: float = 0.02, eps_h: float = 0.005,
+                 v_max: float | None = None, w_max: float | None = None, action_space: Any = None,
+                 estimator: Callable[..., Any] | None = None) -> None:
+        super().__init__(dt, v_max, w_max, action_space)
+        if not (gamma > 0 and k > 0 and h_gain > 0 and depth_scale > 0):
+            raise ValueError("gamma, k, h_gain and depth_scale must be > 0 (Lyapunov conditions)")
+        self.gamma, self.k, self.h_gain, self.depth_scale = gamma, k, h_gain, depth_scale
+        self.eps_pos, self.eps_h = eps_pos, eps_h
+        self.estimator = estimator or _default_estimator
+
+    def _alloc(self, B: int, N: int) -> None:
+        super()._alloc(B, N)
+        self.prev_theta = np.full(B, np.nan)
+
+    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
+                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3-style predict; see the class docstring."""
+        o, single = self._batch(observation, episode_start)
+        f, vis, des = o["features"], o["visible"].astype(bool), o["desired"]
+        B, N = f.shape[:2]
+        for b in np.flatnonzero(self._need_start):
+            self.index[b] = select_point(f[b], des[b], vis[b])
+            self.prev_theta[b], self.t[b] = np.nan, 0.0
+        self._need_start[:] = False
+        est = BatchEstimate(self.estimator(f, des, vis.astype(np.int8), self.prev_theta.copy()), B, N)
+        ar = np.arange(B)
+        ratio = est.depth_ratios[ar, self.index]
+        ratio = np.where(np.isfinite(ratio), ratio, 1.0)  # unknown ratio: use the estimator's reference
+        T = est.t_scaled * ratio[:, None] * self.depth_scale
+        u = polar_command(-est.theta, T, self.gamma, self.k, self.h_gain, self.eps_pos, self.eps_h)
+        u[~(est.ok & np.all(np.isfinite(T), axis=1))] = 0.0
+        self.prev_theta = np.where(est.ok, est.theta, self.prev_theta)
+        return self._finish(u, single, state)
+
+
+def polar_command(h: np.ndarray, T: np.ndarray, gamma: float, k: float, h_gain: float,
+                  eps_pos: float = 0.01, eps_h: float = 0.005) -> np.ndarray:
+    """Aicardi et al. (1995) control from heading ``h`` ``(B,)`` and ``T = -R(h)^T p`` ``(B, 2)``.
+
+    >>> polar_command(np.zeros(1), np.array([[1.0, 0.0]]), 0.3, 0.8, 1.5).round(3).tolist()
+    [[0.3, 0.0]]
+    """
+    h = np.asarray(h, dtype=float)
+    T = np.asarray(T, dtype=float)
+    c, s = np.cos(h), np.sin(h)
+    x, y = -(c * T[:, 0] - s * T[:, 1]), -(s * T[:, 0] + c * T[:, 1])  # p = -R(h) T
+    e = np.hypot(x, y)
+    phi = np.arctan2(-y, -x)
+    a = np.angle(np.exp(1j * (phi - h)))
+    sinc_a = np.sinc(a / np.pi)  # sin(a)/a
+    v = gamma * np.cos(a) * e
+    w = k * a + gamma * np.cos(a) * sinc_a * (a + h_gain * phi)
+    near = e < eps_pos
+    hw = np.angle(np.exp(1j * h))
+    v = np.where(near, 0.0, v)
+    w = np.where(near, np.where(np.abs(hw) < eps_h, 0.0, -k * hw), w)
+    return np.stack([v, w], axis=1)

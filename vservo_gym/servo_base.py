@@ -1,0 +1,180 @@
+"""Shared pieces of the reference policies: batch bookkeeping, the estimator adapter, the
+controlled-point choice and the known-structure refit.
+
+Used by :mod:`vservo_gym.policies` (:class:`~vservo_gym.policies.AnalyticPolicy`) and
+:mod:`vservo_gym.pbvs` (:class:`~vservo_gym.pbvs.OraclePolicy`,
+:class:`~vservo_gym.pbvs.PolarPBVSPolicy`); everything public here is re-exported by
+:mod:`vservo_gym.policies`.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = ["BatchEstimate", "select_point", "refine_known_structure"]
+
+
+#: estimator statuses whose theta is trusted
+_GOOD = ("ok", "two_point")
+
+
+class BatchEstimate:
+    """Batched view of the estimator's output: ``theta`` ``(B,)``, ``t_scaled`` ``(B, 2)``,
+    ``ref_index`` ``(B,)``, ``depth_ratios`` ``(B, N)`` (``X_ref*/X_j*``, NaN if unknown),
+    ``ok`` ``(B,)`` (status in ``ok``/``two_point``)."""
+
+    def __init__(self, raw: Any, B: int, N: int) -> None:
+        items = raw if isinstance(raw, (list, tuple)) else None
+        get = (lambda name, default: np.array([getattr(r, name, default) for r in items], dtype=object)) \
+            if items is not None else (lambda name, default: getattr(raw, name, default))
+        self.theta = _float(get("theta", np.nan), (B,))
+        self.t_scaled = _float(get("t_scaled", np.nan), (B, 2))
+        self.ref_index = np.asarray(_float(get("ref_index", 0), (B,)), dtype=float)
+        dr = get("depth_ratios", None)
+        if dr is None or (items is not None and any(d is None for d in dr)):
+            self.depth_ratios = np.full((B, N), np.nan)
+            self.depth_ratios[np.arange(B), np.nan_to_num(self.ref_index).astype(int)] = 1.0
+        else:
+            d = _float(dr, (B, N))
+            self.depth_ratios = np.where(d > 0, d, np.nan)  # the estimator reports 0 = not estimated
+        status = np.broadcast_to(np.asarray(get("status", "ok"), dtype=object).reshape(-1), (B,))
+        # names ("ok", ...) or the batch estimator's int codes (0 = ok, 1 = two_point)
+        self.ok = np.array([s in _GOOD if isinstance(s, str) else int(s) in (0, 1) for s in status])
+        self.ok &= np.isfinite(self.theta)
+
+
+def _float(val: Any, shape: tuple[int, ...]) -> np.ndarray:
+    if isinstance(val, np.ndarray) and val.dtype == object:
+        val = np.stack([np.asarray(v, dtype=float) for v in val])
+    return np.broadcast_to(np.asarray(val, dtype=float), shape).astype(float)
+
+
+def _default_estimator(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray, prev_theta: np.ndarray) -> Any:
+    from vservo_gym import estimation  # imported lazily: it is heavy and optional for the oracle
+
+    if hasattr(estimation, "estimate_motion_batch"):
+        return estimation.estimate_motion_batch(m, m_star, visible, prev_theta)
+    return [estimation.estimate_motion(m[b], m_star[b], visible=visible[b],
+                                       prev_theta=None if np.isnan(prev_theta[b]) else float(prev_theta[b]))
+            for b in range(m.shape[0])]
+
+
+def select_point(yz: np.ndarray, yz_star: np.ndarray, visible: np.ndarray) -> int:
+    """Controlled point ``i``: visible now and in the desired image, with the largest
+    ``min(|z_i|, |z_i*|)`` -- ``rho = (y/z, 1/z)`` of Eq. (34) is best conditioned, and a
+    large ``|z|`` keeps ``|v| ~ |k1| X/|Z|`` moderate (Eq. (57)).  Falls back to the desired
+    image alone when no point qualifies.
+
+    >>> select_point(np.array([[0.1, -0.05], [0.0, -0.2]]), np.array([[0.1, -0.1], [0.0, -0.3]]), np.array([1, 1]))
+    1
+    """
+    z, zs = np.abs(yz[:, 1]), np.abs(yz_star[:, 1])
+    seen_star = np.any(yz_star != 0, axis=1)
+    score = np.where((np.asarray(visible) > 0) & seen_star, np.minimum(z, zs), -1.0)
+    if score.max() <= 0:
+        score = np.where(seen_star, zs, -1.0)
+    return int(np.argmax(score))
+
+
+class _ServoBase:
+    """Shared bookkeeping: batch handling, clocks, clipping, episode starts."""
+
+    def __init__(self, dt: float, v_max: float | None, w_max: float | None, action_space: Any) -> None:
+        if action_space is not None:
+            low, high = np.asarray(action_space.low, float), np.asarray(action_space.high, float)
+        else:
+            vm = np.inf if v_max is None else float(v_max)
+            wm = np.inf if w_max is None else float(w_max)
+            low, high = np.array([-vm, -wm]), np.array([vm, wm])
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt}")
+        self.dt, self.low, self.high = float(dt), low, high
+        self._B = 0
+
+    def reset(self) -> None:
+        """Forget all episodes: the next call starts a new one in every env."""
+        self._B = 0
+
+    def _alloc(self, B: int, N: int) -> None:
+        self._B = B
+        self.t = np.zeros(B)
+        self.index = np.zeros(B, dtype=int)
+        self._need_start = np.ones(B, dtype=bool)
+
+    def _batch(self, obs: Mapping[str, np.ndarray], episode_start: Any) -> tuple[dict[str, np.ndarray], bool]:
+        f = np.asarray(obs["features"], dtype=float)
+        single = f.ndim == 2
+        o = {k: np.asarray(obs[k])[None] if single else np.asarray(obs[k]) for k in ("features", "visible", "desired")}
+        o["features"], o["desired"] = o["features"].astype(float), o["desired"].astype(float)
+        B, N = o["features"].shape[:2]
+        if B != self._B:
+            self._alloc(B, N)
+        if episode_start is not None:
+            es = np.asarray(episode_start, dtype=bool).reshape(-1)
+            self._need_start |= np.broadcast_to(es if es.size != 1 else es[:1], (B,))
+        return o, single
+
+    def _finish(self, u: np.ndarray, single: bool, state: Any) -> tuple[np.ndarray, Any]:
+        u = np.clip(np.nan_to_num(u, nan=0.0), self.low, self.high).astype(np.float32)
+        self.t = self.t + self.dt
+        return (u[0] if single else u), state
+
+
+def refine_known_structure(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray, inv_kappa: np.ndarray,
+                           theta: np.ndarray, t: np.ndarray, iters: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton on the reprojection error (29) with the depth ratios **known**.
+
+    Unknowns ``(theta, t_x, t_y)`` with ``t = T/X_i*``; point ``j`` predicted by Eqs. (11)-(12)
+    with ``T/X_j* = inv_kappa[j] t`` (``inv_kappa = X_i*/X_j*``, NaN = unknown: the point is
+    left out).  Vectorized over ``B``.  Where fewer than 2 points are usable, the start is
+    not finite, or the fit does not lower the cost, the inputs are returned unchanged.
+
+    >>> ms = np.array([[[0.1, -0.15], [-0.1, -0.2], [0.05, -0.08]]])
+    >>> from vservo_gym.estimation import predict_image
+    >>> k = np.array([[1.0, 0.8, 0.7]]); m = predict_image(np.array([0.2]), np.array([[0.3, -0.1]]), k, ms)
+    >>> th, tt = refine_known_structure(m, ms, np.ones((1, 3), bool), k, np.array([0.15]), np.array([[0.2, 0.0]]))
+    >>> np.round(th, 6).tolist(), np.round(tt, 6).tolist()
+    ([0.2], [[0.3, -0.1]])
+    """
+    th0, t0 = np.asarray(theta, float), np.asarray(t, float)
+    k = np.asarray(inv_kappa, float)
+    use = np.asarray(visible, bool) & np.isfinite(k) & np.isfinite(m).all(-1)
+    ok = (use.sum(1) >= 2) & np.isfinite(th0) & np.isfinite(t0).all(1)
+    k = np.where(use, k, 0.0)
+    W = use.astype(float)
+    y, z = np.nan_to_num(m[..., 0]), np.nan_to_num(m[..., 1])
+    ys, zs = m_star[..., 0], m_star[..., 1]
+    th, tx, ty = np.nan_to_num(th0).copy(), np.nan_to_num(t0[:, 0]).copy(), np.nan_to_num(t0[:, 1]).copy()
+
+    def resid(th, tx, ty):
+        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+        D = c - ys * s + k * tx[:, None]
+        Ny = s + ys * c + k * ty[:, None]
+        Dn = np.where(np.abs(D) > 1e-9, D, 1e-9)
+        return c, s, D, Dn, Ny, (Ny / Dn - y) * W, (zs / Dn - z) * W
+
+    c, s, D, Dn, Ny, ry, rz = resid(th, tx, ty)
+    cost0 = np.sum(ry ** 2 + rz ** 2, axis=1)
+    for _ in range(iters):
+        dD = -s - ys * c
+        J = np.empty(ry.shape + (2, 3))
+        J[..., 0, 0] = ((c - ys * s) * Dn - Ny * dD) / Dn ** 2
+        J[..., 0, 1] = -Ny * k / Dn ** 2
+        J[..., 0, 2] = k / Dn
+        J[..., 1, 0] = -zs * dD / Dn ** 2
+        J[..., 1, 1] = -zs * k / Dn ** 2
+        J[..., 1, 2] = 0.0
+        J *= W[..., None, None]
+        Jf = J.reshape(J.shape[0], -1, 3)
+        r = np.stack([ry, rz], axis=-1).reshape(J.shape[0], -1)
+        H = np.einsum("bki,bkj->bij", Jf, Jf) + 1e-12 * np.eye(3)
+        g = np.einsum("bki,bk->bi", Jf, r)
+        step = np.linalg.solve(H, -g[..., None])[..., 0]
+        th, tx, ty = th + step[:, 0], tx + step[:, 1], ty + step[:, 2]
+        c, s, D, Dn, Ny, ry, rz = resid(th, tx, ty)
+    cost = np.sum(ry ** 2 + rz ** 2, axis=1)
+    ok &= np.isfinite(cost) & (cost <= cost0 + 1e-18) & np.all((np.abs(D) > 1e-6) | ~use, axis=1)
+    th_out = np.where(ok, th, th0)
+    t_out = np.where(ok[:, None], np.stack([tx, ty], axis=1), t0)
+    return th_out, t_out
