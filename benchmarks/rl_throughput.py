@@ -24,8 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecMonitor, VecNormalize  # noqa: E402
 
-from baselines.common import TRAIN_SEED, ObsSpec, SB3VecEnv, single_env_fn  # noqa: E402
-from baselines.train import _normalize_kwargs, build_model, load_config  # noqa: E402
+from baselines.common import TRAIN_SEED, ObsSpec, SB3VecEnv, _normalize_kwargs, single_env_fn  # noqa: E402
+from baselines.train import build_model, load_config  # noqa: E402
 
 
 class TimedVecEnv(VecEnvWrapper):
@@ -53,7 +53,7 @@ class TimedVecEnv(VecEnvWrapper):
 def run(mode: str, block: dict, n_envs: int, steps: int, seed: int = TRAIN_SEED) -> dict[str, float]:
     """Train PPO for ``steps`` env steps on ``mode`` (``native`` or ``dummy``); timings."""
     env_kwargs = dict(block.get("env_kwargs") or {})
-    spec = ObsSpec.from_env_kwargs(env_kwargs)
+    spec = ObsSpec.from_config(block)
     if mode == "native":
         raw = SB3VecEnv(n_envs, spec, **env_kwargs)
     else:

@@ -15,6 +15,7 @@ vservo/Parking-v0:
   clip_range: 0.2
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-0.5)"
+  obs_log_diff: 0.01
   env_kwargs:
     scene: random
     n_features: 4
