@@ -228,3 +228,56 @@ def test_pure_rotation_with_hidden_points():
         b = estimate_motion_batch(np.repeat(m[None], 20, 0), np.repeat(ms[None], 20, 0),
                                   np.repeat(vis[None], 20, 0), refine=refine)
         np.testing.assert_allclose(b.theta, e.theta, atol=1e-12)
+
+
+def _rotation_frames(rng, P, n_frames, sigma, f=800.0, lateral=0.0):
+    pan = np.radians(10) * np.sin(np.linspace(0, 4 * np.pi, n_frames))
+    poses = np.column_stack([np.zeros(n_frames), np.full(n_frames, lateral), pan])
+    m, _ = normalize(points_in_camera(np.broadcast_to(P, (n_frames,) + P.shape), poses))
+    ms, _ = normalize(P)
+    ms = np.broadcast_to(ms + rng.normal(0, sigma / f, ms.shape), m.shape)
+    return m + rng.normal(0, sigma / f, m.shape), np.ascontiguousarray(ms), -pan
+
+
+def test_pure_rotation_with_noise_model_selection():
+    """Pure rotation, 4 points 1.35-1.7 m ahead, 0.3 px at f = 800 (the paper's Fig. 5 set-up):
+    the rotation model is chosen and the heading error stays below 0.3 deg on every frame
+    (the planar model alone: ~1-2 deg on some frames); scalar and batched paths agree."""
+    from vservo_gym.estimation import MODEL_NAMES, EstimatorOptions
+    P = np.array([[1.50, 0.30, -0.18], [1.70, -0.30, -0.32], [1.35, -0.05, 0.20], [1.60, 0.12, -0.26]])
+    rng = np.random.default_rng(31)
+    worst, worst_planar = 0.0, 0.0
+    for _ in range(4):
+        m, ms, truth = _rotation_frames(rng, P, 150, 0.3)
+        b = estimate_motion_batch(m, ms)
+        assert (b.status == 0).all() and (b.model == 1).mean() > 0.99
+        worst = max(worst, np.degrees(np.abs(b.theta - truth)).max())
+        bp = estimate_motion_batch(m, ms, options=EstimatorOptions(model_selection=False))
+        worst_planar = max(worst_planar, np.degrees(np.abs(bp.theta - truth)).max())
+        for k in range(0, 150, 7):
+            e = estimate_motion(m[k], ms[k])
+            assert e.model == MODEL_NAMES[b.model[k]] and e.theta == b.theta[k]
+            assert e.residual == b.residual[k] and (e.t_scaled == b.t_scaled[k]).all()
+            if e.model == "rotation":
+                assert (e.t_scaled == 0).all() and e.ok
+    assert worst < 0.3 < worst_planar
+
+
+def test_model_selection_not_under_clear_translation():
+    """A clear translation (general poses of the benchmark, or 7 cm sideways of the pure
+    rotation above) keeps the planar model: the answers are those without the selection."""
+    from vservo_gym.estimation import EstimatorOptions
+    off = EstimatorOptions(model_selection=False)
+    rng = np.random.default_rng(32)
+    for N in (3, 4, 8):
+        m, ms, poses = _noisy_batch(rng, 60, N, 0.3)
+        keep = np.hypot(poses[:, 0], poses[:, 1]) > 0.15
+        b, b0 = estimate_motion_batch(m, ms), estimate_motion_batch(m, ms, options=off)
+        assert (b.model[keep] == 0).all()
+        np.testing.assert_array_equal(b.theta[keep], b0.theta[keep])
+    P = np.array([[1.50, 0.30, -0.18], [1.70, -0.30, -0.32], [1.35, -0.05, 0.20], [1.60, 0.12, -0.26]])
+    m, ms, _ = _rotation_frames(rng, P, 100, 0.3, lateral=0.07)
+    assert (estimate_motion_batch(m, ms).model == 0).all()
+    # noise-free general motion stays exact
+    m, ms, Xs = _obs(_scene(rng, 5), np.array([-0.8, 0.1, 0.2]))
+    assert estimate_motion(m, ms).model == "planar"

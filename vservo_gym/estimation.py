@@ -28,7 +28,13 @@ Pipeline:
    fit, ``prev_theta``) and keeps the lowest cost: one start leaves a heavy error tail.
    The further starts run only where the first is doubtful (``EstimatorOptions``); one that
    comes within ``_NEAR`` of a converged first solution is stopped (it can only repeat it).
-3. Two points (25)-(26): both roots; the one nearest ``prev_theta`` (angle-wrapped) is
+3. Model selection (refined path, ``n >= 3`` visible points, status ok): the rotation-only
+   model (t = 0, Gauss-Newton on theta) replaces the planar fit when a likelihood-ratio test
+   says the planar model's extra parameters only fit noise (rule and defaults in
+   :class:`EstimatorOptions`; the chosen model is reported in ``model``).  With 4 points and
+   noise the planar fit of a pure rotation otherwise trades rotation for a small lateral
+   translation (1-2 deg heading errors).
+4. Two points (25)-(26): both roots; the one nearest ``prev_theta`` (angle-wrapped) is
    kept, or the one nearer 0 without ``prev_theta``.
 
 Degeneracies (status codes, :data:`STATUS_NAMES`): fewer than 2 finite visible points, or
@@ -57,12 +63,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
 
 __all__ = [
     "STATUS_OK", "STATUS_TWO_POINT", "STATUS_DEGENERATE", "STATUS_INSUFFICIENT",
-    "STATUS_NAMES", "REASONS", "EstimatorOptions", "MotionEstimate", "MotionEstimateBatch",
+    "STATUS_NAMES", "REASONS", "MODEL_PLANAR", "MODEL_ROTATION", "MODEL_NAMES", "EstimatorOptions", "MotionEstimate", "MotionEstimateBatch",
     "pair_coefficients", "two_point_roots", "predict_image", "closed_form_motion",
     "estimate_motion", "estimate_motion_batch",
 ]
@@ -77,6 +84,10 @@ REASONS: tuple[str, ...] = (
     "two points on one vertical line (Property 1): a_12 = b_12 = c_12 = 0",
     "rank condition (28) fails: points on one vertical plane (Property 2)",
 )
+MODEL_PLANAR, MODEL_ROTATION = 0, 1
+#: Names by model code (``MotionEstimateBatch.model``): the full planar model (Eq. (29): theta,
+#: t, depth ratios) or the rotation-only model chosen by the model selection (t = 0).
+MODEL_NAMES: tuple[str, ...] = ("planar", "rotation")
 
 
 @dataclass(frozen=True)
@@ -94,6 +105,31 @@ class EstimatorOptions:
         and the other starts are run, when LM moved theta by more than ``doubt_dtheta``
         rad, did not converge, or the sigma ratio of (28) is below ``doubt_ratio``.  A further
         start is cut short once it comes within ``_NEAR`` of the first solution.
+    model_selection, noise_sigma, select_alpha: choice between the full planar model and the
+        rotation-only model ``y = (sin + y* cos) / (cos - y* sin)``, ``z = z* / (cos - y* sin)``
+        (t = 0), made after the refinement for answers with status ``ok`` and ``n >= 3``
+        visible points (refined path only; the closed form is left as the paper has it).
+        With ``C_p`` the cost (sum of squares of (29)) of the planar fit (``n + 2`` parameters)
+        and ``C_r`` that of the rotation fit (1 parameter, Gauss-Newton from the
+        ``atan``-average), the rotation model is chosen when
+
+            ``C_r - C_p <= chi2_{n+1}(1 - select_alpha) * s2``,
+            ``s2 = max(2 noise_sigma^2, C_p / (n - 2))``
+
+        a likelihood-ratio test of the ``n + 1`` extra parameters at level ``select_alpha``
+        (chi-square quantile by Wilson-Hilferty).  ``s2`` is the variance of one residual
+        coordinate: ``noise_sigma`` is the noise of each image in normalized units (pixels
+        / focal length; 2 sigma^2 because both images are noisy), a floor under the estimate
+        from the planar residual (``2n - (n + 2) = n - 2`` degrees of freedom: too few to rely
+        on alone for small n, and the planar fit at t = 0 over-fits the noise, so that an
+        F-test on it fails).  ``noise_sigma=None`` uses the residual estimate alone.
+        Defaults: ``noise_sigma = 4e-4`` (0.3 px at f = 750 px), ``select_alpha = 1e-4``
+        (threshold 26 s2 for 4 points, 34 s2 for 8).  Trade-off: with 4 points 1.35-1.7 m
+        ahead at 0.3 px a lateral translation of 7 cm is never taken for a rotation
+        (``C_r`` ~ 290 true noise variances, noise-free), one of 2 cm (~23) may be, with a
+        heading bias of 0.7 deg, the planar model's own CRLB there.  The answer reports the
+        model chosen; with the rotation model ``t_scaled = 0`` and the depth ratios
+        (unobservable at t = 0) are 1.
     """
 
     z_min: float = 0.01
@@ -104,6 +140,9 @@ class EstimatorOptions:
     n_refs: int = 3
     doubt_dtheta: float = 0.01
     doubt_ratio: float = 0.05
+    model_selection: bool = True
+    noise_sigma: float | None = 4e-4
+    select_alpha: float = 1e-4
 
 
 DEFAULT_OPTIONS = EstimatorOptions()
@@ -113,7 +152,9 @@ DEFAULT_OPTIONS = EstimatorOptions()
 class MotionEstimate:
     """One estimate.  ``theta`` = Eq. (7)'s angle (= -heading); ``t_scaled`` = ``(t_x, t_y)``
     of ``T / X_ref*``; ``depth_ratios[j]`` = ``X_ref* / X_j*`` (0 where not estimated);
-    ``residual`` = RMS reprojection error (29) in normalized units (inf when not fitted)."""
+    ``residual`` = RMS reprojection error (29) in normalized units (inf when not fitted);
+    ``model`` = the model of the answer, ``"planar"`` or ``"rotation"`` (t = 0, chosen by the
+    model selection of :class:`EstimatorOptions`)."""
 
     theta: float
     t_scaled: np.ndarray
@@ -122,6 +163,7 @@ class MotionEstimate:
     residual: float
     status: str
     message: str = ""
+    model: str = "planar"
 
     @property
     def ok(self) -> bool:
@@ -132,7 +174,8 @@ class MotionEstimate:
 class MotionEstimateBatch:
     """Batched estimates: fields as :class:`MotionEstimate` with a leading axis B;
     ``status`` is an int code array (names in :data:`STATUS_NAMES`), ``reason`` indexes
-    :data:`REASONS`."""
+    :data:`REASONS`, ``model`` is an int code array (names in :data:`MODEL_NAMES`; 0 =
+    planar also where no answer was fitted; None is read as all planar)."""
 
     theta: np.ndarray
     t_scaled: np.ndarray
@@ -141,6 +184,7 @@ class MotionEstimateBatch:
     residual: np.ndarray
     status: np.ndarray
     reason: np.ndarray
+    model: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.theta.shape[0])
@@ -151,6 +195,7 @@ class MotionEstimateBatch:
             ref_index=int(self.ref_index[b]), depth_ratios=self.depth_ratios[b].copy(),
             residual=float(self.residual[b]), status=STATUS_NAMES[int(self.status[b])],
             message=REASONS[int(self.reason[b])],
+            model=MODEL_NAMES[0 if self.model is None else int(self.model[b])],
         )
 
 
@@ -393,13 +438,77 @@ def _lm_single(theta, tx, ty, rho, pts, max_iter, near=None):
     return theta, tx, ty, rho, cost, False
 
 
+def _rot_cost_single(theta, pts):
+    """Cost (sum of squares of (29)) of the rotation-only model (t = 0) at ``theta``."""
+    c, s = math.cos(theta), math.sin(theta)
+    tot = 0.0
+    for _, yj, zj, ysj, zsj, _ in pts:
+        D = c - ysj * s
+        if D <= 1e-9:
+            return math.inf
+        ry = yj - (s + ysj * c) / D
+        rz = zj - zsj / D
+        tot += ry * ry + rz * rz
+    return tot
+
+
+def _rot_lm_single(theta, pts, max_iter):
+    """Gauss-Newton on the rotation-only model (one unknown, ``dy/dtheta = 1 + y^2``,
+    ``dz/dtheta = z y``); a step is kept only if it lowers the cost.  Returns theta, cost."""
+    cost = _rot_cost_single(theta, pts)
+    if not math.isfinite(cost):
+        return theta, cost
+    for _ in range(max_iter):
+        c, s = math.cos(theta), math.sin(theta)
+        H = g = 0.0
+        for _, yj, zj, ysj, zsj, _ in pts:
+            iD = 1.0 / (c - ysj * s)
+            yh = (s + ysj * c) * iD
+            zh = zsj * iD
+            J0 = 1.0 + yh * yh
+            J1 = zh * yh
+            H += J0 * J0 + J1 * J1
+            g += J0 * (yj - yh) + J1 * (zj - zh)
+        d = g / H
+        th_n = theta + d
+        c_n = _rot_cost_single(th_n, pts)
+        if not c_n < cost:
+            break
+        c_a = cost
+        theta, cost = th_n, c_n
+        if abs(d) < 1e-12 or c_a - c_n <= _FTOL * c_a:
+            break
+    return theta, cost
+
+
+def _chi2_quantile(k, z):
+    """Wilson-Hilferty approximation of the chi-square quantile with k degrees of freedom at
+    the standard-normal quantile z (relative error ~2% at k = 5, 1e-4)."""
+    a = 2.0 / (9.0 * k)
+    b = 1.0 - a + z * math.sqrt(a)
+    return k * (b * b * b)
+
+
+def _select_z(o):
+    return NormalDist().inv_cdf(1.0 - o.select_alpha)
+
+
+def _select_rotation(cost_p, cost_r, n, o, z):
+    """The model selection rule of :class:`EstimatorOptions` (``n >= 3`` visible points)."""
+    s2 = 2.0 * o.noise_sigma * o.noise_sigma if o.noise_sigma is not None else 0.0
+    est = cost_p / (n - 2)
+    if est > s2:
+        s2 = est
+    return cost_r - cost_p <= _chi2_quantile(n + 1, z) * s2
+
+
 def _wrap1(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
 def _estimate_single(m, m_star, visible, prev_theta, refine, o):
     """One problem with Python floats; returns the fields of :class:`MotionEstimate` as
-    (theta, (tx, ty), ref_index, rho list, residual, status code, reason code)."""
+    (theta, (tx, ty), ref_index, rho list, residual, status code, reason code, model code)."""
     N = len(m)
     isf = math.isfinite
     y, z, ys, zs = [0.0] * N, [0.0] * N, [0.0] * N, [0.0] * N
@@ -415,9 +524,9 @@ def _estimate_single(m, m_star, visible, prev_theta, refine, o):
     use = [vis[j] and abs(z[j]) >= zmin and abs(zs[j]) >= zmin for j in range(N)]
     n_vis, n_use = sum(vis), sum(use)
     if n_vis < 2:
-        return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_INSUFFICIENT, 1
+        return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_INSUFFICIENT, 1, MODEL_PLANAR
     if n_use < 2:
-        return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_INSUFFICIENT, 2
+        return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_INSUFFICIENT, 2, MODEL_PLANAR
     q = [zs[j] / z[j] if use[j] else 0.0 for j in range(N)]
     score = [min(abs(z[j]), abs(zs[j])) if use[j] else -1.0 for j in range(N)]
     order = sorted(range(N), key=lambda j: -score[j])  # stable, as the batched argsort
@@ -434,7 +543,7 @@ def _estimate_single(m, m_star, visible, prev_theta, refine, o):
                 ca += math.cos(ang)
         return math.atan2(sa, ca)
 
-    status, reason = STATUS_OK, 0
+    status, reason, model = STATUS_OK, 0, MODEL_PLANAR
     two = n_use == 2
     pure_rot = False
     theta_rot = None
@@ -444,7 +553,7 @@ def _estimate_single(m, m_star, visible, prev_theta, refine, o):
         rr = math.hypot(a2, b2)
         if ((max(uy) - min(uy) < o.tol_vert and max(uys) - min(uys) < o.tol_vert)
                 or rr <= 1e-14):
-            return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_DEGENERATE, 3
+            return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_DEGENERATE, 3, MODEL_PLANAR
         phi = math.atan2(a2, b2)
         v = -c2 / (rr if rr > 0 else 1.0)
         dd = math.acos(-1.0 if v < -1.0 else (1.0 if v > 1.0 else v))
@@ -463,7 +572,7 @@ def _estimate_single(m, m_star, visible, prev_theta, refine, o):
             rot_cost = _cost_single(theta_rot, 0.0, 0.0, [1.0] * N, pts)
             pure_rot = math.sqrt(rot_cost / max(2 * n_vis, 1)) < o.noise_tol
             if not pure_rot:
-                return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_DEGENERATE, 4
+                return fallback, (0.0, 0.0), 0, [0.0] * N, math.inf, STATUS_DEGENERATE, 4, MODEL_PLANAR
             theta_cf = theta_rot
     if refine:
         tx, ty, rho = _init_single(theta_cf, y, ys, q, use, r0, N)
@@ -500,6 +609,11 @@ def _estimate_single(m, m_star, visible, prev_theta, refine, o):
             theta = theta_cf
             tx, ty, rho = _init_single(theta_cf, y, ys, q, use, r0, N)
             cost = _cost_single(theta, tx, ty, rho, pts)
+        if o.model_selection and status == STATUS_OK and n_vis >= 3 and isf(cost):
+            th_r, cost_r = _rot_lm_single(theta_rot if theta_rot is not None else rot_fit(), pts,
+                                          o.max_iter)
+            if isf(cost_r) and _select_rotation(cost, cost_r, n_vis, o, _select_z(o)):
+                theta, tx, ty, rho, cost, model = th_r, 0.0, 0.0, [1.0] * N, cost_r, MODEL_ROTATION
     else:
         theta = theta_cf
         tx, ty, rho = _init_single(theta, y, ys, q, use, r0, N)
@@ -510,7 +624,7 @@ def _estimate_single(m, m_star, visible, prev_theta, refine, o):
     if not isf(residual):
         residual = math.inf
     rho = [rho[j] if vis[j] else 0.0 for j in range(N)]
-    return _wrap1(theta), (tx, ty), r0, rho, residual, status, reason
+    return _wrap1(theta), (tx, ty), r0, rho, residual, status, reason, model
 
 
 # ----------------------------------------------------------------------------- batched path
@@ -717,6 +831,56 @@ def _lm_vec(theta, tx, ty, rho, y, z, ys, zs, vis, free, max_iter, near=None):
     return th_o, tx_o, ty_o, rho_o, cost_o, conv_o
 
 
+def _rot_cost_vec(theta, y, z, ys, zs, vis):
+    """Vectorised :func:`_rot_cost_single`."""
+    c, s = np.cos(theta), np.sin(theta)
+    D = c - ys * s
+    pos = D > 1e-9
+    Ds = np.where(pos, D, 1.0)
+    ry = y - (s + ys * c) / Ds
+    rz = z - zs / Ds
+    tot = _s0(np.where(vis, ry * ry + rz * rz, 0.0))
+    return np.where((~pos & vis).any(0), np.inf, tot)
+
+
+def _rot_lm_vec(theta, y, z, ys, zs, vis, max_iter):
+    """Vectorised :func:`_rot_lm_single` (rows that stop are frozen)."""
+    th = theta.copy()
+    cost = _rot_cost_vec(th, y, z, ys, zs, vis)
+    act = np.isfinite(cost)
+    with np.errstate(all="ignore"):
+        for _ in range(max_iter):
+            if not act.any():
+                break
+            c, s = np.cos(th), np.sin(th)
+            Q = c - ys * s
+            iD = 1.0 / np.where(vis & act, Q, 1.0)
+            yh = (s + ys * c) * iD
+            zh = zs * iD
+            J0 = 1.0 + yh * yh
+            J1 = zh * yh
+            H = _s0(np.where(vis, J0 * J0 + J1 * J1, 0.0))
+            g = _s0(np.where(vis, J0 * (y - yh) + J1 * (z - zh), 0.0))
+            d = g / np.where(act, H, 1.0)
+            th_n = th + d
+            c_n = _rot_cost_vec(th_n, y, z, ys, zs, vis)
+            acc = act & (c_n < cost)
+            stop = ~acc | (np.abs(d) < 1e-12) | (cost - c_n <= _FTOL * cost)
+            th = np.where(acc, th_n, th)
+            cost = np.where(acc, c_n, cost)
+            act &= ~stop
+    return th, cost
+
+
+def _select_rotation_vec(cost_p, cost_r, n, o):
+    """Vectorised :func:`_select_rotation`."""
+    s2 = 2.0 * o.noise_sigma * o.noise_sigma if o.noise_sigma is not None else 0.0
+    s2 = np.maximum(s2, cost_p / (n - 2))
+    z = _select_z(o)
+    q = _vm(lambda k: _chi2_quantile(k, z), n + 1)
+    return cost_r - cost_p <= q * s2
+
+
 def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
     """Vectorised :func:`_estimate_single` (inputs as cleaned by :func:`_as_batch`)."""
     B, N, _ = m.shape
@@ -733,12 +897,13 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
     out_r0 = np.zeros(B, np.intp)
     out_rho = np.zeros((B, N))
     out_res = np.full(B, np.inf)
+    out_model = np.zeros(B, np.int8)
     few = n_use < 2
     status[few] = STATUS_INSUFFICIENT
     reason[few] = np.where(n_vis[few] < 2, 1, 2)
     g = np.flatnonzero(~few)
     if g.size == 0:
-        return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason)
+        return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason, out_model)
     # from here on: the rows with at least two usable points
     y, z, ys, zs, vis, use = (a_.take(g, axis=1) for a_ in (y, z, ys, zs, vis, use))
     n_vis, n_use, prev_g, has_prev_g = n_vis[g], n_use[g], prev[g], has_prev[g]
@@ -797,7 +962,7 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
     status[g], reason[g] = st, rs
     ok = np.flatnonzero(st <= STATUS_TWO_POINT)
     if ok.size == 0:
-        return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason)
+        return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason, out_model)
     if ok.size < G:  # keep the answered rows only
         sel = lambda a_: a_.take(ok, axis=-1)  # noqa: E731
         y, z, ys, zs, vis, use, q, free, order = map(sel, (y, z, ys, zs, vis, use, q, free, order))
@@ -805,6 +970,7 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
             n_use, prev_g, has_prev_g = map(sel, (r0, theta0, ratio, theta_mn, theta_cf, root_far,
                                                   theta_rot, pure_rot, two, st, n_vis, n_use,
                                                   prev_g, has_prev_g))
+    model_g = np.zeros(ok.size, np.int8)
     if refine:
         tx, ty, rho = _init_vec(theta_cf, y, ys, q, use, r0)
         theta, tx, ty, rho, cost, conv = _lm_vec(theta_cf, tx, ty, rho, y, z, ys, zs, vis, free,
@@ -862,6 +1028,21 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
             txf, tyf, rhof = _init_vec(tf, *map(sub, (y, ys, q, use, r0)))
             theta[fail], tx[fail], ty[fail], rho[:, fail] = tf, txf, tyf, rhof
             cost[fail] = _cost_vec(tf, txf, tyf, rhof, *map(sub, (y, z, ys, zs, vis)))
+        if o.model_selection:
+            cand = np.flatnonzero((st == STATUS_OK) & (n_vis >= 3) & np.isfinite(cost))
+            if cand.size:
+                sub = lambda a_: a_.take(cand, axis=-1)  # noqa: E731
+                th0 = theta_rot[cand].copy()
+                miss = np.flatnonzero(np.isnan(th0))
+                if miss.size:
+                    th0[miss] = rot_fit(cand[miss])
+                th_r, cost_r = _rot_lm_vec(th0, *map(sub, (y, z, ys, zs, vis)), o.max_iter)
+                with np.errstate(invalid="ignore"):
+                    pick = np.isfinite(cost_r) & _select_rotation_vec(cost[cand], cost_r, n_vis[cand], o)
+                rsel = cand[pick]
+                theta[rsel], tx[rsel], ty[rsel], cost[rsel] = th_r[pick], 0.0, 0.0, cost_r[pick]
+                rho[:, rsel] = 1.0
+                model_g[rsel] = MODEL_ROTATION
     else:
         theta = theta_cf
         tx, ty, rho = _init_vec(theta, y, ys, q, use, r0)
@@ -877,7 +1058,8 @@ def _estimate_vec(m, ms, vis_b, prev, refine, o) -> MotionEstimateBatch:
     out_r0[rows] = r0
     out_rho[rows] = np.where(vis, rho, 0.0).T
     out_res[rows] = res
-    return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason)
+    out_model[rows] = model_g
+    return MotionEstimateBatch(out_theta, out_t, out_r0, out_rho, out_res, status, reason, out_model)
 
 
 def _as_batch(m, m_star, visible, prev_theta):
@@ -909,7 +1091,8 @@ def _batch_from_single(m, ms, vis, prev, refine, o) -> MotionEstimateBatch:
         depth_ratios=np.array([r[3] for r in out], float).reshape(B, N),
         residual=np.array([r[4] for r in out], float).reshape(B),
         status=np.array([r[5] for r in out], np.int8).reshape(B),
-        reason=np.array([r[6] for r in out], np.int8).reshape(B))
+        reason=np.array([r[6] for r in out], np.int8).reshape(B),
+        model=np.array([r[7] for r in out], np.int8).reshape(B))
 
 
 def estimate_motion_batch(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
@@ -949,11 +1132,12 @@ def estimate_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | Non
         prev = None if prev_theta is None else np.array([float(prev_theta)])
         return estimate_motion_batch(m[None], m_star[None], None if vis is None else vis[None],
                                      prev, refine=refine, options=options).item(0)
-    th, t, r0, rho, res, st, rs = _estimate_single(
+    th, t, r0, rho, res, st, rs, md = _estimate_single(
         m.tolist(), m_star.tolist(), None if vis is None else vis.tolist(),
         None if prev_theta is None else float(prev_theta), refine, options)
     return MotionEstimate(theta=th, t_scaled=np.array(t), ref_index=r0, depth_ratios=np.array(rho),
-                          residual=res, status=STATUS_NAMES[st], message=REASONS[rs])
+                          residual=res, status=STATUS_NAMES[st], message=REASONS[rs],
+                          model=MODEL_NAMES[md])
 
 
 def closed_form_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
