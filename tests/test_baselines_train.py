@@ -154,3 +154,29 @@ def test_shipped_ppo_agent_loads_and_runs():
     np.testing.assert_allclose(a1, ab[0], atol=1e-6)  # batched row 0 == single env with the same seed
     res = evaluate(agent, n_episodes=4, n_envs=4)
     assert res["n_episodes"] == 4 and 0.0 <= res["success_rate"] <= 1.0 and len(res["is_success"]) == 4
+
+
+def test_obs_spec_log_diff_and_sidecar_roundtrip(tmp_path):
+    from baselines.zoo import Agent, save_sidecar
+
+    spec = ObsSpec.from_env_kwargs({"scene": "random", "n_features": 3}, log_diff=0.01)
+    assert spec.dim == 9 * 3 + 2
+    env = gym.make("vservo/Parking-v0", scene="random", n_features=3)
+    obs, _ = env.reset(seed=0)
+    flat = spec.flatten({k: v[None] for k, v in obs.items()})
+    assert flat.shape == (1, spec.dim) and np.isfinite(flat).all()
+    e = flat[0, 15:21]
+    np.testing.assert_allclose(flat[0, 21:27], np.sign(e) * np.log1p(np.abs(e) / 0.01), rtol=1e-5, atol=1e-6)
+    p = save_sidecar(tmp_path / "x.zip", "ppo", "vservo/Parking-v0", {"scene": "random", "n_features": 3}, spec)
+    import json
+
+    meta = json.loads(p.read_text())
+    assert ObsSpec(**meta["obs_spec"]) == spec
+
+    class Const:  # a model stub: predict returns a fixed normalized action
+        def predict(self, x, deterministic=True):
+            return np.tile([0.5, -2.0], (len(x), 1)), None
+
+    agent = Agent(Const(), spec, None, meta)
+    a, _ = agent.predict(obs, episode_start=True)
+    np.testing.assert_allclose(a, [0.5 * spec.v_max, -1.0 * spec.w_max])  # clipped to [-1, 1], env units

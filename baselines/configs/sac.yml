@@ -1,7 +1,7 @@
 # SAC on the default benchmark setting (random scenes, 4 features, 0.3 px, no dropout).
-# Off-policy updates dominate the cost on CPU: ~1 gradient step per 4 env steps.
+# Off-policy updates dominate the cost on CPU: 4 gradient steps per 64 env steps (8 envs x 8).
 vservo/Parking-v0:
-  n_timesteps: 300000
+  n_timesteps: 1000000
   policy: MlpPolicy
   n_envs: 8
   normalize: "dict(norm_obs=True, norm_reward=False)"
@@ -12,9 +12,16 @@ vservo/Parking-v0:
   gamma: 0.99
   tau: 0.01
   train_freq: 8
-  gradient_steps: 2
+  gradient_steps: 4
   ent_coef: auto
   policy_kwargs: "dict(net_arch=[128, 128])"
+  obs_log_diff: 0.01
+  curriculum:
+    - [0.0, {position_tol: 0.30, heading_tol: 0.26}]
+    - [0.15, {position_tol: 0.20, heading_tol: 0.14}]
+    - [0.30, {position_tol: 0.12, heading_tol: 0.087}]
+    - [0.50, {position_tol: 0.08, heading_tol: 0.052}]
+    - [0.70, {position_tol: 0.05, heading_tol: 0.0349}]
   env_kwargs:
     scene: random
     n_features: 4
