@@ -135,7 +135,30 @@ def main(argv=None) -> None:
     for r in rows:
         print("| " + " | ".join(str(x) for x in r) + " |")
 
+    rotation_check()
     timing(quick=a.quick, with_reference=not a.no_reference)
+
+
+def rotation_check(seeds=(0, 1, 2)) -> None:
+    """The paper's rotation experiment (Fig. 5, :func:`vservo_gym.reproduce.rotation_experiment`:
+    4 points 1.35-1.7 m ahead, 10 deg pan at 0.25 Hz, 0.3 px, f = 800) with and without the
+    planar/rotation model selection; target: <= 0.3 deg at every frame."""
+    from unittest import mock
+
+    import vservo_gym.estimation as est
+    from vservo_gym.reproduce import rotation_experiment
+    print("\nrotation experiment (Fig. 5), heading error deg over 401 frames:")
+    print("| model selection | seed | max | median | frames <= 0.3 deg |")
+    print("|---|---|---|---|---|")
+    off = est.EstimatorOptions(model_selection=False)
+    for sel in (True, False):
+        for seed in seeds:
+            with mock.patch.object(est, "DEFAULT_OPTIONS", est.DEFAULT_OPTIONS if sel else off), \
+                    mock.patch.object(est.estimate_motion_batch, "__kwdefaults__",
+                                      {"refine": True, "options": est.DEFAULT_OPTIONS if sel else off}):
+                r = rotation_experiment(seed=seed)
+            print(f"| {'on' if sel else 'off'} | {seed} | {r['max_error_deg']:.3f} | {r['median_error_deg']:.3f} "
+                  f"| {100 * r['frames_within_target']:.1f}% |")
 
 
 #: the estimator before the speed work (single call = batched code with B = 1), for speedups

@@ -170,7 +170,37 @@ def test_crlb_properties():
     # gauge fixing equals the pseudo-inverse on the identifiable subspace
     J = pixel_jacobian(P8, pose, 700, 700)
     F = J.T @ J / 0.09
-    assert np.sqrt(np.linalg.pinv(F, rcond=1e-12)[0, 0]) == pytest.approx(b8, rel=1e-5)
+    assert np.sqrt(np.linalg.pinv(F, rcond=1e-12)[2, 2]) == pytest.approx(b8, rel=1e-5)
+
+
+def test_crlb_pose_order_and_continuity_at_zero_translation():
+    """The pose is (x, y, h): a pure pan is not a translation.  At t = 0 the bound is the
+    limit t -> 0, continuous in the pan angle and in t; with t known it is much smaller."""
+    P = np.array([[1.50, 0.30, -0.18], [1.70, -0.30, -0.32], [1.35, -0.05, 0.20], [1.60, 0.12, -0.26]])
+    pans = np.radians([-2.0, -0.5, -1e-3, 0.0, 1e-3, 0.5, 2.0])
+    b = np.array([heading_crlb(P, [0.0, 0.0, h], 0.3, 800, 800) for h in pans])
+    assert np.all(np.isfinite(b)) and np.ptp(b) < 0.01 * b.mean()
+    near = [heading_crlb(P, [0.0, d, 0.05], 0.3, 800, 800) for d in (1e-6, 1e-4, 1e-3)]
+    assert heading_crlb(P, [0.0, 0.0, 0.05], 0.3, 800, 800) == pytest.approx(near[-1], rel=0.01)
+    np.testing.assert_allclose(near, near[-1], rtol=0.01)
+    known = heading_crlb(P, [0.0, 0.0, 0.05], 0.3, 800, 800, known_translation=True)
+    assert 0 < known < 0.1 * b.mean()
+
+
+@pytest.mark.parametrize("pose,known", [((-1.0, 0.3, 0.2), False), ((0.0, 0.0, 0.1), True)])
+def test_crlb_matches_monte_carlo_of_the_estimator(pose, known):
+    """At low noise the estimator is (nearly) efficient: its heading sd matches the bound,
+    general motion (planar model) and pure rotation (rotation model, bound with t known)."""
+    rng = np.random.default_rng(40)
+    P = np.stack([rng.uniform(2, 3, 8), rng.uniform(-.4, .4, 8), rng.choice([-1, 1], 8) * rng.uniform(.15, .5, 8)], 1)
+    pose = np.array(pose)
+    sig, f, B = 0.1, 700.0, 800
+    m, _ = normalize(points_in_camera(P, pose))
+    ms, _ = normalize(P)
+    b = estimate_motion_batch(m + rng.normal(0, sig / f, (B,) + m.shape), ms + rng.normal(0, sig / f, (B,) + ms.shape))
+    assert (b.model == (1 if known else 0)).all()
+    ratio = np.std(b.theta + pose[2]) / heading_crlb(P, pose, sig, f, f, known_translation=known)
+    assert 0.9 < ratio < 1.15
 
 
 def _noisy_batch(rng, B, N, sigma_px):
