@@ -34,6 +34,10 @@ def test_reproduce_quick_writes_figures_and_summary(quick_run):
     assert "final position error" in md and "/5**" in md and "Max estimation error" in md
     res = json.loads((quick_run / "results.json").read_text())
     assert res["statistics"]["seeds"] == 5 and 0 <= res["statistics"]["count"] <= 5
+    # the statistics target uses an off-line (noise-free) desired image, and says why
+    assert res["statistics"]["desired_noise_px"] == 0.0 and "goal pose itself moves" in md
+    assert res["statistics_noisy_desired"]["desired_noise_px"] is None
+    assert 0 <= res["statistics_noisy_desired"]["count"] <= 5
     assert np.isfinite(res["simulation"]["final_position_error_m"])
     assert not [p for p in quick_run.iterdir() if p.name.startswith(".tmp-")]
 

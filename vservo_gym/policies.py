@@ -97,15 +97,20 @@ class AnalyticPolicy(_ServoBase):
     or was driven 10-50 cm away as the clock grew, and the ``||e|| < eps`` stop often never
     fired (75/100).  All quantities below are *estimates* (no true state is used).
 
-    5. ``dock_lateral`` (default 3 mm), ``dock_heading`` (0.02 rad), ``dock_window`` (3 frames):
-       **docking** -- once the estimated lateral offset ``|T_y| = |t_y| / s`` (``s`` the
-       online ``1/X_i*``) is below ``dock_lateral`` and ``|e0| < dock_heading`` for
-       ``dock_window`` frames, the amplification clock of ``r2`` is set to zero
-       (``r2 = e1``, :func:`~vservo_gym.control.servo_command`'s ``t_amp``): ``v = k1 e2 + k2 e1``
-       drives the remaining longitudinal error down at the rate ``|k1/Z_i|`` of (59); ``w``
-       keeps the paper's running clock.  Released (amplification back) if ``|T_y|`` exceeds
-       ``release_factor * dock_lateral`` for ``release_window`` frames.  This is what makes
-       the stop reachable: 97 -> 100/100 (noise-free desired), 85 -> 90 (noisy desired).
+    5. ``dock_lateral`` (default 3 mm), ``dock_heading`` (0.02 rad), ``dock_window`` (3 frames),
+       ``dock_lever`` (True): **docking** -- once the estimated lateral offset
+       ``|T_y| = |t_y| / s`` (``s`` the online ``1/X_i*``), plus ``|e0| |p|`` (the sideways
+       shift the remaining heading correction still causes at distance ``|p|``; ``dock_lever``)
+       is below ``dock_lateral`` and ``|e0| < dock_heading`` for ``dock_window`` frames, the
+       amplification clock of ``r2`` is set to zero (``r2 = e1``,
+       :func:`~vservo_gym.control.servo_command`'s ``t_amp``): ``v = k1 e2 + k2 e1`` drives the
+       remaining longitudinal error down at the rate ``|k1/Z_i|`` of (59); ``w`` keeps the
+       paper's clock.  **Restart**: if ``|T_y|`` exceeds ``release_factor * dock_lateral`` for
+       ``release_window`` frames, the law restarts from the current state with its clock at 0
+       (Theorem 1 holds from any initial state), so the amplification is never switched back
+       on at a late, large ``e^{alpha t}`` (that threw one ``experiment`` run 9 m away).
+       Docking is what makes the stop reachable: 97 -> 100/100 (noise-free desired image),
+       85 -> 93 (noisy); ``dock_lever=False``: 100 and 92, 2 s earlier convergence.
     6. ``freeze_band`` (default 3.0): the amplification clock of ``r2`` is frozen at its value
        on the first entry into ``||e|| < freeze_band * eps`` (Remark 3's noise gain bounded,
        e.g. after a docking release).  Neutral on the benchmark (same counts with ``None``);
@@ -123,8 +128,9 @@ class AnalyticPolicy(_ServoBase):
        ``stop_window`` frames, ``(v, w) = 0`` (latched, ``stopped``).  If the heading estimate
        never gets there the robot keeps aligning with ``w = -k0 e0`` (harmless: no translation).
     9. ``release_factor`` (default 3.0), ``release_window`` (10 frames): hold and stop are
-       released (the law (49)-(57) resumes, amplification clock still frozen by 6) if the
-       estimated ``|p|`` stays above ``release_factor * pos_hold`` for ``release_window`` frames.
+       released (the law (49)-(57) resumes, docked or with the amplification clock frozen by 6)
+       if the estimated ``|p|`` stays above ``release_factor * pos_hold`` for ``release_window``
+       frames; the docking release of 5 restarts the law.  ``restarts`` counts the restarts.
 
     With ``pos_hold=None`` the stop is the earlier rule: latched once ``||e|| < eps`` and
     ``|e0| < stop_heading``.  With ``latch_stop=False``: the paper's non-latched rule
@@ -156,15 +162,17 @@ class AnalyticPolicy(_ServoBase):
     frame, seeds 0-99, 100 s, ``terminate_on_success=False``):
 
     * desired image noise-free (``--desired-noise 0``: an off-line reference image, e.g.
-      averaged over many frames): **100/100** within 1 cm / 0.5 deg (median 2.7 mm, p95
-      3.4 mm, max 4.0 mm; heading median 0.16 deg, p95 0.18 deg); converged (stays within the
-      tolerances) at median 76 s, p95 78 s; all 100 stopped (median 87 s).  Seeds 100-299:
-      200/200.  Before mechanisms 5-9: 75/100.
-    * desired image noisy (the env's default, 0.3 px measured once): **92/100** (median
-      5.1 mm, p95 10.5 mm; heading median 0.13 deg).  The desired image then moves the goal
+      averaged over many frames): **100/100** within 1 cm / 0.5 deg (median 2.6 mm, p95
+      3.3 mm, max 3.6 mm; heading median 0.16 deg, p95 0.19 deg); converged (stays within the
+      tolerances to the end) at median 79 s, p95 83 s; all 100 stopped.  Seeds 100-299:
+      200/200 (before the docking lever and restart).  Before mechanisms 5-9: 75/100.
+    * desired image noisy (the env's default, 0.3 px measured once): **93/100** (median
+      5.0 mm, p95 10.5 mm; heading median 0.13 deg).  The desired image then moves the goal
       itself: the pose that best matches it (true structure, least squares) is within
       1 cm / 0.5 deg for 94 of the seeds 0-99, the bound for any image-based policy.
       Before mechanisms 5-9: 49/100.
+    * ``experiment`` scene (32 seeds): 32/32 noise-free desired image (median 2.7 mm), 31/32
+      noisy (seed 17 restarts at ~90 s and is mid-manoeuvre at 100 s).
     * the plain law (``paper_plain=True``), noise-free desired image: 2/100 (median 0.63 m).
 
     Args:
@@ -177,7 +185,7 @@ class AnalyticPolicy(_ServoBase):
             an object with batched fields (or a list) like ``estimation.estimate_motion_batch``.
         paper_plain: the paper's plain law (overrides all of the following).
         error_from_motion, structure_refine, theta_gain, t_gain, rho_gain, accel_limits,
-        dock_lateral, dock_heading, dock_window, freeze_band, latch_stop, pos_hold,
+        dock_lateral, dock_heading, dock_window, dock_lever, freeze_band, latch_stop, pos_hold,
         hold_window, hold_excitation, stop_heading, stop_window, release_factor,
         release_window, clock_cap: the mechanisms 1-10 above (``None``: off).  The terminal
             mechanisms 5, 7-9 use the motion estimate (``error_from_motion=True``).
@@ -195,7 +203,7 @@ class AnalyticPolicy(_ServoBase):
                  release_window: int = 10, hold_excitation: bool = False,
                  accel_limits: tuple[float, float] | None = (0.5, float(np.deg2rad(100.0))),
                  freeze_band: float | None = 3.0, dock_lateral: float | None = 0.003,
-                 dock_heading: float = 0.02, dock_window: int = 3, clock_cap: float | None = None,
+                 dock_heading: float = 0.02, dock_window: int = 3, dock_lever: bool = True, clock_cap: float | None = None,
                  scale_min: float = 1e-3, depth_weight_min: float = 0.5) -> None:
         super().__init__(dt, v_max, w_max, action_space)
         if paper_plain:
@@ -219,6 +227,7 @@ class AnalyticPolicy(_ServoBase):
         self.pos_hold, self.stop_heading = opt(pos_hold), opt(stop_heading)
         self.freeze_band, self.clock_cap = opt(freeze_band), opt(clock_cap)
         self.dock_lateral, self.dock_heading, self.dock_window = opt(dock_lateral), float(dock_heading), int(dock_window)
+        self.dock_lever = bool(dock_lever)
         self.hold_window, self.stop_window, self.release_window = int(hold_window), int(stop_window), int(release_window)
         self.release_factor = float(release_factor)
         self.scale_min, self.depth_weight_min = float(scale_min), float(depth_weight_min)
@@ -243,6 +252,7 @@ class AnalyticPolicy(_ServoBase):
         self.t_freeze = np.full(B, np.nan)           # frozen clock of exp(alpha t) in r2 (NaN: running)
         self.n_hold, self.n_stop, self.n_release = np.zeros(B, int), np.zeros(B, int), np.zeros(B, int)
         self.docked, self.n_dock, self.n_undock = np.zeros(B, bool), np.zeros(B, int), np.zeros(B, int)
+        self.t_ctrl0, self.restarts = np.zeros(B), np.zeros(B, int)
         self.last_errors = np.full((B, 3), np.nan)
         self.remaining = np.full((B, 3), np.nan)     # estimated remaining motion: (m, rad)
 
@@ -264,6 +274,7 @@ class AnalyticPolicy(_ServoBase):
         self.u_prev[b], self.stopped[b], self.held[b], self.t_freeze[b] = 0.0, False, False, np.nan
         self.n_hold[b], self.n_stop[b], self.n_release[b] = 0, 0, 0
         self.docked[b], self.n_dock[b], self.n_undock[b] = False, 0, 0
+        self.t_ctrl0[b], self.restarts[b] = 0.0, 0
 
     # ------------------------------------------------------------------ filters
     def _filter_theta(self, meas: np.ndarray) -> np.ndarray:
@@ -348,6 +359,14 @@ class AnalyticPolicy(_ServoBase):
         p = p + (np.sign(v) * coast)[:, None] * np.stack([c, sn], axis=1)
         return np.stack([np.hypot(p[:, 0], p[:, 1]), np.abs(np.angle(np.exp(1j * h))), np.abs(T[:, 1])], axis=1)
 
+    def _restart(self, b: np.ndarray) -> None:
+        """Restart the law (49)-(57) from the current state in envs ``b``: its clock back to 0,
+        amplification freeze, docking, hold and stop cleared (estimates and filters kept)."""
+        self.t_ctrl0[b] = self.t[b]
+        self.t_freeze[b], self.docked[b], self.held[b], self.stopped[b] = np.nan, False, False, False
+        self.n_hold[b], self.n_stop[b], self.n_release[b], self.n_dock[b], self.n_undock[b] = 0, 0, 0, 0, 0
+        self.restarts[b] += 1
+
     def _held_command(self, e: np.ndarray, good: np.ndarray, theta: np.ndarray, clock: np.ndarray,
                       G: Gains) -> np.ndarray:
         """Controller (49), (52), (57) with the hold / stop / release rules (mechanisms 4-9)."""
@@ -359,11 +378,19 @@ class AnalyticPolicy(_ServoBase):
         rem = self._remaining_motion(theta) if self.error_from_motion else np.full((len(e), 3), np.nan)
         self.remaining = rem
         if self.dock_lateral is not None:  # lateral error at its noise floor: r2 = e1 (no amplification)
-            near = good & (rem[:, 2] < self.dock_lateral) & (np.abs(np.nan_to_num(e[:, 0], nan=np.inf)) < self.dock_heading)
+            e0 = np.abs(np.nan_to_num(e[:, 0], nan=np.inf))
+            # the remaining heading correction still moves the goal sideways by ~|e0| |p|
+            lat = rem[:, 2] + (e0 * rem[:, 0] if self.dock_lever else 0.0)
+            near = good & (lat < self.dock_lateral) & (e0 < self.dock_heading)
             self.n_dock = np.where(near, self.n_dock + 1, 0)
             far = self.docked & ~(rem[:, 2] <= self.release_factor * self.dock_lateral)
             self.n_undock = np.where(far, self.n_undock + 1, 0)
-            self.docked = (self.docked | (self.n_dock >= self.dock_window)) & ~(self.n_undock >= self.release_window)
+            self.docked |= self.n_dock >= self.dock_window
+            restart = self.n_undock >= self.release_window
+            if restart.any():  # the lateral error grew well beyond the band: the law restarts at t = 0
+                self._restart(np.flatnonzero(restart))
+                clock = np.where(restart, 0.0, clock)
+            t_amp = np.where(np.isnan(self.t_freeze), clock, np.minimum(clock, self.t_freeze))
             t_amp = np.where(self.docked, 0.0, t_amp)
         u = servo_command(np.nan_to_num(e), clock, G, 0.0, t_amp=t_amp)
         if self.pos_hold is None:  # Remark 3 latched on ||e|| < eps (and |e0| < stop_heading)
@@ -427,7 +454,8 @@ class AnalyticPolicy(_ServoBase):
         good = np.all(np.isfinite(e), axis=1)
         self.last_errors = e
         G = Gains.stack(self._gains)
-        clock = self.t if self.clock_cap is None else np.minimum(self.t, self.clock_cap)
+        clock = self.t - self.t_ctrl0  # the law's clock (restarted by mechanism 5's release)
+        clock = clock if self.clock_cap is None else np.minimum(clock, self.clock_cap)
         if not self.latch_stop:  # the paper's rule: zero while ||e|| < eps, not latched
             u = servo_command(np.nan_to_num(e), clock, G, self.eps)
             u[~good] = 0.0  # safe action: stand still
