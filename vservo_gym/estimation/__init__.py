@@ -1,0 +1,165 @@
+"""Planar two-view motion estimation (Section III of Zhang, Fang, Liu, T-RO 2011).
+
+Frames as in :mod:`vservo_gym.camera` (x forward, y left, z up).  The estimator returns
+the paper's ``theta`` of Eq. (7), ``P = R(theta) P* + T``, which is **minus the heading**
+``h`` of the current camera in ``F*``, and the scaled translation ``T / X_ref*``.
+
+Two implementations of one algorithm: :func:`estimate_motion` (and batches of up to
+``_SINGLE_MAX_B`` rows) run a scalar path on Python floats, cheaper than numpy for one small
+problem; larger batches run a vectorised path on point-major ``(N, B)`` arrays (3x3 normal
+equations solved by Cramer's rule, finished rows dropped from the LM loop).  Both do the
+same floating-point operations in the same order, so they agree to the last bit where libm
+and numpy agree (sin, cos); see the comments at ``_s0`` and ``_vm``.
+
+Pipeline:
+
+1. Closed form, Eqs. (21)-(28): coefficients ``a_1j, b_1j, c_1j`` (22)-(24) over pairs
+   ``(ref, j)``, the rank condition (28), least squares on ``[sin, cos]``, ``atan2``; the
+   scaled translation from (15)-(16).  The reference point is the usable point with the
+   largest ``min(|z|, |z*|)``, because ``z*/z`` enters every coefficient.
+2. Levenberg-Marquardt on the reprojection error (29) in the current image over all
+   visible points.  Eq. (29) has one ``T/X_i*`` per point; to make the unknowns consistent
+   we use ``p = (theta, t_x, t_y, rho_j)`` with ``t = T / X_ref*`` and the depth ratios
+   ``rho_j = X_ref* / X_j*`` (``rho_ref = 1``), so that by (11)-(12)
+   ``y_j = (sin + y_j* cos + rho_j t_y) / D_j``, ``z_j = z_j* / D_j``,
+   ``D_j = cos - y_j* sin + rho_j t_x``.  The normal equations are reduced to 3x3 by the
+   Schur complement of the (diagonal) depth-ratio block.  LM starts from several
+   ``theta`` guesses (closed forms with the three best reference points, the pure-rotation
+   fit, ``prev_theta``) and keeps the lowest cost: one start leaves a heavy error tail.
+   The further starts run only where the first is doubtful (``EstimatorOptions``); one that
+   comes within ``_NEAR`` of a converged first solution is stopped (it can only repeat it).
+3. Model selection (refined path, ``n >= 3`` visible points, status ok): the rotation-only
+   model (t = 0, Gauss-Newton on theta) replaces the planar fit when a likelihood-ratio test
+   says the planar model's extra parameters only fit noise (rule and defaults in
+   :class:`EstimatorOptions`; the chosen model is reported in ``model``).  With 4 points and
+   noise the planar fit of a pure rotation otherwise trades rotation for a small lateral
+   translation (1-2 deg heading errors).
+4. Two points (25)-(26): both roots; the one nearest ``prev_theta`` (angle-wrapped) is
+   kept, or the one nearer 0 without ``prev_theta``.
+
+Degeneracies (status codes, :data:`STATUS_NAMES`): fewer than 2 finite visible points, or
+fewer than 2 with ``|z|, |z*| >= z_min`` -> ``"insufficient"``; two points on one vertical
+line (Property 1) or the rank condition (28) failing while the pure-rotation model does not
+fit (Property 2, one vertical plane) -> ``"degenerate"``.  Zero translation makes (28)
+rank 1 too; it is recognised by the pure-rotation fit (``y = tan(theta + atan y*)``) and
+reported ``"ok"``.  Non-finite input rows are treated as not visible (no ValueError;
+they can lead to ``"insufficient"``).  When the status is not ok/two_point, ``theta`` is
+``prev_theta`` if given else 0.0, ``t_scaled`` is 0, ``depth_ratios`` 0 and ``residual``
+``inf``: never NaN.
+
+Example::
+
+    >>> import numpy as np
+    >>> from vservo_gym.camera import points_in_camera, normalize
+    >>> P_star = np.array([[2., .3, -.4], [2.5, -.2, .3], [3., .1, -.2], [2.2, -.4, -.5]])
+    >>> pose = np.array([-1.0, 0.2, 0.3])
+    >>> m, _ = normalize(points_in_camera(P_star, pose))
+    >>> m_star, _ = normalize(P_star)
+    >>> est = estimate_motion(m, m_star)
+    >>> est.status, round(est.theta, 9)
+    ('ok', -0.3)
+"""
+from __future__ import annotations
+
+
+import numpy as np
+
+from .batched import _estimate_vec
+from .core import (
+    DEFAULT_OPTIONS, MODEL_NAMES, MODEL_PLANAR, MODEL_ROTATION, REASONS, STATUS_DEGENERATE, STATUS_INSUFFICIENT,
+    STATUS_NAMES, STATUS_OK, STATUS_TWO_POINT, _SINGLE_MAX_B, _SINGLE_MAX_N, EstimatorOptions, MotionEstimate,
+    MotionEstimateBatch, pair_coefficients, predict_image, two_point_roots,
+)
+from .scalar import _estimate_single
+
+__all__ = [
+    "STATUS_OK", "STATUS_TWO_POINT", "STATUS_DEGENERATE", "STATUS_INSUFFICIENT",
+    "STATUS_NAMES", "REASONS", "MODEL_PLANAR", "MODEL_ROTATION", "MODEL_NAMES", "EstimatorOptions", "MotionEstimate", "MotionEstimateBatch",
+    "pair_coefficients", "two_point_roots", "predict_image", "closed_form_motion",
+    "estimate_motion", "estimate_motion_batch",
+]
+
+
+def _as_batch(m, m_star, visible, prev_theta):
+    m = np.asarray(m, dtype=float)
+    m_star = np.asarray(m_star, dtype=float)
+    if m.ndim != 3 or m.shape[-1] != 2 or m_star.shape != m.shape:
+        raise ValueError(f"m and m_star must both have shape (B, N, 2), got {m.shape}, {m_star.shape}")
+    B, N, _ = m.shape
+    vis = np.ones((B, N), bool) if visible is None else np.asarray(visible, bool)
+    if vis.shape != (B, N):
+        raise ValueError(f"visible must have shape {(B, N)}, got {vis.shape}")
+    prev = np.full(B, np.nan) if prev_theta is None else np.broadcast_to(
+        np.asarray(prev_theta, float), (B,)).copy()
+    vis = vis & np.isfinite(m).all(-1) & np.isfinite(m_star).all(-1)
+    m = np.where(vis[..., None], m, 0.0)
+    m_star = np.where(vis[..., None], m_star, 0.0)
+    return m, m_star, vis, prev
+
+
+def _batch_from_single(m, ms, vis, prev, refine, o) -> MotionEstimateBatch:
+    """Small B: the scalar path row by row (inputs as cleaned by :func:`_as_batch`)."""
+    B, N, _ = m.shape
+    out = [_estimate_single(m[b].tolist(), ms[b].tolist(), vis[b].tolist(),
+                            float(prev[b]), refine, o) for b in range(B)]
+    return MotionEstimateBatch(
+        theta=np.array([r[0] for r in out], float).reshape(B),
+        t_scaled=np.array([r[1] for r in out], float).reshape(B, 2),
+        ref_index=np.array([r[2] for r in out], np.intp).reshape(B),
+        depth_ratios=np.array([r[3] for r in out], float).reshape(B, N),
+        residual=np.array([r[4] for r in out], float).reshape(B),
+        status=np.array([r[5] for r in out], np.int8).reshape(B),
+        reason=np.array([r[6] for r in out], np.int8).reshape(B),
+        model=np.array([r[7] for r in out], np.int8).reshape(B))
+
+
+def estimate_motion_batch(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
+                          prev_theta: np.ndarray | None = None, *, refine: bool = True,
+                          options: EstimatorOptions = DEFAULT_OPTIONS) -> MotionEstimateBatch:
+    """Vectorised estimator over a leading axis B (see the module docstring).
+
+    Args:
+        m, m_star: ``(B, N, 2)`` normalized ``(y, z)`` in the current / desired image.
+        visible: ``(B, N)`` bool (default all); non-finite rows are treated as invisible.
+        prev_theta: ``(B,)`` previous estimates, NaN meaning none (or None).
+        refine: False returns the closed form of Eqs. (22)-(28), (15)-(16) only.
+    """
+    o = options
+    m, ms, vis, prev = _as_batch(m, m_star, visible, prev_theta)
+    B, N, _ = m.shape
+    if B <= _SINGLE_MAX_B and N <= _SINGLE_MAX_N:
+        return _batch_from_single(m, ms, vis, prev, refine, o)
+    return _estimate_vec(m, ms, vis, prev, refine, o)
+
+
+def estimate_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
+                    prev_theta: float | None = None, *, refine: bool = True,
+                    options: EstimatorOptions = DEFAULT_OPTIONS) -> MotionEstimate:
+    """Estimate ``theta`` (Eq. (7), = -heading) and ``T / X_ref*`` from ``(N, 2)`` normalized
+    ``(y, z)`` of the current (``m``) and desired (``m_star``) images: closed form
+    (22)-(28), (15)-(16), then LM on (29) (``refine=True``).  See the module docstring."""
+    m = np.asarray(m, dtype=float)
+    m_star = np.asarray(m_star, dtype=float)
+    if m.ndim != 2 or m.shape[-1] != 2 or m_star.shape != m.shape:
+        raise ValueError(f"m and m_star must both have shape (N, 2), got {m.shape}, {m_star.shape}")
+    N = m.shape[0]
+    vis = None if visible is None else np.asarray(visible, bool)
+    if vis is not None and vis.shape != (N,):
+        raise ValueError(f"visible must have shape {(N,)}, got {vis.shape}")
+    if N > _SINGLE_MAX_N:
+        prev = None if prev_theta is None else np.array([float(prev_theta)])
+        return estimate_motion_batch(m[None], m_star[None], None if vis is None else vis[None],
+                                     prev, refine=refine, options=options).item(0)
+    th, t, r0, rho, res, st, rs, md = _estimate_single(
+        m.tolist(), m_star.tolist(), None if vis is None else vis.tolist(),
+        None if prev_theta is None else float(prev_theta), refine, options)
+    return MotionEstimate(theta=th, t_scaled=np.array(t), ref_index=r0, depth_ratios=np.array(rho),
+                          residual=res, status=STATUS_NAMES[st], message=REASONS[rs],
+                          model=MODEL_NAMES[md])
+
+
+def closed_form_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
+                       prev_theta: float | None = None, *,
+                       options: EstimatorOptions = DEFAULT_OPTIONS) -> MotionEstimate:
+    """The closed form alone: Eqs. (22)-(28) and (15)-(16) (two roots: (25)-(26))."""
+    return estimate_motion(m, m_star, visible, prev_theta, refine=False, options=options)

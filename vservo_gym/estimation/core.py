@@ -1,0 +1,210 @@
+"""Types, constants and the small closed-form pieces shared by both estimator paths
+(Eqs. (11)-(12), (22)-(26)); see :mod:`vservo_gym.estimation`."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from statistics import NormalDist
+
+import numpy as np
+
+
+STATUS_OK, STATUS_TWO_POINT, STATUS_DEGENERATE, STATUS_INSUFFICIENT = 0, 1, 2, 3
+STATUS_NAMES: tuple[str, ...] = ("ok", "two_point", "degenerate", "insufficient")
+#: Messages by reason code (``MotionEstimateBatch.reason``); 0 = nothing wrong.
+REASONS: tuple[str, ...] = (
+    "",
+    "fewer than 2 finite visible points",
+    "fewer than 2 points with |z| and |z*| >= z_min (points at the camera height)",
+    "two points on one vertical line (Property 1): a_12 = b_12 = c_12 = 0",
+    "rank condition (28) fails: points on one vertical plane (Property 2)",
+)
+MODEL_PLANAR, MODEL_ROTATION = 0, 1
+#: Names by model code (``MotionEstimateBatch.model``): the full planar model (Eq. (29): theta,
+#: t, depth ratios) or the rotation-only model chosen by the model selection (t = 0).
+MODEL_NAMES: tuple[str, ...] = ("planar", "rotation")
+
+
+@dataclass(frozen=True)
+class EstimatorOptions:
+    """Thresholds (normalized units unless said otherwise).
+
+    z_min: points with ``|z|`` or ``|z*|`` below it are left out of the closed form (``z*/z``
+        blows up); they still enter the LM reprojection error, which has no division by z.
+    tol_rank: (28) fails when ``sigma_min / sigma_max`` of the stacked ``[a b]`` is below it.
+    tol_vert: two points are on one vertical line when ``|y_1 - y_2|`` and
+        ``|y_1* - y_2*|`` are both below it.
+    noise_tol: RMS residual under which the pure-rotation model is accepted when (28) fails.
+    max_iter: LM iterations; n_refs: reference points used for closed-form LM starts.
+    doubt_dtheta, doubt_ratio: the first LM start (closed form, best reference) is doubtful,
+        and the other starts are run, when LM moved theta by more than ``doubt_dtheta``
+        rad, did not converge, or the sigma ratio of (28) is below ``doubt_ratio``.  A further
+        start is cut short once it comes within ``_NEAR`` of the first solution.
+    model_selection, noise_sigma, select_alpha: choice between the full planar model and the
+        rotation-only model ``y = (sin + y* cos) / (cos - y* sin)``, ``z = z* / (cos - y* sin)``
+        (t = 0), made after the refinement for answers with status ``ok`` and ``n >= 3``
+        visible points (refined path only; the closed form is left as the paper has it).
+        With ``C_p`` the cost (sum of squares of (29)) of the planar fit (``n + 2`` parameters)
+        and ``C_r`` that of the rotation fit (1 parameter, Gauss-Newton from the
+        ``atan``-average), the rotation model is chosen when
+
+            ``C_r - C_p <= chi2_{n+1}(1 - select_alpha) * s2``,
+            ``s2 = max(2 noise_sigma^2, C_p / (n - 2))``
+
+        a likelihood-ratio test of the ``n + 1`` extra parameters at level ``select_alpha``
+        (chi-square quantile by Wilson-Hilferty).  ``s2`` is the variance of one residual
+        coordinate: ``noise_sigma`` is the noise of each image in normalized units (pixels
+        / focal length; 2 sigma^2 because both images are noisy), a floor under the estimate
+        from the planar residual (``2n - (n + 2) = n - 2`` degrees of freedom: too few to rely
+        on alone for small n, and the planar fit at t = 0 over-fits the noise, so that an
+        F-test on it fails).  ``noise_sigma=None`` uses the residual estimate alone.
+        Defaults: ``noise_sigma = 4e-4`` (0.3 px at f = 750 px), ``select_alpha = 1e-4``
+        (threshold 26 s2 for 4 points, 34 s2 for 8).  Trade-off: with 4 points 1.35-1.7 m
+        ahead at 0.3 px a lateral translation of 7 cm is never taken for a rotation
+        (``C_r`` ~ 290 true noise variances, noise-free), one of 2 cm (~23) may be, with a
+        heading bias of 0.7 deg, the planar model's own CRLB there.  The answer reports the
+        model chosen; with the rotation model ``t_scaled = 0`` and the depth ratios
+        (unobservable at t = 0) are 1.
+    """
+
+    z_min: float = 0.01
+    tol_rank: float = 1e-9
+    tol_vert: float = 1e-3
+    noise_tol: float = 3e-3
+    max_iter: int = 25
+    n_refs: int = 3
+    doubt_dtheta: float = 0.01
+    doubt_ratio: float = 0.05
+    model_selection: bool = True
+    noise_sigma: float | None = 4e-4
+    select_alpha: float = 1e-4
+
+
+DEFAULT_OPTIONS = EstimatorOptions()
+
+
+@dataclass(frozen=True)
+class MotionEstimate:
+    """One estimate.  ``theta`` = Eq. (7)'s angle (= -heading); ``t_scaled`` = ``(t_x, t_y)``
+    of ``T / X_ref*``; ``depth_ratios[j]`` = ``X_ref* / X_j*`` (0 where not estimated);
+    ``residual`` = RMS reprojection error (29) in normalized units (inf when not fitted);
+    ``model`` = the model of the answer, ``"planar"`` or ``"rotation"`` (t = 0, chosen by the
+    model selection of :class:`EstimatorOptions`)."""
+
+    theta: float
+    t_scaled: np.ndarray
+    ref_index: int
+    depth_ratios: np.ndarray
+    residual: float
+    status: str
+    message: str = ""
+    model: str = "planar"
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("ok", "two_point")
+
+
+@dataclass(frozen=True)
+class MotionEstimateBatch:
+    """Batched estimates: fields as :class:`MotionEstimate` with a leading axis B;
+    ``status`` is an int code array (names in :data:`STATUS_NAMES`), ``reason`` indexes
+    :data:`REASONS`, ``model`` is an int code array (names in :data:`MODEL_NAMES`; 0 =
+    planar also where no answer was fitted; None is read as all planar)."""
+
+    theta: np.ndarray
+    t_scaled: np.ndarray
+    ref_index: np.ndarray
+    depth_ratios: np.ndarray
+    residual: np.ndarray
+    status: np.ndarray
+    reason: np.ndarray
+    model: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.theta.shape[0])
+
+    def item(self, b: int) -> MotionEstimate:
+        return MotionEstimate(
+            theta=float(self.theta[b]), t_scaled=self.t_scaled[b].copy(),
+            ref_index=int(self.ref_index[b]), depth_ratios=self.depth_ratios[b].copy(),
+            residual=float(self.residual[b]), status=STATUS_NAMES[int(self.status[b])],
+            message=REASONS[int(self.reason[b])],
+            model=MODEL_NAMES[0 if self.model is None else int(self.model[b])],
+        )
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def pair_coefficients(m: np.ndarray, m_star: np.ndarray, i: int) -> tuple[np.ndarray, ...]:
+    """Coefficients ``a_ij, b_ij, c_ij`` of Eqs. (22)-(24) for the pairs ``(i, j)``, all j.
+
+    ``a sin(theta) + b cos(theta) + c = 0`` (21) holds for the true theta.  Needs
+    ``z_i, z_j != 0``; the entry ``j = i`` is 0.
+    """
+    m, m_star = np.asarray(m, float), np.asarray(m_star, float)
+    q = m_star[:, 1] / m[:, 1]
+    y, ys = m[:, 0], m_star[:, 0]
+    a = q[i] * (y[i] * ys + 1.0) - q * (ys[i] * y + 1.0)
+    b = q * (y - ys[i]) - q[i] * (y[i] - ys)
+    c = (y[i] - y) * q[i] * q + (ys[i] - ys)
+    return a, b, c
+
+
+def two_point_roots(a: float, b: float, c: float) -> tuple[float, float]:
+    """Both roots of ``a sin + b cos + c = 0`` (25) with (26): ``theta = phi +- acos(-c/r)``,
+    ``r = hypot(a, b)``, ``phi = atan2(a, b)`` (``-c/r`` clipped to [-1, 1] under noise)."""
+    r = np.hypot(a, b)
+    phi = np.arctan2(a, b)
+    d = np.arccos(np.clip(-c / r, -1.0, 1.0)) if r > 0 else 0.0
+    return float(_wrap(phi + d)), float(_wrap(phi - d))
+
+
+def predict_image(theta: np.ndarray, t_scaled: np.ndarray, depth_ratios: np.ndarray,
+                  m_star: np.ndarray) -> np.ndarray:
+    """Current normalized ``(y, z)`` predicted by Eqs. (11)-(12) with ``T/X_j* = rho_j t``.
+
+    Shapes: theta ``(...)``, t_scaled ``(..., 2)``, depth_ratios ``(..., N)``,
+    m_star ``(..., N, 2)``.
+    """
+    theta = np.asarray(theta, float)[..., None]
+    t = np.asarray(t_scaled, float)
+    rho = np.asarray(depth_ratios, float)
+    c, s = np.cos(theta), np.sin(theta)
+    ys, zs = m_star[..., 0], m_star[..., 1]
+    D = c - ys * s + rho * t[..., 0:1]
+    return np.stack([(s + ys * c + rho * t[..., 1:2]) / D, zs / D], axis=-1)
+
+
+
+# ----------------------------------------------------------------------------- LM settings
+_SINGLE_MAX_N = 48  # above this the batched numpy code (B = 1) is used
+_SINGLE_MAX_B = 24  # batches up to this size run the scalar path row by row (faster below ~30)
+_FTOL = 1e-10  # LM stops when the cost decreased by less than this fraction
+_NEAR = 1e-2  # a further LM start within this of the first solution (theta, t) is cut short
+# LM stopping: cost decrease below _FTOL (relative), or a step below 1e-7 in (theta, t) while
+# the cost no longer halves (on noise-free data the cost keeps dropping fast: go on to exact)
+
+
+# ----------------------------------------------------------------------------- model selection
+def _chi2_quantile(k, z):
+    """Wilson-Hilferty approximation of the chi-square quantile with k degrees of freedom at
+    the standard-normal quantile z (relative error ~2% at k = 5, 1e-4)."""
+    a = 2.0 / (9.0 * k)
+    b = 1.0 - a + z * math.sqrt(a)
+    return k * (b * b * b)
+
+
+def _select_z(o):
+    return NormalDist().inv_cdf(1.0 - o.select_alpha)
+
+
+def _select_rotation(cost_p, cost_r, n, o, z):
+    """The model selection rule of :class:`EstimatorOptions` (``n >= 3`` visible points)."""
+    s2 = 2.0 * o.noise_sigma * o.noise_sigma if o.noise_sigma is not None else 0.0
+    est = cost_p / (n - 2)
+    if est > s2:
+        s2 = est
+    return cost_r - cost_p <= _chi2_quantile(n + 1, z) * s2
