@@ -76,9 +76,9 @@ def cells() -> list:
            "features about 1.5 m ahead, the experiment's intrinsics (780x582, f = 800 px), 0.3 px noise on "
            "both images.  The estimated angle is that between the current and the initial (desired) image; "
            "the true `theta` of Eq. (7) is minus the pan.  The paper reports an error below 0.3 deg.  The "
-           "general planar estimator also fits a translation: on a pure rotation with 4 close points this "
-           "is nearly unobservable, and on some frames the fit trades rotation for a spurious lateral "
-           "translation (see the error panel)."),
+           "estimator selects between the planar model and a rotation-only one (near-zero translation); "
+           "without that selection the planar fit traded rotation for a spurious lateral translation on "
+           "some frames (up to ~1.8 deg)."),
         code("fig('fig5_rotation.png')\n"
              "print(f\"max error {rot['max_error_deg']:.3f} deg, median {rot['median_error_deg']:.3f} deg, \"\n"
              "      f\"{100 * rot['frames_within_target']:.1f} % of frames within 0.3 deg\")"),

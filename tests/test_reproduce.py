@@ -67,10 +67,10 @@ def test_rotation_experiment_typical_error_within_target():
     assert rot["median_error_deg"] <= ROTATION_TARGET_DEG
 
 
-@pytest.mark.xfail(reason="the general planar estimator (closed form + LM, 4 points, no translation model selection) "
-                          "trades rotation for a spurious lateral translation on some frames of a pure rotation: "
-                          "max error ~1.8 deg > 0.3 deg; see reproduce.py / summary.md", strict=False)
 def test_rotation_experiment_error_within_target_at_every_frame():
+    # with the estimator's rotation-only model selection (planar vs pure rotation): max ~0.04 deg
+    # on seeds 0-4; before it, the planar fit traded rotation for a spurious lateral translation
+    # on some frames (max ~1.8 deg)
     assert rotation_experiment(seed=0)["max_error_deg"] <= ROTATION_TARGET_DEG
 
 

@@ -164,16 +164,17 @@ class AnalyticPolicy(_ServoBase):
     * desired image noise-free (``--desired-noise 0``: an off-line reference image, e.g.
       averaged over many frames): **100/100** within 1 cm / 0.5 deg (median 2.6 mm, p95
       3.3 mm, max 3.6 mm; heading median 0.16 deg, p95 0.19 deg); converged (stays within the
-      tolerances to the end) at median 79 s, p95 83 s; all 100 stopped.  Seeds 100-299:
-      200/200 (before the docking lever and restart).  Before mechanisms 5-9: 75/100.
+      tolerances to the end) at median 79 s, p95 83 s; all 100 stopped (median 88 s).  Seeds
+      100-299: 200/200.  Before mechanisms 5-9: 75/100.
     * desired image noisy (the env's default, 0.3 px measured once): **93/100** (median
       5.0 mm, p95 10.5 mm; heading median 0.13 deg).  The desired image then moves the goal
       itself: the pose that best matches it (true structure, least squares) is within
       1 cm / 0.5 deg for 94 of the seeds 0-99, the bound for any image-based policy.
       Before mechanisms 5-9: 49/100.
-    * ``experiment`` scene (32 seeds): 32/32 noise-free desired image (median 2.7 mm), 31/32
-      noisy (seed 17 restarts at ~90 s and is mid-manoeuvre at 100 s).
-    * the plain law (``paper_plain=True``), noise-free desired image: 2/100 (median 0.63 m).
+    * ``experiment`` scene (100 seeds): 100/100 with the noise-free desired image (median
+      2.6 mm, converged at median 74 s); 88/100 with the noisy one (failures 1-2 cm off; one,
+      seed 17, restarts at ~90 s and is mid-manoeuvre at 100 s).
+    * the plain law (``paper_plain=True``), noise-free desired image: 6/100 (median 0.43 m).
 
     Args:
         dt: control period (s); the clock ``t`` of (49)/(52) advances by ``dt`` per call.
