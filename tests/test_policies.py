@@ -237,13 +237,13 @@ def test_analytic_final_precision_under_noise_batched():
     assert time.perf_counter() - t0 < 60
     assert r["success"].sum() >= 15
     assert np.isfinite(r["stop_time"]).sum() >= 15  # the stop fires
-    assert np.median(r["position_error"]) < 0.005
+    assert np.median(r["position_error"]) < 0.004
 
 
 def test_analytic_final_precision_noisy_desired_image():
     """With the desired image measured once with 0.3 px, the goal itself moves: the pose that
     best fits it is within 1 cm / 0.5 deg for 14 of seeds 0-15 (seeds 14, 15 are 10.9 and
-    11.0 mm off), so 14/16 is the bound; 92/100 on seeds 0-99 (bound 94)."""
+    11.0 mm off), so 14/16 is the bound; 94/100 on seeds 0-99 (bound 94)."""
     r = run_precision_batch(n=16, seed=0, noise_px=0.3)
     assert r["success"].sum() >= 13
     assert np.median(r["position_error"]) < 0.01
@@ -252,7 +252,7 @@ def test_analytic_final_precision_noisy_desired_image():
 def test_terminal_mechanisms_and_plain_switch():
     """Docking / hold / stop: off under paper_plain; the stop rule validates its windows."""
     pol = AnalyticPolicy()
-    assert pol.pos_hold == 0.003 and pol.dock_lateral == 0.003 and pol.stop_heading == 0.003
+    assert pol.pos_hold == 0.002 and pol.dock_lateral == 0.003 and pol.stop_heading == 0.003
     plain = AnalyticPolicy(paper_plain=True)
     assert plain.pos_hold is None and plain.dock_lateral is None and plain.freeze_band is None
     assert not plain.hold_excitation
@@ -276,3 +276,25 @@ def test_hold_keeps_position_and_aligns_heading():
     u = pol._held_command(e, np.ones(2, bool), -e[:, 0], np.full(2, 80.0), G)
     np.testing.assert_allclose(u[0], [0.0, -0.13 * 0.01])
     np.testing.assert_allclose(u[1], [0.0, 0.0])
+
+
+def test_docking_switches_amplification_off_and_restart_resets_clock():
+    """Docked: v = k1 e2 + k2 e1 (no e^{alpha t}); a lateral error far beyond the band for
+    release_window frames restarts the law with its clock at 0."""
+    from vservo_gym.control import Gains, gains_for_sign, servo_command
+
+    pol = AnalyticPolicy(dt=0.1)
+    pol._alloc(1, 3)
+    G = Gains.stack([gains_for_sign(-1)])
+    pol.scale_num[:], pol.scale_den[:] = 0.5, 1.0            # 1/X_i* = 0.5 -> X_i* = 2 m
+    pol.t_f = np.array([[0.1, 0.0005]])                      # T = (0.2, 0.001) m: lateral 1 mm
+    e = np.array([[0.001, 0.003, 0.6]])
+    pol.t[:] = 80.0
+    for _ in range(3):
+        u = pol._held_command(e, np.ones(1, bool), -e[:, 0], np.full(1, 80.0), G)
+    assert pol.docked[0]
+    np.testing.assert_allclose(u, servo_command(e, 80.0, G, 0.0, t_amp=0.0), atol=1e-12)
+    pol.t_f = np.array([[0.1, 0.02]])                        # lateral 4 cm > 10 x 3 mm
+    for _ in range(pol.release_window):
+        pol._held_command(e, np.ones(1, bool), -e[:, 0], np.full(1, 80.0), G)
+    assert pol.restarts[0] == 1 and not pol.docked[0] and pol.t_ctrl0[0] == 80.0

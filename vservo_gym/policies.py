@@ -105,17 +105,21 @@ class AnalyticPolicy(_ServoBase):
        amplification clock of ``r2`` is set to zero (``r2 = e1``,
        :func:`~vservo_gym.control.servo_command`'s ``t_amp``): ``v = k1 e2 + k2 e1`` drives the
        remaining longitudinal error down at the rate ``|k1/Z_i|`` of (59); ``w`` keeps the
-       paper's clock.  **Restart**: if ``|T_y|`` exceeds ``release_factor * dock_lateral`` for
+       paper's clock.  **Restart** (``dock_restart``, default 10): only if ``|T_y|`` grows
+       well beyond the band, above ``dock_restart * dock_lateral`` (3 cm) for
        ``release_window`` frames, the law restarts from the current state with its clock at 0
        (Theorem 1 holds from any initial state), so the amplification is never switched back
-       on at a late, large ``e^{alpha t}`` (that threw one ``experiment`` run 9 m away).
+       on at a late, large ``e^{alpha t}`` (that threw one ``experiment`` run 9 m away).  A
+       restart at 3x the band instead left 3 noisy-desired ``experiment`` runs mid-manoeuvre
+       (21 deg off) at 100 s, without gaining a success.  ``None``: docking is final.
        Docking is what makes the stop reachable: 97 -> 100/100 (noise-free desired image),
-       85 -> 93 (noisy); ``dock_lever=False``: 100 and 92, 2 s earlier convergence.
+       85 -> 93 (noisy).  ``dock_lever=False``: 100 and 92, 2 s earlier convergence;
+       ``dock_lateral = 2 mm``: some runs never dock (one ``experiment`` run 12 m away).
     6. ``freeze_band`` (default 3.0): the amplification clock of ``r2`` is frozen at its value
-       on the first entry into ``||e|| < freeze_band * eps`` (Remark 3's noise gain bounded,
-       e.g. after a docking release).  Neutral on the benchmark (same counts with ``None``);
-       kept as a safeguard.
-    7. ``latch_stop`` (default True), ``pos_hold`` (3 mm), ``hold_window`` (3 frames):
+       on the first entry into ``||e|| < freeze_band * eps`` (Remark 3's noise gain bounded for
+       a run that comes near the goal without docking).  Neutral on the benchmark (same counts
+       with ``None``); kept as a safeguard.  Cleared by a restart (5).
+    7. ``latch_stop`` (default True), ``pos_hold`` (2 mm), ``hold_window`` (3 frames):
        **translation hold** -- once the estimated remaining translation (``|p|``,
        ``p = -R(h) t / s``, plus the distance the robot still coasts under the acceleration
        limit if ``v = 0`` is sent now) is below ``pos_hold`` for ``hold_window`` consecutive
@@ -123,6 +127,8 @@ class AnalyticPolicy(_ServoBase):
        the ``lambda e^{-alpha t}`` excitation of (49) exists to steer the lateral error through
        ``r2``, which no longer happens with ``v = 0``; without it the heading decays at ``k0``
        instead of ``alpha``.  Rotating in place does not move the camera (``camera_offset = 0``).
+       Docked, the robot converges anyway, so a hold that does not fire is harmless; 2 mm
+       rather than 3 mm: median 1.7 vs 2.6 mm, noisy desired image 94 vs 93/100.
     8. ``stop_heading`` (default 0.003 rad = 0.17 deg), ``stop_window`` (5 frames): the
        **stop** of Remark 3 / Sec. VI-B -- during the hold, once ``|e0| < stop_heading`` for
        ``stop_window`` frames, ``(v, w) = 0`` (latched, ``stopped``).  If the heading estimate
@@ -130,7 +136,7 @@ class AnalyticPolicy(_ServoBase):
     9. ``release_factor`` (default 3.0), ``release_window`` (10 frames): hold and stop are
        released (the law (49)-(57) resumes, docked or with the amplification clock frozen by 6)
        if the estimated ``|p|`` stays above ``release_factor * pos_hold`` for ``release_window``
-       frames; the docking release of 5 restarts the law.  ``restarts`` counts the restarts.
+       frames.  The docking release of 5 restarts the law; ``restarts`` counts them per env.
 
     With ``pos_hold=None`` the stop is the earlier rule: latched once ``||e|| < eps`` and
     ``|e0| < stop_heading``.  With ``latch_stop=False``: the paper's non-latched rule
@@ -162,18 +168,18 @@ class AnalyticPolicy(_ServoBase):
     frame, seeds 0-99, 100 s, ``terminate_on_success=False``):
 
     * desired image noise-free (``--desired-noise 0``: an off-line reference image, e.g.
-      averaged over many frames): **100/100** within 1 cm / 0.5 deg (median 2.6 mm, p95
-      3.3 mm, max 3.6 mm; heading median 0.16 deg, p95 0.19 deg); converged (stays within the
-      tolerances to the end) at median 79 s, p95 83 s; all 100 stopped (median 88 s).  Seeds
+      averaged over many frames): **100/100** within 1 cm / 0.5 deg (median 1.7 mm, p95
+      2.4 mm, max 2.7 mm; heading median 0.16 deg, p95 0.19 deg); converged (stays within the
+      tolerances to the end) at median 79 s, p95 83 s; all 100 stopped (median 89 s).  Seeds
       100-299: 200/200.  Before mechanisms 5-9: 75/100.
-    * desired image noisy (the env's default, 0.3 px measured once): **93/100** (median
-      5.0 mm, p95 10.5 mm; heading median 0.13 deg).  The desired image then moves the goal
+    * desired image noisy (the env's default, 0.3 px measured once): **94/100** (median
+      4.6 mm, p95 10.5 mm; heading median 0.13 deg).  The desired image then moves the goal
       itself: the pose that best matches it (true structure, least squares) is within
       1 cm / 0.5 deg for 94 of the seeds 0-99, the bound for any image-based policy.
       Before mechanisms 5-9: 49/100.
     * ``experiment`` scene (100 seeds): 100/100 with the noise-free desired image (median
-      2.6 mm, converged at median 74 s); 88/100 with the noisy one (failures 1-2 cm off; one,
-      seed 17, restarts at ~90 s and is mid-manoeuvre at 100 s).
+      1.7 mm, converged at median 74 s); 91/100 with the noisy one (bound 95; failures 10-24 mm
+      off, heading within 0.5 deg).
     * the plain law (``paper_plain=True``), noise-free desired image: 6/100 (median 0.43 m).
 
     Args:
@@ -186,7 +192,7 @@ class AnalyticPolicy(_ServoBase):
             an object with batched fields (or a list) like ``estimation.estimate_motion_batch``.
         paper_plain: the paper's plain law (overrides all of the following).
         error_from_motion, structure_refine, theta_gain, t_gain, rho_gain, accel_limits,
-        dock_lateral, dock_heading, dock_window, dock_lever, freeze_band, latch_stop, pos_hold,
+        dock_lateral, dock_heading, dock_window, dock_lever, dock_restart, freeze_band, latch_stop, pos_hold,
         hold_window, hold_excitation, stop_heading, stop_window, release_factor,
         release_window, clock_cap: the mechanisms 1-10 above (``None``: off).  The terminal
             mechanisms 5, 7-9 use the motion estimate (``error_from_motion=True``).
@@ -199,12 +205,13 @@ class AnalyticPolicy(_ServoBase):
                  estimator: Callable[..., Any] | None = None, magnitudes: Gains | None = None,
                  paper_plain: bool = False, error_from_motion: bool = True, structure_refine: bool = True,
                  theta_gain: float = 0.05, t_gain: float = 0.03, rho_gain: float = 0.5,
-                 latch_stop: bool = True, pos_hold: float | None = 0.003, hold_window: int = 3,
+                 latch_stop: bool = True, pos_hold: float | None = 0.002, hold_window: int = 3,
                  stop_heading: float | None = 0.003, stop_window: int = 5, release_factor: float = 3.0,
                  release_window: int = 10, hold_excitation: bool = False,
                  accel_limits: tuple[float, float] | None = (0.5, float(np.deg2rad(100.0))),
                  freeze_band: float | None = 3.0, dock_lateral: float | None = 0.003,
-                 dock_heading: float = 0.02, dock_window: int = 3, dock_lever: bool = True, clock_cap: float | None = None,
+                 dock_heading: float = 0.02, dock_window: int = 3, dock_lever: bool = True,
+                 dock_restart: float | None = 10.0, clock_cap: float | None = None,
                  scale_min: float = 1e-3, depth_weight_min: float = 0.5) -> None:
         super().__init__(dt, v_max, w_max, action_space)
         if paper_plain:
@@ -228,7 +235,7 @@ class AnalyticPolicy(_ServoBase):
         self.pos_hold, self.stop_heading = opt(pos_hold), opt(stop_heading)
         self.freeze_band, self.clock_cap = opt(freeze_band), opt(clock_cap)
         self.dock_lateral, self.dock_heading, self.dock_window = opt(dock_lateral), float(dock_heading), int(dock_window)
-        self.dock_lever = bool(dock_lever)
+        self.dock_lever, self.dock_restart = bool(dock_lever), opt(dock_restart)
         self.hold_window, self.stop_window, self.release_window = int(hold_window), int(stop_window), int(release_window)
         self.release_factor = float(release_factor)
         self.scale_min, self.depth_weight_min = float(scale_min), float(depth_weight_min)
@@ -384,7 +391,8 @@ class AnalyticPolicy(_ServoBase):
             lat = rem[:, 2] + (e0 * rem[:, 0] if self.dock_lever else 0.0)
             near = good & (lat < self.dock_lateral) & (e0 < self.dock_heading)
             self.n_dock = np.where(near, self.n_dock + 1, 0)
-            far = self.docked & ~(rem[:, 2] <= self.release_factor * self.dock_lateral)
+            far = self.docked & (rem[:, 2] > (np.inf if self.dock_restart is None else self.dock_restart)
+                                 * self.dock_lateral)  # NaN (no estimate) is not "far"
             self.n_undock = np.where(far, self.n_undock + 1, 0)
             self.docked |= self.n_dock >= self.dock_window
             restart = self.n_undock >= self.release_window
