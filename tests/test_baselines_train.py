@@ -89,12 +89,13 @@ def test_short_ppo_improves_over_random():
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
             return self.rng.uniform(-1, 1, (len(obs), 2)).astype(np.float32), None
 
-    base = _mean_return(Random())
     model = PPO("MlpPolicy", make_vec_env(16, EASY, seed=0), n_steps=64, batch_size=256, n_epochs=5, learning_rate=1e-3,
                 gamma=0.98, seed=0, device="cpu", policy_kwargs={"net_arch": [64, 64]})
+    # baselines: uniform random actions (about -6.4) and the same network untrained (about -0.1)
+    base = max(_mean_return(Random()), _mean_return(model))
     model.learn(8192)
     trained = _mean_return(model)
-    assert trained > base + 3.0, (base, trained)
+    assert trained > base + 2.0, (base, trained)
 
 
 def _tiny_config(tmp_path: Path, algo: str) -> Path:
