@@ -231,3 +231,11 @@ def test_desired_noise_can_differ_from_frame_noise():
     assert np.abs(noisy.reset(seed=0)[0]["desired"] - m_star).max() > 1e-5
     with pytest.raises(ValueError, match="desired_noise_px"):
         ParkingEnv(desired_noise_px=-1.0)
+
+
+def test_goal_env_compute_reward_without_penalty_in_info():
+    env = ParkingGoalEnv()
+    obs, _ = env.reset(seed=0)
+    goal = obs["desired_goal"][None].repeat(3, 0)
+    r = env.compute_reward(goal, goal, [{}, {}, {}])
+    np.testing.assert_array_equal(r, [0.0, 0.0, 0.0])  # sparse: goal reached, no penalty

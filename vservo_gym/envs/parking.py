@@ -184,7 +184,9 @@ class ParkingGoalEnv(ParkingEnv):
         dense:  r = -(e / image_scale + missing) - penalty
         sparse: r = -(e > image_tol or missing > 0) - penalty
 
-    where ``penalty = info["penalty"] = failure_penalty * failed + dt * effort_weight * effort``.
+    where ``penalty = info["penalty"] = failure_penalty * failed + dt * effort_weight * effort``
+    (0 where an info carries no ``"penalty"``: SB3's HER buffer passes empty infos unless
+    ``copy_info_dict=True``, and then relabelled rewards lack the penalties).
     Defaults ``image_tol = 0.005`` (3.5 px at f = 700) and ``image_scale = 0.1``; the
     default reward mode here is ``sparse``.
     """
@@ -218,9 +220,9 @@ class ParkingGoalEnv(ParkingEnv):
         err = np.sqrt(np.where(n_both > 0, (sq * both).sum(1) / np.maximum(n_both, 1), 0.0))
         missing = (vd & ~va).sum(1) / N
         if isinstance(info, dict):
-            penalty = np.atleast_1d(np.asarray(info["penalty"], dtype=np.float64))
+            penalty = np.atleast_1d(np.asarray(info.get("penalty", 0.0), dtype=np.float64))
         else:
-            penalty = np.array([i["penalty"] for i in info], dtype=np.float64)
+            penalty = np.array([i.get("penalty", 0.0) for i in info], dtype=np.float64)
         if self.config.reward_mode == "dense":
             r = -(err / self.image_scale + missing) - penalty
         else:
