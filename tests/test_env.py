@@ -189,7 +189,6 @@ def test_goal_env_compute_reward_equals_step_reward():
                 break
         batched = env.unwrapped.compute_reward(np.array(ach), np.array(des), infos)
         np.testing.assert_array_equal(batched, rewards)
-    assert any(i["failure"] != "none" for i in infos) or True
 
 
 def test_goal_env_penalty_included():
