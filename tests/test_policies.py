@@ -298,3 +298,20 @@ def test_docking_switches_amplification_off_and_restart_resets_clock():
     for _ in range(pol.release_window):
         pol._held_command(e, np.ones(1, bool), -e[:, 0], np.full(1, 80.0), G)
     assert pol.restarts[0] == 1 and not pol.docked[0] and pol.t_ctrl0[0] == 80.0
+
+
+def test_refine_known_structure_survives_singular_rows():
+    from vservo_gym.servo_base import _solve_batched, refine_known_structure
+
+    H = np.stack([np.eye(3) * 2.0, np.zeros((3, 3)), np.full((3, 3), np.nan)])
+    x = _solve_batched(H, np.ones((3, 3)))
+    np.testing.assert_allclose(x[0], 0.5)
+    assert np.isfinite(x).all()
+    # a batch where one env has its depth ratios all zero (singular normal equations)
+    ms = np.array([[[0.1, -0.15], [-0.1, -0.2], [0.05, -0.08]]] * 2)
+    k = np.array([[1.0, 0.8, 0.7], [0.0, 0.0, 0.0]])
+    from vservo_gym.estimation import predict_image
+    m = predict_image(np.array([0.2, 0.2]), np.array([[0.3, -0.1], [0.3, -0.1]]), k, ms)
+    th, t = refine_known_structure(m, ms, np.ones((2, 3), bool), k, np.array([0.15, 0.15]), np.array([[0.2, 0.0]] * 2))
+    assert np.isfinite(th).all() and np.isfinite(t).all()
+    assert abs(th[0] - 0.2) < 1e-6

@@ -121,6 +121,18 @@ class _ServoBase:
         return (u[0] if single else u), state
 
 
+def _solve_batched(H: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``H x = b`` for ``(B, 3, 3)`` normal matrices; rows that are singular or not finite
+    get the pseudo-inverse solution (or 0), so one bad env cannot break the batch."""
+    finite = np.isfinite(H).all(axis=(1, 2)) & np.isfinite(b).all(axis=1)
+    H, b = np.where(finite[:, None, None], H, np.eye(3)), np.where(finite[:, None], b, 0.0)
+    try:
+        x = np.linalg.solve(H, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        x = np.einsum("bij,bj->bi", np.linalg.pinv(H), b)
+    return np.where(finite[:, None] & np.isfinite(x), x, 0.0)
+
+
 def refine_known_structure(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray, inv_kappa: np.ndarray,
                            theta: np.ndarray, t: np.ndarray, iters: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Newton on the reprojection error (29) with the depth ratios **known**.
@@ -170,7 +182,7 @@ def refine_known_structure(m: np.ndarray, m_star: np.ndarray, visible: np.ndarra
         r = np.stack([ry, rz], axis=-1).reshape(J.shape[0], -1)
         H = np.einsum("bki,bkj->bij", Jf, Jf) + 1e-12 * np.eye(3)
         g = np.einsum("bki,bk->bi", Jf, r)
-        step = np.linalg.solve(H, -g[..., None])[..., 0]
+        step = _solve_batched(H, -g)
         th, tx, ty = th + step[:, 0], tx + step[:, 1], ty + step[:, 2]
         c, s, D, Dn, Ny, ry, rz = resid(th, tx, ty)
     cost = np.sum(ry ** 2 + rz ** 2, axis=1)
