@@ -444,29 +444,31 @@ display(Markdown(report._table(rows, "frac_lt3_visible", 2)))"""
 
 _NB_READ_MD = """## 7. Reading (of the committed full grid, `results/compare`, 100 episodes per cell)
 
-* **The learned agents do not beat the analytic policy anywhere yet.** The shipped `ppo`
-  is the RL developer's placeholder (49k steps; success 1-3 %, mostly timeouts: it
-  learned to keep the features in view, `frac_lt3_visible` ~0.05, but not to park), so
-  *RL vs analytic* is not yet a fair comparison: rerun `python -m baselines.compare` when
-  the trained agent (and a domain-randomized `ppo_dr`) is shipped; the CLI picks them up.
-* **Behaviour cloning fails** (`bc`, `bc_clock`: 1-5 %, its rare successes are starts
-  already near the goal), and DAgger does not rescue it (student-driven success fell
-  from 0.2 to 0.02 over two rounds). Adding the episode clock (`bc_clock`) does not help
-  either: the teacher's behaviour depends on its internal estimator/filter state and
-  the latched stop, not only on the image and time.
-* **Noise** is what limits the analytic policy in the default FOV: 0.75 at 0 px,
-  0.63 at 0.3 px, 0.4 at 1 px, 0.2 at 2 px, while the oracle (same controller, true
-  state) stays at 0.75. PBVS on the same estimate degrades in the same way: the estimate,
-  not the control law, is the bottleneck. **Dropout** costs little (up to 0.3).
-* **Field of view** is the other limit: in the narrow FOV the oracle itself drops to 0.16
-  (84 of 100 episodes end with the features lost): the paper's controller has no
-  visibility constraint. PBVS, whose path keeps the target more centred, is better there
-  (0.26-0.45 at <= 0.3 px). This is where a learned policy could win.
-* **Final precision**: without stopping on success, the analytic policy keeps the goal
-  only when the image is noise-free (settled error ~1 cm); with >= 0.3 px noise its median
-  error after 100 s is 0.4-1.9 m: the `e^{alpha t}` term of the time-varying law (Remark 3)
-  amplifies noise once the stop threshold is not reached. PBVS settles within 3-13 cm
-  at every noise level. Report precision and not only the success rate."""
+* **The analytic policy wins where the image is clean and wide.** In the default FOV at
+  0-0.3 px it succeeds in 0.59-0.75 of the episodes and settles to about 2 mm (0 px) or
+  1.6-8 cm (0.3 px) after 100 s; PPO reaches 0.41-0.45 and stalls 0.3-1 m short in the
+  rest (settled error 0.6-1.4 m).
+* **Its failures are field-of-view failures.** The oracle (the same controller on the true
+  pose) fails exactly as often at 0 px (0.75): all 25 failures are `features_lost`. The
+  paper's time-varying law has no visibility constraint; in the narrow FOV 84 of 100
+  oracle episodes lose the features, and analytic/oracle fall to 0.16.
+* **PPO wins where the image is poor:** at 2 px noise (0.44 vs 0.19 for the analytic
+  policy) and in the narrow FOV at dropout <= 0.1 (0.30-0.47 vs 0.03-0.17). It almost
+  never loses the features (1 % of the episodes; < 3 % of steps with fewer than 3
+  visible) and is three times quicker when it succeeds (about 22 s vs 67 s). Its success
+  hardly depends on pixel noise: it servoes on the image error directly.
+* **PPO collapses under dropout 0.3** (0.00-0.01, driving off): it was trained without
+  dropout and reads a dropped feature's zeros as a real measurement. The analytic
+  estimator simply ignores invisible points (0.59 at 0.3 px). Training under randomized
+  dropout (`baselines.common.DomainRandomization`) is implemented but no such agent is
+  shipped yet.
+* **Noise limits the analytic policy** beyond 0.3 px: 0.40 at 1 px, 0.19 at 2 px, while
+  the oracle stays at 0.75; PBVS on the same estimate degrades the same way, so the pose
+  estimate, not the control law, is the bottleneck. PBVS, whose path keeps the target
+  more centred, is the best hand-designed policy in the narrow FOV (0.12-0.45).
+* **SAC and behaviour cloning fail** (1-14 %): SAC had a 1 M-step budget; BC (and DAgger)
+  cannot imitate a teacher whose action depends on its internal estimator and filter
+  state and its clock, not only on the image."""
 
 
 def build_notebook(path: str | Path = "notebooks/02_rl_vs_analytic.ipynb") -> Path:
