@@ -40,7 +40,7 @@ order and precision, so trajectories are bit-identical to ``ParkingSim(config, 1
   :meth:`ParkingSim._measure` (:func:`vservo_gym.noise.uniform32`, float32 ``log``,
   ``sqrt``, ``cos``, ``sin``), which gives the same float32 values as the batched path
   (numpy's float32 transcendentals are not correctly rounded, so a float64 ``math``
-  transcription would differ in the last bit); :func:`bits` and :func:`uniform32` are
+  transcription would differ in the last bit); :func:`~vservo_gym.scalar_twins.bits` and :func:`~vservo_gym.scalar_twins.uniform32` are
   pure-Python transcriptions of the hash, for tests and reference.
 """
 from __future__ import annotations
@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from . import noise
-from .scalar_twins import bits, cos as _cos, sample_random_points1, sin as _sin, uniform, uniform32, wrap
+from .scalar_twins import cos as _cos, sample_random_points1, sin as _sin, uniform, wrap
 from . import sim as _batched
 from .sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 
@@ -377,41 +377,7 @@ class ScalarParkingSim(ParkingSim):
             ny, nz, keep = self._noise_rows(t)
         else:
             ny = nz = keep = None
-        # _measure1, inlined
-        c, s = _cos(h), _sin(h)
-        min_depth = cfg.min_depth
-        y_hi, y_lo, z_hi, z_lo = self._box
-        (lo_y, lo_z), (hi_y, hi_z) = self._lo, self._hi
-        feat, vis, fov = [], [], []
-        n_fov = 0
-        d2min = math.inf
-        k = 0
-        for px, py, pz in self._pts:
-            dx = px - x
-            dy = py - y
-            X = c * dx + s * dy
-            if X > min_depth:
-                inv = 1.0 / X
-                yy = (c * dy - s * dx) * inv
-                zz = pz * inv
-                f = yy <= y_hi and yy >= y_lo and zz <= z_hi and zz >= z_lo
-            else:
-                yy, zz, f = c * dy - s * dx, pz, False
-            if ny is not None:
-                yy -= ny[k]
-                zz -= nz[k]
-            fov.append(f)
-            if f:
-                n_fov += 1
-                if keep is not None:
-                    f = keep[k]
-            vis.append(f)
-            feat.append((lo_y if yy < lo_y else (hi_y if yy > hi_y else yy)) * f)
-            feat.append((lo_z if zz < lo_z else (hi_z if zz > hi_z else zz)) * f)
-            dx = dx * dx + dy * dy
-            if dx < d2min:
-                d2min = dx
-            k += 1
+        feat, vis, fov, n_fov, d2min = self._measure1(x, y, h, ny, nz, keep)
         self._fov = fov
         if self._latency:
             self._feat, self._vis = self._pfeat, self._pvis
