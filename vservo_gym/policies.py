@@ -20,11 +20,17 @@ size changes, or by :meth:`reset`.  Without ``episode_start`` a call continues t
 episode (the first call after construction or :meth:`reset` starts one): call
 :meth:`reset` between episodes when stepping an env by hand.  ``state`` is passed through.
 
-Example (one env, true-motion estimator stubbed by a closed loop in the tests)::
+Example (the paper's scene; `README.md` has the full loop)::
 
-    >>> pol = AnalyticPolicy(dt=0.1, v_max=0.75, w_max=1.0)
-    >>> pol.eps
-    0.01
+    >>> import gymnasium as gym, vservo_gym
+    >>> env = gym.make("vservo/Parking-v0", scene="paper")
+    >>> pol = AnalyticPolicy(action_space=env.action_space)
+    >>> obs, _ = env.reset(seed=0)
+    >>> for _ in range(50):
+    ...     action, _ = pol.predict(obs)
+    ...     obs, reward, terminated, truncated, info = env.step(action)
+    >>> action.shape, bool(env.action_space.contains(action)), info["position_error"] < 3.8
+    ((2,), True, True)
 """
 from __future__ import annotations
 
