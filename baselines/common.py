@@ -88,6 +88,20 @@ class ObsSpec:
     def limits(self) -> RobotLimits:
         return RobotLimits(self.v_max, self.w_max, self.a_v_max, self.a_w_max)
 
+    def mirror_sign(self) -> np.ndarray:
+        """``(dim,)`` +-1: the flat observation of the scene mirrored about the goal's x-axis
+        (``y -> -y``, heading and ``w`` negated) is ``flat * mirror_sign``: the horizontal
+        image coordinate of features, desired features and errors and the last ``w`` flip."""
+        N, sign = self.n_features, np.ones(self.dim, np.float32)
+        sign[0 : 2 * N : 2] = -1.0  # features
+        o = 3 * N  # visibility unchanged
+        for _ in range(3 if self.log_diff > 0 else 2):  # desired, error (, log error)
+            sign[o : o + 2 * N : 2] = -1.0
+            o += 2 * N
+        if self.command:
+            sign[o + 1] = -1.0
+        return sign
+
     def space(self) -> spaces.Box:
         return spaces.Box(-np.inf, np.inf, (self.dim,), dtype=np.float32)
 
@@ -197,6 +211,26 @@ except ImportError:  # pragma: no cover
     _SB3VecEnvBase = object  # type: ignore[assignment,misc]
 
 
+def _tri(a: np.ndarray) -> np.ndarray:
+    """|a| folded to [0, pi/2] (angle of a line, forward or backward): continuous."""
+    return np.abs(np.mod(a + np.pi / 2, np.pi) - np.pi / 2)
+
+
+def parking_potential(pose: np.ndarray, k: float = 0.5, r0: float = 0.1) -> np.ndarray:
+    """Training-only potential for nonholonomic parking from the TRUE pose ``(B, 3)`` in the
+    goal frame (a Lyapunov-style function of the polar coordinates of Aicardi et al.):
+    ``rho + k * (w * (tri(alpha) + tri(theta_p)) + (1 - w) * |h|)`` with ``rho`` the distance,
+    ``theta_p = atan2(-y, -x)`` the direction to the goal, ``alpha = theta_p - h`` the bearing,
+    ``tri`` the angle of a line (forward and backward approaches alike) and ``w = rho /
+    (rho + r0)`` (far: approach direction and bearing; near the goal: heading).  Unlike the
+    env's ``rho + 0.5 |h|`` it rewards turning towards the goal line to remove a lateral offset."""
+    x, y, h = pose[:, 0], pose[:, 1], np.arctan2(np.sin(pose[:, 2]), np.cos(pose[:, 2]))
+    rho = np.hypot(x, y)
+    tp = np.arctan2(-y, -x)
+    w = rho / (rho + r0)
+    return rho + k * (w * (_tri(tp - h) + _tri(tp)) + (1.0 - w) * np.abs(h))
+
+
 class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
     """Stable-Baselines3 ``VecEnv`` over :class:`vservo_gym.envs.vector.ParkingVectorEnv`.
 
@@ -209,7 +243,12 @@ class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
 
     INFO_KEYS = ("is_success", "position_error", "heading_error", "failure")
 
-    def __init__(self, num_envs: int, spec: ObsSpec | None = None, env_id: str = "vservo/Parking-v0", **env_kwargs: Any) -> None:
+    def __init__(self, num_envs: int, spec: ObsSpec | None = None, env_id: str = "vservo/Parking-v0",
+                 reward_shaping: dict[str, float] | None = None, **env_kwargs: Any) -> None:
+        #: training only: ``{"k": 0.5, "r0": 0.1, "step_cost": 0.0}`` swaps the env's dense
+        #: potential for :func:`parking_potential` (computed from the true pose in info)
+        self.reward_shaping = dict(reward_shaping) if reward_shaping else None
+        self._pose = None
         self.venv = gym.make_vec(
             env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", autoreset_mode="same_step", **env_kwargs
         )
@@ -222,7 +261,8 @@ class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
 
     def reset(self) -> np.ndarray:
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
-        obs, _ = self.venv.reset(seed=seeds)
+        obs, info = self.venv.reset(seed=seeds)
+        self._pose = np.array(info["pose"], dtype=np.float64)
         self._reset_seeds()
         self._reset_options()
         self._cmd.reset()
@@ -252,8 +292,31 @@ class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
                 infos[i]["terminal_observation"] = term_flat[j]
                 infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
             self._cmd.reset(done)
+        if self.reward_shaping is not None:
+            reward = self._shape(reward, info, done)
         flat = self.obs_spec.flatten(obs, self._cmd.command)
         return flat, reward.astype(np.float32), done, infos
+
+    def _shape(self, reward: np.ndarray, info: dict[str, Any], done: np.ndarray) -> np.ndarray:
+        """``r - (phi_env' - phi_env) ... `` : remove the env's potential difference, add the
+        parking potential's, minus ``step_cost``; the success bonus and penalties stay."""
+        sh, cfg = self.reward_shaping, self.venv.unwrapped.config
+        new_pose = np.array(info["pose"], dtype=np.float64)
+        end_pose = new_pose.copy()
+        for i in np.flatnonzero(done):
+            end_pose[i] = info["final_info"][i]["pose"]
+        prev = self._pose if self._pose is not None else end_pose
+        if cfg.reward_mode == "dense":
+            def env_phi(p: np.ndarray) -> np.ndarray:
+                h = np.arctan2(np.sin(p[:, 2]), np.cos(p[:, 2]))
+                return np.hypot(p[:, 0], p[:, 1]) + cfg.heading_weight * np.abs(h)
+
+            k, r0 = float(sh.get("k", 0.5)), float(sh.get("r0", 0.1))
+            reward = (reward + (env_phi(end_pose) - env_phi(prev))
+                      - (parking_potential(end_pose, k, r0) - parking_potential(prev, k, r0)))
+        reward = reward - float(sh.get("step_cost", 0.0))
+        self._pose = new_pose
+        return reward
 
     def close(self) -> None:
         self.venv.close()
@@ -301,6 +364,7 @@ def make_vec_env(
     command: bool = True,
     domain_randomization: dict[str, Sequence[float]] | None = None,
     log_diff: float = 0.0,
+    reward_shaping: dict[str, float] | None = None,
 ):
     """``VecMonitor(SB3VecEnv)`` (native) or ``VecMonitor(DummyVecEnv)`` (fallback, and
     always with domain randomization), seeded ``seed + i`` on the first reset."""
@@ -309,8 +373,10 @@ def make_vec_env(
     env_kwargs = dict(env_kwargs or {})
     spec = ObsSpec.from_env_kwargs(env_kwargs, command=command, log_diff=log_diff)
     if native and not domain_randomization and env_id == "vservo/Parking-v0":
-        venv = SB3VecEnv(n_envs, spec, env_id, **env_kwargs)
+        venv = SB3VecEnv(n_envs, spec, env_id, reward_shaping=reward_shaping, **env_kwargs)
     else:
+        if reward_shaping:
+            raise ValueError("reward_shaping needs the native vector env (no domain randomization)")
         venv = DummyVecEnv([single_env_fn(env_id, env_kwargs, spec, domain_randomization) for _ in range(n_envs)])
     venv.seed(seed)
     return VecMonitor(venv, info_keywords=("is_success",))
@@ -340,6 +406,7 @@ def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str =
         bool(config.get("command_obs", True)),
         config.get("domain_randomization"),
         float(config.get("obs_log_diff", 0.0)),
+        config.get("reward_shaping"),
     )
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:
@@ -362,3 +429,61 @@ def make_eval_env(config: dict[str, Any], n_envs: int = 10, seed: int = EVAL_SEE
         kw.update(norm_reward=False, training=False)
         venv = VecNormalize(venv, **kw)
     return venv
+
+
+# --------------------------------------------------------------------------- mirror-equivariant policy
+try:
+    import torch as _th
+    from stable_baselines3.common.policies import ActorCriticPolicy as _ACPolicy
+except ImportError:  # pragma: no cover
+    _ACPolicy = object  # type: ignore[assignment,misc]
+
+
+class MirrorPolicy(_ACPolicy):  # type: ignore[misc,valid-type]
+    """SB3 actor-critic that is equivariant under the mirror symmetry of the task (the scene
+    reflected about the goal's x-axis: ``y, heading, w -> -y, -heading, -w``): the action mean
+    is ``(f(o) + M_a f(M_o o)) / 2`` and the value ``(V(o) + V(M_o o)) / 2`` with ``M_o o = o *
+    mirror_sign`` (:meth:`ObsSpec.mirror_sign`, applied to the *normalized* observation: the
+    VecNormalize means of the flipped entries are ~0 under a symmetric policy) and ``M_a =
+    diag(1, -1)``.  An unconstrained policy tends to learn the parking manoeuvre for one side
+    of the goal only; this one shares it between both sides."""
+
+    def __init__(self, *args: Any, mirror_sign: Sequence[float] | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if mirror_sign is None:
+            raise ValueError("MirrorPolicy needs mirror_sign (ObsSpec.mirror_sign())")
+        self.register_buffer("obs_sign", _th.as_tensor(np.asarray(mirror_sign, np.float32)))
+        self.register_buffer("act_sign", _th.as_tensor(np.array([1.0, -1.0], np.float32)))
+
+    def _mean_value(self, obs: Any):
+        B = obs.shape[0]
+        both = _th.cat([obs, obs * self.obs_sign], 0)
+        features = self.extract_features(both)
+        if self.share_features_extractor:
+            latent_pi, latent_vf = self.mlp_extractor(features)
+        else:
+            pi_f, vf_f = features
+            latent_pi, latent_vf = self.mlp_extractor.forward_actor(pi_f), self.mlp_extractor.forward_critic(vf_f)
+        mean, value = self.action_net(latent_pi), self.value_net(latent_vf)
+        return 0.5 * (mean[:B] + mean[B:] * self.act_sign), 0.5 * (value[:B] + value[B:])
+
+    def _dist(self, mean: Any):
+        return self.action_dist.proba_distribution(mean, self.log_std)
+
+    def forward(self, obs: Any, deterministic: bool = False):
+        mean, value = self._mean_value(obs)
+        dist = self._dist(mean)
+        actions = dist.get_actions(deterministic=deterministic)
+        log_prob = dist.log_prob(actions)
+        return actions.reshape((-1, *self.action_space.shape)), value, log_prob
+
+    def evaluate_actions(self, obs: Any, actions: Any):
+        mean, value = self._mean_value(obs)
+        dist = self._dist(mean)
+        return value, dist.log_prob(actions), dist.entropy()
+
+    def get_distribution(self, obs: Any):
+        return self._dist(self._mean_value(obs)[0])
+
+    def predict_values(self, obs: Any):
+        return self._mean_value(obs)[1]

@@ -11,6 +11,9 @@ dict or ``"dict(...)"`` string), ``env_kwargs``, the algorithm's hyperparameters
 may be ``"dict(...)"`` strings), plus our keys ``native_vec_env`` (default true: the
 :class:`~baselines.common.SB3VecEnv` adapter), ``command_obs`` (default true: the last
 applied command is an input), ``obs_log_diff`` (> 0: also log-scaled image errors),
+``policy: MirrorPolicy`` (mirror-equivariant actor-critic, :class:`~baselines.common.MirrorPolicy`),
+``reward_shaping`` (training env only: ``{k, r0, step_cost}``, see
+:func:`~baselines.common.parking_potential`), ``log_std_min`` (floor on the policy's log std),
 ``domain_randomization`` (``{field: [low, high]}`` drawn per
 episode; uses ``DummyVecEnv``) and ``curriculum`` (``[[fraction_of_budget, {position_tol:
 ..., heading_tol: ...}], ...]``: tolerances applied to the *training* env from that fraction
@@ -47,7 +50,7 @@ from .zoo import AGENTS_DIR, save_sidecar
 __all__ = ["load_config", "build_model", "train", "main"]
 
 _OWN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "native_vec_env", "command_obs", "obs_log_diff",
-             "domain_randomization", "curriculum", "eval_n_envs")
+             "domain_randomization", "curriculum", "eval_n_envs", "reward_shaping", "log_std_min")
 
 
 def _literal(value: Any) -> Any:
@@ -139,7 +142,13 @@ def make_envs(env_id: str, block: dict[str, Any], seed: int):
 
 def build_model(algo: str, block: dict[str, Any], env: Any, seed: int, tb_log: str | None):
     cls = _algo_class(algo)
-    return cls(block.get("policy", "MlpPolicy"), env, seed=seed, tensorboard_log=tb_log, device="cpu", verbose=0, **_hyperparams(block))
+    policy, hp = block.get("policy", "MlpPolicy"), _hyperparams(block)
+    if policy == "MirrorPolicy":  # mirror-equivariant actor-critic (baselines.common.MirrorPolicy)
+        from .common import MirrorPolicy
+
+        policy = MirrorPolicy
+        hp["policy_kwargs"] = {**dict(hp.get("policy_kwargs") or {}), "mirror_sign": ObsSpec.from_config(block).mirror_sign().tolist()}
+    return cls(policy, env, seed=seed, tensorboard_log=tb_log, device="cpu", verbose=0, **hp)
 
 
 # --------------------------------------------------------------------------- callbacks
@@ -192,6 +201,25 @@ def _callbacks(out: Path, block: dict[str, Any], env_id: str, eval_env: Any, tot
                 t.sim.cfg = cfg
             tqdm.write(f"[curriculum] step {self.model.num_timesteps}: {kw}")
 
+    class LogStdFloor(BaseCallback):
+        """Clamp a Gaussian policy's state-independent ``log_std`` from below before each
+        rollout (keeps PPO exploring; evaluation is deterministic)."""
+
+        def __init__(self, floor: float) -> None:
+            super().__init__()
+            self.floor = floor
+
+        def _on_rollout_start(self) -> None:
+            import torch
+
+            log_std = getattr(self.model.policy, "log_std", None)
+            if isinstance(log_std, torch.nn.Parameter):
+                with torch.no_grad():
+                    log_std.clamp_(min=self.floor)
+
+        def _on_step(self) -> bool:
+            return True
+
     class ReseedEval(EvalCallback):
         """EvalCallback that re-seeds the held-out env before each evaluation and writes
         the best model's sidecar json."""
@@ -219,6 +247,8 @@ def _callbacks(out: Path, block: dict[str, Any], env_id: str, eval_env: Any, tot
     ]
     if block.get("curriculum"):
         cbs.append(CurriculumCallback(block["curriculum"]))
+    if block.get("log_std_min") is not None:
+        cbs.append(LogStdFloor(float(block["log_std_min"])))
     return CallbackList(cbs)
 
 

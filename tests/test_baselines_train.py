@@ -181,3 +181,67 @@ def test_obs_spec_log_diff_and_sidecar_roundtrip(tmp_path):
     agent = Agent(Const(), spec, None, meta)
     a, _ = agent.predict(obs, episode_start=True)
     np.testing.assert_allclose(a, [0.5 * spec.v_max, -1.0 * spec.w_max])  # clipped to [-1, 1], env units
+
+
+def test_reward_shaping_swaps_potential_only():
+    """``reward_shaping`` (training env only): same observations and dones; the reward is the
+    env's with its potential difference replaced by :func:`parking_potential`'s (episode
+    ends included, via the final pose), minus ``step_cost``."""
+    from baselines.common import parking_potential
+
+    B, cost = 4, 0.01
+    plain = SB3VecEnv(B, None, **SHORT)
+    shaped = SB3VecEnv(B, None, reward_shaping={"k": 0.5, "r0": 0.1, "step_cost": cost}, **SHORT)
+    plain.seed(3), shaped.seed(3)
+    plain.reset(), shaped.reset()
+    hw = plain.venv.unwrapped.config.heading_weight
+    prev = shaped._pose.copy()
+    rng = np.random.default_rng(1)
+    n_done = 0
+    for _ in range(60):
+        act = rng.uniform(-1, 1, (B, 2)).astype(np.float32)
+        plain.step_async(act), shaped.step_async(act)
+        op, rp, dp, _ = plain.step_wait()
+        os_, rs, ds, _ = shaped.step_wait()
+        np.testing.assert_array_equal(op, os_)
+        np.testing.assert_array_equal(dp, ds)
+        end = shaped._pose.copy()  # pose after the step (done envs: already reset, not compared)
+        n_done += int(dp.sum())
+        keep = ~dp
+
+        def phi(p):
+            return np.hypot(p[:, 0], p[:, 1]) + hw * np.abs(np.arctan2(np.sin(p[:, 2]), np.cos(p[:, 2])))
+
+        want = rp + (phi(end) - phi(prev)) - (parking_potential(end) - parking_potential(prev)) - cost
+        np.testing.assert_allclose(rs[keep], want[keep], atol=1e-5)
+        prev = shaped._pose.copy()
+    assert n_done >= 1
+    # turning towards the goal line lowers the parking potential (not the env's d + 0.5|h|)
+    assert parking_potential(np.array([[-0.5, 0.2, -0.38]]))[0] < parking_potential(np.array([[-0.5, 0.2, 0.0]]))[0]
+
+
+def test_mirror_policy_is_equivariant_and_roundtrips(tmp_path):
+    """``policy: MirrorPolicy``: the action mean of the mirrored observation is the mirrored
+    action mean (``w`` negated), the value is invariant, and save/load keeps the policy."""
+    from baselines.common import MirrorPolicy, make_train_env
+    from baselines.train import build_model
+
+    block = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy": "MirrorPolicy",
+             "env_kwargs": dict(SHORT), "normalize": True, "obs_log_diff": 0.01}
+    spec = ObsSpec.from_config(block)
+    sign = spec.mirror_sign()
+    assert sign.shape == (spec.dim,) and sign[-1] == -1 and sign[-2] == 1 and sign[1] == 1 and sign[0] == -1
+    model = build_model("ppo", block, make_train_env(block, 0), 0, None)
+    assert isinstance(model.policy, MirrorPolicy)
+    model.learn(128)
+    o = torch.randn(6, spec.dim)
+    with torch.no_grad():
+        a = model.policy.get_distribution(o).distribution.mean
+        am = model.policy.get_distribution(o * torch.as_tensor(sign)).distribution.mean
+        v, vm = model.policy.predict_values(o), model.policy.predict_values(o * torch.as_tensor(sign))
+    np.testing.assert_allclose(am.numpy(), a.numpy() * np.array([1.0, -1.0]), atol=1e-6)
+    np.testing.assert_allclose(vm.numpy(), v.numpy(), atol=1e-6)
+    model.save(str(tmp_path / "m.zip"))
+    back = PPO.load(str(tmp_path / "m.zip"), device="cpu")
+    assert isinstance(back.policy, MirrorPolicy)
+    np.testing.assert_allclose(back.predict(o.numpy(), deterministic=True)[0], model.predict(o.numpy(), deterministic=True)[0], atol=1e-6)
