@@ -446,22 +446,23 @@ _NB_READ_MD = """## 7. Reading (of the committed full grid, `results/compare`, 1
 
 * **The analytic policy wins where the image is clean and wide.** In the default FOV at
   0-0.3 px it succeeds in 0.59-0.75 of the episodes and settles to about 2 mm (0 px) or
-  1.6-8 cm (0.3 px) after 100 s; PPO reaches 0.41-0.45 and stalls 0.3-1 m short in the
-  rest (settled error 0.6-1.4 m).
+  1.6-8 cm (0.3 px) after 100 s; PPO reaches 0.47-0.59 there and stalls 0.3-0.6 m short
+  in the episodes it fails.
 * **Its failures are field-of-view failures.** The oracle (the same controller on the true
   pose) fails exactly as often at 0 px (0.75): all 25 failures are `features_lost`. The
   paper's time-varying law has no visibility constraint; in the narrow FOV 84 of 100
   oracle episodes lose the features, and analytic/oracle fall to 0.16.
-* **PPO wins where the image is poor:** at 2 px noise (0.44 vs 0.19 for the analytic
-  policy) and in the narrow FOV at dropout <= 0.1 (0.30-0.47 vs 0.03-0.17). It almost
-  never loses the features (1 % of the episodes; < 3 % of steps with fewer than 3
-  visible) and is three times quicker when it succeeds (about 22 s vs 67 s). Its success
-  hardly depends on pixel noise: it servoes on the image error directly.
-* **PPO collapses under dropout 0.3** (0.00-0.01, driving off): it was trained without
-  dropout and reads a dropped feature's zeros as a real measurement. The analytic
-  estimator simply ignores invisible points (0.59 at 0.3 px). Training under randomized
-  dropout (`baselines.common.DomainRandomization`) is implemented but no such agent is
-  shipped yet.
+* **PPO wins where the image is poor:** at 1-2 px noise (0.57-0.58 vs 0.19-0.40 for the
+  analytic policy) and in the narrow FOV at dropout <= 0.1 (0.30-0.52 vs 0.03-0.17). It
+  almost never loses the features (< 1 % of the steps with fewer than 3 visible at
+  dropout 0) and is about four times quicker when it succeeds (about 15 s vs 67 s). Its
+  success hardly depends on pixel noise: it servoes on the image error directly.
+* **Dropout: domain randomization matters.** The `ppo` trained without dropout collapses
+  at dropout 0.3 (0.00, driving off): it reads a dropped feature's zeros as a real
+  measurement. `ppo_dr`, trained under noise U(0, 2) px and dropout U(0, 0.3), holds
+  0.35-0.41 in every dropout-0.3 cell (best of all policies there at >= 1 px), but gives
+  up about half of `ppo`'s success on clean images (0.29 vs 0.57-0.59). The analytic
+  estimator simply ignores invisible points (0.59 at 0.3 px, dropout 0.3).
 * **Noise limits the analytic policy** beyond 0.3 px: 0.40 at 1 px, 0.19 at 2 px, while
   the oracle stays at 0.75; PBVS on the same estimate degrades the same way, so the pose
   estimate, not the control law, is the bottleneck. PBVS, whose path keeps the target
