@@ -445,9 +445,9 @@ display(Markdown(report._table(rows, "frac_lt3_visible", 2)))"""
 _NB_READ_MD = """## 7. Reading (of the committed full grid, `results/compare`, 100 episodes per cell)
 
 * **The analytic policy wins where the image is clean and wide.** In the default FOV at
-  0-0.3 px it succeeds in 0.59-0.75 of the episodes and settles to about 2 mm (0 px) or
-  1.6-8 cm (0.3 px) after 100 s; PPO reaches 0.47-0.59 there and stalls 0.3-0.6 m short
-  in the episodes it fails.
+  0-0.3 px and dropout <= 0.1 it succeeds in 0.64-0.75 of the episodes and settles to
+  about 2 mm (0 px) or 1.6-3 cm (0.3 px) after 100 s; PPO reaches 0.47-0.59 there and
+  stalls 0.3-0.6 m short in the episodes it fails.
 * **Its failures are field-of-view failures.** The oracle (the same controller on the true
   pose) fails exactly as often at 0 px (0.75): all 25 failures are `features_lost`. The
   paper's time-varying law has no visibility constraint; in the narrow FOV 84 of 100
@@ -460,7 +460,8 @@ _NB_READ_MD = """## 7. Reading (of the committed full grid, `results/compare`, 1
 * **Dropout: domain randomization matters.** The `ppo` trained without dropout collapses
   at dropout 0.3 (0.00, driving off): it reads a dropped feature's zeros as a real
   measurement. `ppo_dr`, trained under noise U(0, 2) px and dropout U(0, 0.3), holds
-  0.35-0.41 in every dropout-0.3 cell (best of all policies there at >= 1 px), but gives
+  0.35-0.41 in every dropout-0.3 cell (the best non-oracle policy there at 2 px, and in the
+  narrow FOV from 1 px), but gives
   up about half of `ppo`'s success on clean images (0.29 vs 0.57-0.59). The analytic
   estimator simply ignores invisible points (0.59 at 0.3 px, dropout 0.3).
 * **Noise limits the analytic policy** beyond 0.3 px: 0.40 at 1 px, 0.19 at 2 px, while
