@@ -38,3 +38,11 @@ def test_main_job_commands_exist():
         words = part.split()
         if words and words[0].endswith("vservo-gym"):
             assert words[1] in COMMANDS
+
+
+def test_quick_start_snippet_runs(capsys):
+    text = (ROOT / "README.md").read_text()
+    snippet = text.split("## Quick start", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    exec(compile(snippet, "README quick start", "exec"), {})
+    success, pos_err, head_err = capsys.readouterr().out.split()
+    assert success == "True" and float(pos_err) <= 0.05
