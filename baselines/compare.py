@@ -51,7 +51,7 @@ have run (checked in ``tests/test_compare.py``).  Metrics (per cell and policy, 
 ==========================  =============================================================
 
 Policies: ``analytic`` (:class:`vservo_gym.policies.AnalyticPolicy`), ``oracle`` (the same
-controller on the true state, batched here as :class:`BatchOracle`), ``pbvs``
+controller on the true state, :class:`vservo_gym.policies.OraclePolicy`), ``pbvs``
 (:class:`~vservo_gym.policies.PolarPBVSPolicy`), every agent shipped in
 ``baselines/agents`` (``<name>.zip`` + ``.json``, loaded by :func:`baselines.zoo.load`) and the
 behaviour-cloned ``bc`` (``baselines/agents/bc.pt``, :mod:`baselines.imitation`).
@@ -65,20 +65,19 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 import gymnasium as gym
 import vservo_gym  # noqa: F401  (registers the envs)
-from vservo_gym.camera import normalize, points_in_camera
 from vservo_gym.sim import ParkingConfig
 
 from baselines.stats import METRICS, bootstrap_ci, cell_metrics
 
 __all__ = [
     "SEED_BASE", "NARROW_MARGIN_PX", "GRIDS", "BUILTIN_POLICIES", "METRICS", "Cell", "grid_cells",
-    "CellBatch", "BatchOracle", "available_agents", "make_policy", "run_policy", "bootstrap_ci",
+    "CellBatch", "available_agents", "make_policy", "run_policy", "bootstrap_ci",
     "cell_metrics", "run_comparison", "main",
 ]
 
@@ -197,58 +196,6 @@ class CellBatch:
             e.close()
 
 
-class BatchOracle:
-    """:class:`vservo_gym.policies.OraclePolicy` for a batch whose envs have different scenes.
-
-    The same controller (Secs. IV-V) on the true heading and the noise-free projection of
-    the true scene point; ``OraclePolicy`` itself holds one scene, so it cannot drive a batch
-    of ``random`` scenes.  ``state_fn()`` returns ``(points (B, N, 3), pose (B, 3))``.
-    """
-
-    def __init__(self, state_fn: Callable[[], tuple[np.ndarray, np.ndarray]], dt: float = 0.1, eps: float = 0.01,
-                 low: Sequence[float] = (-1.0, -1.0), high: Sequence[float] = (1.0, 1.0)) -> None:
-        self.state_fn, self.dt, self.eps = state_fn, float(dt), float(eps)
-        self.low, self.high = np.asarray(low, float), np.asarray(high, float)
-        self._B = 0
-
-    def reset(self) -> None:
-        self._B = 0
-
-    def predict(self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_image, servo_command, servo_errors
-        from vservo_gym.policies import select_point
-
-        points, pose = self.state_fn()
-        B = pose.shape[0]
-        start = np.ones(B, bool) if B != self._B else np.zeros(B, bool)
-        if episode_start is not None:
-            start |= np.broadcast_to(np.asarray(episode_start, bool).reshape(-1), (B,))
-        if B != self._B:
-            self._B, self.t, self.index = B, np.zeros(B), np.zeros(B, int)
-            self.m_star = np.zeros(points.shape[:2] + (2,))
-            self._gains: list[Any] = [gains_for_sign(-1)] * B
-        if start.any():
-            m, _ = normalize(points_in_camera(points, pose))
-            ms, _ = normalize(points_in_camera(points, np.zeros((B, 3))))
-            for b in np.flatnonzero(start):
-                self.m_star[b] = ms[b]
-                i = select_point(m[b], ms[b], np.ones(points.shape[1]))
-                sign = float(np.sign(points[b, i, 2])) or 1.0
-                g = gains_for_sign(sign)
-                check_gains(g, sign, abs_Z=abs(points[b, i, 2]))
-                self.index[b], self._gains[b], self.t[b] = i, g, 0.0
-            self._stacked = Gains.stack(self._gains)
-        ar = np.arange(B)
-        P = points_in_camera(points[ar, self.index][:, None, :], pose)[:, 0]
-        rho = np.stack([P[:, 1] / P[:, 2], P[:, 0] / P[:, 2]], axis=1)
-        e = servo_errors(pose[:, 2], rho, rho_from_image(self.m_star[ar, self.index]))
-        u = servo_command(e, self.t, self._stacked, self.eps)
-        u = np.clip(np.nan_to_num(u), self.low, self.high).astype(np.float32)
-        self.t = self.t + self.dt
-        return u, state
-
-
 # ----------------------------------------------------------------------------- policies
 def available_agents(agents_dir: str | Path = AGENTS_DIR) -> list[str]:
     """Learned agents shipped in ``agents_dir``: SB3 ``<name>.zip`` with a ``<name>.json``
@@ -273,7 +220,10 @@ def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR
 
         return PolarPBVSPolicy(dt=batch.dt, action_space=space)
     if name == "oracle":
-        return BatchOracle(lambda: (batch.points, batch.pose), dt=batch.dt, low=space.low, high=space.high)
+        from vservo_gym.policies import OraclePolicy
+
+        # per-env scenes (B, N, 3) and poses (B, 3), read live from the batch
+        return OraclePolicy(lambda: batch.points, lambda: batch.pose, dt=batch.dt, action_space=space)
     d = Path(agents_dir)
     if (d / f"{name}.pt").is_file():
         from baselines.imitation import load_bc

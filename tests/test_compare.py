@@ -8,6 +8,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from vservo_gym.policies import OraclePolicy
+
 pytest.importorskip("matplotlib")
 torch = pytest.importorskip("torch")
 torch.set_num_threads(1)
@@ -65,7 +67,7 @@ def test_single_pass_matches_terminate_on_success():
     kw["terminate_on_success"] = True
     envs = gym.make_vec("vservo/Parking-v0", num_envs=E, vectorization_mode="vector_entry_point", **kw)
     obs, _ = envs.reset(seed=compare.SEED_BASE)
-    pol = compare.BatchOracle(lambda: (envs.unwrapped.sim.points, envs.unwrapped.sim.pose))
+    pol = OraclePolicy.from_env(envs)
     done, succ, t = np.zeros(E, bool), np.zeros(E, bool), np.zeros(E)
     es = np.ones(E, bool)
     for k in range(T):
