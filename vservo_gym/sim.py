@@ -21,7 +21,7 @@ import numpy as np
 
 from . import noise
 from .camera import CameraIntrinsics
-from .kinematics import RobotLimits, integrate_arc
+from .kinematics import RobotLimits, integrate_arc, limit_command
 from .scenes import PAPER_CAMERA, RandomSceneSpec, Scene, make_scene, sample_random_points
 
 __all__ = ["ParkingConfig", "ParkingSim", "wrap_angle", "FAILURE_NAMES"]
@@ -167,10 +167,6 @@ class ParkingSim:
         self.in_fov = np.zeros((B, N), dtype=bool)
         self._pending = (np.zeros((B, N, 2), dtype=np.float32), np.zeros((B, N), dtype=bool))
         self._nearest_x = np.zeros(B)  # x* of the nearest feature: beyond it = collision
-        self._min_dist2 = np.zeros(B)  # squared planar distance to the nearest feature
-        lim = config.limits
-        self._vmax = np.array([lim.v_max, lim.w_max])
-        self._dv = np.array([lim.a_v_max, lim.a_w_max]) * config.dt
         mu, mv = cam.margin_px
         self._box = ((cam.u0 - mu) / cam.fu, (cam.u0 - cam.width + mu) / cam.fu,
                      (cam.v0 - mv) / cam.fv, (cam.v0 - cam.height + mv) / cam.fv)  # y_hi, y_lo, z_hi, z_lo
@@ -294,8 +290,7 @@ class ParkingSim:
         action = action.reshape(self.B, 2)
         if not np.isfinite(action).all():
             raise ValueError(f"action must be finite (v, w), got {action.tolist()}")
-        cmd = np.clip(action, -self._vmax, self._vmax)
-        np.clip(cmd, self.command - self._dv, self.command + self._dv, out=cmd)
+        cmd = limit_command(action, self.command, cfg.limits, cfg.dt)
         self.command = cmd
         self.pose = integrate_arc(self.pose, cmd[:, 0], cmd[:, 1], cfg.dt, cfg.camera_offset)
         self.steps += 1
@@ -313,7 +308,7 @@ class ParkingSim:
         failed = failure > 0
         terminated = failed | success if cfg.terminate_on_success else failed
 
-        vw = cmd / self._vmax
+        vw = cmd / np.array([cfg.limits.v_max, cfg.limits.w_max])
         vw *= vw
         effort = vw[:, 0] + vw[:, 1]
         if cfg.reward_mode == "dense":

@@ -125,7 +125,8 @@ class ScalarParkingSim(ParkingSim):
         self._latency = bool(cfg.latency_steps)
         self._noisy = cfg.noise_px > 0
         self._drop = cfg.dropout > 0
-        (self._vm, self._wm), (self._dvv, self._dvw) = self._vmax.tolist(), self._dv.tolist()
+        lim = cfg.limits  # as kinematics.limit_command: the acceleration bound per step is a * dt
+        self._vm, self._wm, self._dvv, self._dvw = lim.v_max, lim.w_max, lim.a_v_max * cfg.dt, lim.a_w_max * cfg.dt
         self._lo, self._hi = self.low.tolist(), self.high.tolist()
         self._min_d2 = cfg.min_distance**2
 
