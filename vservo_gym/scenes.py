@@ -165,8 +165,7 @@ def sample_random_points(
         z = pts[..., 2]
         z[...] = np.where(np.abs(z) < spec.min_abs_height, np.where(z >= 0, 1.0, -1.0) * spec.min_abs_height, z)
         poses = np.stack([np.zeros_like(st), st], axis=2)  # (todo, batch, 2, 3): goal, start
-        m, X = normalize(points_in_camera(pts[:, :, None], poses))
-        ok = in_field_of_view(camera.to_pixels(m), X, camera, min_depth).all(axis=(2, 3))
+        ok = _visible_from(pts[:, :, None], poses, camera, min_depth).all(axis=(2, 3))
         found = ok.any(axis=1)
         first = np.argmax(ok, axis=1)
         rows = np.flatnonzero(found)
