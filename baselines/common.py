@@ -22,7 +22,7 @@ Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import gymnasium as gym

@@ -13,7 +13,6 @@ import argparse
 import time
 
 import gymnasium as gym
-import numpy as np
 
 import vservo_gym  # noqa: F401
 

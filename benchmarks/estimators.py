@@ -22,7 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from vservo_gym.camera import CameraIntrinsics, normalize, points_in_camera  # noqa: E402
 from vservo_gym.crlb import heading_crlb_batch  # noqa: E402
-from vservo_gym.estimation import estimate_motion, estimate_motion_batch, closed_form_motion  # noqa: E402
+from vservo_gym.estimation import estimate_motion, estimate_motion_batch  # noqa: E402
 from vservo_gym.estimators_cv import (estimate_essential, estimate_homography,  # noqa: E402
                                       estimate_planar_essential)
 
