@@ -124,13 +124,15 @@ class ParkingConfig:
 
     @property
     def effective_camera(self) -> CameraIntrinsics:
-        if self.camera is not None:
-            return self.camera
-        return PAPER_CAMERA if self.scene == "random" else make_scene(self.scene).camera
+        """The camera in use: the fixed scene's (with the ``camera`` override applied), or
+        for ``random`` the override or the paper's intrinsics."""
+        scene = self.fixed_scene()
+        return scene.camera if scene is not None else (self.camera or PAPER_CAMERA)
 
     @property
     def num_features(self) -> int:
-        return self.n_features if self.scene == "random" else make_scene(self.scene).n_features
+        scene = self.fixed_scene()
+        return scene.n_features if scene is not None else self.n_features
 
 
 class ParkingSim:
