@@ -39,6 +39,16 @@ def test_results_do_not_depend_on_num_envs():
     assert one.summary() == four.summary() or json.dumps(one.summary(), default=str) == json.dumps(four.summary(), default=str)
 
 
+def test_oracle_on_random_scenes_is_batched_and_does_not_depend_on_num_envs():
+    # each env of the batch has its own random scene: the oracle reads every env's points
+    kw = {"scene": "random", "noise_px": 0.3}
+    one = evaluate("oracle", kw, episodes=6, seed=3, num_envs=1, progress=False, max_episode_steps=800)
+    three = evaluate("oracle", kw, episodes=6, seed=3, num_envs=3, progress=False, max_episode_steps=800)
+    assert three.num_envs == 3
+    assert _same(_rows(one), _rows(three))
+    assert any(r.success for r in three.records)
+
+
 def test_records_follow_the_episode_and_are_deterministic():
     a = evaluate("oracle", {"scene": "paper", "noise_px": 0.0}, episodes=2, num_envs=2, progress=False)
     r = a.records[0]

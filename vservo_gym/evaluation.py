@@ -186,20 +186,20 @@ def _jsonable(v: Any) -> Any:
 
 # --------------------------------------------------------------------------- policies
 def make_policy(name: str, envs: Any) -> Any:
-    """A policy by name for the vector env ``envs``: ``analytic`` (estimator + controller of
-    the paper), ``oracle`` (same controller on the true state, read from ``envs.sim``) or
-    ``pbvs`` (polar-coordinate PBVS on the estimate)."""
+    """A policy by name for ``envs`` (the native vector env or a single env):
+    ``analytic`` (estimator + controller of the paper), ``oracle`` (same controller on the
+    true state of each env, read from the simulator) or ``pbvs`` (polar-coordinate PBVS on
+    the estimate)."""
     from . import policies
 
-    dt = float(envs.config.dt)
-    space = envs.single_action_space
+    dt = float(envs.unwrapped.config.dt)
+    space = getattr(envs, "single_action_space", envs.action_space)
     if name == "analytic":
         return policies.AnalyticPolicy(dt=dt, action_space=space)
     if name == "pbvs":
         return policies.PolarPBVSPolicy(dt=dt, action_space=space)
     if name == "oracle":
-        sim = envs.sim
-        return policies.OraclePolicy(lambda: sim.points[0], lambda: sim.pose, dt=dt, action_space=space)
+        return policies.OraclePolicy.from_env(envs, dt=dt, action_space=space)
     raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}")
 
 
@@ -309,9 +309,6 @@ def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, ep
     episodes, seed, num_envs = int(episodes), int(seed), int(num_envs)
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
-    if policy == "oracle" and env_kwargs.get("scene", "paper") == "random":
-        # the oracle holds one scene for the whole batch: one env at a time on random scenes
-        num_envs = 1
     B = min(num_envs, episodes)
     records: list[EpisodeRecord] = []
     from tqdm.auto import tqdm

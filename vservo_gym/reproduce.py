@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from .evaluation import _jsonable, atomic_write_text, evaluate
+from .evaluation import _jsonable, atomic_write_text, evaluate, make_policy
 from .reproduce_figures import (HEADING_TARGET_DEG, POSITION_TARGET_M, ROTATION_TARGET_DEG, fig_controls, fig_errors,
                                 fig_image, fig_rotation, fig_stats, fig_trajectory, fig_u)
 
@@ -130,19 +130,6 @@ class Trace:
         }
 
 
-def _make_policy(name: str, env: Any) -> Any:
-    from . import policies
-
-    dt = float(env.unwrapped.config.dt)
-    if name == "analytic":
-        return policies.AnalyticPolicy(dt=dt, action_space=env.action_space)
-    if name == "oracle":
-        return policies.OraclePolicy.from_env(env, dt=dt)
-    if name == "pbvs":
-        return policies.PolarPBVSPolicy(dt=dt, action_space=env.action_space)
-    raise ValueError(f"unknown policy {name!r}")
-
-
 def simulate(scene: str = "paper", policy: str = "analytic", noise_px: float = 0.3, seed: int = 0,
              steps: int = 1000, **env_kwargs: Any) -> Trace:
     """Run ``policy`` for ``steps`` frames (10 Hz: 1000 = 100 s) without stopping at success."""
@@ -154,7 +141,7 @@ def simulate(scene: str = "paper", policy: str = "analytic", noise_px: float = 0
     env = gym.make("vservo/Parking-v0", scene=scene, noise_px=noise_px, terminate_on_success=False,
                    max_episode_steps=steps, **env_kwargs)
     base = env.unwrapped
-    pol = _make_policy(policy, env)
+    pol = make_policy(policy, env)
     obs, info = env.reset(seed=seed)
     pol.reset()
     sim = base.sim
