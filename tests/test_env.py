@@ -10,6 +10,7 @@ import pytest
 import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.camera import normalize, points_in_camera
 from vservo_gym.envs import ParkingEnv, ParkingGoalEnv
+from vservo_gym.scenes import make_scene
 
 
 def rollout(env, seed, n=60, action_seed=0):
@@ -122,15 +123,12 @@ def test_action_clipping_and_nan_rejected():
 
 def test_success_termination_and_precision_mode():
     # start at the goal: success at the first step
-    env = gym.make("vservo/Parking-v0", scene="paper", noise_px=0.0)
-    env.unwrapped.sim._fixed_scene = env.unwrapped.sim._fixed_scene.__class__(
-        "paper", env.unwrapped.scene_points.copy(), np.array([0.01, 0.0, 0.0])
-    )
+    at_goal = make_scene("paper", start_pose=np.array([0.01, 0.0, 0.0]))
+    env = gym.make("vservo/Parking-v0", scene=at_goal, noise_px=0.0)
     env.reset(seed=0)
     _, r, term, trunc, info = env.step(np.zeros(2, np.float32))
     assert term and info["is_success"] and r > 5
-    env2 = ParkingEnv(terminate_on_success=False, noise_px=0.0)
-    env2.sim._fixed_scene = env.unwrapped.sim._fixed_scene
+    env2 = ParkingEnv(terminate_on_success=False, noise_px=0.0, scene=at_goal)
     env2.reset(seed=0)
     _, _, term, _, info = env2.step(np.zeros(2, np.float32))
     assert not term and info["is_success"]

@@ -17,11 +17,13 @@ Example::
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-__all__ = ["RobotLimits", "integrate_arc", "limit_command"]
+__all__ = ["RobotLimits", "integrate_arc", "limit_command", "arc_step", "clip_command"]
 
 
 @dataclass(frozen=True)
@@ -47,21 +49,62 @@ class RobotLimits:
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
 
 
+@njit(cache=True, inline="always")
+def clip_command(v, w, pv, pw, v_max, w_max, dv, dw):
+    """One command ``(v, w)`` clipped to the speed limits, then to ``+-(dv, dw)`` (the
+    acceleration limits times ``dt``) around the previous command ``(pv, pw)``."""
+    v = min(max(v, -v_max), v_max)
+    w = min(max(w, -w_max), w_max)
+    return min(max(v, pv - dv), pv + dv), min(max(w, pw - dw), pw + dw)
+
+
+@njit(cache=True, inline="always")
+def arc_step(x, y, h, v, w, dt, offset):
+    """The exact camera pose after ``dt`` at constant ``(v, w)`` (see the module docstring)."""
+    dh = w * dt
+    if offset != 0.0:
+        x, y = x - offset * math.cos(h), y - offset * math.sin(h)
+    half = 0.5 * dh
+    chord = v * dt * (math.sin(half) / half if half != 0.0 else 1.0)
+    mid = h + half
+    x, y, h = x + chord * math.cos(mid), y + chord * math.sin(mid), h + dh
+    if offset != 0.0:
+        x, y = x + offset * math.cos(h), y + offset * math.sin(h)
+    return x, y, h
+
+
+@njit(cache=True)
+def _limit_batch(cmd, prev, v_max, w_max, dv, dw, out):
+    for i in range(cmd.shape[0]):
+        out[i, 0], out[i, 1] = clip_command(cmd[i, 0], cmd[i, 1], prev[i, 0], prev[i, 1], v_max, w_max, dv, dw)
+
+
+@njit(cache=True)
+def _arc_batch(pose, v, w, dt, offset, out):
+    for i in range(pose.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = arc_step(pose[i, 0], pose[i, 1], pose[i, 2], v[i], w[i], dt, offset)
+
+
 def limit_command(
     command: np.ndarray, previous: np.ndarray, limits: RobotLimits, dt: float
 ) -> np.ndarray:
     """Clip ``(..., 2)`` commands ``(v, w)`` to the speed limits and to what the
-    acceleration limits allow from the previously applied ``(v, w)`` within ``dt``."""
-    vmax = np.array([limits.v_max, limits.w_max])
-    step = np.array([limits.a_v_max, limits.a_w_max]) * dt
-    out = np.clip(command, -vmax, vmax)
-    return np.clip(out, previous - step, previous + step)
+    acceleration limits allow from the previously applied ``(v, w)`` within ``dt``
+    (:func:`clip_command`, the simulator's own code, over the leading axes)."""
+    cmd = np.asarray(command, dtype=np.float64)
+    shape = np.broadcast_shapes(cmd.shape, np.shape(previous))
+    c = np.ascontiguousarray(np.broadcast_to(cmd, shape)).reshape(-1, 2)
+    p = np.ascontiguousarray(np.broadcast_to(np.asarray(previous, np.float64), shape)).reshape(-1, 2)
+    out = np.empty_like(c)
+    _limit_batch(c, p, float(limits.v_max), float(limits.w_max), float(limits.a_v_max * dt), float(limits.a_w_max * dt), out)
+    return out.reshape(shape)
 
 
 def integrate_arc(
     pose: np.ndarray, v: np.ndarray | float, w: np.ndarray | float, dt: float, offset: float = 0.0
 ) -> np.ndarray:
-    """Exact pose after ``dt`` seconds at constant ``(v, w)``.
+    """Exact pose after ``dt`` seconds at constant ``(v, w)`` (:func:`arc_step`, the
+    simulator's own code, over the leading axes).
 
     Args:
         pose: ``(..., 3)`` camera poses ``(x, y, h)`` in ``F*``.
@@ -72,20 +115,11 @@ def integrate_arc(
     Returns:
         ``(..., 3)`` poses; the heading is not wrapped (it stays continuous).
     """
-    pose = np.asarray(pose, dtype=float)
-    x, y, h = pose[..., 0], pose[..., 1], pose[..., 2]
-    dh = np.asarray(w, dtype=float) * dt
-    if offset:
-        x, y = x - offset * np.cos(h), y - offset * np.sin(h)
-    half = 0.5 * dh
-    sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0)
-    chord = np.asarray(v, dtype=float) * dt * sinc
-    mid = h + half
-    out = np.empty(np.broadcast_shapes(x.shape, dh.shape) + (3,))
-    out[..., 0] = x + chord * np.cos(mid)
-    out[..., 1] = y + chord * np.sin(mid)
-    out[..., 2] = h + dh
-    if offset:
-        out[..., 0] += offset * np.cos(out[..., 2])
-        out[..., 1] += offset * np.sin(out[..., 2])
-    return out
+    pose = np.asarray(pose, dtype=np.float64)
+    lead = np.broadcast_shapes(pose.shape[:-1], np.shape(v), np.shape(w))
+    P = np.ascontiguousarray(np.broadcast_to(pose, lead + (3,))).reshape(-1, 3)
+    vv = np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), lead)).reshape(-1)
+    ww = np.ascontiguousarray(np.broadcast_to(np.asarray(w, np.float64), lead)).reshape(-1)
+    out = np.empty_like(P)
+    _arc_batch(P, vv, ww, float(dt), float(offset), out)
+    return out.reshape(lead + (3,))

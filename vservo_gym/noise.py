@@ -1,74 +1,82 @@
 """Counter-based random numbers for the measurement model.
 
-Each episode draws one 64-bit key from the env's ``np_random`` at reset; the noise of
-frame ``t`` is then a pure function of ``(key, t, slot)`` (a murmur3-style integer hash).
-This is what lets the batched :class:`~vservo_gym.envs.vector.ParkingVectorEnv` produce
-exactly the single env's trajectories for the same seeds without one generator call per
-sub-env per step: every env's stream depends only on its own key and step counter.
+Each episode draws one 64-bit key from the env's ``np_random`` at reset; every random
+number of the episode is then a pure function of ``(key, counter, slot)`` (a murmur3-style
+integer hash): frame ``t`` uses counter ``t``, the desired image, the start jitter and the
+random scene use reserved counters near ``2**32``.  This is what lets one compiled kernel
+serve the single env and the vector env with the same trajectories for the same seeds:
+an env's stream depends only on its own key and step counter, never on the batch.
+
+The functions are numba ``@njit`` and callable from Python as well.
 
 Example::
 
     >>> import numpy as np
-    >>> from vservo_gym.noise import uniform, normal
-    >>> key = np.array([[1, 2]], dtype=np.uint32)
-    >>> u = uniform(key, np.array([0], dtype=np.uint32), 4)
-    >>> u.shape, bool(((u > 0) & (u < 1)).all())
-    ((1, 4), True)
-    >>> bool((normal(key, np.array([3], np.uint32), 8) == normal(key, np.array([3], np.uint32), 8)).all())
-    True
+    >>> from vservo_gym.noise import hash_base, uniform64
+    >>> base = hash_base(np.uint64(1), np.uint64(2), np.uint64(0))
+    >>> u = [uniform64(base, j) for j in range(4)]
+    >>> all(0.0 < x < 1.0 for x in u), u == [uniform64(base, j) for j in range(4)]
+    (True, True)
 """
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-__all__ = ["draw_key", "uniform", "uniform32", "normal"]
+__all__ = ["draw_key", "hash_base", "bits", "uniform64", "uniform32", "DESIRED_COUNTER", "JITTER_COUNTER", "SCENE_COUNTER"]
 
-_M1 = np.uint32(0x85EBCA6B)
-_M2 = np.uint32(0xC2B2AE35)
-_GOLD = np.uint32(0x9E3779B9)
+# Counters reserved for the episode's one-off draws (steps count from 0, far below them).
+DESIRED_COUNTER = 0xFFFFFFFF  #: noise of the desired image
+JITTER_COUNTER = 0xFFFFFFFE  #: start jitter of a fixed scene
+SCENE_COUNTER = 0xFFFFFFF0  #: random-scene candidates use SCENE_COUNTER - k, k = 0, 1, ...
+
+# uint64 arithmetic on values below 2**32 (products stay below 2**64): numba keeps the
+# type and Python mode (NUMBA_DISABLE_JIT=1) never overflows.
+_MASK = np.uint64(0xFFFFFFFF)
+_M1 = np.uint64(0x85EBCA6B)
+_M2 = np.uint64(0xC2B2AE35)
+_MC = np.uint64(0x27D4EB2F)
+_GOLD = np.uint64(0x9E3779B9)
+_S8, _S13, _S16 = np.uint64(8), np.uint64(13), np.uint64(16)
+_INV24 = 1.0 / 16777216.0
 
 
-def draw_key(rng: np.random.Generator) -> np.ndarray:
-    """One episode key, ``(2,)`` uint32: one raw 64-bit draw of ``rng``'s bit generator
+def draw_key(rng: np.random.Generator) -> tuple[int, int]:
+    """One episode key, two uint32 halves of one raw 64-bit draw of ``rng``'s bit generator
     (20x cheaper than ``rng.integers``, which matters when thousands of envs reset)."""
     raw = int(rng.bit_generator.random_raw())
-    return np.array([raw & 0xFFFFFFFF, raw >> 32], dtype=np.uint32)
+    return raw & 0xFFFFFFFF, raw >> 32
 
 
-def _fmix32(h: np.ndarray) -> np.ndarray:
-    h ^= h >> np.uint32(16)
-    h *= _M1
-    h ^= h >> np.uint32(13)
-    h *= _M2
-    h ^= h >> np.uint32(16)
+@njit(cache=True)
+def _fmix32(h):
+    h ^= h >> _S16
+    h = (h * _M1) & _MASK
+    h ^= h >> _S13
+    h = (h * _M2) & _MASK
+    h ^= h >> _S16
     return h
 
 
-def _bits(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
-    """``(B, n)`` uint32 hashes of (key ``(B, 2)``, counter ``(B,)``, slot ``0..n-1``)."""
-    # One finalizer round per env (cheap, (B,)) mixes key and counter; one round per
-    # slot decorrelates the n outputs.
-    base = _fmix32(counter.astype(np.uint32) * np.uint32(0x27D4EB2F) ^ key[:, 0]) ^ key[:, 1]
-    return _fmix32(base[:, None] + np.arange(n, dtype=np.uint32) * _GOLD)
+@njit(cache=True)
+def hash_base(k0, k1, counter):
+    """The per-(key, counter) state of the hash: one finalizer round mixes both."""
+    return _fmix32(((np.uint64(counter) * _MC) & _MASK) ^ np.uint64(k0)) ^ np.uint64(k1)
 
 
-def uniform(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
-    """``(B, n)`` float64 uniform in the open interval (0, 1)."""
-    return (_bits(key, counter, n) >> np.uint32(8)).astype(np.float64) * (1.0 / 16777216.0) + (0.5 / 16777216.0)
+@njit(cache=True)
+def bits(base, slot):
+    """uint32 hash of slot ``slot`` under ``hash_base(key, counter)`` (as a uint64)."""
+    return _fmix32((base + np.uint64(slot) * _GOLD) & _MASK)
 
 
-def uniform32(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
-    """``(B, n)`` float32 uniform in (0, 1) with 24 random bits (exact in float32)."""
-    u = (_bits(key, counter, n) >> np.uint32(8)).astype(np.float32)
-    u += np.float32(0.5)
-    u *= np.float32(1.0 / 16777216.0)
-    return u
+@njit(cache=True)
+def uniform64(base, slot):
+    """float64 uniform in the open interval (0, 1), 24 random bits."""
+    return float(bits(base, slot) >> _S8) * _INV24 + 0.5 * _INV24
 
 
-def normal(key: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
-    """``(B, n)`` standard normals by Box-Muller (``n`` even or odd)."""
-    half = (n + 1) // 2
-    u = uniform(key, counter, 2 * half)
-    r = np.sqrt(-2.0 * np.log(u[:, :half]))
-    a = (2.0 * np.pi) * u[:, half:]
-    return np.concatenate([r * np.cos(a), r * np.sin(a)], axis=1)[:, :n]
+@njit(cache=True)
+def uniform32(base, slot):
+    """float32 uniform in (0, 1), 24 random bits (exact in float32)."""
+    return (np.float32(bits(base, slot) >> _S8) + np.float32(0.5)) * np.float32(_INV24)

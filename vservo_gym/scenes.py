@@ -37,8 +37,6 @@ __all__ = [
     "RandomSceneSpec",
     "SCENE_NAMES",
     "make_scene",
-    "sample_random_points",
-    "sample_random_scene",
     "validate_scene",
 ]
 
@@ -94,8 +92,6 @@ class RandomSceneSpec:
             raise ValueError(f"random scene min_abs_height must lie in [0, max|z_range|), got {self.min_abs_height!r}")
 
 
-_SCENE_COUNTER = 0xFFFFFFF0  # counters below it are reserved for scene candidates
-
 SCENE_NAMES = ("paper", "experiment", "floor", "random", "vertical_wall", "vertical_line")
 
 
@@ -133,67 +129,6 @@ def _visible_from(points: np.ndarray, pose: np.ndarray, cam: CameraIntrinsics, m
     return in_field_of_view(cam.to_pixels(m), X, cam, min_depth)
 
 
-def sample_random_points(
-    keys: np.ndarray,
-    n_features: int = 4,
-    spec: RandomSceneSpec = RandomSceneSpec(),
-    camera: CameraIntrinsics = PAPER_CAMERA,
-    min_depth: float = 0.2,
-    batch: int = 4,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Draw one ``random`` scene per key (``(n, 2)`` uint32 keys of :mod:`vservo_gym.noise`),
-    vectorized over the keys: points ``(n, N, 3)`` and starts ``(n, 3)``.
-
-    Each key yields ``batch`` candidates at a time (counter-based, so the result depends
-    only on the key) and keeps the first with every point visible at the goal and at the
-    start.  ``ValueError`` when a key finds none in ``spec.max_tries`` candidates."""
-    from .noise import uniform
-
-    keys = np.asarray(keys, dtype=np.uint32).reshape(-1, 2)
-    n, N = keys.shape[0], n_features
-    lo = np.array([spec.x_range[0], spec.y_range[0], spec.z_range[0]])
-    span = np.array([spec.x_range[1], spec.y_range[1], spec.z_range[1]]) - lo
-    slo = np.array([spec.start_x[0], spec.start_y[0], spec.start_h[0]])
-    sspan = np.array([spec.start_x[1], spec.start_y[1], spec.start_h[1]]) - slo
-    points, starts = np.zeros((n, N, 3)), np.zeros((n, 3))
-    todo = np.arange(n)
-    for k in range(max(1, -(-spec.max_tries // batch))):
-        counter = np.full(todo.size, _SCENE_COUNTER - k, dtype=np.uint32)
-        u = uniform(keys[todo], counter, batch * (3 * N + 3)).reshape(todo.size, batch, 3 * N + 3)
-        pts = lo + span * u[..., : 3 * N].reshape(todo.size, batch, N, 3)
-        st = slo + sspan * u[..., 3 * N :]
-        z = pts[..., 2]
-        z[...] = np.where(np.abs(z) < spec.min_abs_height, np.where(z >= 0, 1.0, -1.0) * spec.min_abs_height, z)
-        poses = np.stack([np.zeros_like(st), st], axis=2)  # (todo, batch, 2, 3): goal, start
-        ok = _visible_from(pts[:, :, None], poses, camera, min_depth).all(axis=(2, 3))
-        found = ok.any(axis=1)
-        first = np.argmax(ok, axis=1)
-        rows = np.flatnonzero(found)
-        points[todo[rows]] = pts[rows, first[rows]]
-        starts[todo[rows]] = st[rows, first[rows]]
-        todo = todo[~found]
-        if todo.size == 0:
-            return points, starts
-    raise ValueError(
-        f"random scene: no draw in {spec.max_tries} tries had all {n_features} points visible at the goal "
-        "and at the start; widen the image or narrow RandomSceneSpec"
-    )
-
-
-def sample_random_scene(
-    rng: np.random.Generator,
-    n_features: int = 4,
-    spec: RandomSceneSpec = RandomSceneSpec(),
-    camera: CameraIntrinsics = PAPER_CAMERA,
-    min_depth: float = 0.2,
-) -> Scene:
-    """One ``random`` :class:`Scene` drawn from ``rng`` (see :func:`sample_random_points`)."""
-    from .noise import draw_key
-
-    pts, start = sample_random_points(draw_key(rng)[None], n_features, spec, camera, min_depth)
-    return Scene("random", pts[0], start[0], camera)
-
-
 def validate_scene(scene: Scene, min_depth: float = 0.2) -> Scene:
     """Check shapes and that every feature is in front of the camera and in the image at
     the goal (the desired image must show them all); raise ``ValueError`` naming the issue."""
@@ -228,7 +163,7 @@ def make_scene(scene: str | Scene, **overrides) -> Scene:
         base = scene
     elif isinstance(scene, str):
         if scene == "random":
-            raise ValueError("the 'random' scene is drawn per episode: use sample_random_scene(rng)")
+            raise ValueError("the 'random' scene is drawn per episode: ParkingConfig(scene='random') draws it")
         base = _fixed(scene)
     else:
         raise ValueError(f"scene must be a name in {SCENE_NAMES} or a Scene, got {type(scene).__name__}")

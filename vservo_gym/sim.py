@@ -1,17 +1,10 @@
-"""The batched simulator shared by :class:`ParkingEnv` and :class:`ParkingVectorEnv`.
+"""The simulator shared by :class:`ParkingEnv` and :class:`ParkingVectorEnv`.
 
-One :class:`ParkingSim` holds the state of ``B`` robots (``B = 1`` for the single env):
-camera poses in ``F*``, applied commands, step counters, the measurement keys of
-:mod:`vservo_gym.noise` and the last observation.  Both envs call the same methods, so their
-physics, measurement and reward are the same code (the layout of Gymnasium's CartPole
-and its ``CartPoleVectorEnv``).
-
-Measurement model (Sec. II and VI): the points of the scene are projected with Eq. (3);
-a point is *in the field of view* when it lies in front of the camera (X > ``min_depth``)
-and inside the image less ``camera.margin_px``; Gaussian noise of ``noise_px`` pixels is
-added to ``(u, v)`` (to the desired image too: ``desired_noise_px``, default the same);
-each visible point is then dropped with probability ``dropout``;
-with ``latency_steps = 1`` the observation is that of the previous frame.
+:class:`ParkingConfig` is every parameter, validated; :class:`ParkingSim` holds the state
+of ``B`` robots (``B = 1`` for the single env) in a few arrays and advances them with the
+compiled kernel of :mod:`vservo_gym.kernel` (its docstring states the measurement model).
+Both envs call the same kernel, so their physics, measurement and reward are one code
+(the layout of gymnax: one pure per-env step over frozen parameters, batched by a loop).
 """
 from __future__ import annotations
 
@@ -19,17 +12,15 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from . import noise
+from . import kernel as K
 from .camera import CameraIntrinsics
-from .kinematics import RobotLimits, integrate_arc, limit_command
-from .scenes import PAPER_CAMERA, RandomSceneSpec, Scene, make_scene, sample_random_points
+from .kinematics import RobotLimits
+from .noise import draw_key
+from .scenes import PAPER_CAMERA, RandomSceneSpec, Scene, make_scene
 
 __all__ = ["ParkingConfig", "ParkingSim", "wrap_angle", "FAILURE_NAMES"]
 
 FAILURE_NAMES = ("none", "features_lost", "collision")
-# Counters reserved for the episode's one-off draws (steps count from 0 far below them).
-_DESIRED_COUNTER = np.uint32(0xFFFFFFFF)  # noise of the desired image
-_JITTER_COUNTER = np.uint32(0xFFFFFFFE)  # start jitter
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -136,198 +127,164 @@ class ParkingConfig:
 
 
 class ParkingSim:
-    """State and physics of ``num_envs`` robots; see the module docstring.
+    """State of ``num_envs`` robots, advanced by :mod:`vservo_gym.kernel`.
 
     Randomness: a reset draws one key per env from that env's generator (its
     ``np_random``); the random scene, the start jitter and all measurement noise are then
-    counter-based functions of the key (:mod:`vservo_gym.noise`), so that envs being
-    reset or stepped are processed together in numpy and the result for an env does not
-    depend on the batch it is in.  The points are held as contiguous ``(B, N)``
-    coordinate arrays and the noise trigonometry runs in float32, for speed.
+    counter-based functions of the key (:mod:`vservo_gym.noise`), so the result for an env
+    does not depend on the batch it is in.
+
+    ``max_episode_steps`` (vector env only) makes the kernel report truncation.  Assigning
+    ``cfg`` (domain randomization, curricula) takes effect at the next reset or step; the
+    scene, camera and number of features must stay the same.
     """
 
-    def __init__(self, config: ParkingConfig, num_envs: int = 1) -> None:
-        self.cfg = config
+    def __init__(self, config: ParkingConfig, num_envs: int = 1, max_episode_steps: int | None = None) -> None:
         self.B = B = int(num_envs)
-        self.camera = cam = config.effective_camera
+        self._max_steps = max_episode_steps
+        self._cfg = config
+        self.camera = config.effective_camera
         self.N = N = config.num_features
         self._fixed_scene = config.fixed_scene()
-        self.low, self.high = cam.normalized_bounds()
-        self._Px, self._Py, self._Pz = (np.zeros((B, N)) for _ in range(3))
+        self.low, self.high = self.camera.normalized_bounds()
+        self.params = K.pack_params(config, self.camera, self._fixed_scene, max_episode_steps)
+        self.fs = np.zeros((B, len(K.FS)))
+        self.ist = np.zeros((B, len(K.IS)), dtype=np.int64)
+        self.pts = np.zeros((B, N, 3))
         if self._fixed_scene is not None:
-            for k, arr in enumerate((self._Px, self._Py, self._Pz)):
-                arr[:] = self._fixed_scene.points[:, k]
-        self.pose = np.zeros((B, 3))
-        self.command = np.zeros((B, 2))
-        self.steps = np.zeros(B, dtype=np.int64)
-        self.lost = np.zeros(B, dtype=np.int64)
-        self.key = np.zeros((B, 2), dtype=np.uint32)
-        self.potential = np.zeros(B)
-        self.desired = np.zeros((B, N, 2), dtype=np.float32)
+            self.pts[:] = self._fixed_scene.points
         self.features = np.zeros((B, N, 2), dtype=np.float32)  # observed (after latency)
-        self.visible = np.zeros((B, N), dtype=bool)
+        self.visible = np.zeros((B, N), dtype=np.int8)
+        self.desired = np.zeros((B, N, 2), dtype=np.float32)
         self.in_fov = np.zeros((B, N), dtype=bool)
-        self._pending = (np.zeros((B, N, 2), dtype=np.float32), np.zeros((B, N), dtype=bool))
-        self._nearest_x = np.zeros(B)  # x* of the nearest feature: beyond it = collision
-        mu, mv = cam.margin_px
-        self._box = ((cam.u0 - mu) / cam.fu, (cam.u0 - cam.width + mu) / cam.fu,
-                     (cam.v0 - mv) / cam.fv, (cam.v0 - cam.height + mv) / cam.fv)  # y_hi, y_lo, z_hi, z_lo
+        self._pending = (np.zeros((B, N, 2), dtype=np.float32), np.zeros((B, N), dtype=np.int8))
+        self.needs_reset = np.zeros(B, dtype=bool)
+        self._keys = np.zeros((B, 2), dtype=np.int64)
+        self.last: dict[str, np.ndarray] = {}
+
+    @property
+    def cfg(self) -> ParkingConfig:
+        return self._cfg
+
+    @cfg.setter
+    def cfg(self, config: ParkingConfig) -> None:
+        if config.num_features != self.N or config.effective_camera != self.camera or (
+                (config.fixed_scene() is None) != (self._fixed_scene is None)):
+            raise ValueError("a new cfg must keep the scene kind, the camera and the number of features")
+        self._cfg = config
+        self._fixed_scene = config.fixed_scene()
+        if self._fixed_scene is not None:
+            self.pts[:] = self._fixed_scene.points
+        self.params = K.pack_params(config, self.camera, self._fixed_scene, self._max_steps)
 
     # ----------------------------------------------------------------- views
     @property
     def points(self) -> np.ndarray:
         """``(B, N, 3)`` feature points of each env's episode in ``F*`` (a copy)."""
-        return np.stack([self._Px, self._Py, self._Pz], axis=-1)
+        return self.pts.copy()
+
+    @property
+    def pose(self) -> np.ndarray:
+        """``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``, h not wrapped (a copy)."""
+        return self.fs[:, :3].copy()
+
+    @property
+    def command(self) -> np.ndarray:
+        """``(B, 2)`` applied commands ``(v, w)`` after the limits (a copy)."""
+        return self.fs[:, 3:5].copy()
+
+    @property
+    def steps(self) -> np.ndarray:
+        """``(B,)`` steps since each env's reset (a copy)."""
+        return self.ist[:, K.STEPS].copy()
 
     def pixels(self, features: np.ndarray, visible: np.ndarray) -> np.ndarray:
         """Pixel coordinates of normalized features, NaN where not visible (for rendering)."""
         uv = self.camera.to_pixels(features.astype(np.float64))
-        uv[~visible] = np.nan
+        uv[~np.asarray(visible, dtype=bool)] = np.nan
         return uv
 
-    # ----------------------------------------------------------------- measurement
-    def _measure(self, idx, pose: np.ndarray, counter: np.ndarray, with_dropout: bool = True, sigma: float | None = None):
-        """Measure the envs ``idx`` (a slice or an index array) from ``pose`` (n, 3) with
-        pixel noise ``sigma`` (default ``noise_px``): float32 features ``(n, N, 2)`` (0
-        where not visible), visibility, field of view."""
-        cam, cfg, N = self.camera, self.cfg, self.N
-        sigma = cfg.noise_px if sigma is None else sigma
-        h = pose[:, 2:3]
-        c, s = np.cos(h), np.sin(h)
-        dx = self._Px[idx] - pose[:, 0:1]
-        dy = self._Py[idx] - pose[:, 1:2]
-        X = c * dx + s * dy
-        Y = c * dy - s * dx
-        in_front = X > cfg.min_depth
-        inv = 1.0 / np.where(in_front, X, 1.0)
-        y = Y * inv  # Eq. (4)
-        z = self._Pz[idx] * inv
-        y_hi, y_lo, z_hi, z_lo = self._box
-        in_fov = in_front & (y <= y_hi) & (y >= y_lo) & (z <= z_hi) & (z >= z_lo)
-        drop = with_dropout and cfg.dropout > 0
-        if sigma > 0 or drop:
-            rnd = noise.uniform32(self.key[idx], counter, 3 * N)
-        if sigma > 0:  # Box-Muller pixel noise, mapped to normalized units by Eq. (5)
-            r = np.log(rnd[:, :N])
-            r *= np.float32(-2.0)
-            np.sqrt(r, out=r)
-            a = rnd[:, N : 2 * N]
-            a *= np.float32(2.0 * np.pi)
-            y -= r * np.cos(a) * (sigma / cam.fu)
-            z -= r * np.sin(a) * (sigma / cam.fv)
-        visible = in_fov & (rnd[:, 2 * N :] >= cfg.dropout) if drop else in_fov
-        feats = np.empty(y.shape + (2,), dtype=np.float32)
-        feats[..., 0] = np.clip(y, self.low[0], self.high[0])
-        feats[..., 1] = np.clip(z, self.low[1], self.high[1])
-        feats *= visible[..., None]
-        return feats, visible, in_fov, dx, dy
-
-    def _observe(self, idx, fresh: bool) -> tuple[np.ndarray, np.ndarray]:
-        feats, vis, fov, dx, dy = self._measure(idx, self.pose[idx], self.steps[idx].astype(np.uint32))
-        self.in_fov[idx] = fov
-        if self.cfg.latency_steps:
-            if not fresh:
-                self.features[idx], self.visible[idx] = self._pending[0][idx], self._pending[1][idx]
-            self._pending[0][idx], self._pending[1][idx] = feats, vis
-        if fresh or not self.cfg.latency_steps:
-            self.features[idx], self.visible[idx] = feats, vis
-        return dx, dy
-
-    # ----------------------------------------------------------------- errors
     def errors(self) -> tuple[np.ndarray, np.ndarray]:
         """True position error (m) and wrapped heading error (rad) of every env."""
-        x, y = self.pose[:, 0], self.pose[:, 1]
-        return np.sqrt(x * x + y * y), wrap_angle(self.pose[:, 2])
-
-    def _potential(self, pos_err: np.ndarray, head_err: np.ndarray) -> np.ndarray:
-        return pos_err + self.cfg.heading_weight * np.abs(head_err)
+        x, y = self.fs[:, 0], self.fs[:, 1]
+        return np.sqrt(x * x + y * y), wrap_angle(self.fs[:, 2])
 
     # ----------------------------------------------------------------- reset / step
-    def reset_env(self, i: int, rng: np.random.Generator) -> None:
-        """Start episode ``i`` with randomness from ``rng`` (that env's ``np_random``)."""
-        self.reset_envs(np.array([i]), [rng])
+    def _outputs(self) -> tuple[np.ndarray, ...]:
+        B, N = self.B, self.N
+        return (np.empty((len(K.OUT_F), B)), np.empty((len(K.OUT_B), B), dtype=bool),
+                np.empty((len(K.OUT_I), B), dtype=np.int64), np.empty((B, 5)),
+                np.empty((B, N, 2), dtype=np.float32), np.empty((B, N), dtype=np.int8),
+                np.empty((B, N, 2), dtype=np.float32))
 
-    def reset_envs(self, idx: np.ndarray, rngs: list[np.random.Generator]) -> None:
+    def _state(self) -> tuple[np.ndarray, ...]:
+        return (self.params, self.fs, self.ist, self.pts, self.features, self.visible, self.desired, self.in_fov,
+                *self._pending)
+
+    def _publish(self, out: tuple[np.ndarray, ...]) -> dict[str, np.ndarray]:
+        outf, outb, outi, pose, feat, vis, des = out
+        self.last = last = {
+            "reward": outf[0], "effort": outf[1], "position_error": outf[2], "heading_error": outf[3],
+            "terminated": outb[0], "truncated": outb[1], "is_success": outb[2], "failure": outi[0],
+            "n_visible": outi[1], "pose": pose[:, :3], "command": pose[:, 3:], "features": feat, "visible": vis,
+            "desired": des,
+        }
+        return last
+
+    def _check(self, code: int) -> None:
+        if code == K.NO_SCENE:
+            raise ValueError(
+                f"random scene: no draw in {self.cfg.random_spec.max_tries} tries had all {self.N} points visible "
+                "at the goal and at the start; widen the image or narrow RandomSceneSpec")
+
+    def reset_envs(self, idx, rngs: list[np.random.Generator]) -> dict[str, np.ndarray]:
         """Start new episodes in the envs ``idx``, env ``idx[k]`` drawing its key from
-        ``rngs[k]``; the scene (``random`` only), the start jitter and the noise of the
-        desired image (measured at the goal, no dropout) follow from the key."""
-        cfg = self.cfg
-        idx = np.asarray(idx, dtype=np.intp)
-        keys = np.stack([noise.draw_key(rng) for rng in rngs]) if len(rngs) else np.zeros((0, 2), np.uint32)
-        self.key[idx] = keys
-        scene = self._fixed_scene
-        if scene is None:
-            pts, start = sample_random_points(keys, cfg.n_features, cfg.random_spec, self.camera, cfg.min_depth)
-            self._Px[idx], self._Py[idx], self._Pz[idx] = pts[..., 0], pts[..., 1], pts[..., 2]
-            self.pose[idx] = start
-        else:
-            jitter = np.asarray(scene.start_jitter)
-            self.pose[idx] = scene.start_pose
-            if jitter.any():
-                u = noise.uniform(keys, np.full(idx.size, _JITTER_COUNTER), 3)
-                self.pose[idx] += (2.0 * u - 1.0) * jitter
-        self.command[idx] = 0.0
-        self.steps[idx] = 0
-        self.lost[idx] = 0
-        self._nearest_x[idx] = self._Px[idx].min(axis=1)
-        goal = np.zeros((idx.size, 3))
-        counter = np.full(idx.size, _DESIRED_COUNTER)
-        self.desired[idx] = self._measure(idx, goal, counter, with_dropout=False, sigma=cfg.desired_sigma)[0]
-        self._observe(idx, fresh=True)
-        pos, head = self.errors()
-        self.potential[idx] = self._potential(pos[idx], head[idx])
+        ``rngs[k]``; returns the output arrays (see :meth:`step`) with every env's row,
+        those of ``idx`` fresh."""
+        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
+        keys = np.array([draw_key(r) for r in rngs], dtype=np.int64).reshape(-1, 2)
+        out = self._outputs()
+        if idx.size < self.B and self.last:  # the other envs keep their last rows
+            self._fill_from_last(out)
+        self._check(K.reset_batch(idx, keys, *self._state(), *out))
+        self.needs_reset[idx] = False
+        return self._publish(out)
 
-    def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
-        """Advance all envs by ``dt`` with commands ``action`` ``(B, 2)`` (v, w).
+    def _fill_from_last(self, out) -> None:
+        last = self.last
+        outf, outb, outi, pose, feat, vis, des = out
+        for r, k in enumerate(K.OUT_F):
+            outf[r] = last[k]
+        for r, k in enumerate(K.OUT_B):
+            outb[r] = last[k]
+        for r, k in enumerate(K.OUT_I):
+            outi[r] = last[k]
+        pose[:, :3], pose[:, 3:] = last["pose"], last["command"]
+        feat[:], vis[:], des[:] = last["features"], last["visible"], last["desired"]
+
+    def step(self, action: np.ndarray, rngs: list[np.random.Generator] | None = None) -> dict[str, np.ndarray]:
+        """Advance every env by ``dt`` with commands ``action`` ``(B, 2)`` (v, w); the envs
+        flagged in ``needs_reset`` are reset instead (next-step autoreset, keys drawn from
+        ``rngs[i]``), their action ignored and their reward 0.
 
         Out-of-range commands are clipped to the speed limits, then to what the
-        acceleration limits allow.  Returns per-env arrays: ``reward``, ``terminated``,
-        ``is_success``, ``failure`` (index into :data:`FAILURE_NAMES`), ``effort``,
-        ``position_error``, ``heading_error``.
+        acceleration limits allow.  Returns fresh per-env arrays: ``reward``,
+        ``terminated``, ``truncated``, ``is_success``, ``failure`` (index into
+        :data:`FAILURE_NAMES`), ``effort``, ``position_error``, ``heading_error``,
+        ``n_visible``, ``pose`` (h wrapped), ``command`` and the observation's
+        ``features``, ``visible``, ``desired``.
         """
-        cfg = self.cfg
         action = np.asarray(action, dtype=np.float64)
         if action.size != 2 * self.B:
             raise ValueError(f"action must have shape ({self.B}, 2) (v, w) per env, got shape {action.shape}")
         action = action.reshape(self.B, 2)
-        if not np.isfinite(action).all():
+        keys = self._keys
+        if rngs is not None:
+            for i in np.flatnonzero(self.needs_reset):
+                keys[i] = draw_key(rngs[i])
+        out = self._outputs()
+        code = K.step_batch(action, self.needs_reset, keys, *self._state(), *out)
+        if code == K.BAD_ACTION:
             raise ValueError(f"action must be finite (v, w), got {action.tolist()}")
-        cmd = limit_command(action, self.command, cfg.limits, cfg.dt)
-        self.command = cmd
-        self.pose = integrate_arc(self.pose, cmd[:, 0], cmd[:, 1], cfg.dt, cfg.camera_offset)
-        self.steps += 1
-        dx, dy = self._observe(slice(None), fresh=False)
-
-        pos_err, head_err = self.errors()
-        success = (pos_err <= cfg.position_tol) & (np.abs(head_err) <= cfg.heading_tol)
-        n_fov = np.count_nonzero(self.in_fov, axis=1)
-        self.lost = np.where(n_fov < cfg.min_visible, self.lost + 1, 0)
-        dx *= dx
-        dy *= dy
-        dx += dy
-        collided = (dx.min(axis=1) < cfg.min_distance**2) | (self.pose[:, 0] >= self._nearest_x)
-        failure = np.where(self.lost >= cfg.lost_steps, 1, 2 * collided)
-        failed = failure > 0
-        terminated = failed | success if cfg.terminate_on_success else failed
-
-        vw = cmd / np.array([cfg.limits.v_max, cfg.limits.w_max])
-        vw *= vw
-        effort = vw[:, 0] + vw[:, 1]
-        if cfg.reward_mode == "dense":
-            potential = self._potential(pos_err, head_err)
-            reward = (self.potential - potential) - cfg.dt * (
-                cfg.effort_weight * effort + cfg.visibility_weight * (1.0 - n_fov / self.N)
-            )
-            self.potential = potential
-        else:
-            reward = success - 1.0
-        reward += cfg.success_bonus * success - cfg.failure_penalty * failed
-        return {
-            "reward": reward,
-            "terminated": terminated,
-            "is_success": success,
-            "failure": failure,
-            "effort": effort,
-            "position_error": pos_err,
-            "heading_error": head_err,
-        }
+        self._check(code)
+        return self._publish(out)

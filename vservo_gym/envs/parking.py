@@ -8,8 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..sim import ParkingConfig, ParkingSim
-from ..sim_scalar import ScalarParkingSim
+from ..reward import goal_reward
+from ..sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 
 __all__ = ["ParkingEnv", "ParkingGoalEnv", "make_spaces"]
 
@@ -120,7 +120,7 @@ class ParkingEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
-        self.sim = ScalarParkingSim(self.config)  # a ParkingSim(config, 1) with a scalar fast step
+        self.sim = ParkingSim(self.config, 1)  # the vector env's simulator and kernel, with B = 1
         self.observation_space, self.action_space = make_spaces(self.sim)
         self._trail: list[np.ndarray] = []
 
@@ -128,33 +128,42 @@ class ParkingEnv(gym.Env):
     @property
     def scene_points(self) -> np.ndarray:
         """``(N, 3)`` feature points of the current episode in ``F*``."""
-        return self.sim.points[0]
+        return self.sim.pts[0].copy()
 
     @property
     def pose(self) -> np.ndarray:
         """True camera pose ``(x, y, h)`` in ``F*`` (h not wrapped)."""
-        return self.sim.pose[0].copy()
+        return self.sim.fs[0, :3].copy()
 
-    def _obs(self) -> dict[str, np.ndarray]:
-        features, visible, desired = self.sim.observation()
-        return {"features": features, "visible": visible, "desired": desired}
+    def _obs(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {"features": out["features"][0], "visible": out["visible"][0], "desired": out["desired"][0]}
 
-    def _info(self, failure: int = 0, is_success: bool | None = None) -> dict[str, Any]:
-        return self.sim.info(failure, is_success)
+    def _info(self, out: dict[str, np.ndarray]) -> dict[str, Any]:
+        return {
+            "pose": out["pose"][0],
+            "position_error": float(out["position_error"][0]),
+            "heading_error": float(out["heading_error"][0]),
+            "n_visible": int(out["n_visible"][0]),
+            "is_success": bool(out["is_success"][0]),
+            "failure": FAILURE_NAMES[out["failure"][0]],
+            "time": int(self.sim.ist[0, 0]) * self.config.dt,
+            "effort": float(out["effort"][0]),
+            "command": out["command"][0],
+        }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.sim.reset_env(0, self.np_random)
-        self._trail = [np.array(self.sim.pose1[:2])]
-        return self._obs(), self._info()
+        if self.sim.cfg is not self.config:  # a wrapper replaced the config (domain randomization)
+            self.sim.cfg = self.config
+        out = self.sim.reset_envs(np.zeros(1, np.intp), [self.np_random])
+        self._trail = [self.pose[:2]]
+        return self._obs(out), self._info(out)
 
     def step(self, action):
-        reward, terminated, is_success, failure, effort = self.sim.step1(action)
+        out = self.sim.step(action)
         if self.render_mode is not None:
-            self._trail.append(np.array(self.sim.pose1[:2]))
-        info = self._info(failure, is_success)
-        info["effort"] = effort
-        return self._obs(), reward, terminated, False, info
+            self._trail.append(self.pose[:2])
+        return self._obs(out), float(out["reward"][0]), bool(out["terminated"][0]), False, self._info(out)
 
     def render(self):
         if self.render_mode is None:
@@ -204,29 +213,19 @@ class ParkingGoalEnv(ParkingEnv):
         box = lambda: spaces.Box(lo, hi, dtype=np.float32)  # noqa: E731
         self.observation_space = spaces.Dict({"observation": box(), "achieved_goal": box(), "desired_goal": box()})
 
-    def _obs(self) -> dict[str, np.ndarray]:
-        cur, goal = self.sim.goal_observation()
+    def _obs(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        cur = np.concatenate([out["features"][0].ravel(), out["visible"][0]]).astype(np.float32)
+        goal = np.concatenate([out["desired"][0].ravel(), np.ones(self.sim.N, np.float32)])
         return {"observation": cur, "achieved_goal": cur.copy(), "desired_goal": goal}
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray | float:
-        N = self.sim.N
-        a, d = np.asarray(achieved_goal, dtype=np.float64), np.asarray(desired_goal, dtype=np.float64)
-        single = a.ndim == 1
-        a, d = np.atleast_2d(a), np.atleast_2d(d)
-        va, vd = a[:, 2 * N :] > 0.5, d[:, 2 * N :] > 0.5
-        both = va & vd
-        sq = ((a[:, : 2 * N] - d[:, : 2 * N]).reshape(-1, N, 2) ** 2).sum(-1)
-        n_both = both.sum(1)
-        err = np.sqrt(np.where(n_both > 0, (sq * both).sum(1) / np.maximum(n_both, 1), 0.0))
-        missing = (vd & ~va).sum(1) / N
+        single = np.ndim(achieved_goal) == 1
         if isinstance(info, dict):
             penalty = np.atleast_1d(np.asarray(info.get("penalty", 0.0), dtype=np.float64))
         else:
             penalty = np.array([i.get("penalty", 0.0) for i in info], dtype=np.float64)
-        if self.config.reward_mode == "dense":
-            r = -(err / self.image_scale + missing) - penalty
-        else:
-            r = -((err > self.image_tol) | (missing > 0)).astype(np.float64) - penalty
+        r = goal_reward(achieved_goal, desired_goal, penalty, self.sim.N, self.config.reward_mode == "dense",
+                        self.image_tol, self.image_scale)
         return float(r[0]) if single else r
 
     def step(self, action):

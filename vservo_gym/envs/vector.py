@@ -1,4 +1,4 @@
-"""Native numpy-batched vector env of ``vservo/Parking-v0`` (Gymnasium 1.x ``VectorEnv``)."""
+"""Native batched vector env of ``vservo/Parking-v0`` (Gymnasium 1.x ``VectorEnv``)."""
 from __future__ import annotations
 
 from typing import Any
@@ -9,20 +9,21 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import MAX_EPISODE_STEPS
-from ..sim import FAILURE_NAMES, ParkingConfig, ParkingSim, wrap_angle
+from ..sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 from .parking import make_spaces
 
 __all__ = ["ParkingVectorEnv"]
 
-_FAILURE_OBJ = np.asarray(FAILURE_NAMES, dtype=object)
+_FAILURE_STR = np.asarray(FAILURE_NAMES)  # fixed-width str: indexing is 5x cheaper than objects
 
 
 class ParkingVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~vservo_gym.envs.parking.ParkingEnv` in one
     :class:`~vservo_gym.sim.ParkingSim`.
 
-    * Same physics, measurement and reward code as the single env; observations are the
-      single env's stacked on a leading axis; ``infos`` hold arrays with ``_key`` masks.
+    * The single env's compiled kernel (:mod:`vservo_gym.kernel`), looped over the envs
+      (on all cores from 64 envs); observations are the single env's stacked on a leading
+      axis; ``infos`` hold the single env's keys as arrays, with ``_key`` masks.
     * Autoreset as Gymnasium 1.x's default (``AutoresetMode.NEXT_STEP``): the step after an
       env terminates or truncates resets it, ignores its action and returns its first
       observation with reward 0.  ``autoreset_mode=AutoresetMode.SAME_STEP`` (or
@@ -67,35 +68,28 @@ class ParkingVectorEnv(VectorEnv):
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.render_mode = render_mode
         self.config = ParkingConfig.from_kwargs(**kwargs)
-        self.sim = ParkingSim(self.config, self.num_envs)
+        self.sim = ParkingSim(self.config, self.num_envs, self.max_episode_steps)
         self.single_observation_space, self.single_action_space = make_spaces(self.sim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
-        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._all = np.ones(self.num_envs, dtype=bool)  # info masks: every env reports every key
 
-    def _obs(self) -> dict[str, np.ndarray]:
-        s = self.sim
-        return {
-            "features": s.features.copy(),
-            "visible": s.visible.astype(np.int8),
-            "desired": s.desired.copy(),
-        }
+    @staticmethod
+    def _obs(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {"features": out["features"], "visible": out["visible"], "desired": out["desired"]}
 
-    def _info(self, is_success: np.ndarray, failure: np.ndarray) -> dict[str, Any]:
-        s = self.sim
-        pos, head = s.errors()
-        pose = s.pose.copy()
-        pose[:, 2] = wrap_angle(pose[:, 2])
+    def _info(self, out: dict[str, np.ndarray]) -> dict[str, Any]:
         info = {
-            "pose": pose,
-            "position_error": pos,
-            "heading_error": head,
-            "n_visible": np.count_nonzero(s.visible, axis=1),
-            "is_success": is_success,
-            "failure": _FAILURE_OBJ[failure],
-            "time": s.steps * self.config.dt,
+            "pose": out["pose"],
+            "position_error": out["position_error"],
+            "heading_error": out["heading_error"],
+            "n_visible": out["n_visible"],
+            "is_success": out["is_success"],
+            "failure": _FAILURE_STR[out["failure"]],
+            "time": self.sim.ist[:, 0] * self.config.dt,
+            "effort": out["effort"],
+            "command": out["command"],
         }
         info.update({f"_{k}": self._all for k in list(info)})
         return info
@@ -112,54 +106,37 @@ class ParkingVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        self.sim.reset_envs(np.arange(self.num_envs), self._rngs)
-        self._needs_reset[:] = False
-        pos, head = self.sim.errors()
-        ok = (pos <= self.config.position_tol) & (np.abs(head) <= self.config.heading_tol)
-        return self._obs(), self._info(ok, np.zeros(self.num_envs, dtype=np.int64))
+        if self.sim.cfg is not self.config:  # a caller replaced the config (curriculum)
+            self.sim.cfg = self.config
+        out = self.sim.reset_envs(np.arange(self.num_envs), self._rngs)
+        return self._obs(out), self._info(out)
 
     def step(self, actions):
         actions = np.asarray(actions, dtype=np.float64)
         if actions.size != 2 * self.num_envs:
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got shape {actions.shape}")
-        actions = actions.reshape(self.num_envs, 2)
-        resetting = np.flatnonzero(self._needs_reset)
-        if resetting.size:
-            actions = actions.copy()
-            actions[resetting] = 0.0  # ignored: reset_env below overwrites all their state
-        out = self.sim.step(actions)
-        terminated, reward = out["terminated"], out["reward"]
-        truncated = np.zeros(self.num_envs, dtype=bool)
-        if self.max_episode_steps is not None:
-            truncated = self.sim.steps >= self.max_episode_steps  # as TimeLimit: may coincide with terminated
-        if resetting.size:
-            self.sim.reset_envs(resetting, [self._rngs[i] for i in resetting])
-            reward[resetting] = 0.0
-            terminated[resetting] = False
-            truncated[resetting] = False
-            out["is_success"][resetting] = False
-            out["failure"][resetting] = 0
-        done = terminated | truncated
-        info = self._info(out["is_success"], out["failure"])
+        if self.sim.cfg is not self.config:
+            self.sim.cfg = self.config
+        out = self.sim.step(actions, self._rngs)  # envs done at the last step restart here
+        reward, terminated, truncated = out["reward"], out["terminated"], out["truncated"]
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
-            self._needs_reset = done
-        elif done.any():
-            info = self._reset_same_step(np.flatnonzero(done), info, out)
-        return self._obs(), reward, terminated, truncated, info
+            np.logical_or(terminated, truncated, out=self.sim.needs_reset)
+            return self._obs(out), reward, terminated, truncated, self._info(out)
+        done = np.flatnonzero(terminated | truncated)
+        info = self._info(out)
+        if done.size:
+            info = self._reset_same_step(done, out, info)
+        return self._obs(self.sim.last), reward, terminated, truncated, info
 
-    def _reset_same_step(self, idx: np.ndarray, info: dict[str, Any], out: dict[str, np.ndarray]) -> dict[str, Any]:
+    def _reset_same_step(self, idx: np.ndarray, out: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
         """SAME_STEP autoreset: keep the last obs/info of the envs ``idx``, then reset them."""
-        last = self._obs()
         final_obs = np.full(self.num_envs, None, dtype=object)
         final_info = np.full(self.num_envs, None, dtype=object)
         keys = [k for k in info if not k.startswith("_")]
         for i in idx:
-            final_obs[i] = {k: v[i] for k, v in last.items()}
+            final_obs[i] = {k: v[i] for k, v in self._obs(out).items()}
             final_info[i] = {k: info[k][i] for k in keys}
-        self.sim.reset_envs(idx, [self._rngs[i] for i in idx])
-        out["is_success"][idx] = False
-        out["failure"][idx] = 0
-        info = self._info(out["is_success"], out["failure"])
+        info = self._info(self.sim.reset_envs(idx, [self._rngs[i] for i in idx]))
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[idx] = True
         info.update(final_obs=final_obs, _final_obs=mask, final_info=final_info, _final_info=mask)
@@ -173,7 +150,7 @@ class ParkingVectorEnv(VectorEnv):
 
         s, points, all_visible = self.sim, self.sim.points, np.ones(self.sim.N, bool)
         return tuple(
-            render_frame(s.camera, points[i], s.pose[i], s.pose[i : i + 1, :2], s.pixels(s.features[i], s.visible[i]),
+            render_frame(s.camera, points[i], s.fs[i, :3], s.fs[i : i + 1, :2], s.pixels(s.features[i], s.visible[i]),
                          s.visible[i], s.pixels(s.desired[i], all_visible))
             for i in range(self.num_envs)
         )

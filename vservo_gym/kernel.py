@@ -1,0 +1,309 @@
+"""The compiled simulator kernel: one pure per-env reset and step, looped over envs.
+
+Every env of :class:`~vservo_gym.sim.ParkingSim` -- the single env (``B = 1``) and the
+vector env (``B = N``) alike -- is advanced by :func:`step_env` and started by
+:func:`reset_env`, numba ``@njit`` functions over the env's rows of the state arrays and
+one float64 parameter vector (:func:`pack_params`).  :func:`step_batch` and
+:func:`reset_batch` loop over the envs (``prange`` in their parallel builds, used for
+large batches); an env's result depends only on its own rows and key, so single and
+batched envs cannot drift apart.
+
+Measurement model (Sec. II and VI): the scene's points are projected with Eqs. (3)-(4);
+a point is in the field of view when it lies in front of the camera (X > ``min_depth``)
+and inside the image less ``camera.margin_px``; Gaussian pixel noise of ``noise_px`` is
+added by Box-Muller (float32) from the counter-based uniforms of :mod:`vservo_gym.noise`
+(slots ``0..N-1`` radius, ``N..2N-1`` angle, ``2N..3N-1`` dropout); each visible point is
+then dropped with probability ``dropout``; with ``latency_steps = 1`` the observation is
+the previous frame's.  The desired image is measured once at reset at the goal (noise
+``desired_noise_px``, no dropout).
+
+Debugging: with ``NUMBA_DISABLE_JIT=1`` in the environment the same functions run as plain
+Python (slowly; float32 rounding can then differ in the last bit).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from . import noise
+from .kinematics import arc_step, clip_command
+from .reward import potential, step_reward
+
+__all__ = ["pack_params", "reset_batch", "step_batch", "PARALLEL_MIN_ENVS", "FS", "IS", "OUT_F", "OUT_B", "OUT_I"]
+
+# ---- parameter vector (float64) indices
+(P_DT, P_OFFSET, P_MIN_DEPTH, P_POS_TOL, P_HEAD_TOL, P_TERM_SUCCESS, P_MIN_VISIBLE, P_LOST_STEPS, P_MIN_DIST2,
+ P_DENSE, P_HEAD_W, P_EFFORT_W, P_VIS_W, P_BONUS, P_PENALTY, P_VMAX, P_WMAX, P_DV, P_DW, P_SIGMA, P_DSIGMA,
+ P_DROPOUT, P_LATENCY, P_FU, P_FV, P_YHI, P_YLO, P_ZHI, P_ZLO, P_LOW_Y, P_LOW_Z, P_HIGH_Y, P_HIGH_Z, P_MAX_STEPS,
+ P_RANDOM, P_START, P_JITTER, P_SPEC) = (*range(35), 35, 38, 41)
+# random scene spec: lo (3), span (3), min |Z|, start lo (3), start span (3), rounds of 4 candidates
+P_SIZE = P_SPEC + 14
+SCENE_BATCH = 4  # candidates per scene counter
+
+# ---- state columns
+FS = ("x", "y", "h", "v", "w", "potential", "nearest_x")  #: float64 state (B, 7)
+IS = ("steps", "lost", "key0", "key1")  #: int64 state (B, 4)
+OUT_F = ("reward", "effort", "position_error", "heading_error")  #: float64 outputs (4, B)
+OUT_B = ("terminated", "truncated", "is_success")  #: bool outputs (3, B)
+OUT_I = ("failure", "n_visible")  #: int64 outputs (2, B)
+X, Y, H, V, W, POT, NEAR = range(7)
+STEPS, LOST, K0, K1 = range(4)
+
+#: batches at least this large run the parallel build (thread start-up costs ~10 us)
+PARALLEL_MIN_ENVS = 64
+# return codes
+OK, BAD_ACTION, NO_SCENE = 0, 1, 2
+
+
+def pack_params(cfg, camera, fixed_scene, max_episode_steps: int | None) -> np.ndarray:
+    """The kernel's parameter vector from a :class:`~vservo_gym.sim.ParkingConfig`."""
+    p = np.zeros(P_SIZE)
+    lim = cfg.limits
+    mu, mv = camera.margin_px
+    low, high = camera.normalized_bounds()
+    p[:P_START] = (
+        cfg.dt, cfg.camera_offset, cfg.min_depth, cfg.position_tol, cfg.heading_tol, cfg.terminate_on_success,
+        cfg.min_visible, cfg.lost_steps, cfg.min_distance**2, cfg.reward_mode == "dense", cfg.heading_weight,
+        cfg.effort_weight, cfg.visibility_weight, cfg.success_bonus, cfg.failure_penalty, lim.v_max, lim.w_max,
+        lim.a_v_max * cfg.dt, lim.a_w_max * cfg.dt, cfg.noise_px, cfg.desired_sigma, cfg.dropout, cfg.latency_steps,
+        camera.fu, camera.fv, (camera.u0 - mu) / camera.fu, (camera.u0 - camera.width + mu) / camera.fu,
+        (camera.v0 - mv) / camera.fv, (camera.v0 - camera.height + mv) / camera.fv, low[0], low[1], high[0], high[1],
+        0 if max_episode_steps is None else max_episode_steps, fixed_scene is None,
+    )
+    if fixed_scene is not None:
+        p[P_START : P_START + 3] = fixed_scene.start_pose
+        p[P_JITTER : P_JITTER + 3] = fixed_scene.start_jitter
+    s = cfg.random_spec
+    lo = np.array([s.x_range[0], s.y_range[0], s.z_range[0]])
+    slo = np.array([s.start_x[0], s.start_y[0], s.start_h[0]])
+    p[P_SPEC : P_SPEC + 3] = lo
+    p[P_SPEC + 3 : P_SPEC + 6] = np.array([s.x_range[1], s.y_range[1], s.z_range[1]]) - lo
+    p[P_SPEC + 6] = s.min_abs_height
+    p[P_SPEC + 7 : P_SPEC + 10] = slo
+    p[P_SPEC + 10 : P_SPEC + 13] = np.array([s.start_x[1], s.start_y[1], s.start_h[1]]) - slo
+    p[P_SPEC + 13] = max(1, -(-s.max_tries // SCENE_BATCH))
+    return p
+
+
+@njit(cache=True, inline="always")
+def wrap(a):
+    """Angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True, inline="always")
+def measure(i, x, y, h, pts, base, sigma, dropout, p, feat, vis, fov):
+    """Measure env ``i``'s points ``pts[i]`` (N, 3) from pose ``(x, y, h)`` with the uniforms of
+    ``base`` (:func:`vservo_gym.noise.hash_base`): writes features (0 where not visible),
+    visibility and field of view into row ``i`` of ``feat``, ``vis``, ``fov`` (whole
+    arrays and an index, not views: views cost a reference count each); returns ``(n_fov, d2min)``, the count in the field of
+    view and the squared planar distance to the nearest point."""
+    N = pts.shape[1]
+    c, s = math.cos(h), math.sin(h)
+    noisy, drop = sigma > 0.0, dropout > 0.0
+    sy, sz = sigma / p[P_FU], sigma / p[P_FV]
+    n_fov, d2min = 0, np.inf
+    for j in range(N):
+        dx, dy = pts[i, j, 0] - x, pts[i, j, 1] - y
+        Xc = c * dx + s * dy
+        yy, zz, f = 0.0, 0.0, False
+        if Xc > p[P_MIN_DEPTH]:
+            yy = (c * dy - s * dx) / Xc  # Eq. (4)
+            zz = pts[i, j, 2] / Xc
+            f = p[P_YLO] <= yy <= p[P_YHI] and p[P_ZLO] <= zz <= p[P_ZHI]
+        fov[i, j] = f
+        v = f
+        if f:
+            n_fov += 1
+            if drop:
+                v = noise.uniform32(base, 2 * N + j) >= dropout
+        if v and noisy:  # Box-Muller, pixels mapped to normalized units by Eq. (5)
+            r = math.sqrt(np.float32(-2.0) * math.log(noise.uniform32(base, j)))
+            a = np.float32(2.0 * math.pi) * noise.uniform32(base, N + j)
+            yy -= r * math.cos(a) * sy
+            zz -= r * math.sin(a) * sz
+        vis[i, j] = v
+        feat[i, j, 0] = min(max(yy, p[P_LOW_Y]), p[P_HIGH_Y]) if v else 0.0
+        feat[i, j, 1] = min(max(zz, p[P_LOW_Z]), p[P_HIGH_Z]) if v else 0.0
+        d2 = dx * dx + dy * dy
+        if d2 < d2min:
+            d2min = d2
+    return n_fov, d2min
+
+
+@njit(cache=True, inline="always")
+def _visible_all(i, pts, x, y, h, p):
+    c, s = math.cos(h), math.sin(h)
+    for j in range(pts.shape[1]):
+        dx, dy = pts[i, j, 0] - x, pts[i, j, 1] - y
+        Xc = c * dx + s * dy
+        if not Xc > p[P_MIN_DEPTH]:
+            return False
+        yy, zz = (c * dy - s * dx) / Xc, pts[i, j, 2] / Xc
+        if not (p[P_YLO] <= yy <= p[P_YHI] and p[P_ZLO] <= zz <= p[P_ZHI]):
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def sample_scene(i, k0, k1, p, pts, fs):
+    """The ``random`` scene of env ``i`` with key ``(k0, k1)``: candidates ``SCENE_BATCH`` per counter
+    ``SCENE_COUNTER - k``, each ``3N + 3`` uniforms (points, then start); the first with
+    every point in the field of view at the goal and at the start is written to
+    ``pts[i]`` and the pose of ``fs[i]``.  Returns False when none is found within the
+    spec's ``max_tries``."""
+    N = pts.shape[1]
+    per = 3 * N + 3
+    q = P_SPEC
+    for k in range(int(p[q + 13])):
+        base = noise.hash_base(k0, k1, noise.SCENE_COUNTER - k)
+        for b in range(SCENE_BATCH):
+            o = b * per
+            for j in range(N):
+                for d in range(3):
+                    pts[i, j, d] = p[q + d] + p[q + 3 + d] * noise.uniform64(base, o + 3 * j + d)
+                if abs(pts[i, j, 2]) < p[q + 6]:
+                    pts[i, j, 2] = p[q + 6] if pts[i, j, 2] >= 0 else -p[q + 6]
+            for d in range(3):
+                fs[i, X + d] = p[q + 7 + d] + p[q + 10 + d] * noise.uniform64(base, o + 3 * N + d)
+            if _visible_all(i, pts, 0.0, 0.0, 0.0, p) and _visible_all(i, pts, fs[i, X], fs[i, Y], fs[i, H], p):
+                return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def reset_env(i, k0, k1, p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis):
+    """Start a new episode in env ``i`` with key ``(k0, k1)``; False if no random scene
+    was found (see :func:`sample_scene`)."""
+    if p[P_RANDOM] != 0.0:
+        if not sample_scene(i, k0, k1, p, pts, fs):
+            return False
+    else:
+        jb = noise.hash_base(k0, k1, noise.JITTER_COUNTER)
+        for d in range(3):
+            fs[i, X + d] = p[P_START + d]
+            if p[P_JITTER + d] != 0.0:
+                fs[i, X + d] += (2.0 * noise.uniform64(jb, d) - 1.0) * p[P_JITTER + d]
+    fs[i, V] = fs[i, W] = 0.0
+    near = np.inf
+    for j in range(pts.shape[1]):
+        near = min(near, pts[i, j, 0])
+    fs[i, NEAR] = near
+    ist[i, STEPS] = ist[i, LOST] = 0
+    ist[i, K0], ist[i, K1] = k0, k1
+    measure(i, 0.0, 0.0, 0.0, pts, noise.hash_base(k0, k1, noise.DESIRED_COUNTER), p[P_DSIGMA], 0.0, p,
+            desired, vis, fov)
+    x, y, h = fs[i, X], fs[i, Y], fs[i, H]
+    measure(i, x, y, h, pts, noise.hash_base(k0, k1, 0), p[P_SIGMA], p[P_DROPOUT], p, feat, vis, fov)
+    if p[P_LATENCY] != 0.0:
+        for j in range(pts.shape[1]):
+            pfeat[i, j, 0], pfeat[i, j, 1], pvis[i, j] = feat[i, j, 0], feat[i, j, 1], vis[i, j]
+    fs[i, POT] = potential(math.sqrt(x * x + y * y), wrap(h), p[P_HEAD_W])
+    return True
+
+
+@njit(cache=True, inline="always")
+def step_env(i, v, w, p, fs, ist, pts, feat, vis, fov, pfeat, pvis, outf, outb, outi):
+    """Advance env ``i`` by ``dt`` with the command ``(v, w)``: command limits, exact arc,
+    measurement, termination and :func:`vservo_gym.reward.step_reward`."""
+    v, w = clip_command(v, w, fs[i, V], fs[i, W], p[P_VMAX], p[P_WMAX], p[P_DV], p[P_DW])
+    fs[i, V], fs[i, W] = v, w
+    x, y, h = arc_step(fs[i, X], fs[i, Y], fs[i, H], v, w, p[P_DT], p[P_OFFSET])
+    fs[i, X], fs[i, Y], fs[i, H] = x, y, h
+    t = ist[i, STEPS] + 1
+    ist[i, STEPS] = t
+    base = noise.hash_base(ist[i, K0], ist[i, K1], t)
+    if p[P_LATENCY] != 0.0:  # observe the previous frame, keep this one for the next step
+        for j in range(pts.shape[1]):
+            feat[i, j, 0], feat[i, j, 1], vis[i, j] = pfeat[i, j, 0], pfeat[i, j, 1], pvis[i, j]
+        n_fov, d2min = measure(i, x, y, h, pts, base, p[P_SIGMA], p[P_DROPOUT], p, pfeat, pvis, fov)
+    else:
+        n_fov, d2min = measure(i, x, y, h, pts, base, p[P_SIGMA], p[P_DROPOUT], p, feat, vis, fov)
+    pos, head = math.sqrt(x * x + y * y), wrap(h)
+    success = pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
+    lost = ist[i, LOST] + 1 if n_fov < p[P_MIN_VISIBLE] else 0
+    ist[i, LOST] = lost
+    failure = 1 if lost >= p[P_LOST_STEPS] else (2 if (d2min < p[P_MIN_DIST2] or x >= fs[i, NEAR]) else 0)
+    failed = failure > 0
+    vn, wn = v / p[P_VMAX], w / p[P_WMAX]
+    effort = vn * vn + wn * wn
+    phi = potential(pos, head, p[P_HEAD_W])
+    outf[0, i] = step_reward(fs[i, POT], phi, effort, n_fov / pts.shape[1], success, failed, p[P_DT],
+                             p[P_DENSE] != 0.0, p[P_EFFORT_W], p[P_VIS_W], p[P_BONUS], p[P_PENALTY])
+    fs[i, POT] = phi
+    outf[1, i], outf[2, i], outf[3, i] = effort, pos, head
+    outb[0, i] = failed or (success and p[P_TERM_SUCCESS] != 0.0)
+    outb[1, i] = p[P_MAX_STEPS] > 0 and t >= p[P_MAX_STEPS]
+    outb[2, i] = success
+    outi[0, i] = failure
+
+
+@njit(cache=True, inline="always")
+def _emit(i, fs, ist, feat, vis, desired, outf, outi, pose, obs_feat, obs_vis, obs_des):
+    """Write env ``i``'s observation and info rows into the fresh output arrays."""
+    n = 0
+    for j in range(feat.shape[1]):
+        obs_feat[i, j, 0], obs_feat[i, j, 1] = feat[i, j, 0], feat[i, j, 1]
+        obs_des[i, j, 0], obs_des[i, j, 1] = desired[i, j, 0], desired[i, j, 1]
+        obs_vis[i, j] = vis[i, j]
+        n += vis[i, j]
+    outi[1, i] = n
+    x, y, h = fs[i, X], fs[i, Y], wrap(fs[i, H])
+    pose[i, 0], pose[i, 1], pose[i, 2], pose[i, 3], pose[i, 4] = x, y, h, fs[i, V], fs[i, W]
+
+
+def _reset_batch(idx, keys, p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis, outf, outb, outi,
+                 pose, obs_feat, obs_vis, obs_des):
+    bad = 0
+    for k in prange(idx.shape[0]):
+        i = idx[k]
+        if not reset_env(i, keys[k, 0], keys[k, 1], p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis):
+            bad += 1
+        x, y = fs[i, X], fs[i, Y]
+        outf[0, i], outf[1, i] = 0.0, 0.0
+        outf[2, i], outf[3, i] = math.sqrt(x * x + y * y), wrap(fs[i, H])
+        outb[0, i] = outb[1, i] = False
+        outb[2, i] = outf[2, i] <= p[P_POS_TOL] and abs(outf[3, i]) <= p[P_HEAD_TOL]
+        outi[0, i] = 0
+        _emit(i, fs, ist, feat, vis, desired, outf, outi, pose, obs_feat, obs_vis, obs_des)
+    return NO_SCENE if bad else OK
+
+
+def _step_batch(act, needs_reset, keys, p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis, outf, outb, outi,
+                pose, obs_feat, obs_vis, obs_des):
+    B = fs.shape[0]
+    for i in range(B):  # validate every action before any env moves
+        if not (math.isfinite(act[i, 0]) and math.isfinite(act[i, 1])):
+            return BAD_ACTION
+    bad = 0
+    for i in prange(B):
+        if needs_reset[i]:  # next-step autoreset: the action is ignored, the episode restarts
+            if not reset_env(i, keys[i, 0], keys[i, 1], p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis):
+                bad += 1
+            x, y = fs[i, X], fs[i, Y]
+            outf[0, i], outf[1, i] = 0.0, 0.0
+            outf[2, i], outf[3, i] = math.sqrt(x * x + y * y), wrap(fs[i, H])
+            outb[0, i] = outb[1, i] = outb[2, i] = False
+            outi[0, i] = 0
+        else:
+            step_env(i, act[i, 0], act[i, 1], p, fs, ist, pts, feat, vis, fov, pfeat, pvis, outf, outb, outi)
+        _emit(i, fs, ist, feat, vis, desired, outf, outi, pose, obs_feat, obs_vis, obs_des)
+    return NO_SCENE if bad else OK
+
+
+# One Python source, a serial and a parallel build: small batches (the single env) skip
+# the thread pool; per env the arithmetic is the same code.
+_serial = {f.__name__: njit(cache=True)(f) for f in (_reset_batch, _step_batch)}
+_parallel = {f.__name__: njit(cache=True, parallel=True)(f) for f in (_reset_batch, _step_batch)}
+
+
+def reset_batch(idx, *args):
+    """Reset the envs ``idx`` (see :func:`reset_env`); returns a code (0 = ok)."""
+    return (_parallel if idx.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_reset_batch"](idx, *args)
+
+
+def step_batch(act, *args):
+    """Step every env (resetting those flagged ``needs_reset``); returns a code (0 = ok)."""
+    return (_parallel if act.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_step_batch"](act, *args)
