@@ -1,6 +1,6 @@
 """Environment throughput against Gymnasium's CartPole, measured in one process.
 
-    python benchmarks/env_speed.py [--seconds 2] [--quick]
+    python benchmarks/env_speed.py [--seconds 1] [--rounds 3] [--quick]
 
 Prints steps/s of ``vservo/Parking-v0`` (single env via ``gym.make``, 4 features) and of
 the native vector env at 256 and 4096 envs, beside ``CartPole-v1`` (single, via
@@ -13,6 +13,7 @@ import argparse
 import time
 
 import gymnasium as gym
+import numpy as np
 
 import vservo_gym  # noqa: F401
 
@@ -47,22 +48,36 @@ def vector_rate(env_id: str, num_envs: int, seconds: float, **kwargs) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def _rounds(fns: dict, rounds: int) -> dict:
+    """Median rate of each measurement over ``rounds`` interleaved rounds: the machines
+    here change speed within seconds, so each ratio compares runs made side by side."""
+    rates: dict = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            rates[k].append(fn())
+    return {k: float(np.median(v)) for k, v in rates.items()}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
-    ap.add_argument("--quick", action="store_true", help="0.3 s per measurement")
+    ap.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (the median is reported)")
+    ap.add_argument("--quick", action="store_true", help="0.3 s per measurement, one round")
     args = ap.parse_args(argv)
-    sec = 0.3 if args.quick else args.seconds
-    cart = single_rate("CartPole-v1", sec)
-    ours = single_rate("vservo/Parking-v0", sec, **PARKING)
-    cart_vec = vector_rate("CartPole-v1", 256, sec)
-    vec256 = vector_rate("vservo/Parking-v0", 256, sec, **PARKING)
-    vec4096 = vector_rate("vservo/Parking-v0", 4096, sec, **PARKING)
+    sec, rounds = (0.3, 1) if args.quick else (args.seconds, args.rounds)
+    r = _rounds({
+        "cart": lambda: single_rate("CartPole-v1", sec),
+        "ours": lambda: single_rate("vservo/Parking-v0", sec, **PARKING),
+        "cart_vec": lambda: vector_rate("CartPole-v1", 256, sec),
+        "vec256": lambda: vector_rate("vservo/Parking-v0", 256, sec, **PARKING),
+        "vec4096": lambda: vector_rate("vservo/Parking-v0", 4096, sec, **PARKING),
+    }, rounds)
+    cart, ours, cart_vec, vec256, vec4096 = (r[k] for k in ("cart", "ours", "cart_vec", "vec256", "vec4096"))
     rows = [
         ("CartPole-v1, single", cart, "", ""),
-        ("Parking-v0, single (4 features)", ours, f"{ours / cart:.2f}x CartPole", ">= 0.5x"),
+        ("Parking-v0, single (4 features)", ours, f"{ours / cart:.2f}x CartPole", ">= 1.0x"),
         ("CartPole-v1, vector 256", cart_vec, "", ""),
-        ("Parking-v0, vector 256", vec256, f"{vec256 / cart_vec:.2f}x CartPole vector", ">= 1x"),
+        ("Parking-v0, vector 256", vec256, f"{vec256 / cart_vec:.2f}x CartPole vector", ">= 1.5x"),
         ("Parking-v0, vector 4096", vec4096, f"{vec4096 / 1e7:.2f}x 10M", ">= 10M steps/s"),
     ]
     print(f"| {'env':<34} | {'env-steps/s':>12} | {'ratio':<24} | {'target':<14} |")

@@ -31,7 +31,8 @@ from . import noise
 from .kinematics import arc_step, clip_command
 from .reward import potential, step_reward
 
-__all__ = ["pack_params", "reset_batch", "step_batch", "PARALLEL_MIN_ENVS", "FS", "IS", "OUT_F", "OUT_B", "OUT_I"]
+__all__ = ["pack_params", "reset_batch", "step_batch", "state_width", "STATE_COLUMNS", "OUT_F", "OUT_B", "OUT_I",
+           "PARALLEL_MIN_ENVS"]
 
 # ---- parameter vector (float64) indices
 (P_DT, P_OFFSET, P_MIN_DEPTH, P_POS_TOL, P_HEAD_TOL, P_TERM_SUCCESS, P_MIN_VISIBLE, P_LOST_STEPS, P_MIN_DIST2,
@@ -42,14 +43,36 @@ __all__ = ["pack_params", "reset_batch", "step_batch", "PARALLEL_MIN_ENVS", "FS"
 P_SIZE = P_SPEC + 14
 SCENE_BATCH = 4  # candidates per scene counter
 
-# ---- state columns
-FS = ("x", "y", "h", "v", "w", "potential", "nearest_x")  #: float64 state (B, 7)
-IS = ("steps", "lost", "key0", "key1")  #: int64 state (B, 4)
-OUT_F = ("reward", "effort", "position_error", "heading_error")  #: float64 outputs (4, B)
-OUT_B = ("terminated", "truncated", "is_success")  #: bool outputs (3, B)
-OUT_I = ("failure", "n_visible")  #: int64 outputs (2, B)
-X, Y, H, V, W, POT, NEAR = range(7)
-STEPS, LOST, K0, K1 = range(4)
+# ---- state: one float64 row per env (a few arrays keep the per-call dispatch cheap)
+#: scalar columns of the state row; then points (3N), features (2N), visible (N),
+#: desired image (2N), in field of view (N), and the latency buffer: features (2N), visible (N)
+STATE_COLUMNS = ("x", "y", "h", "v", "w", "potential", "nearest_x", "steps", "lost", "key0", "key1")
+X, Y, H, V, W, POT, NEAR, STEPS, LOST, K0, K1 = range(11)
+#: rows of the per-call outputs: float64 (len(OUT_F), B), bool (len(OUT_B), B), int64
+#: (len(OUT_I), B); and ``pose`` (B, 5): x, y, wrapped h, then the applied v, w
+OUT_F = ("reward", "effort", "position_error", "heading_error", "time")
+OUT_B = ("terminated", "truncated", "is_success")
+OUT_I = ("failure", "n_visible")
+F_REW, F_EFF, F_POS, F_HEAD, F_TIME = range(5)
+B_TERM, B_TRUNC, B_SUCC = range(3)
+I_FAIL, I_NVIS = range(2)
+
+
+def state_width(n_features: int) -> int:
+    return len(STATE_COLUMNS) + 12 * n_features
+
+
+@njit(cache=True, inline="always")
+def layout(N):
+    """Column offsets of points, features, visible, desired, in-FOV, pending features and
+    pending visible in a state row of ``N`` features."""
+    pts = 11
+    feat = pts + 3 * N
+    vis = feat + 2 * N
+    des = vis + N
+    fov = des + 2 * N
+    pfeat = fov + N
+    return pts, feat, vis, des, fov, pfeat, pfeat + 2 * N
 
 #: batches at least this large run the parallel build (thread start-up costs ~10 us)
 PARALLEL_MIN_ENVS = 64
@@ -94,26 +117,27 @@ def wrap(a):
 
 
 @njit(cache=True, inline="always")
-def measure(i, x, y, h, pts, base, sigma, dropout, p, feat, vis, fov):
-    """Measure env ``i``'s points ``pts[i]`` (N, 3) from pose ``(x, y, h)`` with the uniforms of
-    ``base`` (:func:`vservo_gym.noise.hash_base`): writes features (0 where not visible),
-    visibility and field of view into row ``i`` of ``feat``, ``vis``, ``fov`` (whole
-    arrays and an index, not views: views cost a reference count each); returns ``(n_fov, d2min)``, the count in the field of
-    view and the squared planar distance to the nearest point."""
-    N = pts.shape[1]
+def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
+    """Measure env ``i``'s points from pose ``(x, y, h)`` with the uniforms of ``base``
+    (:func:`vservo_gym.noise.hash_base`): writes features (float32 values, 0 where not
+    visible), visibility and field of view at the columns ``o_feat``, ``o_vis``, ``o_fov``
+    of state row ``i``; returns ``(n_fov, d2min)``, the count in the field of view and the
+    squared planar distance to the nearest point."""
+    o_pts = layout(N)[0]
     c, s = math.cos(h), math.sin(h)
     noisy, drop = sigma > 0.0, dropout > 0.0
     sy, sz = sigma / p[P_FU], sigma / p[P_FV]
     n_fov, d2min = 0, np.inf
     for j in range(N):
-        dx, dy = pts[i, j, 0] - x, pts[i, j, 1] - y
+        dx, dy = S[i, o_pts + 3 * j] - x, S[i, o_pts + 3 * j + 1] - y
         Xc = c * dx + s * dy
         yy, zz, f = 0.0, 0.0, False
         if Xc > p[P_MIN_DEPTH]:
-            yy = (c * dy - s * dx) / Xc  # Eq. (4)
-            zz = pts[i, j, 2] / Xc
+            inv = 1.0 / Xc
+            yy = (c * dy - s * dx) * inv  # Eq. (4)
+            zz = S[i, o_pts + 3 * j + 2] * inv
             f = p[P_YLO] <= yy <= p[P_YHI] and p[P_ZLO] <= zz <= p[P_ZHI]
-        fov[i, j] = f
+        S[i, o_fov + j] = f
         v = f
         if f:
             n_fov += 1
@@ -124,9 +148,9 @@ def measure(i, x, y, h, pts, base, sigma, dropout, p, feat, vis, fov):
             a = np.float32(2.0 * math.pi) * noise.uniform32(base, N + j)
             yy -= r * math.cos(a) * sy
             zz -= r * math.sin(a) * sz
-        vis[i, j] = v
-        feat[i, j, 0] = min(max(yy, p[P_LOW_Y]), p[P_HIGH_Y]) if v else 0.0
-        feat[i, j, 1] = min(max(zz, p[P_LOW_Z]), p[P_HIGH_Z]) if v else 0.0
+        S[i, o_vis + j] = v
+        S[i, o_feat + 2 * j] = np.float32(min(max(yy, p[P_LOW_Y]), p[P_HIGH_Y])) if v else 0.0
+        S[i, o_feat + 2 * j + 1] = np.float32(min(max(zz, p[P_LOW_Z]), p[P_HIGH_Z])) if v else 0.0
         d2 = dx * dx + dy * dy
         if d2 < d2min:
             d2min = d2
@@ -134,27 +158,29 @@ def measure(i, x, y, h, pts, base, sigma, dropout, p, feat, vis, fov):
 
 
 @njit(cache=True, inline="always")
-def _visible_all(i, pts, x, y, h, p):
+def _visible_all(S, i, N, x, y, h, p):
+    o_pts = layout(N)[0]
     c, s = math.cos(h), math.sin(h)
-    for j in range(pts.shape[1]):
-        dx, dy = pts[i, j, 0] - x, pts[i, j, 1] - y
+    for j in range(N):
+        dx, dy = S[i, o_pts + 3 * j] - x, S[i, o_pts + 3 * j + 1] - y
         Xc = c * dx + s * dy
         if not Xc > p[P_MIN_DEPTH]:
             return False
-        yy, zz = (c * dy - s * dx) / Xc, pts[i, j, 2] / Xc
+        inv = 1.0 / Xc
+        yy, zz = (c * dy - s * dx) * inv, S[i, o_pts + 3 * j + 2] * inv
         if not (p[P_YLO] <= yy <= p[P_YHI] and p[P_ZLO] <= zz <= p[P_ZHI]):
             return False
     return True
 
 
 @njit(cache=True, inline="always")
-def sample_scene(i, k0, k1, p, pts, fs):
-    """The ``random`` scene of env ``i`` with key ``(k0, k1)``: candidates ``SCENE_BATCH`` per counter
-    ``SCENE_COUNTER - k``, each ``3N + 3`` uniforms (points, then start); the first with
-    every point in the field of view at the goal and at the start is written to
-    ``pts[i]`` and the pose of ``fs[i]``.  Returns False when none is found within the
-    spec's ``max_tries``."""
-    N = pts.shape[1]
+def sample_scene(S, i, N, k0, k1, p):
+    """The ``random`` scene of env ``i`` with key ``(k0, k1)``: candidates
+    ``SCENE_BATCH`` per counter ``SCENE_COUNTER - k``, each ``3N + 3`` uniforms (points,
+    then start); the first with every point in the field of view at the goal and at the
+    start is written to the points and the pose of state row ``i``.  Returns False when
+    none is found within the spec's ``max_tries``."""
+    o_pts = layout(N)[0]
     per = 3 * N + 3
     q = P_SPEC
     for k in range(int(p[q + 13])):
@@ -162,134 +188,140 @@ def sample_scene(i, k0, k1, p, pts, fs):
         for b in range(SCENE_BATCH):
             o = b * per
             for j in range(N):
+                c = o_pts + 3 * j
                 for d in range(3):
-                    pts[i, j, d] = p[q + d] + p[q + 3 + d] * noise.uniform64(base, o + 3 * j + d)
-                if abs(pts[i, j, 2]) < p[q + 6]:
-                    pts[i, j, 2] = p[q + 6] if pts[i, j, 2] >= 0 else -p[q + 6]
+                    S[i, c + d] = p[q + d] + p[q + 3 + d] * noise.uniform64(base, o + 3 * j + d)
+                if abs(S[i, c + 2]) < p[q + 6]:
+                    S[i, c + 2] = p[q + 6] if S[i, c + 2] >= 0 else -p[q + 6]
             for d in range(3):
-                fs[i, X + d] = p[q + 7 + d] + p[q + 10 + d] * noise.uniform64(base, o + 3 * N + d)
-            if _visible_all(i, pts, 0.0, 0.0, 0.0, p) and _visible_all(i, pts, fs[i, X], fs[i, Y], fs[i, H], p):
+                S[i, X + d] = p[q + 7 + d] + p[q + 10 + d] * noise.uniform64(base, o + 3 * N + d)
+            if _visible_all(S, i, N, 0.0, 0.0, 0.0, p) and _visible_all(S, i, N, S[i, X], S[i, Y], S[i, H], p):
                 return True
     return False
 
 
 @njit(cache=True, inline="always")
-def reset_env(i, k0, k1, p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis):
+def reset_env(S, i, N, k0, k1, p):
     """Start a new episode in env ``i`` with key ``(k0, k1)``; False if no random scene
     was found (see :func:`sample_scene`)."""
+    o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
     if p[P_RANDOM] != 0.0:
-        if not sample_scene(i, k0, k1, p, pts, fs):
+        if not sample_scene(S, i, N, k0, k1, p):
             return False
     else:
         jb = noise.hash_base(k0, k1, noise.JITTER_COUNTER)
         for d in range(3):
-            fs[i, X + d] = p[P_START + d]
+            S[i, X + d] = p[P_START + d]
             if p[P_JITTER + d] != 0.0:
-                fs[i, X + d] += (2.0 * noise.uniform64(jb, d) - 1.0) * p[P_JITTER + d]
-    fs[i, V] = fs[i, W] = 0.0
+                S[i, X + d] += (2.0 * noise.uniform64(jb, d) - 1.0) * p[P_JITTER + d]
+    S[i, V] = S[i, W] = 0.0
     near = np.inf
-    for j in range(pts.shape[1]):
-        near = min(near, pts[i, j, 0])
-    fs[i, NEAR] = near
-    ist[i, STEPS] = ist[i, LOST] = 0
-    ist[i, K0], ist[i, K1] = k0, k1
-    measure(i, 0.0, 0.0, 0.0, pts, noise.hash_base(k0, k1, noise.DESIRED_COUNTER), p[P_DSIGMA], 0.0, p,
-            desired, vis, fov)
-    x, y, h = fs[i, X], fs[i, Y], fs[i, H]
-    measure(i, x, y, h, pts, noise.hash_base(k0, k1, 0), p[P_SIGMA], p[P_DROPOUT], p, feat, vis, fov)
+    for j in range(N):
+        near = min(near, S[i, o_pts + 3 * j])
+    S[i, NEAR] = near
+    S[i, STEPS] = S[i, LOST] = 0.0
+    S[i, K0], S[i, K1] = k0, k1
+    measure(S, i, N, 0.0, 0.0, 0.0, noise.hash_base(k0, k1, noise.DESIRED_COUNTER), p[P_DSIGMA], 0.0, p,
+            o_des, o_vis, o_fov)
+    x, y, h = S[i, X], S[i, Y], S[i, H]
+    measure(S, i, N, x, y, h, noise.hash_base(k0, k1, 0), p[P_SIGMA], p[P_DROPOUT], p, o_feat, o_vis, o_fov)
     if p[P_LATENCY] != 0.0:
-        for j in range(pts.shape[1]):
-            pfeat[i, j, 0], pfeat[i, j, 1], pvis[i, j] = feat[i, j, 0], feat[i, j, 1], vis[i, j]
-    fs[i, POT] = potential(math.sqrt(x * x + y * y), wrap(h), p[P_HEAD_W])
+        for c in range(3 * N):  # features then visible: the same order in both places
+            S[i, o_pfeat + c] = S[i, o_feat + c]
+    S[i, POT] = potential(math.sqrt(x * x + y * y), wrap(h), p[P_HEAD_W])
     return True
 
 
 @njit(cache=True, inline="always")
-def step_env(i, v, w, p, fs, ist, pts, feat, vis, fov, pfeat, pvis, outf, outb, outi):
+def step_env(S, i, N, v, w, p, of, ob, oi):
     """Advance env ``i`` by ``dt`` with the command ``(v, w)``: command limits, exact arc,
     measurement, termination and :func:`vservo_gym.reward.step_reward`."""
-    v, w = clip_command(v, w, fs[i, V], fs[i, W], p[P_VMAX], p[P_WMAX], p[P_DV], p[P_DW])
-    fs[i, V], fs[i, W] = v, w
-    x, y, h = arc_step(fs[i, X], fs[i, Y], fs[i, H], v, w, p[P_DT], p[P_OFFSET])
-    fs[i, X], fs[i, Y], fs[i, H] = x, y, h
-    t = ist[i, STEPS] + 1
-    ist[i, STEPS] = t
-    base = noise.hash_base(ist[i, K0], ist[i, K1], t)
+    o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
+    v, w = clip_command(v, w, S[i, V], S[i, W], p[P_VMAX], p[P_WMAX], p[P_DV], p[P_DW])
+    S[i, V], S[i, W] = v, w
+    x, y, h = arc_step(S[i, X], S[i, Y], S[i, H], v, w, p[P_DT], p[P_OFFSET])
+    S[i, X], S[i, Y], S[i, H] = x, y, h
+    t = S[i, STEPS] + 1.0
+    S[i, STEPS] = t
+    base = noise.hash_base(np.uint64(S[i, K0]), np.uint64(S[i, K1]), np.uint64(t))
     if p[P_LATENCY] != 0.0:  # observe the previous frame, keep this one for the next step
-        for j in range(pts.shape[1]):
-            feat[i, j, 0], feat[i, j, 1], vis[i, j] = pfeat[i, j, 0], pfeat[i, j, 1], pvis[i, j]
-        n_fov, d2min = measure(i, x, y, h, pts, base, p[P_SIGMA], p[P_DROPOUT], p, pfeat, pvis, fov)
+        for c in range(3 * N):
+            S[i, o_feat + c] = S[i, o_pfeat + c]
+        n_fov, d2min = measure(S, i, N, x, y, h, base, p[P_SIGMA], p[P_DROPOUT], p, o_pfeat, o_pvis, o_fov)
     else:
-        n_fov, d2min = measure(i, x, y, h, pts, base, p[P_SIGMA], p[P_DROPOUT], p, feat, vis, fov)
+        n_fov, d2min = measure(S, i, N, x, y, h, base, p[P_SIGMA], p[P_DROPOUT], p, o_feat, o_vis, o_fov)
     pos, head = math.sqrt(x * x + y * y), wrap(h)
     success = pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
-    lost = ist[i, LOST] + 1 if n_fov < p[P_MIN_VISIBLE] else 0
-    ist[i, LOST] = lost
-    failure = 1 if lost >= p[P_LOST_STEPS] else (2 if (d2min < p[P_MIN_DIST2] or x >= fs[i, NEAR]) else 0)
+    lost = S[i, LOST] + 1.0 if n_fov < p[P_MIN_VISIBLE] else 0.0
+    S[i, LOST] = lost
+    failure = 1 if lost >= p[P_LOST_STEPS] else (2 if (d2min < p[P_MIN_DIST2] or x >= S[i, NEAR]) else 0)
     failed = failure > 0
     vn, wn = v / p[P_VMAX], w / p[P_WMAX]
     effort = vn * vn + wn * wn
     phi = potential(pos, head, p[P_HEAD_W])
-    outf[0, i] = step_reward(fs[i, POT], phi, effort, n_fov / pts.shape[1], success, failed, p[P_DT],
-                             p[P_DENSE] != 0.0, p[P_EFFORT_W], p[P_VIS_W], p[P_BONUS], p[P_PENALTY])
-    fs[i, POT] = phi
-    outf[1, i], outf[2, i], outf[3, i] = effort, pos, head
-    outb[0, i] = failed or (success and p[P_TERM_SUCCESS] != 0.0)
-    outb[1, i] = p[P_MAX_STEPS] > 0 and t >= p[P_MAX_STEPS]
-    outb[2, i] = success
-    outi[0, i] = failure
+    of[F_REW, i] = step_reward(S[i, POT], phi, effort, n_fov / N, success, failed, p[P_DT],
+                                p[P_DENSE] != 0.0, p[P_EFFORT_W], p[P_VIS_W], p[P_BONUS], p[P_PENALTY])
+    S[i, POT] = phi
+    of[F_EFF, i], of[F_POS, i], of[F_HEAD, i] = effort, pos, head
+    ob[B_TERM, i] = failed or (success and p[P_TERM_SUCCESS] != 0.0)
+    ob[B_TRUNC, i] = p[P_MAX_STEPS] > 0 and t >= p[P_MAX_STEPS]
+    ob[B_SUCC, i] = success
+    oi[I_FAIL, i] = failure
 
 
 @njit(cache=True, inline="always")
-def _emit(i, fs, ist, feat, vis, desired, outf, outi, pose, obs_feat, obs_vis, obs_des):
-    """Write env ``i``'s observation and info rows into the fresh output arrays."""
+def _emit(S, i, N, p, of, oi, pose, feat, vis, des):
+    """Write env ``i``'s observation and the rest of its output row."""
+    o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
     n = 0
-    for j in range(feat.shape[1]):
-        obs_feat[i, j, 0], obs_feat[i, j, 1] = feat[i, j, 0], feat[i, j, 1]
-        obs_des[i, j, 0], obs_des[i, j, 1] = desired[i, j, 0], desired[i, j, 1]
-        obs_vis[i, j] = vis[i, j]
+    for j in range(N):
+        feat[i, j, 0], feat[i, j, 1] = S[i, o_feat + 2 * j], S[i, o_feat + 2 * j + 1]
+        des[i, j, 0], des[i, j, 1] = S[i, o_des + 2 * j], S[i, o_des + 2 * j + 1]
+        vis[i, j] = S[i, o_vis + j] != 0.0
         n += vis[i, j]
-    outi[1, i] = n
-    x, y, h = fs[i, X], fs[i, Y], wrap(fs[i, H])
-    pose[i, 0], pose[i, 1], pose[i, 2], pose[i, 3], pose[i, 4] = x, y, h, fs[i, V], fs[i, W]
+    oi[I_NVIS, i] = n
+    pose[i, 0], pose[i, 1], pose[i, 2] = S[i, X], S[i, Y], wrap(S[i, H])
+    pose[i, 3], pose[i, 4] = S[i, V], S[i, W]
+    of[F_TIME, i] = S[i, STEPS] * p[P_DT]
 
 
-def _reset_batch(idx, keys, p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis, outf, outb, outi,
-                 pose, obs_feat, obs_vis, obs_des):
+@njit(cache=True, inline="always")
+def _started(S, i, p, of, ob, oi, at_start_success):
+    x, y = S[i, X], S[i, Y]
+    pos, head = math.sqrt(x * x + y * y), wrap(S[i, H])
+    of[F_REW, i] = of[F_EFF, i] = 0.0
+    ob[B_TERM, i] = ob[B_TRUNC, i] = False
+    oi[I_FAIL, i] = 0
+    of[F_POS, i], of[F_HEAD, i] = pos, head
+    ob[B_SUCC, i] = at_start_success and pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
+
+
+def _reset_batch(idx, keys, p, S, of, ob, oi, pose, feat, vis, des):
+    N = feat.shape[1]
     bad = 0
     for k in prange(idx.shape[0]):
         i = idx[k]
-        if not reset_env(i, keys[k, 0], keys[k, 1], p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis):
+        if not reset_env(S, i, N, keys[k, 0], keys[k, 1], p):
             bad += 1
-        x, y = fs[i, X], fs[i, Y]
-        outf[0, i], outf[1, i] = 0.0, 0.0
-        outf[2, i], outf[3, i] = math.sqrt(x * x + y * y), wrap(fs[i, H])
-        outb[0, i] = outb[1, i] = False
-        outb[2, i] = outf[2, i] <= p[P_POS_TOL] and abs(outf[3, i]) <= p[P_HEAD_TOL]
-        outi[0, i] = 0
-        _emit(i, fs, ist, feat, vis, desired, outf, outi, pose, obs_feat, obs_vis, obs_des)
+        _started(S, i, p, of, ob, oi, True)
+        _emit(S, i, N, p, of, oi, pose, feat, vis, des)
     return NO_SCENE if bad else OK
 
 
-def _step_batch(act, needs_reset, keys, p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis, outf, outb, outi,
-                pose, obs_feat, obs_vis, obs_des):
-    B = fs.shape[0]
+def _step_batch(act, needs_reset, keys, p, S, of, ob, oi, pose, feat, vis, des):
+    B, N = S.shape[0], feat.shape[1]
     for i in range(B):  # validate every action before any env moves
         if not (math.isfinite(act[i, 0]) and math.isfinite(act[i, 1])):
             return BAD_ACTION
     bad = 0
     for i in prange(B):
         if needs_reset[i]:  # next-step autoreset: the action is ignored, the episode restarts
-            if not reset_env(i, keys[i, 0], keys[i, 1], p, fs, ist, pts, feat, vis, desired, fov, pfeat, pvis):
+            if not reset_env(S, i, N, keys[i, 0], keys[i, 1], p):
                 bad += 1
-            x, y = fs[i, X], fs[i, Y]
-            outf[0, i], outf[1, i] = 0.0, 0.0
-            outf[2, i], outf[3, i] = math.sqrt(x * x + y * y), wrap(fs[i, H])
-            outb[0, i] = outb[1, i] = outb[2, i] = False
-            outi[0, i] = 0
+            _started(S, i, p, of, ob, oi, False)
         else:
-            step_env(i, act[i, 0], act[i, 1], p, fs, ist, pts, feat, vis, fov, pfeat, pvis, outf, outb, outi)
-        _emit(i, fs, ist, feat, vis, desired, outf, outi, pose, obs_feat, obs_vis, obs_des)
+            step_env(S, i, N, act[i, 0], act[i, 1], p, of, ob, oi)
+        _emit(S, i, N, p, of, oi, pose, feat, vis, des)
     return NO_SCENE if bad else OK
 
 
@@ -299,11 +331,14 @@ _serial = {f.__name__: njit(cache=True)(f) for f in (_reset_batch, _step_batch)}
 _parallel = {f.__name__: njit(cache=True, parallel=True)(f) for f in (_reset_batch, _step_batch)}
 
 
-def reset_batch(idx, *args):
-    """Reset the envs ``idx`` (see :func:`reset_env`); returns a code (0 = ok)."""
-    return (_parallel if idx.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_reset_batch"](idx, *args)
+def reset_batch(idx, keys, p, S, of, ob, oi, pose, feat, vis, des):
+    """Reset the envs ``idx`` with keys ``keys`` (len(idx), 2); returns a code (0 = ok)."""
+    return (_parallel if idx.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_reset_batch"](
+        idx, keys, p, S, of, ob, oi, pose, feat, vis, des)
 
 
-def step_batch(act, *args):
-    """Step every env (resetting those flagged ``needs_reset``); returns a code (0 = ok)."""
-    return (_parallel if act.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_step_batch"](act, *args)
+def step_batch(act, needs_reset, keys, p, S, of, ob, oi, pose, feat, vis, des):
+    """Step every env, resetting instead those flagged ``needs_reset`` (with ``keys[i]``);
+    returns a code (0 = ok)."""
+    return (_parallel if act.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_step_batch"](
+        act, needs_reset, keys, p, S, of, ob, oi, pose, feat, vis, des)

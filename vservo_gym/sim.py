@@ -129,38 +129,38 @@ class ParkingConfig:
 class ParkingSim:
     """State of ``num_envs`` robots, advanced by :mod:`vservo_gym.kernel`.
 
+    The state is one float64 row per env (:data:`vservo_gym.kernel.STATE_COLUMNS`, then the
+    points, the last measurement, the desired image and the latency buffer); the
+    properties below are copies of its parts.
+
     Randomness: a reset draws one key per env from that env's generator (its
     ``np_random``); the random scene, the start jitter and all measurement noise are then
     counter-based functions of the key (:mod:`vservo_gym.noise`), so the result for an env
     does not depend on the batch it is in.
 
-    ``max_episode_steps`` (vector env only) makes the kernel report truncation.  Assigning
+    ``max_episode_steps`` (vector env only) makes the kernel report truncation.  With
+    ``reuse_scalars`` the float, bool and int outputs (``of``, ``ob``, ``oi``) are
+    overwritten at every call instead of fresh (the single env turns them into Python
+    scalars at once).  Assigning
     ``cfg`` (domain randomization, curricula) takes effect at the next reset or step; the
-    scene, camera and number of features must stay the same.
+    scene kind, camera and number of features must stay the same.
     """
 
-    def __init__(self, config: ParkingConfig, num_envs: int = 1, max_episode_steps: int | None = None) -> None:
+    def __init__(self, config: ParkingConfig, num_envs: int = 1, max_episode_steps: int | None = None,
+                 reuse_scalars: bool = False) -> None:
         self.B = B = int(num_envs)
         self._max_steps = max_episode_steps
-        self._cfg = config
         self.camera = config.effective_camera
         self.N = N = config.num_features
-        self._fixed_scene = config.fixed_scene()
         self.low, self.high = self.camera.normalized_bounds()
-        self.params = K.pack_params(config, self.camera, self._fixed_scene, max_episode_steps)
-        self.fs = np.zeros((B, len(K.FS)))
-        self.ist = np.zeros((B, len(K.IS)), dtype=np.int64)
-        self.pts = np.zeros((B, N, 3))
-        if self._fixed_scene is not None:
-            self.pts[:] = self._fixed_scene.points
-        self.features = np.zeros((B, N, 2), dtype=np.float32)  # observed (after latency)
-        self.visible = np.zeros((B, N), dtype=np.int8)
-        self.desired = np.zeros((B, N, 2), dtype=np.float32)
-        self.in_fov = np.zeros((B, N), dtype=bool)
-        self._pending = (np.zeros((B, N, 2), dtype=np.float32), np.zeros((B, N), dtype=np.int8))
+        self.S = np.zeros((B, K.state_width(N)))
+        self._cols = dict(zip(("pts", "feat", "vis", "des", "fov"), K.layout(N)[:5]))
         self.needs_reset = np.zeros(B, dtype=bool)
         self._keys = np.zeros((B, 2), dtype=np.int64)
         self.last: dict[str, np.ndarray] = {}
+        self._cfg = None
+        self.cfg = config
+        self._scalars = self._outputs()[:3] if reuse_scalars else None
 
     @property
     def cfg(self) -> ParkingConfig:
@@ -168,35 +168,59 @@ class ParkingSim:
 
     @cfg.setter
     def cfg(self, config: ParkingConfig) -> None:
-        if config.num_features != self.N or config.effective_camera != self.camera or (
-                (config.fixed_scene() is None) != (self._fixed_scene is None)):
+        if self._cfg is not None and (config.num_features != self.N or config.effective_camera != self.camera or (
+                (config.scene == "random") != (self._cfg.scene == "random"))):
             raise ValueError("a new cfg must keep the scene kind, the camera and the number of features")
         self._cfg = config
         self._fixed_scene = config.fixed_scene()
         if self._fixed_scene is not None:
-            self.pts[:] = self._fixed_scene.points
+            self._block("pts", 3)[:] = self._fixed_scene.points
         self.params = K.pack_params(config, self.camera, self._fixed_scene, self._max_steps)
 
     # ----------------------------------------------------------------- views
+    def _block(self, name: str, width: int) -> np.ndarray:
+        o = self._cols[name]
+        return self.S[:, o : o + width * self.N].reshape(self.B, self.N, width) if width > 1 else self.S[:, o : o + self.N]
+
     @property
     def points(self) -> np.ndarray:
-        """``(B, N, 3)`` feature points of each env's episode in ``F*`` (a copy)."""
-        return self.pts.copy()
+        """``(B, N, 3)`` feature points of each env's episode in ``F*``."""
+        return self._block("pts", 3).copy()
 
     @property
     def pose(self) -> np.ndarray:
-        """``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``, h not wrapped (a copy)."""
-        return self.fs[:, :3].copy()
+        """``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``, h not wrapped."""
+        return self.S[:, K.X : K.H + 1].copy()
 
     @property
     def command(self) -> np.ndarray:
-        """``(B, 2)`` applied commands ``(v, w)`` after the limits (a copy)."""
-        return self.fs[:, 3:5].copy()
+        """``(B, 2)`` applied commands ``(v, w)`` after the limits."""
+        return self.S[:, K.V : K.W + 1].copy()
 
     @property
     def steps(self) -> np.ndarray:
-        """``(B,)`` steps since each env's reset (a copy)."""
-        return self.ist[:, K.STEPS].copy()
+        """``(B,)`` steps since each env's reset."""
+        return self.S[:, K.STEPS].astype(np.int64)
+
+    @property
+    def features(self) -> np.ndarray:
+        """``(B, N, 2)`` float32 observed features (after latency, 0 where not visible)."""
+        return self._block("feat", 2).astype(np.float32)
+
+    @property
+    def visible(self) -> np.ndarray:
+        """``(B, N)`` int8: 1 where a feature is measured in the observation."""
+        return self._block("vis", 1).astype(np.int8)
+
+    @property
+    def desired(self) -> np.ndarray:
+        """``(B, N, 2)`` float32 desired image of each episode."""
+        return self._block("des", 2).astype(np.float32)
+
+    @property
+    def in_fov(self) -> np.ndarray:
+        """``(B, N)`` bool: in the field of view at the last measurement (before dropout)."""
+        return self._block("fov", 1) != 0
 
     def pixels(self, features: np.ndarray, visible: np.ndarray) -> np.ndarray:
         """Pixel coordinates of normalized features, NaN where not visible (for rendering)."""
@@ -206,30 +230,36 @@ class ParkingSim:
 
     def errors(self) -> tuple[np.ndarray, np.ndarray]:
         """True position error (m) and wrapped heading error (rad) of every env."""
-        x, y = self.fs[:, 0], self.fs[:, 1]
-        return np.sqrt(x * x + y * y), wrap_angle(self.fs[:, 2])
+        x, y = self.S[:, K.X], self.S[:, K.Y]
+        return np.sqrt(x * x + y * y), wrap_angle(self.S[:, K.H])
 
     # ----------------------------------------------------------------- reset / step
+    _OUTPUTS = ("of", "ob", "oi", "pose", "features", "visible", "desired")
+
     def _outputs(self) -> tuple[np.ndarray, ...]:
         B, N = self.B, self.N
-        return (np.empty((len(K.OUT_F), B)), np.empty((len(K.OUT_B), B), dtype=bool),
-                np.empty((len(K.OUT_I), B), dtype=np.int64), np.empty((B, 5)),
+        scalars = getattr(self, "_scalars", None) or (
+            np.empty((len(K.OUT_F), B)), np.empty((len(K.OUT_B), B), dtype=bool), np.empty((len(K.OUT_I), B), dtype=np.int64))
+        return (*scalars, np.empty((B, 5)),
                 np.empty((B, N, 2), dtype=np.float32), np.empty((B, N), dtype=np.int8),
                 np.empty((B, N, 2), dtype=np.float32))
 
-    def _state(self) -> tuple[np.ndarray, ...]:
-        return (self.params, self.fs, self.ist, self.pts, self.features, self.visible, self.desired, self.in_fov,
-                *self._pending)
-
     def _publish(self, out: tuple[np.ndarray, ...]) -> dict[str, np.ndarray]:
-        outf, outb, outi, pose, feat, vis, des = out
-        self.last = last = {
-            "reward": outf[0], "effort": outf[1], "position_error": outf[2], "heading_error": outf[3],
-            "terminated": outb[0], "truncated": outb[1], "is_success": outb[2], "failure": outi[0],
-            "n_visible": outi[1], "pose": pose[:, :3], "command": pose[:, 3:], "features": feat, "visible": vis,
-            "desired": des,
-        }
-        return last
+        """The kernel's fresh output arrays by name (kept in :attr:`last`)."""
+        self.last = dict(zip(self._OUTPUTS, out))
+        return self.last
+
+    @staticmethod
+    def columns(last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Per-env arrays (views of the fresh outputs): ``reward``, ``effort``,
+        ``position_error``, ``heading_error``, ``time`` (s since the reset), ``terminated``,
+        ``truncated``, ``is_success``, ``failure`` (index into :data:`FAILURE_NAMES`),
+        ``n_visible``, ``pose`` (h wrapped) and ``command``."""
+        cols = dict(zip(K.OUT_F, last["of"]))
+        cols.update(zip(K.OUT_B, last["ob"]))
+        cols.update(zip(K.OUT_I, last["oi"]))
+        cols["pose"], cols["command"] = last["pose"][:, :3], last["pose"][:, 3:]
+        return cols
 
     def _check(self, code: int) -> None:
         if code == K.NO_SCENE:
@@ -239,28 +269,17 @@ class ParkingSim:
 
     def reset_envs(self, idx, rngs: list[np.random.Generator]) -> dict[str, np.ndarray]:
         """Start new episodes in the envs ``idx``, env ``idx[k]`` drawing its key from
-        ``rngs[k]``; returns the output arrays (see :meth:`step`) with every env's row,
-        those of ``idx`` fresh."""
+        ``rngs[k]``; returns the kernel's outputs (see :meth:`step`), every env's row, those
+        of ``idx`` fresh and the others as after the last call."""
         idx = np.asarray(idx, dtype=np.intp).reshape(-1)
         keys = np.array([draw_key(r) for r in rngs], dtype=np.int64).reshape(-1, 2)
         out = self._outputs()
-        if idx.size < self.B and self.last:  # the other envs keep their last rows
-            self._fill_from_last(out)
-        self._check(K.reset_batch(idx, keys, *self._state(), *out))
+        if idx.size < self.B and self.last:
+            for dst, key in zip(out, self._OUTPUTS):
+                dst[...] = self.last[key]
+        self._check(K.reset_batch(idx, keys, self.params, self.S, *out))
         self.needs_reset[idx] = False
         return self._publish(out)
-
-    def _fill_from_last(self, out) -> None:
-        last = self.last
-        outf, outb, outi, pose, feat, vis, des = out
-        for r, k in enumerate(K.OUT_F):
-            outf[r] = last[k]
-        for r, k in enumerate(K.OUT_B):
-            outb[r] = last[k]
-        for r, k in enumerate(K.OUT_I):
-            outi[r] = last[k]
-        pose[:, :3], pose[:, 3:] = last["pose"], last["command"]
-        feat[:], vis[:], des[:] = last["features"], last["visible"], last["desired"]
 
     def step(self, action: np.ndarray, rngs: list[np.random.Generator] | None = None) -> dict[str, np.ndarray]:
         """Advance every env by ``dt`` with commands ``action`` ``(B, 2)`` (v, w); the envs
@@ -268,11 +287,8 @@ class ParkingSim:
         ``rngs[i]``), their action ignored and their reward 0.
 
         Out-of-range commands are clipped to the speed limits, then to what the
-        acceleration limits allow.  Returns fresh per-env arrays: ``reward``,
-        ``terminated``, ``truncated``, ``is_success``, ``failure`` (index into
-        :data:`FAILURE_NAMES`), ``effort``, ``position_error``, ``heading_error``,
-        ``n_visible``, ``pose`` (h wrapped), ``command`` and the observation's
-        ``features``, ``visible``, ``desired``.
+        acceleration limits allow.  Returns the kernel's fresh output arrays (named by
+        :meth:`columns`) and the observation's ``features``, ``visible``, ``desired``.
         """
         action = np.asarray(action, dtype=np.float64)
         if action.size != 2 * self.B:
@@ -283,7 +299,7 @@ class ParkingSim:
             for i in np.flatnonzero(self.needs_reset):
                 keys[i] = draw_key(rngs[i])
         out = self._outputs()
-        code = K.step_batch(action, self.needs_reset, keys, *self._state(), *out)
+        code = K.step_batch(action, self.needs_reset, keys, self.params, self.S, *out)
         if code == K.BAD_ACTION:
             raise ValueError(f"action must be finite (v, w), got {action.tolist()}")
         self._check(code)

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .. import kernel as K
 from ..reward import goal_reward
 from ..sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 
@@ -120,7 +121,8 @@ class ParkingEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
-        self.sim = ParkingSim(self.config, 1)  # the vector env's simulator and kernel, with B = 1
+        self.sim = ParkingSim(self.config, 1, reuse_scalars=True)  # the vector env's kernel, B = 1
+        self._zero = np.zeros(1, np.intp)
         self.observation_space, self.action_space = make_spaces(self.sim)
         self._trail: list[np.ndarray] = []
 
@@ -128,42 +130,48 @@ class ParkingEnv(gym.Env):
     @property
     def scene_points(self) -> np.ndarray:
         """``(N, 3)`` feature points of the current episode in ``F*``."""
-        return self.sim.pts[0].copy()
+        return self.sim.points[0]
 
     @property
     def pose(self) -> np.ndarray:
         """True camera pose ``(x, y, h)`` in ``F*`` (h not wrapped)."""
-        return self.sim.fs[0, :3].copy()
+        return self.sim.S[0, :3].copy()
 
-    def _obs(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {"features": out["features"][0], "visible": out["visible"][0], "desired": out["desired"][0]}
+    def _obs(self, last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {"features": last["features"][0], "visible": last["visible"][0], "desired": last["desired"][0]}
 
-    def _info(self, out: dict[str, np.ndarray]) -> dict[str, Any]:
-        return {
-            "pose": out["pose"][0],
-            "position_error": float(out["position_error"][0]),
-            "heading_error": float(out["heading_error"][0]),
-            "n_visible": int(out["n_visible"][0]),
-            "is_success": bool(out["is_success"][0]),
-            "failure": FAILURE_NAMES[out["failure"][0]],
-            "time": int(self.sim.ist[0, 0]) * self.config.dt,
-            "effort": float(out["effort"][0]),
-            "command": out["command"][0],
+    @staticmethod
+    def _info(last: dict[str, np.ndarray]) -> tuple[list[float], dict[str, Any]]:
+        """The kernel's float outputs of the env, and the ``info`` dict built from them."""
+        f = last["of"][:, 0].tolist()
+        failure, n_visible = last["oi"][:, 0].tolist()
+        pose = last["pose"][0]
+        return f, {
+            "pose": pose[:3],
+            "position_error": f[K.F_POS],
+            "heading_error": f[K.F_HEAD],
+            "n_visible": n_visible,
+            "is_success": bool(last["ob"][K.B_SUCC, 0]),
+            "failure": FAILURE_NAMES[failure],
+            "time": f[K.F_TIME],
+            "effort": f[K.F_EFF],
+            "command": pose[3:],
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if self.sim.cfg is not self.config:  # a wrapper replaced the config (domain randomization)
             self.sim.cfg = self.config
-        out = self.sim.reset_envs(np.zeros(1, np.intp), [self.np_random])
+        last = self.sim.reset_envs(self._zero, [self.np_random])
         self._trail = [self.pose[:2]]
-        return self._obs(out), self._info(out)
+        return self._obs(last), self._info(last)[1]
 
     def step(self, action):
-        out = self.sim.step(action)
+        last = self.sim.step(action)
         if self.render_mode is not None:
             self._trail.append(self.pose[:2])
-        return self._obs(out), float(out["reward"][0]), bool(out["terminated"][0]), False, self._info(out)
+        f, info = self._info(last)
+        return self._obs(last), f[K.F_REW], bool(last["ob"][K.B_TERM, 0]), False, info
 
     def render(self):
         if self.render_mode is None:

@@ -76,21 +76,12 @@ class ParkingVectorEnv(VectorEnv):
         self._all = np.ones(self.num_envs, dtype=bool)  # info masks: every env reports every key
 
     @staticmethod
-    def _obs(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {"features": out["features"], "visible": out["visible"], "desired": out["desired"]}
+    def _obs(last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {"features": last["features"], "visible": last["visible"], "desired": last["desired"]}
 
-    def _info(self, out: dict[str, np.ndarray]) -> dict[str, Any]:
-        info = {
-            "pose": out["pose"],
-            "position_error": out["position_error"],
-            "heading_error": out["heading_error"],
-            "n_visible": out["n_visible"],
-            "is_success": out["is_success"],
-            "failure": _FAILURE_STR[out["failure"]],
-            "time": self.sim.ist[:, 0] * self.config.dt,
-            "effort": out["effort"],
-            "command": out["command"],
-        }
+    def _info(self, cols: dict[str, np.ndarray]) -> dict[str, Any]:
+        info = {k: cols[k] for k in ("pose", "position_error", "heading_error", "n_visible", "is_success")}
+        info.update(failure=_FAILURE_STR[cols["failure"]], time=cols["time"], effort=cols["effort"], command=cols["command"])
         info.update({f"_{k}": self._all for k in list(info)})
         return info
 
@@ -108,8 +99,8 @@ class ParkingVectorEnv(VectorEnv):
                 self._rngs[i] = seeding.np_random(s)[0]
         if self.sim.cfg is not self.config:  # a caller replaced the config (curriculum)
             self.sim.cfg = self.config
-        out = self.sim.reset_envs(np.arange(self.num_envs), self._rngs)
-        return self._obs(out), self._info(out)
+        last = self.sim.reset_envs(np.arange(self.num_envs), self._rngs)
+        return self._obs(last), self._info(self.sim.columns(last))
 
     def step(self, actions):
         actions = np.asarray(actions, dtype=np.float64)
@@ -117,26 +108,28 @@ class ParkingVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got shape {actions.shape}")
         if self.sim.cfg is not self.config:
             self.sim.cfg = self.config
-        out = self.sim.step(actions, self._rngs)  # envs done at the last step restart here
-        reward, terminated, truncated = out["reward"], out["terminated"], out["truncated"]
+        last = self.sim.step(actions, self._rngs)  # envs done at the last step restart here
+        cols = self.sim.columns(last)
+        reward, terminated, truncated = cols["reward"], cols["terminated"], cols["truncated"]
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             np.logical_or(terminated, truncated, out=self.sim.needs_reset)
-            return self._obs(out), reward, terminated, truncated, self._info(out)
+            return self._obs(last), reward, terminated, truncated, self._info(cols)
         done = np.flatnonzero(terminated | truncated)
-        info = self._info(out)
+        info = self._info(cols)
         if done.size:
-            info = self._reset_same_step(done, out, info)
+            info = self._reset_same_step(done, last, info)
         return self._obs(self.sim.last), reward, terminated, truncated, info
 
-    def _reset_same_step(self, idx: np.ndarray, out: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
+    def _reset_same_step(self, idx: np.ndarray, last: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
         """SAME_STEP autoreset: keep the last obs/info of the envs ``idx``, then reset them."""
         final_obs = np.full(self.num_envs, None, dtype=object)
         final_info = np.full(self.num_envs, None, dtype=object)
         keys = [k for k in info if not k.startswith("_")]
+        obs = self._obs(last)
         for i in idx:
-            final_obs[i] = {k: v[i] for k, v in self._obs(out).items()}
+            final_obs[i] = {k: v[i] for k, v in obs.items()}
             final_info[i] = {k: info[k][i] for k in keys}
-        info = self._info(self.sim.reset_envs(idx, [self._rngs[i] for i in idx]))
+        info = self._info(self.sim.columns(self.sim.reset_envs(idx, [self._rngs[i] for i in idx])))
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[idx] = True
         info.update(final_obs=final_obs, _final_obs=mask, final_info=final_info, _final_info=mask)
@@ -150,7 +143,7 @@ class ParkingVectorEnv(VectorEnv):
 
         s, points, all_visible = self.sim, self.sim.points, np.ones(self.sim.N, bool)
         return tuple(
-            render_frame(s.camera, points[i], s.fs[i, :3], s.fs[i : i + 1, :2], s.pixels(s.features[i], s.visible[i]),
+            render_frame(s.camera, points[i], s.S[i, :3], s.S[i : i + 1, :2], s.pixels(s.features[i], s.visible[i]),
                          s.visible[i], s.pixels(s.desired[i], all_visible))
             for i in range(self.num_envs)
         )
