@@ -48,36 +48,31 @@ def vector_rate(env_id: str, num_envs: int, seconds: float, **kwargs) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def _rounds(fns: dict, rounds: int) -> dict:
-    """Median rate of each measurement over ``rounds`` interleaved rounds: the machines
-    here change speed within seconds, so each ratio compares runs made side by side."""
-    rates: dict = {k: [] for k in fns}
-    for _ in range(rounds):
-        for k, fn in fns.items():
-            rates[k].append(fn())
-    return {k: float(np.median(v)) for k, v in rates.items()}
+def _paired(ref, ours, rounds: int) -> tuple[float, float, float]:
+    """Median rates and median ratio of ``ours`` against ``ref`` over ``rounds`` pairs run
+    back to back: the machines here change speed within seconds, so each ratio compares
+    two runs made side by side."""
+    pairs = [(ref(), ours()) for _ in range(rounds)]
+    r, o = np.array(pairs).T
+    return float(np.median(r)), float(np.median(o)), float(np.median(o / r))
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
-    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (the median is reported)")
+    ap.add_argument("--seconds", type=float, default=0.5, help="time per measurement")
+    ap.add_argument("--rounds", type=int, default=5, help="pairs of measurements (medians are reported)")
     ap.add_argument("--quick", action="store_true", help="0.3 s per measurement, one round")
     args = ap.parse_args(argv)
     sec, rounds = (0.3, 1) if args.quick else (args.seconds, args.rounds)
-    r = _rounds({
-        "cart": lambda: single_rate("CartPole-v1", sec),
-        "ours": lambda: single_rate("vservo/Parking-v0", sec, **PARKING),
-        "cart_vec": lambda: vector_rate("CartPole-v1", 256, sec),
-        "vec256": lambda: vector_rate("vservo/Parking-v0", 256, sec, **PARKING),
-        "vec4096": lambda: vector_rate("vservo/Parking-v0", 4096, sec, **PARKING),
-    }, rounds)
-    cart, ours, cart_vec, vec256, vec4096 = (r[k] for k in ("cart", "ours", "cart_vec", "vec256", "vec4096"))
+    cart, ours, r1 = _paired(lambda: single_rate("CartPole-v1", sec), lambda: single_rate("vservo/Parking-v0", sec, **PARKING), rounds)
+    cart_vec, vec256, r2 = _paired(lambda: vector_rate("CartPole-v1", 256, sec),
+                                   lambda: vector_rate("vservo/Parking-v0", 256, sec, **PARKING), rounds)
+    vec4096 = float(np.median([vector_rate("vservo/Parking-v0", 4096, sec, **PARKING) for _ in range(rounds)]))
     rows = [
         ("CartPole-v1, single", cart, "", ""),
-        ("Parking-v0, single (4 features)", ours, f"{ours / cart:.2f}x CartPole", ">= 1.0x"),
+        ("Parking-v0, single (4 features)", ours, f"{r1:.2f}x CartPole", ">= 1.0x"),
         ("CartPole-v1, vector 256", cart_vec, "", ""),
-        ("Parking-v0, vector 256", vec256, f"{vec256 / cart_vec:.2f}x CartPole vector", ">= 1.5x"),
+        ("Parking-v0, vector 256", vec256, f"{r2:.2f}x CartPole vector", ">= 1.5x"),
         ("Parking-v0, vector 4096", vec4096, f"{vec4096 / 1e7:.2f}x 10M", ">= 10M steps/s"),
     ]
     print(f"| {'env':<34} | {'env-steps/s':>12} | {'ratio':<24} | {'target':<14} |")

@@ -23,6 +23,7 @@ Python (slowly; float32 rounding can then differ in the last bit).
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit, prange
@@ -31,7 +32,7 @@ from . import noise
 from .kinematics import arc_step, clip_command
 from .reward import potential, step_reward
 
-__all__ = ["pack_params", "reset_batch", "step_batch", "state_width", "STATE_COLUMNS", "OUT_F", "OUT_B", "OUT_I",
+__all__ = ["pack_params", "reset_batch", "step_batch", "step_one", "state_width", "STATE_COLUMNS", "OUT_F", "OUT_B", "OUT_I",
            "PARALLEL_MIN_ENVS"]
 
 # ---- parameter vector (float64) indices
@@ -46,8 +47,9 @@ SCENE_BATCH = 4  # candidates per scene counter
 # ---- state: one float64 row per env (a few arrays keep the per-call dispatch cheap)
 #: scalar columns of the state row; then points (3N), features (2N), visible (N),
 #: desired image (2N), in field of view (N), and the latency buffer: features (2N), visible (N)
-STATE_COLUMNS = ("x", "y", "h", "v", "w", "potential", "nearest_x", "steps", "lost", "key0", "key1")
-X, Y, H, V, W, POT, NEAR, STEPS, LOST, K0, K1 = range(11)
+STATE_COLUMNS = ("x", "y", "h", "v", "w", "potential", "nearest_x", "steps", "lost", "key0", "key1",
+                 "stream0", "stream1", "episode")
+X, Y, H, V, W, POT, NEAR, STEPS, LOST, K0, K1, S0, S1, EPISODE = range(14)
 #: rows of the per-call outputs: float64 (len(OUT_F), B), bool (len(OUT_B), B), int64
 #: (len(OUT_I), B); and ``pose`` (B, 5): x, y, wrapped h, then the applied v, w
 OUT_F = ("reward", "effort", "position_error", "heading_error", "time")
@@ -66,7 +68,7 @@ def state_width(n_features: int) -> int:
 def layout(N):
     """Column offsets of points, features, visible, desired, in-FOV, pending features and
     pending visible in a state row of ``N`` features."""
-    pts = 11
+    pts = 14
     feat = pts + 3 * N
     vis = feat + 2 * N
     des = vis + N
@@ -201,10 +203,13 @@ def sample_scene(S, i, N, k0, k1, p):
 
 
 @njit(cache=True, inline="always")
-def reset_env(S, i, N, k0, k1, p):
-    """Start a new episode in env ``i`` with key ``(k0, k1)``; False if no random scene
-    was found (see :func:`sample_scene`)."""
+def reset_env(S, i, N, p):
+    """Start the next episode of env ``i``'s stream: its key is
+    :func:`vservo_gym.noise.episode_key` of the stream key and the episode count.  Returns
+    False if no random scene was found (see :func:`sample_scene`)."""
     o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
+    k0, k1 = noise.episode_key(np.uint64(S[i, S0]), np.uint64(S[i, S1]), np.uint64(S[i, EPISODE]))
+    S[i, EPISODE] += 1.0
     if p[P_RANDOM] != 0.0:
         if not sample_scene(S, i, N, k0, k1, p):
             return False
@@ -296,19 +301,19 @@ def _started(S, i, p, of, ob, oi, at_start_success):
     ob[B_SUCC, i] = at_start_success and pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
 
 
-def _reset_batch(idx, keys, p, S, of, ob, oi, pose, feat, vis, des):
+def _reset_batch(idx, p, S, of, ob, oi, pose, feat, vis, des):
     N = feat.shape[1]
     bad = 0
     for k in prange(idx.shape[0]):
         i = idx[k]
-        if not reset_env(S, i, N, keys[k, 0], keys[k, 1], p):
+        if not reset_env(S, i, N, p):
             bad += 1
         _started(S, i, p, of, ob, oi, True)
         _emit(S, i, N, p, of, oi, pose, feat, vis, des)
     return NO_SCENE if bad else OK
 
 
-def _step_batch(act, needs_reset, keys, p, S, of, ob, oi, pose, feat, vis, des):
+def _step_batch(act, needs_reset, p, S, of, ob, oi, pose, feat, vis, des):
     B, N = S.shape[0], feat.shape[1]
     for i in range(B):  # validate every action before any env moves
         if not (math.isfinite(act[i, 0]) and math.isfinite(act[i, 1])):
@@ -316,7 +321,7 @@ def _step_batch(act, needs_reset, keys, p, S, of, ob, oi, pose, feat, vis, des):
     bad = 0
     for i in prange(B):
         if needs_reset[i]:  # next-step autoreset: the action is ignored, the episode restarts
-            if not reset_env(S, i, N, keys[i, 0], keys[i, 1], p):
+            if not reset_env(S, i, N, p):
                 bad += 1
             _started(S, i, p, of, ob, oi, False)
         else:
@@ -325,20 +330,44 @@ def _step_batch(act, needs_reset, keys, p, S, of, ob, oi, pose, feat, vis, des):
     return NO_SCENE if bad else OK
 
 
+@njit(cache=True)
+def step_one(v, w, p, S, of, ob, oi, pose, feat, vis, des):
+    """:func:`_step_batch` for a batch of one env (the single env): the same
+    :func:`step_env` and output code, the action as two floats and the outputs returned as
+    scalars ``(code, reward, terminated, is_success, failure, n_visible, time, effort,
+    position_error, heading_error)``, which saves the single env a dozen numpy calls."""
+    if not (math.isfinite(v) and math.isfinite(w)):
+        return BAD_ACTION, 0.0, False, False, 0, 0, 0.0, 0.0, 0.0, 0.0
+    N = feat.shape[1]
+    step_env(S, 0, N, v, w, p, of, ob, oi)
+    _emit(S, 0, N, p, of, oi, pose, feat, vis, des)
+    return (OK, of[F_REW, 0], ob[B_TERM, 0], ob[B_SUCC, 0], oi[I_FAIL, 0], oi[I_NVIS, 0], of[F_TIME, 0],
+            of[F_EFF, 0], of[F_POS, 0], of[F_HEAD, 0])
+
+
+def _build(f, parallel: bool):
+    """A numba build of ``f``; the parallel one under its own name, so that numba's cache
+    (keyed by the function's name and line) keeps the two builds apart."""
+    if parallel:
+        f = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_parallel", f.__defaults__, f.__closure__)
+        f.__qualname__ = f.__name__
+    return njit(cache=True, parallel=parallel)(f)
+
+
 # One Python source, a serial and a parallel build: small batches (the single env) skip
 # the thread pool; per env the arithmetic is the same code.
-_serial = {f.__name__: njit(cache=True)(f) for f in (_reset_batch, _step_batch)}
-_parallel = {f.__name__: njit(cache=True, parallel=True)(f) for f in (_reset_batch, _step_batch)}
+_serial = {f.__name__: _build(f, False) for f in (_reset_batch, _step_batch)}
+_parallel = {f.__name__: _build(f, True) for f in (_reset_batch, _step_batch)}
 
 
-def reset_batch(idx, keys, p, S, of, ob, oi, pose, feat, vis, des):
-    """Reset the envs ``idx`` with keys ``keys`` (len(idx), 2); returns a code (0 = ok)."""
+def reset_batch(idx, p, S, of, ob, oi, pose, feat, vis, des):
+    """Start the next episode of the envs ``idx``; returns a code (0 = ok)."""
     return (_parallel if idx.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_reset_batch"](
-        idx, keys, p, S, of, ob, oi, pose, feat, vis, des)
+        idx, p, S, of, ob, oi, pose, feat, vis, des)
 
 
-def step_batch(act, needs_reset, keys, p, S, of, ob, oi, pose, feat, vis, des):
-    """Step every env, resetting instead those flagged ``needs_reset`` (with ``keys[i]``);
+def step_batch(act, needs_reset, p, S, of, ob, oi, pose, feat, vis, des):
+    """Step every env, starting instead the next episode of those flagged ``needs_reset``;
     returns a code (0 = ok)."""
     return (_parallel if act.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_step_batch"](
-        act, needs_reset, keys, p, S, of, ob, oi, pose, feat, vis, des)
+        act, needs_reset, p, S, of, ob, oi, pose, feat, vis, des)

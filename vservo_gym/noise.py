@@ -1,11 +1,14 @@
 """Counter-based random numbers for the measurement model.
 
-Each episode draws one 64-bit key from the env's ``np_random`` at reset; every random
-number of the episode is then a pure function of ``(key, counter, slot)`` (a murmur3-style
-integer hash): frame ``t`` uses counter ``t``, the desired image, the start jitter and the
-random scene use reserved counters near ``2**32``.  This is what lets one compiled kernel
-serve the single env and the vector env with the same trajectories for the same seeds:
-an env's stream depends only on its own key and step counter, never on the batch.
+When an env is seeded (``reset(seed=...)``, or its first reset), it draws one 64-bit
+*stream key* from its ``np_random``; episode ``n`` of the stream has the key
+:func:`episode_key` ``(stream, n)``, and every random number of the episode is a pure
+function of ``(episode key, counter, slot)`` (a murmur3-style integer hash): frame ``t``
+uses counter ``t``; the desired image, the start jitter and the random scene use reserved
+counters near ``2**32``.  This is what lets one compiled kernel serve the single env and
+the vector env with the same trajectories for the same seeds, autoresets included: an
+env's numbers depend only on its own stream, episode and step, never on the batch, and
+an autoreset needs no call back into Python.
 
 The functions are numba ``@njit`` and callable from Python as well.
 
@@ -23,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["draw_key", "hash_base", "bits", "uniform64", "uniform32", "DESIRED_COUNTER", "JITTER_COUNTER", "SCENE_COUNTER"]
+__all__ = ["draw_key", "episode_key", "hash_base", "bits", "uniform64", "uniform32", "DESIRED_COUNTER", "JITTER_COUNTER", "SCENE_COUNTER"]
 
 # Counters reserved for the episode's one-off draws (steps count from 0, far below them).
 DESIRED_COUNTER = 0xFFFFFFFF  #: noise of the desired image
@@ -42,7 +45,7 @@ _INV24 = 1.0 / 16777216.0
 
 
 def draw_key(rng: np.random.Generator) -> tuple[int, int]:
-    """One episode key, two uint32 halves of one raw 64-bit draw of ``rng``'s bit generator
+    """One stream key, two uint32 halves of one raw 64-bit draw of ``rng``'s bit generator
     (20x cheaper than ``rng.integers``, which matters when thousands of envs reset)."""
     raw = int(rng.bit_generator.random_raw())
     return raw & 0xFFFFFFFF, raw >> 32
@@ -68,6 +71,13 @@ def hash_base(k0, k1, counter):
 def bits(base, slot):
     """uint32 hash of slot ``slot`` under ``hash_base(key, counter)`` (as a uint64)."""
     return _fmix32((base + np.uint64(slot) * _GOLD) & _MASK)
+
+
+@njit(cache=True)
+def episode_key(s0, s1, episode):
+    """The key ``(k0, k1)`` of episode ``episode`` of the stream ``(s0, s1)``."""
+    base = hash_base(s0, s1, episode)
+    return bits(base, 0), bits(base, 1)
 
 
 @njit(cache=True)

@@ -133,10 +133,11 @@ class ParkingSim:
     points, the last measurement, the desired image and the latency buffer); the
     properties below are copies of its parts.
 
-    Randomness: a reset draws one key per env from that env's generator (its
-    ``np_random``); the random scene, the start jitter and all measurement noise are then
-    counter-based functions of the key (:mod:`vservo_gym.noise`), so the result for an env
-    does not depend on the batch it is in.
+    Randomness: seeding an env draws one stream key from its generator (its
+    ``np_random``); each episode's random scene, start jitter and measurement noise are
+    then counter-based functions of the stream key and the episode count
+    (:mod:`vservo_gym.noise`), so the result for an env does not depend on the batch it is
+    in.
 
     ``max_episode_steps`` (vector env only) makes the kernel report truncation.  With
     ``reuse_scalars`` the float, bool and int outputs (``of``, ``ob``, ``oi``) are
@@ -156,11 +157,11 @@ class ParkingSim:
         self.S = np.zeros((B, K.state_width(N)))
         self._cols = dict(zip(("pts", "feat", "vis", "des", "fov"), K.layout(N)[:5]))
         self.needs_reset = np.zeros(B, dtype=bool)
-        self._keys = np.zeros((B, 2), dtype=np.int64)
         self.last: dict[str, np.ndarray] = {}
         self._cfg = None
         self.cfg = config
         self._scalars = self._outputs()[:3] if reuse_scalars else None
+        self._obs_shape = (B, N, 2)
 
     @property
     def cfg(self) -> ParkingConfig:
@@ -267,24 +268,51 @@ class ParkingSim:
                 f"random scene: no draw in {self.cfg.random_spec.max_tries} tries had all {self.N} points visible "
                 "at the goal and at the start; widen the image or narrow RandomSceneSpec")
 
-    def reset_envs(self, idx, rngs: list[np.random.Generator]) -> dict[str, np.ndarray]:
-        """Start new episodes in the envs ``idx``, env ``idx[k]`` drawing its key from
-        ``rngs[k]``; returns the kernel's outputs (see :meth:`step`), every env's row, those
-        of ``idx`` fresh and the others as after the last call."""
+    def seed_envs(self, idx, rngs: list[np.random.Generator]) -> None:
+        """Start a new stream in the envs ``idx``: env ``idx[k]`` draws its stream key from
+        ``rngs[k]`` (its ``np_random``) and its episode count restarts at 0."""
         idx = np.asarray(idx, dtype=np.intp).reshape(-1)
-        keys = np.array([draw_key(r) for r in rngs], dtype=np.int64).reshape(-1, 2)
+        self.S[idx, K.S0 : K.S1 + 1] = np.array([draw_key(r) for r in rngs], dtype=np.float64).reshape(-1, 2)
+        self.S[idx, K.EPISODE] = 0.0
+
+    def reset_envs(self, idx) -> dict[str, np.ndarray]:
+        """Start the next episode of each env of ``idx`` (seed them first: :meth:`seed_envs`);
+        returns the kernel's outputs (see :meth:`step`), every env's row, those of ``idx``
+        fresh and the others as after the last call."""
+        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
         out = self._outputs()
         if idx.size < self.B and self.last:
             for dst, key in zip(out, self._OUTPUTS):
                 dst[...] = self.last[key]
-        self._check(K.reset_batch(idx, keys, self.params, self.S, *out))
+        self._check(K.reset_batch(idx, self.params, self.S, *out))
         self.needs_reset[idx] = False
         return self._publish(out)
 
-    def step(self, action: np.ndarray, rngs: list[np.random.Generator] | None = None) -> dict[str, np.ndarray]:
+    def step_one(self, action) -> tuple:
+        """:meth:`step` of a one-env simulator (``reuse_scalars=True``), by
+        :func:`vservo_gym.kernel.step_one`: returns ``(reward, terminated, is_success,
+        failure, n_visible, time, effort, position_error, heading_error)`` as Python
+        scalars; the observation and ``pose`` arrays are in :attr:`last`, fresh."""
+        if type(action) is np.ndarray and action.shape == (2,):
+            v, w = action.tolist()
+        else:
+            a = np.asarray(action, dtype=np.float64)
+            if a.size != 2:
+                raise ValueError(f"action must have shape (1, 2) (v, w) per env, got shape {a.shape}")
+            v, w = a.reshape(2).tolist()
+        of, ob, oi = self._scalars
+        pose, feat, vis, des = np.empty((1, 5)), np.empty(self._obs_shape, np.float32), np.empty((1, self.N), np.int8), \
+            np.empty(self._obs_shape, np.float32)
+        code, *rest = K.step_one(v, w, self.params, self.S, of, ob, oi, pose, feat, vis, des)
+        if code == K.BAD_ACTION:
+            raise ValueError(f"action must be finite (v, w), got {[[v, w]]}")
+        self.last = {"of": of, "ob": ob, "oi": oi, "pose": pose, "features": feat, "visible": vis, "desired": des}
+        return rest
+
+    def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
         """Advance every env by ``dt`` with commands ``action`` ``(B, 2)`` (v, w); the envs
-        flagged in ``needs_reset`` are reset instead (next-step autoreset, keys drawn from
-        ``rngs[i]``), their action ignored and their reward 0.
+        flagged in ``needs_reset`` start their next episode instead (next-step autoreset),
+        their action ignored and their reward 0.
 
         Out-of-range commands are clipped to the speed limits, then to what the
         acceleration limits allow.  Returns the kernel's fresh output arrays (named by
@@ -294,12 +322,8 @@ class ParkingSim:
         if action.size != 2 * self.B:
             raise ValueError(f"action must have shape ({self.B}, 2) (v, w) per env, got shape {action.shape}")
         action = action.reshape(self.B, 2)
-        keys = self._keys
-        if rngs is not None:
-            for i in np.flatnonzero(self.needs_reset):
-                keys[i] = draw_key(rngs[i])
         out = self._outputs()
-        code = K.step_batch(action, self.needs_reset, keys, self.params, self.S, *out)
+        code = K.step_batch(action, self.needs_reset, self.params, self.S, *out)
         if code == K.BAD_ACTION:
             raise ValueError(f"action must be finite (v, w), got {action.tolist()}")
         self._check(code)

@@ -123,6 +123,7 @@ class ParkingEnv(gym.Env):
         self.render_mode = render_mode
         self.sim = ParkingSim(self.config, 1, reuse_scalars=True)  # the vector env's kernel, B = 1
         self._zero = np.zeros(1, np.intp)
+        self._seeded = False  # the episode stream is drawn from np_random at the first or a seeded reset
         self.observation_space, self.action_space = make_spaces(self.sim)
         self._trail: list[np.ndarray] = []
 
@@ -162,16 +163,23 @@ class ParkingEnv(gym.Env):
         super().reset(seed=seed)
         if self.sim.cfg is not self.config:  # a wrapper replaced the config (domain randomization)
             self.sim.cfg = self.config
-        last = self.sim.reset_envs(self._zero, [self.np_random])
+        if seed is not None or not self._seeded:
+            self.sim.seed_envs(self._zero, [self.np_random])
+            self._seeded = True
+        last = self.sim.reset_envs(self._zero)
         self._trail = [self.pose[:2]]
         return self._obs(last), self._info(last)[1]
 
     def step(self, action):
-        last = self.sim.step(action)
+        reward, terminated, success, failure, n_visible, time, effort, pos, head = self.sim.step_one(action)
+        last = self.sim.last
+        pose = last["pose"][0]
         if self.render_mode is not None:
             self._trail.append(self.pose[:2])
-        f, info = self._info(last)
-        return self._obs(last), f[K.F_REW], bool(last["ob"][K.B_TERM, 0]), False, info
+        info = {"pose": pose[:3], "position_error": pos, "heading_error": head, "n_visible": n_visible,
+                "is_success": success, "failure": FAILURE_NAMES[failure], "time": time, "effort": effort,
+                "command": pose[3:]}
+        return self._obs(last), reward, terminated, False, info
 
     def render(self):
         if self.render_mode is None:

@@ -73,6 +73,7 @@ class ParkingVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._seeded = np.zeros(self.num_envs, dtype=bool)
         self._all = np.ones(self.num_envs, dtype=bool)  # info masks: every env reports every key
 
     @staticmethod
@@ -94,12 +95,16 @@ class ParkingVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"reset(seed=list) needs {self.num_envs} seeds, got {len(seeds)}")
-        for i, s in enumerate(seeds):
-            if s is not None:
-                self._rngs[i] = seeding.np_random(s)[0]
+        fresh = [i for i, s in enumerate(seeds) if s is not None or not self._seeded[i]]
+        for i in fresh:
+            if seeds[i] is not None:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+            self._seeded[i] = True
         if self.sim.cfg is not self.config:  # a caller replaced the config (curriculum)
             self.sim.cfg = self.config
-        last = self.sim.reset_envs(np.arange(self.num_envs), self._rngs)
+        if fresh:
+            self.sim.seed_envs(fresh, [self._rngs[i] for i in fresh])
+        last = self.sim.reset_envs(np.arange(self.num_envs))
         return self._obs(last), self._info(self.sim.columns(last))
 
     def step(self, actions):
@@ -108,7 +113,7 @@ class ParkingVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got shape {actions.shape}")
         if self.sim.cfg is not self.config:
             self.sim.cfg = self.config
-        last = self.sim.step(actions, self._rngs)  # envs done at the last step restart here
+        last = self.sim.step(actions)  # envs done at the last step start their next episode here
         cols = self.sim.columns(last)
         reward, terminated, truncated = cols["reward"], cols["terminated"], cols["truncated"]
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
@@ -129,7 +134,7 @@ class ParkingVectorEnv(VectorEnv):
         for i in idx:
             final_obs[i] = {k: v[i] for k, v in obs.items()}
             final_info[i] = {k: info[k][i] for k in keys}
-        info = self._info(self.sim.columns(self.sim.reset_envs(idx, [self._rngs[i] for i in idx])))
+        info = self._info(self.sim.columns(self.sim.reset_envs(idx)))
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[idx] = True
         info.update(final_obs=final_obs, _final_obs=mask, final_info=final_info, _final_info=mask)
