@@ -43,6 +43,7 @@ import numpy as np
 import gymnasium as gym
 import vservo_gym  # noqa: F401
 from vservo_gym.atomic import write_bytes
+from vservo_gym.rollout import Recorder, run
 
 from baselines.common import CommandTracker, ObsSpec
 
@@ -155,37 +156,49 @@ def collect(n_envs: int, steps: int, env_kwargs: dict[str, Any], seed: int, stud
     envs = gym.make_vec("vservo/Parking-v0", num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
     spec = ObsSpec.from_env_kwargs(env_kwargs)
     teacher = AnalyticPolicy(dt=spec.dt, action_space=envs.single_action_space, **(teacher_kwargs or {}))
-    tracker = CommandTracker(spec, n_envs)
-    rng = np.random.default_rng([seed, 0xBC])
-    obs, _ = envs.reset(seed=seed)
-    start = np.ones(n_envs, bool)
-    t = np.zeros(n_envs)
-    X, Y = [], []
-    n_done = n_succ = 0
-    for _ in range(steps):
-        flat = spec.flatten(obs, tracker.command)
-        if clock:
-            flat = with_clock(flat, t)
-        a_t, _ = teacher.predict(obs, episode_start=start)
-        a_t = np.asarray(a_t, np.float32)
-        X.append(flat)
-        Y.append(a_t / spec.scale)
-        if student is None:
-            act = a_t
-        else:
-            a_s = student.act_flat(flat) * spec.scale
-            act = np.where((rng.random(n_envs) < beta)[:, None], a_t, a_s).astype(np.float32)
-        tracker.update(act)
-        obs, _, term, trunc, info = envs.step(act)
-        done = term | trunc
-        n_done += int(done.sum())
-        n_succ += int((info["is_success"] & done).sum())
-        tracker.reset(done)
-        t = np.where(done, 0.0, t + spec.dt)
-        start = done
+    dagger = _DAgger(teacher, student, beta, spec, n_envs, clock, np.random.default_rng([seed, 0xBC]))
+    run(dagger, envs.unwrapped, [seed + i for i in range(n_envs)], [dagger], steps=steps)
     envs.close()
-    stats = {"episodes_finished": n_done, "success_rate": n_succ / max(n_done, 1)}
-    return np.concatenate(X), np.clip(np.concatenate(Y), -1, 1), stats
+    stats = {"episodes_finished": dagger.n_done, "success_rate": dagger.n_succ / max(dagger.n_done, 1)}
+    return np.concatenate(dagger.X), np.clip(np.concatenate(dagger.Y), -1, 1), stats
+
+
+class _DAgger(Recorder):
+    """The acting policy of :func:`collect` (the teacher, or the student with the teacher's
+    action mixed in with probability ``beta``) and the recorder of its labelled data; the
+    rollout runner passes the teacher the right ``episode_start`` flags."""
+
+    def __init__(self, teacher, student, beta, spec, n_envs, clock, rng) -> None:
+        self.teacher, self.student, self.beta, self.spec, self.clock, self.rng = teacher, student, beta, spec, clock, rng
+        self.tracker = CommandTracker(spec, n_envs)
+        self.t = np.zeros(n_envs)
+        self.X, self.Y = [], []
+        self.n_done = self.n_succ = 0
+
+    def reset(self) -> None:
+        self.teacher.reset()
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        spec = self.spec
+        flat = spec.flatten(obs, self.tracker.command)
+        if self.clock:
+            flat = with_clock(flat, self.t)
+        a_t = np.asarray(self.teacher.predict(obs, episode_start=episode_start)[0], np.float32)
+        self.X.append(flat)
+        self.Y.append(a_t / spec.scale)
+        act = a_t
+        if self.student is not None:
+            a_s = self.student.act_flat(flat) * spec.scale
+            act = np.where((self.rng.random(len(a_t)) < self.beta)[:, None], a_t, a_s).astype(np.float32)
+        self.tracker.update(act)
+        return act, None
+
+    def on_step(self, envs, obs, action, reward, terminated, truncated, info, live) -> None:
+        done = terminated | truncated
+        self.n_done += int(done.sum())
+        self.n_succ += int((info["is_success"] & done).sum())
+        self.tracker.reset(done)
+        self.t = np.where(done, 0.0, self.t + self.spec.dt)
 
 
 def fit(X: np.ndarray, Y: np.ndarray, epochs: int = 40, hidden: Sequence[int] = (128, 128), lr: float = 1e-3,

@@ -49,6 +49,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from . import rollout
 from .atomic import write_bytes, write_text
 
 __all__ = [
@@ -62,7 +63,7 @@ __all__ = [
 ]
 
 POLICIES = ("analytic", "oracle", "pbvs")
-LOW_VISIBILITY = 3  #: a step counts as "low visibility" with fewer measured features than this
+LOW_VISIBILITY = rollout.LOW_VISIBILITY  #: a step counts as "low visibility" with fewer measured features than this
 
 
 # --------------------------------------------------------------------------- records
@@ -234,54 +235,11 @@ def _make_envs(env_kwargs: Mapping[str, Any], n: int, max_episode_steps: int | N
 
 def _run_wave(policy: Any, envs: Any, seeds: list[int], first_episode: int, records: list[EpisodeRecord],
               on_done: Callable[[], None]) -> None:
-    n = len(seeds)
-    cfg = envs.config
-    dt, vmax, wmax = float(cfg.dt), float(cfg.limits.v_max), float(cfg.limits.w_max)
-    obs, info = envs.reset(seed=list(seeds))
-    if hasattr(policy, "reset"):
-        policy.reset()
-    active = np.ones(n, dtype=bool)
-    steps = np.zeros(n, dtype=int)
-    path = np.zeros(n)
-    effort = np.zeros(n)
-    lowvis = np.zeros(n, dtype=int)
-    tts = np.full(n, np.nan)
-    prev_xy = np.asarray(info["pose"], dtype=float)[:, :2].copy()
-    start = np.ones(n, dtype=bool)
-    while active.any():
-        action, _ = policy.predict(obs, episode_start=start, deterministic=True)
-        start = np.zeros(n, dtype=bool)
-        obs, _, term, trunc, info = envs.step(np.asarray(action, dtype=np.float32).reshape(n, 2))
-        xy = np.asarray(info["pose"], dtype=float)[:, :2]
-        cmd = np.asarray(envs.sim.command, dtype=float)
-        a = active
-        steps[a] += 1
-        path[a] += np.hypot(*(xy - prev_xy)[a].T)
-        effort[a] += ((cmd[a, 0] / vmax) ** 2 + (cmd[a, 1] / wmax) ** 2) * dt
-        lowvis[a] += np.asarray(info["n_visible"])[a] < LOW_VISIBILITY
-        succ = np.asarray(info["is_success"], dtype=bool)
-        newly = a & succ & np.isnan(tts)
-        tts[newly] = np.asarray(info["time"], dtype=float)[newly]
-        prev_xy = xy.copy()
-        done = a & (np.asarray(term) | np.asarray(trunc))
-        for i in np.flatnonzero(done):
-            records.append(EpisodeRecord(
-                episode=first_episode + int(i),
-                seed=int(seeds[i]),
-                success=bool(succ[i]),
-                reached=bool(np.isfinite(tts[i])),
-                time_to_success=float(tts[i]),
-                final_position_error=float(info["position_error"][i]),
-                final_heading_error=float(info["heading_error"][i]),
-                steps=int(steps[i]),
-                failure=str(info["failure"][i]),
-                truncated=bool(trunc[i]),
-                path_length=float(path[i]),
-                control_effort=float(effort[i]),
-                low_visibility_fraction=float(lowvis[i] / max(steps[i], 1)),
-            ))
-            on_done()
-        active &= ~done
+    metrics = rollout.EpisodeMetrics()
+    rollout.run(policy, envs, seeds, [metrics], on_episode=on_done)
+    for r in metrics.records:
+        i = r.pop("env")
+        records.append(EpisodeRecord(episode=first_episode + i, seed=int(seeds[i]), **r))
 
 
 def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, episodes: int = 100, seed: int = 0,

@@ -60,7 +60,7 @@ class OraclePolicy(_ServoBase):
         object, so that the pose read is the one being stepped."""
         base = env.unwrapped
         kwargs.setdefault("action_space", getattr(env, "single_action_space", env.action_space))
-        kwargs.setdefault("dt", getattr(base, "dt", 0.1))
+        kwargs.setdefault("dt", float(base.config.dt))
         sim = getattr(base, "sim", None)
         if hasattr(base, "num_envs") and sim is not None and np.ndim(getattr(sim, "points", None)) == 3:
             # native vector env: per-env scenes (B, N, 3) and poses (B, 3), read live
