@@ -211,14 +211,10 @@ def available_agents(agents_dir: str | Path = AGENTS_DIR) -> list[str]:
 def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR) -> Any:
     """A policy with SB3's ``predict`` on the raw batched observation of ``batch``."""
     space = batch.single_action_space
-    if name == "analytic":
-        from vservo_gym.policies import AnalyticPolicy
+    if name in ("analytic", "pbvs"):
+        from vservo_gym.evaluation import make_policy as make_reference
 
-        return AnalyticPolicy(dt=batch.dt, action_space=space)
-    if name == "pbvs":
-        from vservo_gym.policies import PolarPBVSPolicy
-
-        return PolarPBVSPolicy(dt=batch.dt, action_space=space)
+        return make_reference(name, dt=batch.dt, action_space=space)
     if name == "oracle":
         from vservo_gym.policies import OraclePolicy
 

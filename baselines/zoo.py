@@ -158,38 +158,22 @@ def evaluate(
     signature on raw observations (an :class:`Agent`, a :mod:`vservo_gym.policies` policy)."""
     import gymnasium as gym
 
+    from vservo_gym.rollout import EpisodeMetrics, run
+
     kw = dict(getattr(agent, "env_kwargs", {}) or {}) if env_kwargs is None else dict(env_kwargs)
-    succ: list[bool] = []
-    pos: list[float] = []
-    head: list[float] = []
-    fail: list[str] = []
-    lengths: list[int] = []
-    start = 0
-    while start < n_episodes:
+    records: list[dict[str, Any]] = []
+    for start in range(0, n_episodes, n_envs):
         B = min(n_envs, n_episodes - start)
         envs = gym.make_vec("vservo/Parking-v0", num_envs=B, vectorization_mode="vector_entry_point", **kw)
-        obs, _ = envs.reset(seed=[seed + start + i for i in range(B)])
-        done = np.zeros(B, bool)
-        first = np.ones(B, bool)
-        steps = np.zeros(B, int)
-        final: list[dict[str, Any] | None] = [None] * B
-        while not done.all():
-            act, _ = agent.predict(obs, episode_start=first, deterministic=deterministic)
-            first[:] = False
-            obs, _, term, trunc, info = envs.step(act)
-            steps += ~done
-            for i in np.flatnonzero((term | trunc) & ~done):
-                final[i] = {k: info[k][i] for k in ("is_success", "position_error", "heading_error", "failure")}
-            done |= term | trunc
+        metrics = EpisodeMetrics()
+        run(agent, envs.unwrapped, [seed + start + i for i in range(B)], [metrics], deterministic=deterministic)
         envs.close()
-        for i, f in enumerate(final):
-            assert f is not None
-            succ.append(bool(f["is_success"]))
-            pos.append(float(f["position_error"]))
-            head.append(float(np.rad2deg(abs(f["heading_error"]))))
-            fail.append(str(f["failure"]))
-            lengths.append(int(steps[i]))
-        start += B
+        records += sorted(metrics.records, key=lambda r: r["env"])
+    succ = [r["success"] for r in records]
+    pos = [r["final_position_error"] for r in records]
+    head = [float(np.rad2deg(abs(r["final_heading_error"]))) for r in records]
+    fail = ["timeout" if r["truncated"] and r["failure"] == "none" and not r["success"] else r["failure"] for r in records]
+    lengths = [r["steps"] for r in records]
     names, counts = np.unique(fail, return_counts=True)
     return {
         "n_episodes": n_episodes,

@@ -77,16 +77,10 @@ def make_policy(name: str, env, seed: int | None = None):
         return (lambda: None), (lambda obs: space.sample())
     if name not in ("analytic", "oracle"):
         raise PolicyUnavailable(f"unknown policy {name!r}; choose from {POLICIES}")
-    mod = _policies_module(name)
-    cls_name = "AnalyticPolicy" if name == "analytic" else "OraclePolicy"
-    cls = getattr(mod, cls_name, None)
-    if cls is None:
-        raise PolicyUnavailable(f"--policy {name} needs vservo_gym.policies.{cls_name}, which does not exist")
-    dt = float(getattr(getattr(env.unwrapped, "config", None), "dt", 0.1))
-    if name == "analytic":
-        policy = cls(dt=dt, action_space=space)
-    else:
-        policy = cls.from_env(env, dt=dt)
+    _policies_module(name)  # a clear error where the policies cannot be imported
+    from .evaluation import make_policy as make_reference
+
+    policy = make_reference(name, env)
 
     def act(obs):
         return np.asarray(policy.predict(obs, deterministic=True)[0])

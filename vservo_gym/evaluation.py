@@ -186,22 +186,27 @@ def _jsonable(v: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- policies
-def make_policy(name: str, envs: Any) -> Any:
-    """A policy by name for ``envs`` (the native vector env or a single env):
+def make_policy(name: str, envs: Any = None, *, dt: float | None = None, action_space: Any = None) -> Any:
+    """The project's one factory of reference policies, by name, for ``envs`` (the native
+    vector env or a single env; ``dt`` and the action space are read from it):
     ``analytic`` (estimator + controller of the paper), ``oracle`` (same controller on the
     true state of each env, read from the simulator) or ``pbvs`` (polar-coordinate PBVS on
-    the estimate)."""
+    the estimate).  Without ``envs`` (another batch type), pass ``dt`` and
+    ``action_space``; ``oracle`` then needs its own pose source."""
     from . import policies
 
-    dt = float(envs.unwrapped.config.dt)
-    space = getattr(envs, "single_action_space", envs.action_space)
+    if envs is not None:
+        dt = float(envs.unwrapped.config.dt) if dt is None else dt
+        action_space = getattr(envs, "single_action_space", envs.action_space) if action_space is None else action_space
+    if dt is None or action_space is None:
+        raise ValueError("make_policy needs envs, or dt and action_space")
     if name == "analytic":
-        return policies.AnalyticPolicy(dt=dt, action_space=space)
+        return policies.AnalyticPolicy(dt=dt, action_space=action_space)
     if name == "pbvs":
-        return policies.PolarPBVSPolicy(dt=dt, action_space=space)
-    if name == "oracle":
-        return policies.OraclePolicy.from_env(envs, dt=dt, action_space=space)
-    raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}")
+        return policies.PolarPBVSPolicy(dt=dt, action_space=action_space)
+    if name == "oracle" and envs is not None:
+        return policies.OraclePolicy.from_env(envs, dt=dt, action_space=action_space)
+    raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}" + (" (oracle needs envs)" if name == "oracle" else ""))
 
 
 PolicyLike = Any  # a name in POLICIES, an object with SB3 predict, or a callable(envs) -> policy

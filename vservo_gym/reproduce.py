@@ -130,50 +130,61 @@ class Trace:
         }
 
 
+class _FigureTrace:
+    """Recorder (:mod:`vservo_gym.rollout`) of what the paper's figures show, env 0: poses,
+    pixels, field of view, applied commands and the controller's error ``e``."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+        self.cmds: list[np.ndarray] = []
+        self.errs: list[np.ndarray] = []
+        self.failure = "none"
+
+    def _pix(self, envs: Any, o: dict) -> np.ndarray:
+        uv = envs.sim.camera.to_pixels(np.asarray(o["features"][0], dtype=float))
+        uv[~np.asarray(o["visible"][0], dtype=bool)] = np.nan
+        return uv
+
+    def on_reset(self, envs: Any, obs: dict, info: dict) -> None:
+        self.desired_uv = envs.sim.camera.to_pixels(np.asarray(obs["desired"][0], dtype=float))
+        self.poses, self.uvs, self.fovs = [envs.sim.pose[0]], [self._pix(envs, obs)], [envs.sim.in_fov[0]]
+
+    def on_step(self, envs: Any, obs: dict, action, reward, terminated, truncated, info: dict, live) -> None:
+        e = getattr(self.policy, "last_errors", None)
+        self.errs.append(np.asarray(e, dtype=float).reshape(-1)[:3] if e is not None else np.full(3, np.nan))
+        self.poses.append(envs.sim.pose[0])
+        self.uvs.append(self._pix(envs, obs))
+        self.fovs.append(envs.sim.in_fov[0])
+        self.cmds.append(np.asarray(info["command"][0], dtype=float).copy())
+
+    def on_end(self, envs: Any, i: int, info: dict) -> None:
+        self.failure = str(info["failure"][i])
+
+
 def simulate(scene: str = "paper", policy: str = "analytic", noise_px: float = 0.3, seed: int = 0,
              steps: int = 1000, **env_kwargs: Any) -> Trace:
     """Run ``policy`` for ``steps`` frames (10 Hz: 1000 = 100 s) without stopping at success."""
     import gymnasium as gym
 
     import vservo_gym  # noqa: F401
+    from . import rollout
     from .camera import normalize, points_in_camera
 
-    env = gym.make("vservo/Parking-v0", scene=scene, noise_px=noise_px, terminate_on_success=False,
-                   max_episode_steps=steps, **env_kwargs)
-    base = env.unwrapped
+    env = gym.make_vec("vservo/Parking-v0", num_envs=1, scene=scene, noise_px=noise_px, terminate_on_success=False,
+                       max_episode_steps=steps, **env_kwargs).unwrapped
     pol = make_policy(policy, env)
-    obs, info = env.reset(seed=seed)
-    pol.reset()
-    sim = base.sim
-    cam = sim.camera
-    def pix(o: dict) -> np.ndarray:
-        uv = cam.to_pixels(np.asarray(o["features"], dtype=float))
-        uv[~np.asarray(o["visible"], dtype=bool)] = np.nan
-        return uv
-
-    desired_uv = cam.to_pixels(np.asarray(obs["desired"], dtype=float))
-    poses, uvs, fovs, cmds, errs = [base.pose], [pix(obs)], [sim.in_fov[0].copy()], [], []
-    failure = "none"
-    for _ in range(steps):
-        action, _ = pol.predict(obs, deterministic=True)
-        e = getattr(pol, "last_errors", None)
-        errs.append(np.asarray(e, dtype=float).reshape(-1)[:3] if e is not None else np.full(3, np.nan))
-        obs, _, term, trunc, info = env.step(action)
-        poses.append(base.pose)
-        uvs.append(pix(obs))
-        fovs.append(sim.in_fov[0].copy())
-        cmds.append(sim.command[0].copy())
-        if term or trunc:
-            failure = info["failure"]
-            break
+    rec = _FigureTrace(pol)
+    rollout.run(pol, env, [seed], [rec])
+    base, cam = env.sim, env.sim.camera
+    poses, uvs, fovs, cmds, errs, failure, desired_uv = rec.poses, rec.uvs, rec.fovs, rec.cmds, rec.errs, rec.failure, rec.desired_uv
     pose = np.array(poses)
-    pts = np.asarray(base.scene_points, dtype=float).copy()
+    pts = base.points[0]
     m, _ = normalize(points_in_camera(np.broadcast_to(pts, (len(pose),) + pts.shape), pose))
     T = len(pose)
     env.close()
     return Trace(scene=scene if isinstance(scene, str) else scene.name, policy=policy, seed=seed,
-                 noise_px=noise_px, dt=float(base.config.dt), camera=cam, points=pts,
-                 time=np.arange(T) * float(base.config.dt), pose=pose, uv=np.array(uvs),
+                 noise_px=noise_px, dt=float(env.config.dt), camera=cam, points=pts,
+                 time=np.arange(T) * float(env.config.dt), pose=pose, uv=np.array(uvs),
                  uv_true=cam.to_pixels(m), in_fov=np.array(fovs), desired_uv=desired_uv,
                  command=np.array(cmds), errors=np.array(errs), failure=failure)
 
