@@ -14,7 +14,7 @@ features - desired    2N       masked by ``visible`` (0 where not visible)
 log-scaled error      2N       optional (``obs_log_diff: s``): sign(e) log(1 + |e| / s), e the row above
 command (optional)    2        the last command ``(v / v_max, w / w_max)`` as the robot applied
                                it: the agent's own action passed through the known speed and
-                               acceleration limits (:func:`vservo_gym.kinematics.limit_command`)
+                               acceleration limits (:func:`vservo_gym.sim.kinematics.limit_command`)
 ====================  =======  ==============================================================
 
 Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
@@ -30,7 +30,7 @@ import numpy as np
 from gymnasium import spaces
 
 import vservo_gym  # noqa: F401  (registers the envs)
-from vservo_gym.kinematics import RobotLimits, limit_command
+from vservo_gym.sim.kinematics import RobotLimits, limit_command
 from vservo_gym.sim import ParkingConfig
 
 __all__ = [

@@ -212,7 +212,7 @@ def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR
     """A policy with SB3's ``predict`` on the raw batched observation of ``batch``."""
     space = batch.single_action_space
     if name in ("analytic", "pbvs"):
-        from vservo_gym.evaluation import make_policy as make_reference
+        from vservo_gym.tools.evaluation import make_policy as make_reference
 
         return make_reference(name, dt=batch.dt, action_space=space)
     if name == "oracle":

@@ -42,8 +42,8 @@ import numpy as np
 
 import gymnasium as gym
 import vservo_gym  # noqa: F401
-from vservo_gym.atomic import write_bytes
-from vservo_gym.rollout import Recorder, run
+from vservo_gym.tools.atomic import write_bytes
+from vservo_gym.tools.rollout import Recorder, run
 
 from baselines.common import CommandTracker, ObsSpec
 

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from baselines.compare import BUILTIN_POLICIES, METRICS
-from vservo_gym.atomic import save_figure, write_text
+from vservo_gym.tools.atomic import save_figure, write_text
 
 __all__ = ["CSV_COLUMNS", "write_all", "rows_to_csv", "read_csv", "markdown_summary", "findings",
            "plot_success", "plot_trajectories", "build_notebook", "main"]

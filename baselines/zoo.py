@@ -158,7 +158,7 @@ def evaluate(
     signature on raw observations (an :class:`Agent`, a :mod:`vservo_gym.policies` policy)."""
     import gymnasium as gym
 
-    from vservo_gym.rollout import EpisodeMetrics, run
+    from vservo_gym.tools.rollout import EpisodeMetrics, run
 
     kw = dict(getattr(agent, "env_kwargs", {}) or {}) if env_kwargs is None else dict(env_kwargs)
     records: list[dict[str, Any]] = []

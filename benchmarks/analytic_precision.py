@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from vservo_gym.policies import run_precision_batch
+from vservo_gym.tools.precision import run_precision_batch
 
 
 def main(argv: list[str] | None = None) -> dict:

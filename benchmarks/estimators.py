@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from vservo_gym.camera import CameraIntrinsics, normalize, points_in_camera  # noqa: E402
-from vservo_gym.crlb import heading_crlb_batch  # noqa: E402
-from vservo_gym.estimation import estimate_motion, estimate_motion_batch  # noqa: E402
-from vservo_gym.estimators_cv import (estimate_essential, estimate_homography,  # noqa: E402
+from vservo_gym.vision.camera import CameraIntrinsics, normalize, points_in_camera  # noqa: E402
+from vservo_gym.vision.crlb import heading_crlb_batch  # noqa: E402
+from vservo_gym.vision.estimation import estimate_motion, estimate_motion_batch  # noqa: E402
+from vservo_gym.vision.estimators_cv import (estimate_essential, estimate_homography,  # noqa: E402
                                       estimate_planar_essential)
 
 CAM = CameraIntrinsics(fu=700.0, fv=700.0, u0=340.0, v0=210.0, width=680, height=420)
@@ -140,13 +140,13 @@ def main(argv=None) -> None:
 
 
 def rotation_check(seeds=(0, 1, 2)) -> None:
-    """The paper's rotation experiment (Fig. 5, :func:`vservo_gym.reproduce.rotation_experiment`:
+    """The paper's rotation experiment (Fig. 5, :func:`vservo_gym.tools.reproduce.rotation_experiment`:
     4 points 1.35-1.7 m ahead, 10 deg pan at 0.25 Hz, 0.3 px, f = 800) with and without the
     planar/rotation model selection; target: <= 0.3 deg at every frame."""
     from unittest import mock
 
-    import vservo_gym.estimation as est
-    from vservo_gym.reproduce import rotation_experiment
+    import vservo_gym.vision.estimation as est
+    from vservo_gym.tools.reproduce import rotation_experiment
     print("\nrotation experiment (Fig. 5), heading error deg over 401 frames:")
     print("| model selection | seed | max | median | frames <= 0.3 deg |")
     print("|---|---|---|---|---|")
@@ -167,13 +167,13 @@ TARGET_SINGLE_US, TARGET_BATCH_US = 100.0, 5.0
 
 
 def load_reference(commit: str = REFERENCE_COMMIT):
-    """The previous ``vservo_gym.estimation`` as a module (from git), or None."""
+    """The previous ``vservo_gym.vision.estimation`` as a module (from git), or None."""
     import importlib.util
     import subprocess
     import tempfile
     root = Path(__file__).resolve().parents[1]
     try:
-        src = subprocess.run(["git", "show", f"{commit}:vservo_gym/estimation.py"], cwd=root,
+        src = subprocess.run(["git", "show", f"{commit}:vservo_gym/vision/estimation.py"], cwd=root,
                              capture_output=True, text=True, check=True, timeout=30).stdout
     except (OSError, subprocess.SubprocessError):
         return None

@@ -1,6 +1,6 @@
 """Generate ``notebooks/01_paper_reproduction.ipynb`` (run: ``python notebooks/make_01.py``).
 
-The notebook calls :func:`vservo_gym.reproduce.reproduce`; with ``VSERVO_NOTEBOOK_SMALL=1``
+The notebook calls :func:`vservo_gym.tools.reproduce.reproduce`; with ``VSERVO_NOTEBOOK_SMALL=1``
 it uses 5 noise seeds (the tests run it so); ``VSERVO_NOTEBOOK_OUT`` sets the output folder.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ def cells() -> list:
     return [
         md("# Reproducing Zhang, Fang, Liu (T-RO 2011), Section VI\n\n"
            "*Motion-Estimation-Based Visual Servoing of Nonholonomic Mobile Robots.*  This notebook runs "
-           "`vservo_gym.reproduce` and shows each figure next to what the paper reports.\n\n"
+           "`vservo_gym.tools.reproduce` and shows each figure next to what the paper reports.\n\n"
            "**Sign errata** (`shared/notes/conventions.md`): frames are x forward, y left, **z up**. The "
            "estimator's angle of Eq. (7) is `theta = -h` (minus the heading), so the controller is fed "
            "`e0 = -theta_hat = h`, not `e0 = theta` as printed in (43).  The printed gains (67) are not "
@@ -29,7 +29,7 @@ def cells() -> list:
            "Set `VSERVO_NOTEBOOK_SMALL=1` for a fast run (5 noise seeds instead of 100)."),
         code("import os\n"
              "from IPython.display import Image, Markdown, display\n"
-             "from vservo_gym.reproduce import reproduce\n\n"
+             "from vservo_gym.tools.reproduce import reproduce\n\n"
              "SMALL = os.environ.get('VSERVO_NOTEBOOK_SMALL', '0') == '1'\n"
              "OUT = os.environ.get('VSERVO_NOTEBOOK_OUT', 'outputs/paper_notebook')\n"
              "res = reproduce(OUT, seeds=5 if SMALL else 100, progress=not SMALL)\n"

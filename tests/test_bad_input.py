@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import vservo_gym  # noqa: F401
-from vservo_gym.scenes import Scene, make_scene
+from vservo_gym.sim.scenes import Scene, make_scene
 
 
 @pytest.mark.parametrize(

@@ -17,7 +17,7 @@ from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
 
 import vservo_gym  # noqa: E402,F401
 from baselines.common import EVAL_SEED, DomainRandomization, ObsSpec, SB3VecEnv, make_vec_env  # noqa: E402
-from vservo_gym.scenes import RandomSceneSpec  # noqa: E402
+from vservo_gym.sim.scenes import RandomSceneSpec  # noqa: E402
 
 SHORT = {"scene": "random", "max_episode_steps": 40}
 

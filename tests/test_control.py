@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vservo_gym.camera import normalize, points_in_camera, rot_z
+from vservo_gym.vision.camera import normalize, points_in_camera, rot_z
 from vservo_gym.control import (
     PAPER_GAINS,
     Gains,
@@ -16,7 +16,7 @@ from vservo_gym.control import (
     servo_command,
     servo_errors,
 )
-from vservo_gym.kinematics import integrate_arc
+from vservo_gym.sim.kinematics import integrate_arc
 
 START = np.array([-3.8, -0.5, 0.0])  # Eq. (66)
 BELOW = np.array([[2.0, 0.3, -0.3], [2.5, -0.2, -0.4], [3.0, 0.1, -0.25]])

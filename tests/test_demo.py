@@ -1,4 +1,4 @@
-"""Tests of the ``vservo-gym demo`` command (vservo_gym.demo.main)."""
+"""Tests of the ``vservo-gym demo`` command (vservo_gym.tools.demo.main)."""
 from __future__ import annotations
 
 import json
@@ -8,7 +8,7 @@ import cv2
 import pytest
 
 gym = pytest.importorskip("gymnasium")
-demo = pytest.importorskip("vservo_gym.demo")
+demo = pytest.importorskip("vservo_gym.tools.demo")
 
 
 def _expected_shape():

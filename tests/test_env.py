@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import vservo_gym  # noqa: F401  (registers the envs)
-from vservo_gym.camera import normalize, points_in_camera
+from vservo_gym.vision.camera import normalize, points_in_camera
 from vservo_gym.envs import ParkingEnv, ParkingGoalEnv
-from vservo_gym.scenes import make_scene
+from vservo_gym.sim.scenes import make_scene
 
 
 def rollout(env, seed, n=60, action_seed=0):

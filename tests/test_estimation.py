@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from vservo_gym.camera import normalize, points_in_camera
-from vservo_gym.crlb import heading_crlb, pixel_jacobian
-from vservo_gym.estimation import (STATUS_NAMES, closed_form_motion, estimate_motion,
+from vservo_gym.vision.camera import normalize, points_in_camera
+from vservo_gym.vision.crlb import heading_crlb, pixel_jacobian
+from vservo_gym.vision.estimation import (STATUS_NAMES, closed_form_motion, estimate_motion,
                                    estimate_motion_batch, pair_coefficients, predict_image,
                                    two_point_roots)
 
@@ -273,7 +273,7 @@ def test_pure_rotation_with_noise_model_selection():
     """Pure rotation, 4 points 1.35-1.7 m ahead, 0.3 px at f = 800 (the paper's Fig. 5 set-up):
     the rotation model is chosen and the heading error stays below 0.3 deg on every frame
     (the planar model alone: ~1-2 deg on some frames); scalar and batched paths agree."""
-    from vservo_gym.estimation import MODEL_NAMES, EstimatorOptions
+    from vservo_gym.vision.estimation import MODEL_NAMES, EstimatorOptions
     P = np.array([[1.50, 0.30, -0.18], [1.70, -0.30, -0.32], [1.35, -0.05, 0.20], [1.60, 0.12, -0.26]])
     rng = np.random.default_rng(31)
     worst, worst_planar = 0.0, 0.0
@@ -296,7 +296,7 @@ def test_pure_rotation_with_noise_model_selection():
 def test_model_selection_not_under_clear_translation():
     """A clear translation (general poses of the benchmark, or 7 cm sideways of the pure
     rotation above) keeps the planar model: the answers are those without the selection."""
-    from vservo_gym.estimation import EstimatorOptions
+    from vservo_gym.vision.estimation import EstimatorOptions
     off = EstimatorOptions(model_selection=False)
     rng = np.random.default_rng(32)
     for N in (3, 4, 8):

@@ -1,8 +1,8 @@
 """Comparison estimators: exact on noise-free data where not degenerate."""
 import numpy as np
 
-from vservo_gym.camera import normalize, points_in_camera
-from vservo_gym.estimators_cv import estimate_essential, estimate_homography, estimate_planar_essential
+from vservo_gym.vision.camera import normalize, points_in_camera
+from vservo_gym.vision.estimators_cv import estimate_essential, estimate_homography, estimate_planar_essential
 
 
 def _run(f, make_points, n_trials=40, tol=1e-6):

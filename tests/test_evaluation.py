@@ -7,8 +7,8 @@ from dataclasses import astuple
 import numpy as np
 import pytest
 
-from vservo_gym import cli
-from vservo_gym.evaluation import EvaluationResult, evaluate
+from vservo_gym.tools import cli
+from vservo_gym.tools.evaluation import EvaluationResult, evaluate
 
 KW = {"scene": "paper", "noise_px": 0.3, "dropout": 0.1, "terminate_on_success": True}
 

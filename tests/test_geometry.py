@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from vservo_gym.camera import CameraIntrinsics, in_field_of_view, normalize, points_in_camera, rot_z
-from vservo_gym.kinematics import RobotLimits, integrate_arc, limit_command
+from vservo_gym.vision.camera import CameraIntrinsics, in_field_of_view, normalize, points_in_camera, rot_z
+from vservo_gym.sim.kinematics import RobotLimits, integrate_arc, limit_command
 
 CAM = CameraIntrinsics(fu=700.0, fv=650.0, u0=340.0, v0=210.0, width=680, height=420)
 

@@ -117,7 +117,8 @@ def test_runs_on_the_vector_env():
 
 
 # ----------------------------------------------------------------- Remark 3 mechanisms
-from vservo_gym.policies import refine_known_structure, run_precision_batch  # noqa: E402
+from vservo_gym.policies import refine_known_structure  # noqa: E402
+from vservo_gym.tools.precision import run_precision_batch  # noqa: E402
 
 
 def test_plain_law_matches_paper_without_noise():
@@ -134,7 +135,7 @@ def test_plain_law_matches_paper_without_noise():
 
 def test_motion_error_equals_image_error_noise_free():
     """Mechanism 1: rho - R(-theta) rho* = (t_y, t_x)/z_i* with t = T/X_i* (exact)."""
-    from vservo_gym.camera import normalize, points_in_camera, rot_z
+    from vservo_gym.vision.camera import normalize, points_in_camera, rot_z
     from vservo_gym.control import rho_from_image, servo_errors
 
     P = np.array([[2.0, 0.55, -0.30], [2.6, -0.25, -0.40], [3.0, 0.20, -0.22]])
@@ -151,7 +152,7 @@ def test_motion_error_equals_image_error_noise_free():
 
 
 def test_refine_known_structure_recovers_motion():
-    from vservo_gym.estimation import predict_image
+    from vservo_gym.vision.estimation import predict_image
 
     rng = np.random.default_rng(1)
     B = 6
@@ -171,7 +172,7 @@ def test_refine_known_structure_recovers_motion():
 
 def test_estimator_called_once_per_step_for_all_envs():
     calls = []
-    from vservo_gym import estimation
+    from vservo_gym.vision import estimation
 
     def est(m, ms, vis, prev):
         calls.append(m.shape)
@@ -301,7 +302,7 @@ def test_docking_switches_amplification_off_and_restart_resets_clock():
 
 
 def test_refine_known_structure_survives_singular_rows():
-    from vservo_gym.servo_base import _solve_batched, refine_known_structure
+    from vservo_gym.policies.base import _solve_batched, refine_known_structure
 
     H = np.stack([np.eye(3) * 2.0, np.zeros((3, 3)), np.full((3, 3), np.nan)])
     x = _solve_batched(H, np.ones((3, 3)))
@@ -310,7 +311,7 @@ def test_refine_known_structure_survives_singular_rows():
     # a batch where one env has its depth ratios all zero (singular normal equations)
     ms = np.array([[[0.1, -0.15], [-0.1, -0.2], [0.05, -0.08]]] * 2)
     k = np.array([[1.0, 0.8, 0.7], [0.0, 0.0, 0.0]])
-    from vservo_gym.estimation import predict_image
+    from vservo_gym.vision.estimation import predict_image
     m = predict_image(np.array([0.2, 0.2]), np.array([[0.3, -0.1], [0.3, -0.1]]), k, ms)
     th, t = refine_known_structure(m, ms, np.ones((2, 3), bool), k, np.array([0.15, 0.15]), np.array([[0.2, 0.0]] * 2))
     assert np.isfinite(th).all() and np.isfinite(t).all()

@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from vservo_gym.camera import CameraIntrinsics, normalize, points_in_camera
+from vservo_gym.vision.camera import CameraIntrinsics, normalize, points_in_camera
 from vservo_gym.envs.rendering import (
     MAP_W,
     PALETTE,

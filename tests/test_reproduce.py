@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from vservo_gym import cli
-from vservo_gym.reproduce import ROTATION_TARGET_DEG, rotation_experiment, simulate
+from vservo_gym.tools import cli
+from vservo_gym.tools.reproduce import ROTATION_TARGET_DEG, rotation_experiment, simulate
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 FIGS = ["fig2_trajectory.png", "fig3_image.png", "fig8_errors.png", "fig9_controls.png", "stats_final_errors.png",

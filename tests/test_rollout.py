@@ -1,10 +1,10 @@
-"""The one rollout runner (vservo_gym.rollout) and the regressions it fixed."""
+"""The one rollout runner (vservo_gym.tools.rollout) and the regressions it fixed."""
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import vservo_gym  # noqa: F401
-from vservo_gym import rollout
+from vservo_gym.tools import rollout
 from vservo_gym.policies import AnalyticPolicy, OraclePolicy
 
 RANDOM = dict(scene="random", n_features=4, noise_px=0.3)
@@ -81,13 +81,13 @@ def test_oracle_and_precision_use_the_env_dt(vector):
     kw = dict(scene="paper", dt=0.05)
     env = gym.make_vec("vservo/Parking-v0", num_envs=2, **kw) if vector else gym.make("vservo/Parking-v0", **kw)
     assert OraclePolicy.from_env(env).dt == 0.05
-    from vservo_gym.evaluation import make_policy
+    from vservo_gym.tools.evaluation import make_policy
 
     assert make_policy("analytic", env).dt == 0.05
 
 
 def test_precision_study_clock_follows_dt():
-    from vservo_gym.precision import run_precision_batch
+    from vservo_gym.tools.precision import run_precision_batch
 
     out = run_precision_batch(n=2, steps=30, noise_px=0.0, dt=0.05, pos_tol=10.0, head_tol_deg=90.0)
     np.testing.assert_allclose(out["converged_time"], 0.05)  # inside the loose tolerances from the first step

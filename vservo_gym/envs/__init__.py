@@ -1,5 +1,5 @@
 """Gymnasium environments: :class:`ParkingEnv`, :class:`ParkingGoalEnv` and the batched
 :class:`ParkingVectorEnv`."""
-from .parking import ParkingEnv, ParkingGoalEnv
+from vservo_gym.envs.parking import ParkingEnv, ParkingGoalEnv
 
 __all__ = ["ParkingEnv", "ParkingGoalEnv"]

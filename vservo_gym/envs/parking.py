@@ -8,9 +8,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .. import kernel as K
-from ..reward import goal_reward
-from ..sim import FAILURE_NAMES, ParkingConfig, ParkingSim
+from vservo_gym.sim import kernel as K
+from vservo_gym.sim.reward import goal_reward
+from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 
 __all__ = ["ParkingEnv", "ParkingGoalEnv", "make_spaces"]
 
@@ -92,7 +92,7 @@ class ParkingEnv(gym.Env):
     ## Arguments
     ``gym.make("vservo/Parking-v0", scene="paper", noise_px=0.3, dropout=0.0, ...)``; every
     field of :class:`vservo_gym.sim.ParkingConfig` is a keyword: ``scene`` (name or
-    :class:`~vservo_gym.scenes.Scene`), ``n_features`` and ``random_spec`` (``random``
+    :class:`~vservo_gym.sim.scenes.Scene`), ``n_features`` and ``random_spec`` (``random``
     scene), ``camera`` (override the scene's intrinsics), ``noise_px``,
     ``desired_noise_px`` (noise of the desired image; ``None`` = ``noise_px``), ``dropout``,
     ``latency_steps``, ``dt`` (0.1 s), ``v_max``/``w_max``/``a_v_max``/``a_w_max``,
@@ -185,7 +185,7 @@ class ParkingEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array' to gym.make")
             return None
-        from .rendering import render_frame
+        from vservo_gym.envs.rendering import render_frame
 
         s = self.sim
         pos, head = s.errors()

@@ -27,7 +27,7 @@ snapped to a coarse grid so it changes rarely.
 Example::
 
     >>> import numpy as np
-    >>> from vservo_gym.camera import CameraIntrinsics
+    >>> from vservo_gym.vision.camera import CameraIntrinsics
     >>> cam = CameraIntrinsics(fu=700., fv=700., u0=340., v0=210., width=680, height=420)
     >>> pts = np.array([[2.0, 0.3, -0.4], [2.5, -0.2, -0.3]])
     >>> img = render_frame(cam, pts, np.array([-1.0, 0.2, 0.1]), np.zeros((0, 2)),
@@ -43,7 +43,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from vservo_gym.camera import CameraIntrinsics
+from vservo_gym.vision.camera import CameraIntrinsics
 
 __all__ = [
     "PANEL_H",

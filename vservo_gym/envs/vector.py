@@ -8,9 +8,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .. import MAX_EPISODE_STEPS
-from ..sim import FAILURE_NAMES, ParkingConfig, ParkingSim
-from .parking import make_spaces
+from vservo_gym import MAX_EPISODE_STEPS
+from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
+from vservo_gym.envs.parking import make_spaces
 
 __all__ = ["ParkingVectorEnv"]
 
@@ -21,7 +21,7 @@ class ParkingVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~vservo_gym.envs.parking.ParkingEnv` in one
     :class:`~vservo_gym.sim.ParkingSim`.
 
-    * The single env's compiled kernel (:mod:`vservo_gym.kernel`), looped over the envs
+    * The single env's compiled kernel (:mod:`vservo_gym.sim.kernel`), looped over the envs
       (on all cores from 64 envs); observations are the single env's stacked on a leading
       axis; ``infos`` hold the single env's keys as arrays, with ``_key`` masks.
     * Autoreset as Gymnasium 1.x's default (``AutoresetMode.NEXT_STEP``): the step after an
@@ -144,7 +144,7 @@ class ParkingVectorEnv(VectorEnv):
         """One ``rgb_array`` frame per env (camera image and map, without trails)."""
         if self.render_mode != "rgb_array":
             return None
-        from .rendering import render_frame
+        from vservo_gym.envs.rendering import render_frame
 
         s, points, all_visible = self.sim, self.sim.points, np.ones(self.sim.N, bool)
         return tuple(

@@ -16,7 +16,7 @@
 
 Example::
 
-    >>> from vservo_gym.reward import potential, step_reward
+    >>> from vservo_gym.sim.reward import potential, step_reward
     >>> phi0, phi1 = potential(1.0, 0.2, 0.5), potential(0.9, 0.2, 0.5)
     >>> round(step_reward(phi0, phi1, 0.0, 1.0, False, False, 0.1, True, 0.05, 0.5, 10.0, 10.0), 6)
     0.1

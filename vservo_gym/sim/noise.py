@@ -15,7 +15,7 @@ The functions are numba ``@njit`` and callable from Python as well.
 Example::
 
     >>> import numpy as np
-    >>> from vservo_gym.noise import hash_base, uniform64
+    >>> from vservo_gym.sim.noise import hash_base, uniform64
     >>> base = hash_base(np.uint64(1), np.uint64(2), np.uint64(0))
     >>> u = [uniform64(base, j) for j in range(4)]
     >>> all(0.0 < x < 1.0 for x in u), u == [uniform64(base, j) for j in range(4)]

@@ -3,7 +3,7 @@
 The robot base (midpoint of the wheel axis) is a unicycle driven by the forward speed
 ``v`` (m/s) and the yaw rate ``w`` (rad/s).  The camera sits ``offset`` metres ahead of the
 base along the heading (the paper assumes ``offset = 0``; ViSP's Pioneer has 0.13 m).
-Poses are those of the **camera** in ``F*`` (see :mod:`vservo_gym.camera`).
+Poses are those of the **camera** in ``F*`` (see :mod:`vservo_gym.vision.camera`).
 
 For constant ``(v, w)`` over a step the base moves on an exact circular arc: its chord has
 length ``v dt sinc(w dt / 2)`` and points along ``h + w dt / 2``; no Euler error.
@@ -11,7 +11,7 @@ length ``v dt sinc(w dt / 2)`` and points along ``h + w dt / 2``; no Euler error
 Example::
 
     >>> import numpy as np
-    >>> from vservo_gym.kinematics import integrate_arc
+    >>> from vservo_gym.sim.kinematics import integrate_arc
     >>> integrate_arc(np.array([0.0, 0.0, 0.0]), v=1.0, w=np.pi / 2, dt=1.0).round(4).tolist()
     [0.6366, 0.6366, 1.5708]
 """

@@ -1,16 +1,18 @@
-"""Reference policies with Stable-Baselines3's ``predict`` signature.
+"""The paper's method as a policy: :class:`AnalyticPolicy` (see :mod:`vservo_gym.policies`).
+
+Reference policies with Stable-Baselines3's ``predict`` signature.
 
 * :class:`AnalyticPolicy` -- the paper's method: motion estimation (Section III, from
-  :mod:`vservo_gym.estimation`) + the error system and controller of Sections IV-V
+  :mod:`vservo_gym.vision.estimation`) + the error system and controller of Sections IV-V
   (:mod:`vservo_gym.control`).
 * :class:`OraclePolicy` -- the same controller fed with the *true* heading and the
-  noise-free image of the true scene (an upper reference that cheats); in :mod:`vservo_gym.pbvs`.
+  noise-free image of the true scene (an upper reference that cheats); in :mod:`vservo_gym.policies.pbvs`.
 * :class:`PolarPBVSPolicy` -- classical position-based servoing in polar coordinates
-  (Aicardi et al., 1995) on the estimated pose; in :mod:`vservo_gym.pbvs`.
+  (Aicardi et al., 1995) on the estimated pose; in :mod:`vservo_gym.policies.pbvs`.
 
 Module layout: shared bookkeeping, the estimator adapter, :func:`select_point` and
-:func:`refine_known_structure` live in :mod:`vservo_gym.servo_base`; the precision study
-:func:`run_precision_batch` in :mod:`vservo_gym.precision`.  All are re-exported here.
+:func:`refine_known_structure` live in :mod:`vservo_gym.policies.base`; the package
+:mod:`vservo_gym.policies` exports them all.
 
 All take the environment's observation dict (``features`` ``(N, 2)`` or ``(B, N, 2)``,
 ``visible``, ``desired``) and return ``(action, state)`` with ``action`` ``(2,)`` or ``(B, 2)``
@@ -40,11 +42,10 @@ import numpy as np
 
 from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_image, rho_from_motion, servo_command, \
     servo_errors
-from vservo_gym.servo_base import (BatchEstimate, _default_estimator, _ServoBase, refine_known_structure,  # noqa: F401
+from vservo_gym.policies.base import (BatchEstimate, _default_estimator, _ServoBase, refine_known_structure,  # noqa: F401
                                    select_point)
 
-__all__ = ["AnalyticPolicy", "OraclePolicy", "PolarPBVSPolicy", "BatchEstimate", "select_point",
-           "refine_known_structure", "polar_command", "run_precision_batch"]
+__all__ = ["AnalyticPolicy"]
 
 
 class AnalyticPolicy(_ServoBase):
@@ -54,7 +55,7 @@ class AnalyticPolicy(_ServoBase):
     (:func:`select_point`); the gain signs follow ``sign(Z_i) = sign(z_i)`` of that image
     (:func:`gains_for_sign`, or the given ``gains`` after :func:`check_gains` -- a
     ``ValueError`` at episode start if they are inconsistent).  Each step the estimator
-    (:func:`vservo_gym.estimation.estimate_motion_batch`) is called **once for all envs**;
+    (:func:`vservo_gym.vision.estimation.estimate_motion_batch`) is called **once for all envs**;
     ``e0 = -theta_hat`` (sign erratum, :mod:`vservo_gym.control`) and the controller is the
     paper's (49), (52), (57) with the gain magnitudes of (67).
 
@@ -90,7 +91,7 @@ class AnalyticPolicy(_ServoBase):
        In the image-error mode (``error_from_motion=False``) ``rho_gain`` filters ``rho``
        instead (rotation part predicted).
     4. ``accel_limits`` (default ``(0.5 m/s^2, 100 deg/s^2)``, the env's
-       :class:`~vservo_gym.kinematics.RobotLimits`): the command is rate limited as the robot
+       :class:`~vservo_gym.sim.kinematics.RobotLimits`): the command is rate limited as the robot
        does, so the filters predict with the velocity actually applied (with the env's limits
        the robot otherwise coasts for several frames after the stop, and the online scale
        ``1/X_i*`` is biased by commands the robot never executed).  ``None``: off.
@@ -483,7 +484,3 @@ class AnalyticPolicy(_ServoBase):
         self.u_prev = u
         return self._finish(u, single, state)
 
-
-# re-exports (after AnalyticPolicy: vservo_gym.precision imports it lazily)
-from vservo_gym.pbvs import OraclePolicy, PolarPBVSPolicy, polar_command  # noqa: E402
-from vservo_gym.precision import run_precision_batch  # noqa: E402

@@ -28,7 +28,7 @@ gains (67) are replaced by the sign-consistent ones of :func:`vservo_gym.control
 
 Library use (the notebook does this)::
 
-    from vservo_gym.reproduce import reproduce
+    from vservo_gym.tools.reproduce import reproduce
     results = reproduce("outputs/paper", seeds=100)
 """
 from __future__ import annotations
@@ -44,8 +44,8 @@ from typing import Any
 
 import numpy as np
 
-from .evaluation import _jsonable, atomic_write_text, evaluate, make_policy
-from .reproduce_figures import (HEADING_TARGET_DEG, POSITION_TARGET_M, ROTATION_TARGET_DEG, fig_controls, fig_errors,
+from vservo_gym.tools.evaluation import _jsonable, atomic_write_text, evaluate, make_policy
+from vservo_gym.tools.reproduce_figures import (HEADING_TARGET_DEG, POSITION_TARGET_M, ROTATION_TARGET_DEG, fig_controls, fig_errors,
                                 fig_image, fig_rotation, fig_stats, fig_trajectory, fig_u)
 
 __all__ = [
@@ -131,7 +131,7 @@ class Trace:
 
 
 class _FigureTrace:
-    """Recorder (:mod:`vservo_gym.rollout`) of what the paper's figures show, env 0: poses,
+    """Recorder (:mod:`vservo_gym.tools.rollout`) of what the paper's figures show, env 0: poses,
     pixels, field of view, applied commands and the controller's error ``e``."""
 
     def __init__(self, policy: Any) -> None:
@@ -167,8 +167,8 @@ def simulate(scene: str = "paper", policy: str = "analytic", noise_px: float = 0
     import gymnasium as gym
 
     import vservo_gym  # noqa: F401
-    from . import rollout
-    from .camera import normalize, points_in_camera
+    from vservo_gym.tools import rollout
+    from vservo_gym.vision.camera import normalize, points_in_camera
 
     env = gym.make_vec("vservo/Parking-v0", num_envs=1, scene=scene, noise_px=noise_px, terminate_on_success=False,
                        max_episode_steps=steps, **env_kwargs).unwrapped
@@ -195,13 +195,13 @@ def rotation_experiment(seed: int = 0, noise_px: float = 0.3, amplitude_deg: flo
                         camera: Any = None) -> dict[str, Any]:
     """Fig. 5: the robot stands still, the camera pans ``amplitude * sin(2 pi f t)`` about
     its vertical axis; the desired image is the (noisy) image at zero pan.  Each frame is
-    estimated with :func:`vservo_gym.estimation.estimate_motion_batch` (closed form + LM)
+    estimated with :func:`vservo_gym.vision.estimation.estimate_motion_batch` (closed form + LM)
     with motion continuity (``prev_theta`` = the previous frame's estimate).  The true
     ``theta`` of Eq. (7) is minus the pan angle.  Noise: ``numpy.random.default_rng(seed)``.
     """
-    from .camera import in_field_of_view, normalize, points_in_camera
-    from .estimation import estimate_motion_batch
-    from .scenes import EXPERIMENT_CAMERA
+    from vservo_gym.vision.camera import in_field_of_view, normalize, points_in_camera
+    from vservo_gym.vision.estimation import estimate_motion_batch
+    from vservo_gym.sim.scenes import EXPERIMENT_CAMERA
 
     cam = camera or EXPERIMENT_CAMERA
     P0 = np.asarray(ROTATION_TARGET if points is None else points, dtype=float)
@@ -390,7 +390,7 @@ def reproduce(out: str = "outputs/paper", seeds: int = 100, quick: bool = False,
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .evaluation import _positive_int
+    from vservo_gym.tools.evaluation import _positive_int
 
     ap = argparse.ArgumentParser(prog="vservo-gym reproduce",
                                  description="Reproduce the figures and numbers of Section VI of the paper.")

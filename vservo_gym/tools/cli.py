@@ -8,9 +8,9 @@ import importlib
 import sys
 
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("vservo_gym.demo", "roll out a policy and write camera/map frames (PNG) or a video"),
-    "evaluate": ("vservo_gym.evaluation", "evaluate a policy over many seeded episodes"),
-    "reproduce": ("vservo_gym.reproduce", "reproduce the paper's figures and a markdown summary"),
+    "demo": ("vservo_gym.tools.demo", "roll out a policy and write camera/map frames (PNG) or a video"),
+    "evaluate": ("vservo_gym.tools.evaluation", "evaluate a policy over many seeded episodes"),
+    "reproduce": ("vservo_gym.tools.reproduce", "reproduce the paper's figures and a markdown summary"),
 }
 
 

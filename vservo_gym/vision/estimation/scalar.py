@@ -1,9 +1,9 @@
-"""The scalar (Python floats) path of :mod:`vservo_gym.estimation`, for one problem."""
+"""The scalar (Python floats) path of :mod:`vservo_gym.vision.estimation`, for one problem."""
 from __future__ import annotations
 
 import math
 
-from .core import (
+from vservo_gym.vision.estimation.core import (
     MODEL_PLANAR, MODEL_ROTATION, STATUS_DEGENERATE, STATUS_INSUFFICIENT, STATUS_OK, STATUS_TWO_POINT,
     _FTOL, _NEAR, _select_rotation, _select_z,
 )

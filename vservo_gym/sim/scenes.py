@@ -19,7 +19,7 @@ Named scenes (``make_scene(name)``):
 
 Example::
 
-    >>> from vservo_gym.scenes import make_scene
+    >>> from vservo_gym.sim.scenes import make_scene
     >>> s = make_scene("paper")
     >>> s.points.shape, s.start_pose.tolist()
     ((3, 3), [-3.8, -0.5, 0.0])
@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .camera import CameraIntrinsics, in_field_of_view, normalize, points_in_camera
+from vservo_gym.vision.camera import CameraIntrinsics, in_field_of_view, normalize, points_in_camera
 
 __all__ = [
     "Scene",

@@ -15,9 +15,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from vservo_gym.camera import normalize, points_in_camera
+from vservo_gym.vision.camera import normalize, points_in_camera
 from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_image, servo_command, servo_errors
-from vservo_gym.servo_base import BatchEstimate, _default_estimator, _ServoBase, select_point
+from vservo_gym.policies.base import BatchEstimate, _default_estimator, _ServoBase, select_point
 
 __all__ = ["OraclePolicy", "PolarPBVSPolicy", "polar_command"]
 
@@ -102,7 +102,7 @@ class PolarPBVSPolicy(_ServoBase):
     """Position-based servoing in polar coordinates (Aicardi et al., 1995) on the estimate.
 
     Pose from the estimate: ``h = -theta``, ``(x, y) = -R(h) T`` (Eq. (7) with the frames of
-    :mod:`vservo_gym.camera`).  The translation is known only up to ``X_c*``, the desired
+    :mod:`vservo_gym.vision.camera`).  The translation is known only up to ``X_c*``, the desired
     depth of a point ``c`` fixed per episode (``T/X_c* = t_scaled * depth_ratios[c]``).
     **Scale assumption**: position = ``depth_scale * T/X_c*`` with a nominal ``depth_scale``
     (m).  Only ``v`` scales with it (the polar angles are scale free), so a wrong

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import write_bytes
+from vservo_gym.tools.atomic import write_bytes
 
 POLICIES = ("analytic", "oracle", "random", "zero")
 
@@ -78,7 +78,7 @@ def make_policy(name: str, env, seed: int | None = None):
     if name not in ("analytic", "oracle"):
         raise PolicyUnavailable(f"unknown policy {name!r}; choose from {POLICIES}")
     _policies_module(name)  # a clear error where the policies cannot be imported
-    from .evaluation import make_policy as make_reference
+    from vservo_gym.tools.evaluation import make_policy as make_reference
 
     policy = make_reference(name, env)
 
@@ -91,7 +91,7 @@ def make_policy(name: str, env, seed: int | None = None):
 # --------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     try:
-        from .scenes import SCENE_NAMES
+        from vservo_gym.sim.scenes import SCENE_NAMES
     except ImportError:  # pragma: no cover
         SCENE_NAMES = None
     p = argparse.ArgumentParser(prog="vservo-gym demo", description=__doc__.split("\n\n")[0])

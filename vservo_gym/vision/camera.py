@@ -19,7 +19,7 @@ Frame notation (one notation everywhere in this package):
 Example::
 
     >>> import numpy as np
-    >>> from vservo_gym.camera import CameraIntrinsics, points_in_camera, normalize
+    >>> from vservo_gym.vision.camera import CameraIntrinsics, points_in_camera, normalize
     >>> cam = CameraIntrinsics(fu=700., fv=700., u0=340., v0=210., width=680, height=420)
     >>> P = points_in_camera(np.array([[2.0, 0.0, -0.4]]), np.array([0.0, 0.0, 0.0]))
     >>> m, X = normalize(P)

@@ -27,7 +27,7 @@ with fewer than 3 measured features.
 
 Example::
 
-    >>> from vservo_gym.evaluation import evaluate
+    >>> from vservo_gym.tools.evaluation import evaluate
     >>> res = evaluate("analytic", {"scene": "paper", "noise_px": 0.3}, episodes=4,
     ...                num_envs=4, progress=False)                       # doctest: +SKIP
     >>> res.summary()["success_rate"]                                   # doctest: +SKIP
@@ -49,8 +49,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from . import rollout
-from .atomic import write_bytes, write_text
+from vservo_gym.tools import rollout
+from vservo_gym.tools.atomic import write_bytes, write_text
 
 __all__ = [
     "POLICIES",
@@ -193,7 +193,7 @@ def make_policy(name: str, envs: Any = None, *, dt: float | None = None, action_
     true state of each env, read from the simulator) or ``pbvs`` (polar-coordinate PBVS on
     the estimate).  Without ``envs`` (another batch type), pass ``dt`` and
     ``action_space``; ``oracle`` then needs its own pose source."""
-    from . import policies
+    from vservo_gym import policies
 
     if envs is not None:
         dt = float(envs.unwrapped.config.dt) if dt is None else dt
@@ -334,7 +334,7 @@ def _float_in(lo: float, hi: float | None) -> Callable[[str], float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .scenes import SCENE_NAMES
+    from vservo_gym.sim.scenes import SCENE_NAMES
 
     p = argparse.ArgumentParser(prog="vservo-gym evaluate",
                                 description="Evaluate a policy on vservo/Parking-v0 over seeded episodes.")

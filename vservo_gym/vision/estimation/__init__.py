@@ -1,6 +1,6 @@
 """Planar two-view motion estimation (Section III of Zhang, Fang, Liu, T-RO 2011).
 
-Frames as in :mod:`vservo_gym.camera` (x forward, y left, z up).  The estimator returns
+Frames as in :mod:`vservo_gym.vision.camera` (x forward, y left, z up).  The estimator returns
 the paper's ``theta`` of Eq. (7), ``P = R(theta) P* + T``, which is **minus the heading**
 ``h`` of the current camera in ``F*``, and the scaled translation ``T / X_ref*``.
 
@@ -50,7 +50,7 @@ they can lead to ``"insufficient"``).  When the status is not ok/two_point, ``th
 Example::
 
     >>> import numpy as np
-    >>> from vservo_gym.camera import points_in_camera, normalize
+    >>> from vservo_gym.vision.camera import points_in_camera, normalize
     >>> P_star = np.array([[2., .3, -.4], [2.5, -.2, .3], [3., .1, -.2], [2.2, -.4, -.5]])
     >>> pose = np.array([-1.0, 0.2, 0.3])
     >>> m, _ = normalize(points_in_camera(P_star, pose))
@@ -64,13 +64,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .batched import _estimate_vec
-from .core import (
+from vservo_gym.vision.estimation.batched import _estimate_vec
+from vservo_gym.vision.estimation.core import (
     DEFAULT_OPTIONS, MODEL_NAMES, MODEL_PLANAR, MODEL_ROTATION, REASONS, STATUS_DEGENERATE, STATUS_INSUFFICIENT,
     STATUS_NAMES, STATUS_OK, STATUS_TWO_POINT, _SINGLE_MAX_B, _SINGLE_MAX_N, EstimatorOptions, MotionEstimate,
     MotionEstimateBatch, pair_coefficients, predict_image, two_point_roots,
 )
-from .scalar import _estimate_single
+from vservo_gym.vision.estimation.scalar import _estimate_single
 
 __all__ = [
     "STATUS_OK", "STATUS_TWO_POINT", "STATUS_DEGENERATE", "STATUS_INSUFFICIENT",

@@ -5,7 +5,7 @@ file and readers never see one.
 Example::
 
     >>> import os, tempfile
-    >>> from vservo_gym.atomic import write_text
+    >>> from vservo_gym.tools.atomic import write_text
     >>> p = write_text(os.path.join(tempfile.mkdtemp(), "out", "a.txt"), "done\\n")
     >>> open(p).read()
     'done\\n'

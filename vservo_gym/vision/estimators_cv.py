@@ -1,4 +1,4 @@
-"""Comparison two-view estimators with the interface of :mod:`vservo_gym.estimation`.
+"""Comparison two-view estimators with the interface of :mod:`vservo_gym.vision.estimation`.
 
 * :func:`estimate_homography` -- ``cv2.findHomography`` (plain least squares) and
   ``cv2.decomposeHomographyMat``; meaningful only for coplanar points.
@@ -6,7 +6,7 @@
   needs >= 5 points.
 * :func:`estimate_planar_essential` -- linear planar-motion essential matrix (>= 3 points).
 
-OpenCV's camera frame is x right, y down, z forward; ours (:mod:`vservo_gym.camera`) is
+OpenCV's camera frame is x right, y down, z forward; ours (:mod:`vservo_gym.vision.camera`) is
 x forward, y left, z up.  ``P_cv = C P`` with ``C = [[0,-1,0],[0,0,-1],[1,0,0]]``, so the
 normalized image point is ``(x_cv, y_cv) = (-y, -z)`` and a rotation maps as
 ``R = C^T R_cv C``.  Rotations are projected on planar motion by
@@ -22,7 +22,7 @@ fixes theta independently of the sign and scale of ``e``.
 Example::
 
     >>> import numpy as np
-    >>> from vservo_gym.camera import points_in_camera, normalize
+    >>> from vservo_gym.vision.camera import points_in_camera, normalize
     >>> P = np.array([[2., .3, -.4], [2.5, -.2, .3], [3., .1, -.2], [2.2, -.4, -.5]])
     >>> m, _ = normalize(points_in_camera(P, np.array([-1.0, 0.2, 0.3])))
     >>> ms, _ = normalize(P)
@@ -34,7 +34,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .estimation import MotionEstimate
+from vservo_gym.vision.estimation import MotionEstimate
 
 __all__ = ["estimate_homography", "estimate_essential", "estimate_planar_essential"]
 

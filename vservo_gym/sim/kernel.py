@@ -11,7 +11,7 @@ batched envs cannot drift apart.
 Measurement model (Sec. II and VI): the scene's points are projected with Eqs. (3)-(4);
 a point is in the field of view when it lies in front of the camera (X > ``min_depth``)
 and inside the image less ``camera.margin_px``; Gaussian pixel noise of ``noise_px`` is
-added by Box-Muller (float32) from the counter-based uniforms of :mod:`vservo_gym.noise`
+added by Box-Muller (float32) from the counter-based uniforms of :mod:`vservo_gym.sim.noise`
 (slots ``0..N-1`` radius, ``N..2N-1`` angle, ``2N..3N-1`` dropout); each visible point is
 then dropped with probability ``dropout``; with ``latency_steps = 1`` the observation is
 the previous frame's.  The desired image is measured once at reset at the goal (noise
@@ -28,9 +28,9 @@ import types
 import numpy as np
 from numba import njit, prange
 
-from . import noise
-from .kinematics import arc_step, clip_command
-from .reward import potential, step_reward
+from vservo_gym.sim import noise
+from vservo_gym.sim.kinematics import arc_step, clip_command
+from vservo_gym.sim.reward import potential, step_reward
 
 __all__ = ["pack_params", "reset_batch", "step_batch", "step_one", "state_width", "STATE_COLUMNS", "OUT_F", "OUT_B", "OUT_I",
            "PARALLEL_MIN_ENVS"]
@@ -121,7 +121,7 @@ def wrap(a):
 @njit(cache=True, inline="always")
 def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
     """Measure env ``i``'s points from pose ``(x, y, h)`` with the uniforms of ``base``
-    (:func:`vservo_gym.noise.hash_base`): writes features (float32 values, 0 where not
+    (:func:`vservo_gym.sim.noise.hash_base`): writes features (float32 values, 0 where not
     visible), visibility and field of view at the columns ``o_feat``, ``o_vis``, ``o_fov``
     of state row ``i``; returns ``(n_fov, d2min)``, the count in the field of view and the
     squared planar distance to the nearest point."""
@@ -205,7 +205,7 @@ def sample_scene(S, i, N, k0, k1, p):
 @njit(cache=True, inline="always")
 def reset_env(S, i, N, p):
     """Start the next episode of env ``i``'s stream: its key is
-    :func:`vservo_gym.noise.episode_key` of the stream key and the episode count.  Returns
+    :func:`vservo_gym.sim.noise.episode_key` of the stream key and the episode count.  Returns
     False if no random scene was found (see :func:`sample_scene`)."""
     o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
     k0, k1 = noise.episode_key(np.uint64(S[i, S0]), np.uint64(S[i, S1]), np.uint64(S[i, EPISODE]))
@@ -240,7 +240,7 @@ def reset_env(S, i, N, p):
 @njit(cache=True, inline="always")
 def step_env(S, i, N, v, w, p, of, ob, oi):
     """Advance env ``i`` by ``dt`` with the command ``(v, w)``: command limits, exact arc,
-    measurement, termination and :func:`vservo_gym.reward.step_reward`."""
+    measurement, termination and :func:`vservo_gym.sim.reward.step_reward`."""
     o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
     v, w = clip_command(v, w, S[i, V], S[i, W], p[P_VMAX], p[P_WMAX], p[P_DV], p[P_DW])
     S[i, V], S[i, W] = v, w

@@ -2,8 +2,8 @@
 controlled-point choice and the known-structure refit.
 
 Used by :mod:`vservo_gym.policies` (:class:`~vservo_gym.policies.AnalyticPolicy`) and
-:mod:`vservo_gym.pbvs` (:class:`~vservo_gym.pbvs.OraclePolicy`,
-:class:`~vservo_gym.pbvs.PolarPBVSPolicy`); everything public here is re-exported by
+:mod:`vservo_gym.policies.pbvs` (:class:`~vservo_gym.policies.pbvs.OraclePolicy`,
+:class:`~vservo_gym.policies.pbvs.PolarPBVSPolicy`); everything public here is re-exported by
 :mod:`vservo_gym.policies`.
 """
 from __future__ import annotations
@@ -51,7 +51,7 @@ def _float(val: Any, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def _default_estimator(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray, prev_theta: np.ndarray) -> Any:
-    from vservo_gym import estimation  # imported lazily: it is heavy and optional for the oracle
+    from vservo_gym.vision import estimation  # imported lazily: it is heavy and optional for the oracle
 
     if hasattr(estimation, "estimate_motion_batch"):
         return estimation.estimate_motion_batch(m, m_star, visible, prev_theta)
@@ -143,7 +143,7 @@ def refine_known_structure(m: np.ndarray, m_star: np.ndarray, visible: np.ndarra
     not finite, or the fit does not lower the cost, the inputs are returned unchanged.
 
     >>> ms = np.array([[[0.1, -0.15], [-0.1, -0.2], [0.05, -0.08]]])
-    >>> from vservo_gym.estimation import predict_image
+    >>> from vservo_gym.vision.estimation import predict_image
     >>> k = np.array([[1.0, 0.8, 0.7]]); m = predict_image(np.array([0.2]), np.array([[0.3, -0.1]]), k, ms)
     >>> th, tt = refine_known_structure(m, ms, np.ones((1, 3), bool), k, np.array([0.15]), np.array([[0.2, 0.0]]))
     >>> np.round(th, 6).tolist(), np.round(tt, 6).tolist()

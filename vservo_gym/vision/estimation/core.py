@@ -1,5 +1,5 @@
 """Types, constants and the small closed-form pieces shared by both estimator paths
-(Eqs. (11)-(12), (22)-(26)); see :mod:`vservo_gym.estimation`."""
+(Eqs. (11)-(12), (22)-(26)); see :mod:`vservo_gym.vision.estimation`."""
 from __future__ import annotations
 
 import math

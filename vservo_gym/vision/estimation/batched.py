@@ -1,11 +1,11 @@
-"""The vectorised path of :mod:`vservo_gym.estimation` on point-major ``(N, B)`` arrays."""
+"""The vectorised path of :mod:`vservo_gym.vision.estimation` on point-major ``(N, B)`` arrays."""
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-from .core import (
+from vservo_gym.vision.estimation.core import (
     MODEL_ROTATION, STATUS_DEGENERATE, STATUS_INSUFFICIENT, STATUS_OK, STATUS_TWO_POINT,
     MotionEstimateBatch, _FTOL, _NEAR, _chi2_quantile, _select_z,
 )

@@ -8,7 +8,7 @@ What is measured is left to recorders (as SB3's ``evaluate_policy`` leaves it to
 callbacks, and Corke's ``VisualServo.run`` to its ``history``):
 
 * :class:`EpisodeMetrics` -- per-episode success, time to success, final errors, path
-  length, control effort, low-visibility fraction (:func:`vservo_gym.evaluation.evaluate`);
+  length, control effort, low-visibility fraction (:func:`vservo_gym.tools.evaluation.evaluate`);
 * :class:`SettledPrecision` -- errors after a fixed horizon, the time from which the pose
   stays within tolerances, the policy's latched stop time (the precision study);
 * :class:`Trace` -- full per-step arrays of chosen envs (figures, imitation data).
@@ -23,7 +23,7 @@ Example::
 
     >>> import gymnasium as gym, vservo_gym
     >>> from vservo_gym.policies import AnalyticPolicy
-    >>> from vservo_gym.rollout import EpisodeMetrics, run
+    >>> from vservo_gym.tools.rollout import EpisodeMetrics, run
     >>> envs = gym.make_vec("vservo/Parking-v0", num_envs=4, scene="paper").unwrapped
     >>> metrics = EpisodeMetrics()
     >>> run(AnalyticPolicy(dt=envs.config.dt, action_space=envs.single_action_space), envs, [0, 1, 2, 3], [metrics])

@@ -1,4 +1,4 @@
-"""The figures of ``vservo-gym reproduce`` (:mod:`vservo_gym.reproduce`): matplotlib (Agg),
+"""The figures of ``vservo-gym reproduce`` (:mod:`vservo_gym.tools.reproduce`): matplotlib (Agg),
 each written atomically as PNG; the numbers refer to the paper's figures (Zhang, Fang, Liu,
 T-RO 2011, Figs. 2, 3, 5-9)."""
 from __future__ import annotations
@@ -9,12 +9,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .atomic import write_bytes
+from vservo_gym.tools.atomic import write_bytes
 
 if TYPE_CHECKING:
-    from .reproduce import Trace
+    from vservo_gym.tools.reproduce import Trace
 
-#: the paper's targets, drawn on the figures and checked by :mod:`vservo_gym.reproduce`
+#: the paper's targets, drawn on the figures and checked by :mod:`vservo_gym.tools.reproduce`
 POSITION_TARGET_M = 0.01  #: statistics target: final position error <= 1 cm ...
 HEADING_TARGET_DEG = 0.5  #: ... and heading error <= 0.5 deg ...
 ROTATION_TARGET_DEG = 0.3  #: rotation experiment: estimation error <= 0.3 deg at every frame

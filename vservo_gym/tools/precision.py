@@ -19,7 +19,7 @@ def run_precision_batch(n: int = 100, seed: int = 0, noise_px: float = 0.3, scen
     """Closed-loop precision study on the native vector env (``n`` envs, seeds ``seed + i``).
 
     Runs ``steps`` steps with ``terminate_on_success=False`` (the full episode) by
-    :func:`vservo_gym.rollout.run` with :class:`~vservo_gym.rollout.SettledPrecision`.  Returns arrays of
+    :func:`vservo_gym.tools.rollout.run` with :class:`~vservo_gym.tools.rollout.SettledPrecision`.  Returns arrays of
     length ``n``: ``position_error`` (m) and ``heading_error`` (rad) after the last step,
     ``success`` (both within the tolerances), ``converged_time`` (s, the first time after
     which the true pose stays within the tolerances to the end; NaN if never) and
@@ -30,7 +30,7 @@ def run_precision_batch(n: int = 100, seed: int = 0, noise_px: float = 0.3, scen
 
     import vservo_gym  # noqa: F401  (registers the envs)
 
-    from . import rollout
+    from vservo_gym.tools import rollout
 
     env = gym.make_vec("vservo/Parking-v0", num_envs=n, vectorization_mode="vector_entry_point",
                        scene=scene, noise_px=noise_px, terminate_on_success=False,

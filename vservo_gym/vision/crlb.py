@@ -2,9 +2,9 @@
 
 Model: both images are measured with i.i.d. Gaussian pixel noise ``sigma_px``; pixels by
 Eq. (3) (``u = u0 - fu Y/X``, ``v = v0 - fv Z/X``).  Unknowns: the pose ``(h, x, y)`` of the
-current camera in ``F*`` (:mod:`vservo_gym.camera`) and the 3-D points ``P*_j`` in ``F*``
+current camera in ``F*`` (:mod:`vservo_gym.vision.camera`) and the 3-D points ``P*_j`` in ``F*``
 (nuisance parameters).  The pose is ``(x, y, h)`` as everywhere in the package
-(:func:`vservo_gym.camera.points_in_camera`); the parameter vector is ``[x, y, h, P*]``.
+(:func:`vservo_gym.vision.camera.points_in_camera`); the parameter vector is ``[x, y, h, P*]``.
 (Until this was fixed the pose was read as ``(h, x, y)``: every bound was computed for the
 wrong pose, e.g. a pan of 5 deg was taken as a lateral translation of 8.7 cm, which made the
 bound "jump" from 0.7 deg to 0.16 deg at zero pan.)

@@ -1,6 +1,6 @@
 """Error system and time-varying controller (Sections IV-V of Zhang, Fang, Liu, T-RO 2011).
 
-Frames as in :mod:`vservo_gym.camera` (x forward, y left, **z up**; pose ``(x, y, h)`` of the
+Frames as in :mod:`vservo_gym.vision.camera` (x forward, y left, **z up**; pose ``(x, y, h)`` of the
 camera in ``F*``).  One feature point ``i`` is controlled:
 
 * Eq. (34), (40): ``rho = (y_i/z_i, 1/z_i)`` and ``rho* = (y_i*/z_i*, 1/z_i*)``;

@@ -2,7 +2,7 @@
 
 :class:`ParkingConfig` is every parameter, validated; :class:`ParkingSim` holds the state
 of ``B`` robots (``B = 1`` for the single env) in a few arrays and advances them with the
-compiled kernel of :mod:`vservo_gym.kernel` (its docstring states the measurement model).
+compiled kernel of :mod:`vservo_gym.sim.kernel` (its docstring states the measurement model).
 Both envs call the same kernel, so their physics, measurement and reward are one code
 (the layout of gymnax: one pure per-env step over frozen parameters, batched by a loop).
 """
@@ -12,11 +12,11 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from . import kernel as K
-from .camera import CameraIntrinsics
-from .kinematics import RobotLimits
-from .noise import draw_key
-from .scenes import PAPER_CAMERA, RandomSceneSpec, Scene, make_scene
+from vservo_gym.sim import kernel as K
+from vservo_gym.vision.camera import CameraIntrinsics
+from vservo_gym.sim.kinematics import RobotLimits
+from vservo_gym.sim.noise import draw_key
+from vservo_gym.sim.scenes import PAPER_CAMERA, RandomSceneSpec, Scene, make_scene
 
 __all__ = ["ParkingConfig", "ParkingSim", "wrap_angle", "FAILURE_NAMES"]
 
@@ -127,16 +127,16 @@ class ParkingConfig:
 
 
 class ParkingSim:
-    """State of ``num_envs`` robots, advanced by :mod:`vservo_gym.kernel`.
+    """State of ``num_envs`` robots, advanced by :mod:`vservo_gym.sim.kernel`.
 
-    The state is one float64 row per env (:data:`vservo_gym.kernel.STATE_COLUMNS`, then the
+    The state is one float64 row per env (:data:`vservo_gym.sim.kernel.STATE_COLUMNS`, then the
     points, the last measurement, the desired image and the latency buffer); the
     properties below are copies of its parts.
 
     Randomness: seeding an env draws one stream key from its generator (its
     ``np_random``); each episode's random scene, start jitter and measurement noise are
     then counter-based functions of the stream key and the episode count
-    (:mod:`vservo_gym.noise`), so the result for an env does not depend on the batch it is
+    (:mod:`vservo_gym.sim.noise`), so the result for an env does not depend on the batch it is
     in.
 
     ``max_episode_steps`` (vector env only) makes the kernel report truncation.  With
@@ -290,7 +290,7 @@ class ParkingSim:
 
     def step_one(self, action) -> tuple:
         """:meth:`step` of a one-env simulator (``reuse_scalars=True``), by
-        :func:`vservo_gym.kernel.step_one`: returns ``(reward, terminated, is_success,
+        :func:`vservo_gym.sim.kernel.step_one`: returns ``(reward, terminated, is_success,
         failure, n_visible, time, effort, position_error, heading_error)`` as Python
         scalars; the observation and ``pose`` arrays are in :attr:`last`, fresh."""
         if type(action) is np.ndarray and action.shape == (2,):
