@@ -21,7 +21,7 @@ def cells() -> list:
         md("# Reproducing Zhang, Fang, Liu (T-RO 2011), Section VI\n\n"
            "*Motion-Estimation-Based Visual Servoing of Nonholonomic Mobile Robots.*  This notebook runs "
            "`vservo_gym.tools.reproduce` and shows each figure next to what the paper reports.\n\n"
-           "**Sign errata** (`shared/notes/conventions.md`): frames are x forward, y left, **z up**. The "
+           "**Sign errata** (`docs/conventions.md`): frames are x forward, y left, **z up**. The "
            "estimator's angle of Eq. (7) is `theta = -h` (minus the heading), so the controller is fed "
            "`e0 = -theta_hat = h`, not `e0 = theta` as printed in (43).  The printed gains (67) are not "
            "stabilizing for either sign of `Z_i`; we keep their magnitudes and take the signs from the "
@@ -99,6 +99,8 @@ def cells() -> list:
 
 def build() -> nbformat.NotebookNode:
     nb = new_notebook(cells=cells())
+    for k, cell in enumerate(nb.cells):  # fixed ids: the committed notebook is checked against this build
+        cell["id"] = f"cell-{k:02d}"
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     nb.metadata["language_info"] = {"name": "python"}
     return nb

@@ -82,6 +82,7 @@ def _mean_return(model) -> float:
     return float(np.mean(r))
 
 
+@pytest.mark.slow
 def test_short_ppo_improves_over_random():
     class Random:
         rng = np.random.default_rng(0)
@@ -110,6 +111,7 @@ def _tiny_config(tmp_path: Path, algo: str) -> Path:
     return p
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo,first,total,freq", [("ppo", 1024, 2048, 512), ("sac", 300, 500, 200)])
 def test_resume_continues_step_count(tmp_path, algo, first, total, freq):
     from baselines import train

@@ -84,6 +84,7 @@ def test_single_pass_matches_terminate_on_success():
     np.testing.assert_allclose(ep["t_success"][succ], t[succ])
 
 
+@pytest.mark.slow
 def test_compare_end_to_end(tmp_path, monkeypatch):
     orig = compare.make_policy
     monkeypatch.setattr(compare, "make_policy",
@@ -127,6 +128,7 @@ def test_available_agents(tmp_path):
     assert compare.available_agents(tmp_path / "missing") == []
 
 
+@pytest.mark.slow
 def test_notebook_executes_small(tmp_path, monkeypatch):
     """notebooks/02_rl_vs_analytic.ipynb runs with VSERVO_NOTEBOOK_SMALL=1 (a 2-cell grid,
     a few short episodes), and the committed notebook is what baselines.report builds."""

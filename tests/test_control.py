@@ -121,7 +121,7 @@ def test_servo_command_is_vectorized_over_a_batch():
     batch = servo_command(e, t, Gains.stack([gains_for_sign(s) for s in signs]))
     for b in range(5):
         np.testing.assert_allclose(batch[b], servo_command(e[b], t[b], gains_for_sign(signs[b])))
-    assert Gains.stack([gains_for_sign(s) for s in signs]).select(1) == gains_for_sign(1)
+    np.testing.assert_array_equal(Gains.stack([gains_for_sign(s) for s in signs]).k1, [gains_for_sign(s).k1 for s in signs])
 
 
 def test_stop_threshold_remark_3():

@@ -30,6 +30,7 @@ def _same(a, b) -> bool:
     return True
 
 
+@pytest.mark.slow
 def test_results_do_not_depend_on_num_envs():
     # 5 episodes: waves of 4 + 1 with num_envs=4, and a truncation short enough to be fast
     one = evaluate("analytic", KW, episodes=5, seed=7, num_envs=1, progress=False, max_episode_steps=120)
@@ -39,6 +40,7 @@ def test_results_do_not_depend_on_num_envs():
     assert one.summary() == four.summary() or json.dumps(one.summary(), default=str) == json.dumps(four.summary(), default=str)
 
 
+@pytest.mark.slow
 def test_oracle_on_random_scenes_is_batched_and_does_not_depend_on_num_envs():
     # each env of the batch has its own random scene: the oracle reads every env's points
     kw = {"scene": "random", "noise_px": 0.3}

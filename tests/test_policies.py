@@ -37,6 +37,7 @@ def test_analytic_noise_free_converges():
     assert first is not None and first < 80
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_analytic_with_estimator_under_noise_reaches_goal(seed):
     """0.3 px: reaches the env's success region (5 cm, 2 deg).  The final error is not
@@ -94,6 +95,7 @@ def test_select_point_prefers_large_z():
     assert select_point(m, m, np.array([1, 1, 0])) == 1
 
 
+@pytest.mark.slow
 def test_sb3_evaluate_policy_runs():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.evaluation import evaluate_policy
@@ -227,6 +229,7 @@ def test_oracle_on_vector_env():
     assert np.all(info["position_error"] < 0.01) and np.all(np.rad2deg(np.abs(info["heading_error"])) < 0.5)
 
 
+@pytest.mark.slow
 def test_analytic_final_precision_under_noise_batched():
     """Paper scene, 0.3 px, 16 seeds, full 100 s with terminate_on_success=False, noise-free
     desired image (the off-line reference of the paper statistics target): 100/100 on seeds
@@ -241,6 +244,7 @@ def test_analytic_final_precision_under_noise_batched():
     assert np.median(r["position_error"]) < 0.004
 
 
+@pytest.mark.slow
 def test_analytic_final_precision_noisy_desired_image():
     """With the desired image measured once with 0.3 px, the goal itself moves: the pose that
     best fits it is within 1 cm / 0.5 deg for 14 of seeds 0-15 (seeds 14, 15 are 10.9 and

@@ -163,7 +163,7 @@ def test_map_features_orientation():
         r, c = np.nonzero(mask)
         return c.mean(), r.mean()
 
-    (c0, r0), (c1, r1), (c2, r2) = where(0), where(1), where(2)
+    (c0, r0), (c1, r1), (_, r2) = where(0), where(1), where(2)
     assert c0 < c1 - 50 and abs(r0 - r1) < 2     # +y left of -y
     assert r2 > r0 + 50                          # smaller x lower on the page
 

@@ -26,6 +26,7 @@ def quick_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_reproduce_quick_writes_figures_and_summary(quick_run):
     for name in FIGS:
         data = (quick_run / name).read_bytes()
@@ -42,6 +43,7 @@ def test_reproduce_quick_writes_figures_and_summary(quick_run):
     assert not [p for p in quick_run.iterdir() if p.name.startswith(".tmp-")]
 
 
+@pytest.mark.slow
 def test_paper_scene_one_feature_leaves_the_image(quick_run):
     res = json.loads((quick_run / "results.json").read_text())
     assert len(res["simulation"]["features_left_image"]) == 1
@@ -82,6 +84,7 @@ def test_reproduce_bad_out(tmp_path, capsys):
     assert "not a directory" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_notebook_executes(tmp_path):
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")
@@ -94,8 +97,9 @@ def test_notebook_executes(tmp_path):
     nb_path = ROOT / "notebooks" / "01_paper_reproduction.ipynb"
     subprocess.run([sys.executable, str(ROOT / "notebooks" / "make_01.py"), "--out", str(tmp_path / "nb.ipynb")],
                    check=True)
+    assert nb_path.read_text() == (tmp_path / "nb.ipynb").read_text(), \
+        "rebuild with: python notebooks/make_01.py --out notebooks/01_paper_reproduction.ipynb"
     nb = nbformat.read(tmp_path / "nb.ipynb", as_version=4)
-    assert nb_path.exists()
     env = {**os.environ, "VSERVO_NOTEBOOK_SMALL": "1", "VSERVO_NOTEBOOK_OUT": str(tmp_path / "out"),
            "MPLBACKEND": "Agg"}
     old = dict(os.environ)

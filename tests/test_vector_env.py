@@ -22,6 +22,9 @@ def test_vector_trajectories_equal_single_env(kwargs):
     singles = [gym.make("vservo/Parking-v0", max_episode_steps=40, **kwargs) for _ in range(B)]
     vobs, _ = envs.reset(seed=seed)
     sobs = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
+    for i, o in enumerate(sobs):
+        for k in o:
+            np.testing.assert_array_equal(vobs[k][i], o[k], err_msg=f"reset {k} env {i}")
     needs_reset = [False] * B
     rng = np.random.default_rng(0)
     n_resets = 0

@@ -6,7 +6,7 @@ camera in ``F*``).  One feature point ``i`` is controlled:
 * Eq. (34), (40): ``rho = (y_i/z_i, 1/z_i)`` and ``rho* = (y_i*/z_i*, 1/z_i*)``;
 * Eq. (42): ``e = rho - R(e0) rho*`` (2-D rotation);
 * Eq. (43), **sign erratum**: ``e0 = -theta_hat = h``.  The estimator's ``theta`` of Eq. (7)
-  satisfies ``R(theta) = R(h)^T`` (``shared/notes/conventions.md``), so ``theta = -h``.  The
+  satisfies ``R(theta) = R(h)^T`` (``docs/conventions.md``), so ``theta = -h``.  The
   open-loop system (44)-(46) ``e0' = w, e1' = -e2 w, e2' = -v/Z_i + e1 w`` holds exactly
   when ``e0 = h``: then ``e = -R(h) [y, x] / Z_i``, zero exactly at the desired pose.  With
   the printed ``e0 = theta`` the loop turns the wrong way;
@@ -68,12 +68,6 @@ class Gains:
         """
         return Gains(**{f.name: np.array([getattr(g, f.name) for g in gains], dtype=float)
                         for f in fields(Gains)})
-
-    def select(self, index: int) -> "Gains":
-        """Scalar gains of batch entry ``index`` (inverse of :meth:`stack`)."""
-        def pick(val: ArrayLike) -> float:
-            return float(val) if np.ndim(val) == 0 else float(np.asarray(val)[index])
-        return Gains(**{f.name: pick(getattr(self, f.name)) for f in fields(Gains)})
 
 
 #: Gains printed in Eq. (67) (and (68)).  As printed they are *not* stabilizing for either

@@ -101,17 +101,30 @@ class ParkingEnv(gym.Env):
     ``min_distance``, ``reward_mode`` and the reward weights; and ``render_mode``
     (``"rgb_array"``: the camera image beside a top-down map).
 
-    ``info``: ``pose`` (x, y, wrapped h), ``position_error`` (m), ``heading_error`` (rad,
-    wrapped), ``n_visible``, ``is_success``, ``failure`` (name), ``time`` (s).
+    ``info``: ``pose`` (x, y in m, wrapped h in rad), ``position_error`` (m),
+    ``heading_error`` (rad, wrapped), ``n_visible``, ``is_success``, ``failure`` (name),
+    ``time`` (s), ``effort`` (``(v/v_max)^2 + (w/w_max)^2`` of the applied command) and
+    ``command`` (the applied ``(v, w)`` after the limits).  The vector env's ``info``
+    holds the same keys as arrays.
+
+    Debugging: the simulator is numba-compiled (cached on disk after the first run); with
+    ``NUMBA_DISABLE_JIT=1`` in the environment the same code runs as plain Python.
 
     ## Vectorized environment
     ``gym.make_vec("vservo/Parking-v0", num_envs=B)`` returns
-    :class:`~vservo_gym.envs.vector.ParkingVectorEnv`: the same simulator batched in numpy,
+    :class:`~vservo_gym.envs.vector.ParkingVectorEnv`: the same compiled kernel looped over
+    the envs (in parallel from 64 envs),
     Gymnasium 1.x next-step autoreset, and ``reset(seed=s)`` seeding env ``i`` with
     ``s + i``, so that env ``i`` follows exactly the single env seeded ``s + i``.
 
     ## Version History
-    * v0: initial version.
+    * v0 (0.2.0): one compiled kernel (:mod:`vservo_gym.sim.kernel`) steps the single and
+      the vector env.  The noise bits were re-baselined once: episode keys now derive from a
+      per-env stream key drawn at seeding (:mod:`vservo_gym.sim.noise`), the
+      field-of-view test runs in normalized coordinates and the Box-Muller pairs are drawn
+      only for measured features, so the same seed gives other (equally distributed) noise
+      and random scenes than 0.1.0.  ``info`` gained ``command`` (the applied ``(v, w)``).
+    * v0 (0.1.0): initial version.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}

@@ -8,9 +8,9 @@ deterministic)`` signature, on the env's dict observations (single or batched).
 * :mod:`~vservo_gym.policies.base` -- shared bookkeeping, the estimator adapter,
   :func:`select_point`, :func:`refine_known_structure`.
 """
-from vservo_gym.policies.analytic import AnalyticPolicy
+from vservo_gym.policies.analytic import AnalyticOptions, AnalyticPolicy
 from vservo_gym.policies.base import BatchEstimate, refine_known_structure, select_point
 from vservo_gym.policies.pbvs import OraclePolicy, PolarPBVSPolicy, polar_command
 
-__all__ = ["AnalyticPolicy", "OraclePolicy", "PolarPBVSPolicy", "BatchEstimate", "select_point",
+__all__ = ["AnalyticPolicy", "AnalyticOptions", "OraclePolicy", "PolarPBVSPolicy", "BatchEstimate", "select_point",
            "refine_known_structure", "polar_command"]

@@ -36,6 +36,7 @@ Example (the paper's scene; `README.md` has the full loop)::
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -45,7 +46,69 @@ from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_imag
 from vservo_gym.policies.base import (BatchEstimate, _default_estimator, _ServoBase, refine_known_structure,  # noqa: F401
                                    select_point)
 
-__all__ = ["AnalyticPolicy"]
+__all__ = ["AnalyticPolicy", "AnalyticOptions"]
+
+
+@dataclasses.dataclass(frozen=True)
+class AnalyticOptions:
+    """Settings of :class:`AnalyticPolicy`'s mechanisms 1-10 (its class docstring); ``None``
+    switches a mechanism off.  The defaults are the shipped policy; :meth:`paper` is the
+    paper's plain law with every addition off.  Checked on construction (``ValueError``
+    names the field).
+
+    :param error_from_motion: the error ``e`` from the motion estimate (1).
+    :param structure_refine: refine with the known structure once the scale is known (2).
+    :param theta_gain, t_gain, rho_gain: filter gains in (0, 1] (1 = no filtering) (3).
+    :param accel_limits: ``(a_v, a_w)`` the commands respect (4); ``None``: off.
+    :param dock_lateral, dock_heading, dock_window, dock_lever, dock_restart: docking (5).
+    :param freeze_band: clock freeze band (6).
+    :param latch_stop, pos_hold, hold_window, hold_excitation: the latched stop and hold (7-8).
+    :param stop_heading, stop_window, release_factor, release_window: the stop rule (9).
+    :param clock_cap: cap of the clock ``t`` of (49)/(52) (10).
+    :param scale_min: ``sum (v dt)^2`` (m^2) before the online ``1/X_i*`` is used.
+    :param depth_weight_min: weight ``sum |T/X*|^2`` before the averaged depth ratios are used.
+    """
+
+    error_from_motion: bool = True
+    structure_refine: bool = True
+    theta_gain: float = 0.05
+    t_gain: float = 0.03
+    rho_gain: float = 0.5
+    latch_stop: bool = True
+    pos_hold: float | None = 0.002
+    hold_window: int = 3
+    stop_heading: float | None = 0.003
+    stop_window: int = 5
+    release_factor: float = 3.0
+    release_window: int = 10
+    hold_excitation: bool = False
+    accel_limits: tuple[float, float] | None = (0.5, float(np.deg2rad(100.0)))
+    freeze_band: float | None = 3.0
+    dock_lateral: float | None = 0.003
+    dock_heading: float = 0.02
+    dock_window: int = 3
+    dock_lever: bool = True
+    dock_restart: float | None = 10.0
+    clock_cap: float | None = None
+    scale_min: float = 1e-3
+    depth_weight_min: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("theta_gain", "t_gain", "rho_gain"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ValueError(f"{name} must lie in (0, 1], got {getattr(self, name)}")
+        for name in ("hold_window", "stop_window", "release_window", "dock_window"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1 frame, got {getattr(self, name)}")
+        if not self.release_factor > 1:
+            raise ValueError(f"release_factor must be > 1, got {self.release_factor}")
+
+    @classmethod
+    def paper(cls) -> "AnalyticOptions":
+        """The paper's plain law: ``rho`` from the image, no filters, no latch, no limits."""
+        return cls(error_from_motion=False, structure_refine=False, latch_stop=False, hold_excitation=False,
+                   theta_gain=1.0, t_gain=1.0, rho_gain=1.0, pos_hold=None, stop_heading=None, accel_limits=None,
+                   freeze_band=None, dock_lateral=None, clock_cap=None)
 
 
 class AnalyticPolicy(_ServoBase):
@@ -171,23 +234,7 @@ class AnalyticPolicy(_ServoBase):
     ``episode_start`` directly (what SB3 passes).  See
     :func:`run_precision_batch`.
 
-    Precision (``benchmarks/analytic_precision.py --n 100``, paper scene, 0.3 px on every
-    frame, seeds 0-99, 100 s, ``terminate_on_success=False``):
-
-    * desired image noise-free (``--desired-noise 0``: an off-line reference image, e.g.
-      averaged over many frames): **100/100** within 1 cm / 0.5 deg (median 1.7 mm, p95
-      2.4 mm, max 2.7 mm; heading median 0.16 deg, p95 0.19 deg); converged (stays within the
-      tolerances to the end) at median 79 s, p95 83 s; all 100 stopped (median 89 s).  Seeds
-      100-299: 200/200.  Before mechanisms 5-9: 75/100.
-    * desired image noisy (the env's default, 0.3 px measured once): **94/100** (median
-      4.6 mm, p95 10.5 mm; heading median 0.13 deg).  The desired image then moves the goal
-      itself: the pose that best matches it (true structure, least squares) is within
-      1 cm / 0.5 deg for 94 of the seeds 0-99, the bound for any image-based policy.
-      Before mechanisms 5-9: 49/100.
-    * ``experiment`` scene (100 seeds): 100/100 with the noise-free desired image (median
-      1.7 mm, converged at median 74 s); 91/100 with the noisy one (bound 95; failures 10-24 mm
-      off, heading within 0.5 deg).
-    * the plain law (``paper_plain=True``), noise-free desired image: 6/100 (median 0.43 m).
+    Measured precision and the effect of each mechanism: ``docs/analytic_policy.md``.
 
     Args:
         dt: control period (s); the clock ``t`` of (49)/(52) advances by ``dt`` per call.
@@ -197,56 +244,25 @@ class AnalyticPolicy(_ServoBase):
         v_max, w_max: symmetric action limits; or ``action_space`` (a Box with low/high).
         estimator: ``f(m (B,N,2), m_star (B,N,2), visible (B,N), prev_theta (B,))`` returning
             an object with batched fields (or a list) like ``estimation.estimate_motion_batch``.
-        paper_plain: the paper's plain law (overrides all of the following).
-        error_from_motion, structure_refine, theta_gain, t_gain, rho_gain, accel_limits,
-        dock_lateral, dock_heading, dock_window, dock_lever, dock_restart, freeze_band, latch_stop, pos_hold,
-        hold_window, hold_excitation, stop_heading, stop_window, release_factor,
-        release_window, clock_cap: the mechanisms 1-10 above (``None``: off).  The terminal
-            mechanisms 5, 7-9 use the motion estimate (``error_from_motion=True``).
-        scale_min: ``sum (v dt)^2`` (m^2) before the online ``1/X_i*`` is used.
-        depth_weight_min: weight ``sum |T/X*|^2`` before the averaged depth ratios are used.
+        options: the mechanisms 1-10 above, an :class:`AnalyticOptions` (default: the shipped
+            settings).  The terminal mechanisms 5, 7-9 use the motion estimate
+            (``error_from_motion=True``).
+        paper_plain: ``options = AnalyticOptions.paper()``, the paper's plain law.
+        **overrides: fields of :class:`AnalyticOptions` replaced on ``options``
+            (``AnalyticPolicy(pos_hold=None)``).
     """
 
     def __init__(self, dt: float = 0.1, gains: Gains | None = None, eps: float = 0.01,
                  v_max: float | None = None, w_max: float | None = None, action_space: Any = None,
                  estimator: Callable[..., Any] | None = None, magnitudes: Gains | None = None,
-                 paper_plain: bool = False, error_from_motion: bool = True, structure_refine: bool = True,
-                 theta_gain: float = 0.05, t_gain: float = 0.03, rho_gain: float = 0.5,
-                 latch_stop: bool = True, pos_hold: float | None = 0.002, hold_window: int = 3,
-                 stop_heading: float | None = 0.003, stop_window: int = 5, release_factor: float = 3.0,
-                 release_window: int = 10, hold_excitation: bool = False,
-                 accel_limits: tuple[float, float] | None = (0.5, float(np.deg2rad(100.0))),
-                 freeze_band: float | None = 3.0, dock_lateral: float | None = 0.003,
-                 dock_heading: float = 0.02, dock_window: int = 3, dock_lever: bool = True,
-                 dock_restart: float | None = 10.0, clock_cap: float | None = None,
-                 scale_min: float = 1e-3, depth_weight_min: float = 0.5) -> None:
+                 options: "AnalyticOptions | None" = None, paper_plain: bool = False, **overrides: Any) -> None:
         super().__init__(dt, v_max, w_max, action_space)
-        if paper_plain:
-            error_from_motion = structure_refine = latch_stop = hold_excitation = False
-            theta_gain = t_gain = rho_gain = 1.0
-            pos_hold = stop_heading = accel_limits = freeze_band = dock_lateral = clock_cap = None
-        for name, val in (("theta_gain", theta_gain), ("t_gain", t_gain), ("rho_gain", rho_gain)):
-            if not 0 < val <= 1:
-                raise ValueError(f"{name} must lie in (0, 1], got {val}")
-        for name, val in (("hold_window", hold_window), ("stop_window", stop_window),
-                          ("release_window", release_window), ("dock_window", dock_window)):
-            if int(val) < 1:
-                raise ValueError(f"{name} must be >= 1 frame, got {val}")
-        if not release_factor > 1:
-            raise ValueError(f"release_factor must be > 1, got {release_factor}")
-        self.gains, self.eps, self.paper_plain = gains, float(eps), bool(paper_plain)
-        self.error_from_motion, self.structure_refine = bool(error_from_motion), bool(structure_refine)
-        self.theta_gain, self.t_gain, self.rho_gain = float(theta_gain), float(t_gain), float(rho_gain)
-        self.latch_stop, self.hold_excitation = bool(latch_stop), bool(hold_excitation)
-        opt = lambda x: None if x is None else float(x)  # noqa: E731
-        self.pos_hold, self.stop_heading = opt(pos_hold), opt(stop_heading)
-        self.freeze_band, self.clock_cap = opt(freeze_band), opt(clock_cap)
-        self.dock_lateral, self.dock_heading, self.dock_window = opt(dock_lateral), float(dock_heading), int(dock_window)
-        self.dock_lever, self.dock_restart = bool(dock_lever), opt(dock_restart)
-        self.hold_window, self.stop_window, self.release_window = int(hold_window), int(stop_window), int(release_window)
-        self.release_factor = float(release_factor)
-        self.scale_min, self.depth_weight_min = float(scale_min), float(depth_weight_min)
-        self.accel_limits = None if accel_limits is None else np.asarray(accel_limits, dtype=float).reshape(2)
+        opts = AnalyticOptions.paper() if paper_plain else (options or AnalyticOptions())
+        opts = dataclasses.replace(opts, **overrides) if overrides else opts
+        self.options, self.gains, self.eps, self.paper_plain = opts, gains, float(eps), bool(paper_plain)
+        for f in dataclasses.fields(opts):  # the mechanisms read their settings as attributes
+            setattr(self, f.name, getattr(opts, f.name))
+        self.accel_limits = None if opts.accel_limits is None else np.asarray(opts.accel_limits, dtype=float).reshape(2)
         self.magnitudes = magnitudes
         self.estimator = estimator or _default_estimator
         self.last_estimate: BatchEstimate | None = None

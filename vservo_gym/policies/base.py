@@ -53,11 +53,7 @@ def _float(val: Any, shape: tuple[int, ...]) -> np.ndarray:
 def _default_estimator(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray, prev_theta: np.ndarray) -> Any:
     from vservo_gym.vision import estimation  # imported lazily: it is heavy and optional for the oracle
 
-    if hasattr(estimation, "estimate_motion_batch"):
-        return estimation.estimate_motion_batch(m, m_star, visible, prev_theta)
-    return [estimation.estimate_motion(m[b], m_star[b], visible=visible[b],
-                                       prev_theta=None if np.isnan(prev_theta[b]) else float(prev_theta[b]))
-            for b in range(m.shape[0])]
+    return estimation.estimate_motion_batch(m, m_star, visible, prev_theta)
 
 
 def select_point(yz: np.ndarray, yz_star: np.ndarray, visible: np.ndarray) -> int:

@@ -50,7 +50,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from vservo_gym.tools import rollout
-from vservo_gym.tools.atomic import write_bytes, write_text
+from vservo_gym.tools.atomic import write_text
 
 __all__ = [
     "POLICIES",
@@ -58,7 +58,6 @@ __all__ = [
     "EvaluationResult",
     "make_policy",
     "evaluate",
-    "atomic_write_text",
     "main",
 ]
 
@@ -295,10 +294,6 @@ def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, ep
     return EvaluationResult(policy=name, env_kwargs=env_kwargs, seed=seed, num_envs=num_envs, records=records)
 
 
-# --------------------------------------------------------------------------- files
-# Kept under these names: reproduce.py and older callers import them from here.
-atomic_write_text = write_text
-atomic_write_bytes = write_bytes
 
 
 # --------------------------------------------------------------------------- CLI
@@ -375,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
     print(res.format())
     if args.json is not None:
         try:
-            atomic_write_text(args.json, json.dumps(_jsonable(res.to_dict()), indent=2, allow_nan=False) + "\n")
+            write_text(args.json, json.dumps(_jsonable(res.to_dict()), indent=2, allow_nan=False) + "\n")
         except OSError as exc:
             print(f"vservo-gym evaluate: error: cannot write --json {args.json!r}: {exc}", file=sys.stderr)
             return 2

@@ -19,7 +19,7 @@ the same folder + :func:`os.replace`):
 ``results.json``           the same numbers, machine readable
 =========================  ==================================================================
 
-Sign conventions follow ``shared/notes/conventions.md``: the estimator's ``theta`` of Eq.
+Sign conventions follow ``docs/conventions.md``: the estimator's ``theta`` of Eq.
 (7) is minus the heading, the controller is fed ``e0 = -theta_hat = h``, and the printed
 gains (67) are replaced by the sign-consistent ones of :func:`vservo_gym.control.gains_for_sign`
 (same magnitudes).  ``e0`` is plotted as "theta" in Fig. 8 with that sign.
@@ -44,7 +44,8 @@ from typing import Any
 
 import numpy as np
 
-from vservo_gym.tools.evaluation import _jsonable, atomic_write_text, evaluate, make_policy
+from vservo_gym.tools.atomic import write_text
+from vservo_gym.tools.evaluation import _jsonable, evaluate, make_policy
 from vservo_gym.tools.reproduce_figures import (HEADING_TARGET_DEG, POSITION_TARGET_M, ROTATION_TARGET_DEG, fig_controls, fig_errors,
                                 fig_image, fig_rotation, fig_stats, fig_trajectory, fig_u)
 
@@ -265,7 +266,7 @@ def summary_markdown(results: dict[str, Any]) -> str:
         "# Reproduction of Zhang, Fang, Liu (T-RO 2011), Section VI",
         "",
         "Conventions: frames x forward, y left, z up; `e0 = -theta_hat = h` and sign-consistent gains with the",
-        "magnitudes of (67) (`shared/notes/conventions.md`).  Policy: `AnalyticPolicy` (estimator of Sec. III +",
+        "magnitudes of (67) (`docs/conventions.md`).  Policy: `AnalyticPolicy` (estimator of Sec. III +",
         "controller of Sec. IV-V), images only.",
         "",
         "## Simulation (66)-(67): `paper` scene, 10 Hz, 680x420, 0.3 px noise, seed 0",
@@ -381,8 +382,8 @@ def reproduce(out: str = "outputs/paper", seeds: int = 100, quick: bool = False,
     results["statistics"]["heading_error_deg"] = st["heading_error_deg"]
     results["wall_time_s"] = time.time() - t0
     md = summary_markdown(results)
-    atomic_write_text(p("summary.md"), md)
-    atomic_write_text(p("results.json"), json.dumps(_jsonable(results), indent=2, allow_nan=False) + "\n")
+    write_text(p("summary.md"), md)
+    write_text(p("results.json"), json.dumps(_jsonable(results), indent=2, allow_nan=False) + "\n")
     results["summary_markdown"] = md
     results["traces"] = {"simulation": tr, "experiment": ex, "rotation": rot}
     results["out"] = out

@@ -5,7 +5,7 @@ Frame notation (one notation everywhere in this package):
 * ``F``  -- the camera frame at the current pose, ``F*`` -- at the desired pose.
   Origin at the camera centre, **x = optical axis = robot forward, y left, z up**
   (right-handed; the paper leaves the direction of z open, see
-  ``shared/notes/conventions.md``).
+  ``docs/conventions.md``).
 * ``P`` (``..., 3``) -- a point in ``F``: ``[X, Y, Z]``; ``P_star`` -- the same point in ``F*``.
 * ``pose = (x, y, h)`` -- position of the camera centre and heading of ``F`` expressed in
   ``F*`` (``h`` counter-clockwise from the x* axis).  A static point then satisfies
@@ -102,10 +102,6 @@ class CameraIntrinsics:
         low = np.array([y_lo, z_lo]) - slack * np.array([y_hi - y_lo, z_hi - z_lo])
         high = np.array([y_hi, z_hi]) + slack * np.array([y_hi - y_lo, z_hi - z_lo])
         return low, high
-
-    def horizontal_fov(self) -> float:
-        """Full horizontal field of view in rad."""
-        return float(np.arctan2(self.u0, self.fu) + np.arctan2(self.width - self.u0, self.fu))
 
 
 def rot_z(angle: np.ndarray | float) -> np.ndarray:
