@@ -3,7 +3,7 @@
 Run: ``python benchmarks/estimators.py [--trials N] [--quick] [--timing-only]``.  Prints one
 markdown table (heading error in deg over answered trials; "fail" = error > 5 deg or no answer /
 non-ok status) and the timing figures: time per call of the single-problem API (N = 4, refined)
-and per estimate of the batched one (B = 1000), their ratios to the targets (100 us, 5 us) and
+and per estimate of the batched one (B = 1000), their ratios to the targets (50 us, 3 us) and
 the speedup over the implementation before the speed work (loaded from git, same process).  Scenes: 680x420, f = 700 px, points X* in [2, 3] m,
 |Z* | >= 0.15 m; poses x in [-2, 0.5], |y| <= 0.5, |h| <= 0.4 with every point visible in
 both images; Gaussian pixel noise on both images.  N = 2 gets prev_theta = truth + N(0, 3 deg)
@@ -162,24 +162,28 @@ def rotation_check(seeds=(0, 1, 2)) -> None:
 
 
 #: the estimator before the speed work (single call = batched code with B = 1), for speedups
-REFERENCE_COMMIT = "b86b765"
-TARGET_SINGLE_US, TARGET_BATCH_US = 100.0, 5.0
+REFERENCE_COMMIT = "5f1ba3c"  # vservo-gym 0.1.0: the two-path (Python-float scalar + numpy batched) estimator
+REFERENCE_FILES = ("__init__", "core", "batched", "scalar")
+TARGET_SINGLE_US, TARGET_BATCH_US = 50.0, 3.0
 
 
 def load_reference(commit: str = REFERENCE_COMMIT):
-    """The previous ``vservo_gym.vision.estimation`` as a module (from git), or None."""
+    """The estimator package of ``commit`` (from git) as the package ``estimation_reference``, or None."""
     import importlib.util
     import subprocess
     import tempfile
     root = Path(__file__).resolve().parents[1]
+    pkg = Path(tempfile.mkdtemp()) / "estimation_reference"
+    pkg.mkdir()
     try:
-        src = subprocess.run(["git", "show", f"{commit}:vservo_gym/vision/estimation.py"], cwd=root,
-                             capture_output=True, text=True, check=True, timeout=30).stdout
+        for name in REFERENCE_FILES:
+            src = subprocess.run(["git", "show", f"{commit}:vservo_gym/estimation/{name}.py"], cwd=root,
+                                 capture_output=True, text=True, check=True, timeout=30).stdout
+            (pkg / f"{name}.py").write_text(src)
     except (OSError, subprocess.SubprocessError):
         return None
-    path = Path(tempfile.mkdtemp()) / "estimation_reference.py"
-    path.write_text(src)
-    spec = importlib.util.spec_from_file_location("estimation_reference", path)
+    spec = importlib.util.spec_from_file_location("estimation_reference", pkg / "__init__.py",
+                                                  submodule_search_locations=[str(pkg)])
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod  # dataclasses need the module registered
     spec.loader.exec_module(mod)
@@ -220,8 +224,8 @@ def timing(quick=False, with_reference=True, seed=4) -> None:
             r["batch"] = min(r["batch"], _best_us(lambda k: mod.estimate_motion_batch(m, ms), 1, 1) / B)
     cur = res["current"]
     print(f"\ntiming (N=4, 0.3 px; best of {rounds} rounds):")
-    print("| implementation | single N=4 refined, us/call | vs target 100 us | closed form alone, us/call "
-          "| batched B=1000 refined, us/estimate | vs target 5 us |")
+    print("| implementation | single N=4 refined, us/call | vs target 50 us | closed form alone, us/call "
+          "| batched B=1000 refined, us/estimate | vs target 3 us |")
     print("|---|---|---|---|---|---|")
     for name, r in res.items():
         print(f"| {name} | {r['single']:.0f} | {r['single'] / TARGET_SINGLE_US:.2f}x | {r['cf']:.0f} "

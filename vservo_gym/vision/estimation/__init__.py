@@ -4,12 +4,9 @@ Frames as in :mod:`vservo_gym.vision.camera` (x forward, y left, z up).  The est
 the paper's ``theta`` of Eq. (7), ``P = R(theta) P* + T``, which is **minus the heading**
 ``h`` of the current camera in ``F*``, and the scaled translation ``T / X_ref*``.
 
-Two implementations of one algorithm: :func:`estimate_motion` (and batches of up to
-``_SINGLE_MAX_B`` rows) run a scalar path on Python floats, cheaper than numpy for one small
-problem; larger batches run a vectorised path on point-major ``(N, B)`` arrays (3x3 normal
-equations solved by Cramer's rule, finished rows dropped from the LM loop).  Both do the
-same floating-point operations in the same order, so they agree to the last bit where libm
-and numpy agree (sin, cos); see the comments at ``_s0`` and ``_vm``.
+One code path: :mod:`~vservo_gym.vision.estimation.compiled` (numba) solves one problem
+per row of a batch; :func:`estimate_motion` is a batch of one, so a single estimate and the
+same row of a batch are the same answer, bit for bit.
 
 Pipeline:
 
@@ -64,13 +61,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from vservo_gym.vision.estimation.batched import _estimate_vec
+from vservo_gym.vision.estimation.compiled import estimate_row, estimate_rows, pack_options
 from vservo_gym.vision.estimation.core import (
     DEFAULT_OPTIONS, MODEL_NAMES, MODEL_PLANAR, MODEL_ROTATION, REASONS, STATUS_DEGENERATE, STATUS_INSUFFICIENT,
-    STATUS_NAMES, STATUS_OK, STATUS_TWO_POINT, _SINGLE_MAX_B, _SINGLE_MAX_N, EstimatorOptions, MotionEstimate,
-    MotionEstimateBatch, pair_coefficients, predict_image, two_point_roots,
+    STATUS_NAMES, STATUS_OK, STATUS_TWO_POINT, EstimatorOptions, MotionEstimate, MotionEstimateBatch,
+    pair_coefficients, predict_image, two_point_roots,
 )
-from vservo_gym.vision.estimation.scalar import _estimate_single
 
 __all__ = [
     "STATUS_OK", "STATUS_TWO_POINT", "STATUS_DEGENERATE", "STATUS_INSUFFICIENT",
@@ -81,36 +77,37 @@ __all__ = [
 
 
 def _as_batch(m, m_star, visible, prev_theta):
-    m = np.asarray(m, dtype=float)
-    m_star = np.asarray(m_star, dtype=float)
+    m = np.ascontiguousarray(m, dtype=np.float64)
+    m_star = np.ascontiguousarray(m_star, dtype=np.float64)
     if m.ndim != 3 or m.shape[-1] != 2 or m_star.shape != m.shape:
         raise ValueError(f"m and m_star must both have shape (B, N, 2), got {m.shape}, {m_star.shape}")
     B, N, _ = m.shape
-    vis = np.ones((B, N), bool) if visible is None else np.asarray(visible, bool)
+    vis = np.ones((B, N), bool) if visible is None else np.ascontiguousarray(visible, dtype=bool)
     if vis.shape != (B, N):
         raise ValueError(f"visible must have shape {(B, N)}, got {vis.shape}")
-    prev = np.full(B, np.nan) if prev_theta is None else np.broadcast_to(
-        np.asarray(prev_theta, float), (B,)).copy()
-    vis = vis & np.isfinite(m).all(-1) & np.isfinite(m_star).all(-1)
-    m = np.where(vis[..., None], m, 0.0)
-    m_star = np.where(vis[..., None], m_star, 0.0)
+    prev = np.full(B, np.nan) if prev_theta is None else np.ascontiguousarray(
+        np.broadcast_to(np.asarray(prev_theta, float), (B,)))
     return m, m_star, vis, prev
 
 
-def _batch_from_single(m, ms, vis, prev, refine, o) -> MotionEstimateBatch:
-    """Small B: the scalar path row by row (inputs as cleaned by :func:`_as_batch`)."""
+def _options(o: EstimatorOptions) -> np.ndarray:
+    if o not in _PACKED:
+        _PACKED[o] = pack_options(o)
+    return _PACKED[o]
+
+
+_PACKED: dict[EstimatorOptions, np.ndarray] = {}
+
+
+def _run(m, ms, vis, prev, refine, o) -> MotionEstimateBatch:
+    """The compiled estimator over the rows of inputs checked by :func:`_as_batch`."""
     B, N, _ = m.shape
-    out = [_estimate_single(m[b].tolist(), ms[b].tolist(), vis[b].tolist(),
-                            float(prev[b]), refine, o) for b in range(B)]
-    return MotionEstimateBatch(
-        theta=np.array([r[0] for r in out], float).reshape(B),
-        t_scaled=np.array([r[1] for r in out], float).reshape(B, 2),
-        ref_index=np.array([r[2] for r in out], np.intp).reshape(B),
-        depth_ratios=np.array([r[3] for r in out], float).reshape(B, N),
-        residual=np.array([r[4] for r in out], float).reshape(B),
-        status=np.array([r[5] for r in out], np.int8).reshape(B),
-        reason=np.array([r[6] for r in out], np.int8).reshape(B),
-        model=np.array([r[7] for r in out], np.int8).reshape(B))
+    out = MotionEstimateBatch(theta=np.empty(B), t_scaled=np.empty((B, 2)), ref_index=np.empty(B, np.intp),
+                              depth_ratios=np.empty((B, N)), residual=np.empty(B), status=np.empty(B, np.int8),
+                              reason=np.empty(B, np.int8), model=np.empty(B, np.int8))
+    estimate_rows(m, ms, vis, prev, bool(refine), _options(o), out.theta, out.t_scaled, out.ref_index,
+                  out.depth_ratios, out.residual, out.status, out.reason, out.model)
+    return out
 
 
 def estimate_motion_batch(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
@@ -124,12 +121,7 @@ def estimate_motion_batch(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray
         prev_theta: ``(B,)`` previous estimates, NaN meaning none (or None).
         refine: False returns the closed form of Eqs. (22)-(28), (15)-(16) only.
     """
-    o = options
-    m, ms, vis, prev = _as_batch(m, m_star, visible, prev_theta)
-    B, N, _ = m.shape
-    if B <= _SINGLE_MAX_B and N <= _SINGLE_MAX_N:
-        return _batch_from_single(m, ms, vis, prev, refine, o)
-    return _estimate_vec(m, ms, vis, prev, refine, o)
+    return _run(*_as_batch(m, m_star, visible, prev_theta), refine, options)
 
 
 def estimate_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,
@@ -146,16 +138,13 @@ def estimate_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | Non
     vis = None if visible is None else np.asarray(visible, bool)
     if vis is not None and vis.shape != (N,):
         raise ValueError(f"visible must have shape {(N,)}, got {vis.shape}")
-    if N > _SINGLE_MAX_N:
-        prev = None if prev_theta is None else np.array([float(prev_theta)])
-        return estimate_motion_batch(m[None], m_star[None], None if vis is None else vis[None],
-                                     prev, refine=refine, options=options).item(0)
-    th, t, r0, rho, res, st, rs, md = _estimate_single(
-        m.tolist(), m_star.tolist(), None if vis is None else vis.tolist(),
-        None if prev_theta is None else float(prev_theta), refine, options)
-    return MotionEstimate(theta=th, t_scaled=np.array(t), ref_index=r0, depth_ratios=np.array(rho),
-                          residual=res, status=STATUS_NAMES[st], message=REASONS[rs],
-                          model=MODEL_NAMES[md])
+    vis = np.ones(N, bool) if vis is None else np.ascontiguousarray(vis)
+    rho = np.empty(N)
+    th, tx, ty, r0, res, st, rs, md = estimate_row(
+        np.ascontiguousarray(m), np.ascontiguousarray(m_star), vis, np.nan if prev_theta is None else float(prev_theta),
+        bool(refine), _options(options), rho)
+    return MotionEstimate(theta=th, t_scaled=np.array([tx, ty]), ref_index=int(r0), depth_ratios=rho, residual=res,
+                          status=STATUS_NAMES[st], message=REASONS[rs], model=MODEL_NAMES[md])
 
 
 def closed_form_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | None = None,

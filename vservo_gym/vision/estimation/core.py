@@ -1,8 +1,7 @@
-"""Types, constants and the small closed-form pieces shared by both estimator paths
+"""Types, constants and the small closed-form pieces of the estimator
 (Eqs. (11)-(12), (22)-(26)); see :mod:`vservo_gym.vision.estimation`."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from statistics import NormalDist
 
@@ -180,8 +179,6 @@ def predict_image(theta: np.ndarray, t_scaled: np.ndarray, depth_ratios: np.ndar
 
 
 # ----------------------------------------------------------------------------- LM settings
-_SINGLE_MAX_N = 48  # above this the batched numpy code (B = 1) is used
-_SINGLE_MAX_B = 24  # batches up to this size run the scalar path row by row (faster below ~30)
 _FTOL = 1e-10  # LM stops when the cost decreased by less than this fraction
 _NEAR = 1e-2  # a further LM start within this of the first solution (theta, t) is cut short
 # LM stopping: cost decrease below _FTOL (relative), or a step below 1e-7 in (theta, t) while
@@ -189,22 +186,5 @@ _NEAR = 1e-2  # a further LM start within this of the first solution (theta, t) 
 
 
 # ----------------------------------------------------------------------------- model selection
-def _chi2_quantile(k, z):
-    """Wilson-Hilferty approximation of the chi-square quantile with k degrees of freedom at
-    the standard-normal quantile z (relative error ~2% at k = 5, 1e-4)."""
-    a = 2.0 / (9.0 * k)
-    b = 1.0 - a + z * math.sqrt(a)
-    return k * (b * b * b)
-
-
 def _select_z(o):
     return NormalDist().inv_cdf(1.0 - o.select_alpha)
-
-
-def _select_rotation(cost_p, cost_r, n, o, z):
-    """The model selection rule of :class:`EstimatorOptions` (``n >= 3`` visible points)."""
-    s2 = 2.0 * o.noise_sigma * o.noise_sigma if o.noise_sigma is not None else 0.0
-    est = cost_p / (n - 2)
-    if est > s2:
-        s2 = est
-    return cost_r - cost_p <= _chi2_quantile(n + 1, z) * s2
