@@ -5,7 +5,7 @@ Importing the package registers ``vservo/Parking-v0`` (with a native vector env)
 """
 from gymnasium.envs.registration import register, registry
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 MAX_EPISODE_STEPS = 1000  # 100 s at 10 Hz: the paper's controller converges in about 60-80 s
 
