@@ -10,10 +10,12 @@ from gymnasium.vector.utils import batch_space
 
 from vservo_gym import MAX_EPISODE_STEPS
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
+from vservo_gym.sim import kernel as K
 from vservo_gym.envs.parking import make_spaces
 
 __all__ = ["ParkingVectorEnv"]
 
+_INFO_KEYS = ("pose", "position_error", "heading_error", "n_visible", "is_success", "failure", "time", "effort", "command")
 _FAILURE_STR = np.asarray(FAILURE_NAMES)  # fixed-width str: indexing is 5x cheaper than objects
 
 
@@ -75,16 +77,25 @@ class ParkingVectorEnv(VectorEnv):
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._seeded = np.zeros(self.num_envs, dtype=bool)
         self._all = np.ones(self.num_envs, dtype=bool)  # info masks: every env reports every key
+        self._masks = {f"_{k}": self._all for k in _INFO_KEYS}
+        self._no_failure = np.full(self.num_envs, FAILURE_NAMES[0], dtype=_FAILURE_STR.dtype)
+        self._next_step = mode == AutoresetMode.NEXT_STEP
 
     @staticmethod
     def _obs(last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return {"features": last["features"], "visible": last["visible"], "desired": last["desired"]}
 
-    def _info(self, cols: dict[str, np.ndarray]) -> dict[str, Any]:
-        info = {k: cols[k] for k in ("pose", "position_error", "heading_error", "n_visible", "is_success")}
-        info.update(failure=_FAILURE_STR[cols["failure"]], time=cols["time"], effort=cols["effort"], command=cols["command"])
-        info.update({f"_{k}": self._all for k in list(info)})
-        return info
+    def _info(self, last: dict[str, np.ndarray]) -> dict[str, Any]:
+        """The single env's ``info`` keys as per-env arrays (views of the kernel's fresh
+        outputs), with Gymnasium's ``_key`` masks."""
+        of, ob, oi, pose = last["of"], last["ob"], last["oi"], last["pose"]
+        failure = oi[K.I_FAIL]
+        return {
+            "pose": pose[:, :3], "position_error": of[K.F_POS], "heading_error": of[K.F_HEAD],
+            "n_visible": oi[K.I_NVIS], "is_success": ob[K.B_SUCC],
+            "failure": _FAILURE_STR[failure] if failure.any() else self._no_failure.copy(),
+            "time": of[K.F_TIME], "effort": of[K.F_EFF], "command": pose[:, 3:], **self._masks,
+        }
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         if seed is None:
@@ -105,7 +116,7 @@ class ParkingVectorEnv(VectorEnv):
         if fresh:
             self.sim.seed_envs(fresh, [self._rngs[i] for i in fresh])
         last = self.sim.reset_envs(np.arange(self.num_envs))
-        return self._obs(last), self._info(self.sim.columns(last))
+        return self._obs(last), self._info(last)
 
     def step(self, actions):
         actions = np.asarray(actions, dtype=np.float64)
@@ -114,13 +125,12 @@ class ParkingVectorEnv(VectorEnv):
         if self.sim.cfg is not self.config:
             self.sim.cfg = self.config
         last = self.sim.step(actions)  # envs done at the last step start their next episode here
-        cols = self.sim.columns(last)
-        reward, terminated, truncated = cols["reward"], cols["terminated"], cols["truncated"]
-        if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+        reward, terminated, truncated = last["of"][K.F_REW], last["ob"][K.B_TERM], last["ob"][K.B_TRUNC]
+        if self._next_step:
             np.logical_or(terminated, truncated, out=self.sim.needs_reset)
-            return self._obs(last), reward, terminated, truncated, self._info(cols)
+            return self._obs(last), reward, terminated, truncated, self._info(last)
         done = np.flatnonzero(terminated | truncated)
-        info = self._info(cols)
+        info = self._info(last)
         if done.size:
             info = self._reset_same_step(done, last, info)
         return self._obs(self.sim.last), reward, terminated, truncated, info
@@ -134,7 +144,7 @@ class ParkingVectorEnv(VectorEnv):
         for i in idx:
             final_obs[i] = {k: v[i] for k, v in obs.items()}
             final_info[i] = {k: info[k][i] for k in keys}
-        info = self._info(self.sim.columns(self.sim.reset_envs(idx)))
+        info = self._info(self.sim.reset_envs(idx))
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[idx] = True
         info.update(final_obs=final_obs, _final_obs=mask, final_info=final_info, _final_info=mask)

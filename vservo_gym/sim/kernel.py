@@ -129,16 +129,19 @@ def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
     c, s = math.cos(h), math.sin(h)
     noisy, drop = sigma > 0.0, dropout > 0.0
     sy, sz = sigma / p[P_FU], sigma / p[P_FV]
+    # parameters in locals: the stores into S below would otherwise make LLVM reload them
+    min_depth, y_lo, y_hi, z_lo, z_hi = p[P_MIN_DEPTH], p[P_YLO], p[P_YHI], p[P_ZLO], p[P_ZHI]
+    low_y, high_y, low_z, high_z = p[P_LOW_Y], p[P_HIGH_Y], p[P_LOW_Z], p[P_HIGH_Z]
     n_fov, d2min = 0, np.inf
     for j in range(N):
         dx, dy = S[i, o_pts + 3 * j] - x, S[i, o_pts + 3 * j + 1] - y
         Xc = c * dx + s * dy
         yy, zz, f = 0.0, 0.0, False
-        if Xc > p[P_MIN_DEPTH]:
+        if Xc > min_depth:
             inv = 1.0 / Xc
             yy = (c * dy - s * dx) * inv  # Eq. (4)
             zz = S[i, o_pts + 3 * j + 2] * inv
-            f = p[P_YLO] <= yy <= p[P_YHI] and p[P_ZLO] <= zz <= p[P_ZHI]
+            f = y_lo <= yy <= y_hi and z_lo <= zz <= z_hi
         S[i, o_fov + j] = f
         v = f
         if f:
@@ -151,8 +154,8 @@ def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
             yy -= r * math.cos(a) * sy
             zz -= r * math.sin(a) * sz
         S[i, o_vis + j] = v
-        S[i, o_feat + 2 * j] = np.float32(min(max(yy, p[P_LOW_Y]), p[P_HIGH_Y])) if v else 0.0
-        S[i, o_feat + 2 * j + 1] = np.float32(min(max(zz, p[P_LOW_Z]), p[P_HIGH_Z])) if v else 0.0
+        S[i, o_feat + 2 * j] = np.float32(min(max(yy, low_y), high_y)) if v else 0.0
+        S[i, o_feat + 2 * j + 1] = np.float32(min(max(zz, low_z), high_z)) if v else 0.0
         d2 = dx * dx + dy * dy
         if d2 < d2min:
             d2min = d2

@@ -250,18 +250,6 @@ class ParkingSim:
         self.last = dict(zip(self._OUTPUTS, out))
         return self.last
 
-    @staticmethod
-    def columns(last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Per-env arrays (views of the fresh outputs): ``reward``, ``effort``,
-        ``position_error``, ``heading_error``, ``time`` (s since the reset), ``terminated``,
-        ``truncated``, ``is_success``, ``failure`` (index into :data:`FAILURE_NAMES`),
-        ``n_visible``, ``pose`` (h wrapped) and ``command``."""
-        cols = dict(zip(K.OUT_F, last["of"]))
-        cols.update(zip(K.OUT_B, last["ob"]))
-        cols.update(zip(K.OUT_I, last["oi"]))
-        cols["pose"], cols["command"] = last["pose"][:, :3], last["pose"][:, 3:]
-        return cols
-
     def _check(self, code: int) -> None:
         if code == K.NO_SCENE:
             raise ValueError(
@@ -315,8 +303,10 @@ class ParkingSim:
         their action ignored and their reward 0.
 
         Out-of-range commands are clipped to the speed limits, then to what the
-        acceleration limits allow.  Returns the kernel's fresh output arrays (named by
-        :meth:`columns`) and the observation's ``features``, ``visible``, ``desired``.
+        acceleration limits allow.  Returns the kernel's fresh output arrays: ``of``
+        (rows :data:`~vservo_gym.sim.kernel.OUT_F`), ``ob`` (``OUT_B``), ``oi`` (``OUT_I``),
+        ``pose`` (B, 5: x, y, wrapped h, v, w) and the observation's ``features``,
+        ``visible``, ``desired``.
         """
         action = np.asarray(action, dtype=np.float64)
         if action.size != 2 * self.B:
