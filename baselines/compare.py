@@ -72,6 +72,7 @@ import numpy as np
 import gymnasium as gym
 import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.sim import ParkingConfig
+from vservo_gym.tools.rollout import Recorder, run
 
 from baselines.stats import METRICS, bootstrap_ci, cell_metrics
 
@@ -145,6 +146,8 @@ class CellBatch:
         self.v_max, self.w_max = lim.v_max, lim.w_max
         self.cell_index = np.repeat(np.arange(len(self.cells)), self.episodes)
         self.cameras = [s.camera for s in self.sims]
+        # what the rollout runner reads of a vector env
+        self.metadata, self.max_episode_steps = self.envs[0].metadata, int(max_steps)
 
     @staticmethod
     def _cat_obs(obs: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -155,17 +158,23 @@ class CellBatch:
         keys = ("position_error", "heading_error", "is_success", "failure", "n_visible", "time")
         return {k: np.concatenate([np.asarray(i[k]) for i in infos]) for k in keys}
 
-    def reset(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-        out = [e.reset(seed=self.seed) for e in self.envs]
+    @property
+    def seeds(self) -> list[int]:
+        """The seed of every slot: episode ``k`` of each cell has seed ``seed + k``."""
+        return [self.seed + k for _ in self.cells for k in range(self.episodes)]
+
+    def reset(self, seed: Sequence[int] | None = None) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        seeds = self.seeds if seed is None else [int(s) for s in seed]
+        E = self.episodes
+        out = [e.reset(seed=seeds[j * E:(j + 1) * E]) for j, e in enumerate(self.envs)]
         return self._cat_obs([o for o, _ in out]), self._cat_info([i for _, i in out])
 
     def step(self, actions: np.ndarray):
+        """Gymnasium's vector step over all cells: ``obs, reward, terminated, truncated, info``."""
         a = np.asarray(actions, dtype=np.float32).reshape(len(self.cells), self.episodes, 2)
         out = [e.step(a[j]) for j, e in enumerate(self.envs)]
-        obs = self._cat_obs([o[0] for o in out])
-        term = np.concatenate([o[2] for o in out])
-        trunc = np.concatenate([o[3] for o in out])
-        return obs, term, trunc, self._cat_info([o[4] for o in out])
+        cat = lambda k: np.concatenate([o[k] for o in out])  # noqa: E731
+        return self._cat_obs([o[0] for o in out]), cat(1), cat(2), cat(3), self._cat_info([o[4] for o in out])
 
     def _cat(self, name: str) -> np.ndarray:
         return np.concatenate([getattr(s, name) for s in self.sims])
@@ -231,81 +240,88 @@ def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR
 
 
 def run_policy(policy: Any, batch: CellBatch, trace_slots: Sequence[int] = (), progress: Any = None) -> dict[str, np.ndarray]:
-    """Run one episode in every slot of ``batch`` (see the module docstring for the metric
-    definitions); returns per-episode arrays ``(B,)`` and ``trace`` (dict slot -> arrays)."""
-    obs, info = batch.reset()
-    B, dt = batch.num_envs, batch.dt
-    done = np.zeros(B, bool)
-    succ = np.zeros(B, bool)
-    t_succ = np.full(B, np.nan)
-    path, effort = np.zeros(B), np.zeros(B)
-    steps_std, lt3 = np.zeros(B), np.zeros(B)
-    final_pos, final_head = np.full(B, np.nan), np.full(B, np.nan)
-    settled_pos, settled_head = np.full(B, np.nan), np.full(B, np.nan)
-    failure = np.full(B, "", dtype=object)
-    episode_start = np.ones(B, bool)
-    pose = batch.pose
-    traces = {int(s): {"pose": [pose[s].copy()], "uv": [batch.uv[s].copy()], "points": batch.points[s].copy(),
-                       "desired_uv": batch.desired_uv[s].copy(), "camera": batch.cameras[batch.cell_index[s]]}
-              for s in trace_slots}
-    n = 0
-    while not done.all():
-        action, _ = policy.predict(obs, episode_start=episode_start, deterministic=True)
-        action = np.asarray(action, np.float32).reshape(B, 2)
-        if not np.isfinite(action).all():
-            raise ValueError(f"policy {policy!r} returned a non-finite action")
-        obs, term, trunc, info = batch.step(action)
-        n += 1
-        new_pose = batch.pose
-        live = ~done
-        std = live & ~succ  # still inside the terminate_on_success=True episode
-        cmd = batch.command
-        path += np.where(std, np.hypot(*(new_pose[:, :2] - pose[:, :2]).T), 0.0)
-        effort += np.where(std, ((cmd[:, 0] / batch.v_max) ** 2 + (cmd[:, 1] / batch.w_max) ** 2) * dt, 0.0)
-        steps_std += std
-        lt3 += std & (info["n_visible"] < 3)
+    """Run one episode in every slot of ``batch`` by :func:`vservo_gym.tools.rollout.run`
+    (see the module docstring for the metric definitions); returns per-episode arrays
+    ``(B,)`` and ``trace`` (dict slot -> arrays)."""
+    rec = _CellMetrics(batch, trace_slots, progress)
+    run(policy, batch, batch.seeds, [rec])
+    return rec.result()
+
+
+class _CellMetrics(Recorder):
+    """The comparison's metrics of the first episode of every slot (module docstring)."""
+
+    def __init__(self, batch: CellBatch, trace_slots: Sequence[int], progress: Any) -> None:
+        self.batch, self.trace_slots, self.progress = batch, trace_slots, progress
+
+    def on_reset(self, envs, obs, info) -> None:
+        B, b = envs.num_envs, self.batch
+        self.n = 0
+        self.succ = np.zeros(B, bool)
+        self.t_succ = np.full(B, np.nan)
+        self.path, self.effort = np.zeros(B), np.zeros(B)
+        self.steps_std, self.lt3 = np.zeros(B), np.zeros(B)
+        self.final_pos, self.final_head = np.full(B, np.nan), np.full(B, np.nan)
+        self.settled_pos, self.settled_head = np.full(B, np.nan), np.full(B, np.nan)
+        self.failure = np.full(B, "", dtype=object)
+        self.pose = b.pose
+        self.traces = {int(s): {"pose": [self.pose[s].copy()], "uv": [b.uv[s].copy()], "points": b.points[s].copy(),
+                                "desired_uv": b.desired_uv[s].copy(), "camera": b.cameras[b.cell_index[s]]}
+                       for s in self.trace_slots}
+
+    def on_step(self, envs, obs, action, reward, term, trunc, info, live) -> None:
+        b, dt = self.batch, self.batch.dt
+        self.n += 1
+        new_pose = b.pose
+        std = live & ~self.succ  # still inside the terminate_on_success=True episode
+        cmd = b.command
+        self.path += np.where(std, np.hypot(*(new_pose[:, :2] - self.pose[:, :2]).T), 0.0)
+        self.effort += np.where(std, ((cmd[:, 0] / b.v_max) ** 2 + (cmd[:, 1] / b.w_max) ** 2) * dt, 0.0)
+        self.steps_std += std
+        self.lt3 += std & (info["n_visible"] < 3)
         hit = std & info["is_success"].astype(bool)
-        t_succ[hit] = n * dt
-        final_pos[hit], final_head[hit] = info["position_error"][hit], np.abs(info["heading_error"][hit])
-        succ |= hit
+        self.t_succ[hit] = self.n * dt
+        self.final_pos[hit], self.final_head[hit] = info["position_error"][hit], np.abs(info["heading_error"][hit])
+        self.succ |= hit
         ended = live & (term | trunc)
         fail_name = np.where(trunc, "timeout", info["failure"].astype(object))
-        std_end = ended & ~succ
-        final_pos[std_end] = info["position_error"][std_end]
-        final_head[std_end] = np.abs(info["heading_error"][std_end])
-        failure[std_end] = fail_name[std_end]
-        failure[hit] = "none"
-        settled_pos[ended] = info["position_error"][ended]
-        settled_head[ended] = np.abs(info["heading_error"][ended])
-        for s, tr in traces.items():
+        std_end = ended & ~self.succ
+        self.final_pos[std_end] = info["position_error"][std_end]
+        self.final_head[std_end] = np.abs(info["heading_error"][std_end])
+        self.failure[std_end] = fail_name[std_end]
+        self.failure[hit] = "none"
+        self.settled_pos[ended] = info["position_error"][ended]
+        self.settled_head[ended] = np.abs(info["heading_error"][ended])
+        for s, tr in self.traces.items():
             if live[s]:
                 tr["pose"].append(new_pose[s].copy())
-                tr["uv"].append(batch.uv[s].copy())
-        done |= ended
-        episode_start = term | trunc
-        pose = new_pose
-        if progress is not None:
-            progress.update(1)
-    for tr in traces.values():
-        tr["pose"], tr["uv"] = np.array(tr["pose"]), np.array(tr["uv"])
-    return {
-        "cell": batch.cell_index.copy(),
-        "success": succ.astype(float),
-        "t_success": t_succ,
-        "path_success": np.where(succ, path, np.nan),
-        "effort_success": np.where(succ, effort, np.nan),
-        "path": path,
-        "effort": effort,
-        "frac_lt3": lt3 / np.maximum(steps_std, 1),
-        "failed": np.isin(failure, ("features_lost", "collision")).astype(float),
-        "failure": failure,
-        "final_pos": final_pos,
-        "final_head": np.rad2deg(final_head),
-        "settled_pos": settled_pos,
-        "settled_head": np.rad2deg(settled_head),
-        "steps": np.full(B, n),
-        "trace": traces,
-    }
+                tr["uv"].append(b.uv[s].copy())
+        self.pose = new_pose
+        if self.progress is not None:
+            self.progress.update(1)
+
+    def result(self) -> dict[str, np.ndarray]:
+        for tr in self.traces.values():
+            tr["pose"], tr["uv"] = np.array(tr["pose"]), np.array(tr["uv"])
+        succ, B = self.succ, self.batch.num_envs
+        return {
+            "cell": self.batch.cell_index.copy(),
+            "success": succ.astype(float),
+            "t_success": self.t_succ,
+            "path_success": np.where(succ, self.path, np.nan),
+            "effort_success": np.where(succ, self.effort, np.nan),
+            "path": self.path,
+            "effort": self.effort,
+            "frac_lt3": self.lt3 / np.maximum(self.steps_std, 1),
+            "failed": np.isin(self.failure, ("features_lost", "collision")).astype(float),
+            "failure": self.failure,
+            "final_pos": self.final_pos,
+            "final_head": np.rad2deg(self.final_head),
+            "settled_pos": self.settled_pos,
+            "settled_head": np.rad2deg(self.settled_head),
+            "steps": np.full(B, self.n),
+            "trace": self.traces,
+        }
 
 
 # ----------------------------------------------------------------------------- driver
