@@ -1,4 +1,5 @@
 """The single env: Gymnasium and SB3 conformance, episode logic, measurement model."""
+import os
 import subprocess
 import sys
 import warnings
@@ -236,3 +237,17 @@ def test_goal_env_compute_reward_without_penalty_in_info():
     goal = obs["desired_goal"][None].repeat(3, 0)
     r = env.compute_reward(goal, goal, [{}, {}, {}])
     np.testing.assert_array_equal(r, [0.0, 0.0, 0.0])  # sparse: goal reached, no penalty
+
+
+def test_numba_disable_jit_runs_the_same_model():
+    """NUMBA_DISABLE_JIT=1 (debugging) runs the kernel as Python: the same trajectory up to
+    float32 rounding of the noise."""
+    code = ("import gymnasium as gym, numpy as np, vservo_gym\n"
+            "e = gym.make('vservo/Parking-v0', scene='random', dropout=0.2, latency_steps=1)\n"
+            "o, _ = e.reset(seed=3)\n"
+            "for _ in range(8): o, r, te, tr, i = e.step(np.array([0.3, 0.1], np.float32))\n"
+            "print(*i['pose'], *o['features'].ravel(), r)\n")
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           env={**os.environ, "NUMBA_DISABLE_JIT": flag}).stdout.split()
+            for flag in ("0", "1")]
+    np.testing.assert_allclose(np.array(runs[0], float), np.array(runs[1], float), atol=1e-5)

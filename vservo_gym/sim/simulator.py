@@ -288,7 +288,7 @@ class ParkingSim:
             if a.size != 2:
                 raise ValueError(f"action must have shape (1, 2) (v, w) per env, got shape {a.shape}")
             v, w = a.reshape(2).tolist()
-        of, ob, oi = self._scalars
+        of, ob, oi = self._scalars or self._outputs()[:3]
         pose, feat, vis, des = np.empty((1, 5)), np.empty(self._obs_shape, np.float32), np.empty((1, self.N), np.int8), \
             np.empty(self._obs_shape, np.float32)
         code, *rest = K.step_one(v, w, self.params, self.S, of, ob, oi, pose, feat, vis, des)
