@@ -4,7 +4,7 @@
 
 Trains PPO with the hyperparameters of ``--config`` (same ``n_envs``, same number of steps,
 same seed, 1 torch thread) twice in this process: on :class:`baselines.common.SB3VecEnv`
-(one numpy-batched simulator) and on ``DummyVecEnv`` of ``n_envs`` single
+(one compiled simulator) and on ``DummyVecEnv`` of ``n_envs`` single
 ``vservo/Parking-v0`` envs (each wrapped in :class:`baselines.common.ParkingRLWrapper`).
 The env's share of training time is the time spent in the VecEnv's ``reset``/``step_wait``
 (measured by a wrapper directly around the raw VecEnv, i.e. the simulator plus observation

@@ -125,86 +125,91 @@ def _cost(theta, tx, ty, rho, y, z, ys, zs, vis):
 
 
 @njit(cache=True)
+def _lm_step(theta, tx, ty, rho, y, z, ys, zs, vis, r0, lam, work):
+    """One damped Gauss-Newton step of (29) in ``(theta, tx, ty)``, the depth-ratio block
+    eliminated by its Schur complement (its terms kept in ``work`` for the rho update)."""
+    W0a, W1a, W2a, gra, Vda = work[0], work[1], work[2], work[3], work[4]
+    c, s = math.cos(theta), math.sin(theta)
+    U00 = U01 = U02 = U11 = U12 = U22 = g0 = g1 = g2 = 0.0
+    T00 = T01 = T02 = T11 = T12 = T22 = h0 = h1 = h2 = 0.0
+    l1 = 1.0 + lam
+    l9 = lam * 1e-9
+    for j in range(y.shape[0]):
+        if not vis[j]:
+            continue
+        rj, ysj, zsj = rho[j], ys[j], zs[j]
+        P, Q = s + ysj * c, c - ysj * s
+        D = Q + rj * tx
+        iD = 1.0 / D if D > 1e-9 else 1.0
+        yh = (P + rj * ty) * iD
+        zh = zsj * iD
+        ry, rz = y[j] - yh, z[j] - zh
+        Jy2 = rj * iD  # Jacobian of (11)-(12) w.r.t. (theta, tx, ty) (dD/dtheta = -P)
+        Jy0 = (Q + yh * P) * iD
+        Jy1 = -(yh * Jy2)
+        Jz0 = zh * P * iD
+        Jz1 = -(zh * Jy2)
+        U00 += Jy0 * Jy0 + Jz0 * Jz0
+        U01 += Jy0 * Jy1 + Jz0 * Jz1
+        U02 += Jy0 * Jy2
+        U11 += Jy1 * Jy1 + Jz1 * Jz1
+        U12 += Jy1 * Jy2
+        U22 += Jy2 * Jy2
+        g0 += Jy0 * ry + Jz0 * rz
+        g1 += Jy1 * ry + Jz1 * rz
+        g2 += Jy2 * ry
+        if j != r0:  # w.r.t. rho_j, eliminated by the Schur complement
+            TI = tx * iD
+            Jry = ty * iD - yh * TI
+            Jrz = -(zh * TI)
+            W0, W1, W2 = Jy0 * Jry + Jz0 * Jrz, Jy1 * Jry + Jz1 * Jrz, Jy2 * Jry
+            gr = Jry * ry + Jrz * rz
+            Vd = (Jry * Jry + Jrz * Jrz) * l1 + l9
+            W0a[j], W1a[j], W2a[j], gra[j], Vda[j] = W0, W1, W2, gr, Vd
+            v0, v1, v2 = W0 / Vd, W1 / Vd, W2 / Vd
+            T00 += v0 * W0
+            T01 += v0 * W1
+            T02 += v0 * W2
+            T11 += v1 * W1
+            T12 += v1 * W2
+            T22 += v2 * W2
+            h0 += v0 * gr
+            h1 += v1 * gr
+            h2 += v2 * gr
+    S00 = U00 - T00 + lam * (U00 + 1e-9)
+    S01, S02 = U01 - T01, U02 - T02
+    S11 = U11 - T11 + lam * (U11 + 1e-9)
+    S12 = U12 - T12
+    S22 = U22 - T22 + lam * (U22 + 1e-9)
+    g0, g1, g2 = g0 - h0, g1 - h1, g2 - h2
+    C00 = S11 * S22 - S12 * S12  # symmetric 3x3 solve by the adjugate (Cramer's rule)
+    C01 = S02 * S12 - S01 * S22
+    C02 = S01 * S12 - S02 * S11
+    det = S00 * C00 + S01 * C01 + S02 * C02
+    if not (det != 0.0 and math.isfinite(det)):
+        return 0.0, 0.0, 0.0
+    C11 = S00 * S22 - S02 * S02
+    C12 = S01 * S02 - S00 * S12
+    C22 = S00 * S11 - S01 * S01
+    return ((C00 * g0 + C01 * g1 + C02 * g2) / det, (C01 * g0 + C11 * g1 + C12 * g2) / det,
+            (C02 * g0 + C12 * g1 + C22 * g2) / det)
+
+
+@njit(cache=True)
 def _lm(theta, tx, ty, rho, y, z, ys, zs, vis, r0, max_iter, has_near, nth, ntx, nty, work):
-    """Levenberg-Marquardt on (29) in ``(theta, t, rho_j)``, the depth-ratio block
-    eliminated by its Schur complement; rho updated in place.  Returns (theta, tx, ty,
-    cost, converged).  With ``has_near`` the run stops with cost inf once it comes within
-    ``_NEAR`` of the earlier solution ``(nth, ntx, nty)`` (it can only repeat it)."""
-    N = y.shape[0]
+    """Levenberg-Marquardt on (29) in ``(theta, t, rho_j)`` (steps by :func:`_lm_step`);
+    rho updated in place.  Returns (theta, tx, ty, cost, converged).  With ``has_near`` the
+    run stops with cost inf once it comes within ``_NEAR`` of the earlier solution
+    ``(nth, ntx, nty)`` (it can only repeat it)."""
     W0a, W1a, W2a, gra, Vda, rho_n = work[0], work[1], work[2], work[3], work[4], work[5]
     lam = 1e-4
     cost = _cost(theta, tx, ty, rho, y, z, ys, zs, vis)
     if not math.isfinite(cost):
         return theta, tx, ty, cost, True
     for _ in range(max_iter):
-        c, s = math.cos(theta), math.sin(theta)
-        U00 = U01 = U02 = U11 = U12 = U22 = g0 = g1 = g2 = 0.0
-        T00 = T01 = T02 = T11 = T12 = T22 = h0 = h1 = h2 = 0.0
-        l1 = 1.0 + lam
-        l9 = lam * 1e-9
-        for j in range(N):
-            if not vis[j]:
-                continue
-            rj, ysj, zsj = rho[j], ys[j], zs[j]
-            P, Q = s + ysj * c, c - ysj * s
-            D = Q + rj * tx
-            iD = 1.0 / D if D > 1e-9 else 1.0
-            yh = (P + rj * ty) * iD
-            zh = zsj * iD
-            ry, rz = y[j] - yh, z[j] - zh
-            Jy2 = rj * iD  # Jacobian of (11)-(12) w.r.t. (theta, tx, ty) (dD/dtheta = -P)
-            Jy0 = (Q + yh * P) * iD
-            Jy1 = -(yh * Jy2)
-            Jz0 = zh * P * iD
-            Jz1 = -(zh * Jy2)
-            U00 += Jy0 * Jy0 + Jz0 * Jz0
-            U01 += Jy0 * Jy1 + Jz0 * Jz1
-            U02 += Jy0 * Jy2
-            U11 += Jy1 * Jy1 + Jz1 * Jz1
-            U12 += Jy1 * Jy2
-            U22 += Jy2 * Jy2
-            g0 += Jy0 * ry + Jz0 * rz
-            g1 += Jy1 * ry + Jz1 * rz
-            g2 += Jy2 * ry
-            if j != r0:  # w.r.t. rho_j, eliminated by the Schur complement
-                TI = tx * iD
-                Jry = ty * iD - yh * TI
-                Jrz = -(zh * TI)
-                W0, W1, W2 = Jy0 * Jry + Jz0 * Jrz, Jy1 * Jry + Jz1 * Jrz, Jy2 * Jry
-                gr = Jry * ry + Jrz * rz
-                Vd = (Jry * Jry + Jrz * Jrz) * l1 + l9
-                W0a[j], W1a[j], W2a[j], gra[j], Vda[j] = W0, W1, W2, gr, Vd
-                v0, v1, v2 = W0 / Vd, W1 / Vd, W2 / Vd
-                T00 += v0 * W0
-                T01 += v0 * W1
-                T02 += v0 * W2
-                T11 += v1 * W1
-                T12 += v1 * W2
-                T22 += v2 * W2
-                h0 += v0 * gr
-                h1 += v1 * gr
-                h2 += v2 * gr
-        S00 = U00 - T00 + lam * (U00 + 1e-9)
-        S01, S02 = U01 - T01, U02 - T02
-        S11 = U11 - T11 + lam * (U11 + 1e-9)
-        S12 = U12 - T12
-        S22 = U22 - T22 + lam * (U22 + 1e-9)
-        g0, g1, g2 = g0 - h0, g1 - h1, g2 - h2
-        C00 = S11 * S22 - S12 * S12  # symmetric 3x3 solve by the adjugate (Cramer's rule)
-        C01 = S02 * S12 - S01 * S22
-        C02 = S01 * S12 - S02 * S11
-        det = S00 * C00 + S01 * C01 + S02 * C02
-        if det != 0.0 and math.isfinite(det):
-            C11 = S00 * S22 - S02 * S02
-            C12 = S01 * S02 - S00 * S12
-            C22 = S00 * S11 - S01 * S01
-            d0 = (C00 * g0 + C01 * g1 + C02 * g2) / det
-            d1 = (C01 * g0 + C11 * g1 + C12 * g2) / det
-            d2 = (C02 * g0 + C12 * g1 + C22 * g2) / det
-        else:
-            d0 = d1 = d2 = 0.0
+        d0, d1, d2 = _lm_step(theta, tx, ty, rho, y, z, ys, zs, vis, r0, lam, work)
         rho_n[:] = rho
-        for j in range(N):
+        for j in range(y.shape[0]):
             if vis[j] and j != r0:
                 v = rho[j] + (gra[j] - (W0a[j] * d0 + W1a[j] * d1 + W2a[j] * d2)) / Vda[j]
                 rho_n[j] = 1e-3 if v < 1e-3 else (1e3 if v > 1e3 else v)
@@ -339,6 +344,26 @@ def _refine(theta_cf, ratio, two, status, root_far, theta_rot, has_rot, theta_mn
 
 
 @njit(cache=True)
+def _two_point(y, ys, use, a2, b2, c2, ref_ang, opt):
+    """Two usable points, (25)-(26): (degenerate, the root nearer ``ref_ang``, the other);
+    degenerate on one vertical line (Property 1)."""
+    ylo, yhi, ylos, yhis = np.inf, -np.inf, np.inf, -np.inf
+    for j in range(y.shape[0]):
+        if use[j]:
+            ylo, yhi, ylos, yhis = min(ylo, y[j]), max(yhi, y[j]), min(ylos, ys[j]), max(yhis, ys[j])
+    rr = math.hypot(a2, b2)
+    if (yhi - ylo < opt[O_TOL_VERT] and yhis - ylos < opt[O_TOL_VERT]) or rr <= 1e-14:
+        return True, 0.0, 0.0
+    phi = math.atan2(a2, b2)
+    v = -c2 / (rr if rr > 0 else 1.0)
+    dd = math.acos(-1.0 if v < -1.0 else (1.0 if v > 1.0 else v))
+    root_a, root_b = _wrap1(phi + dd), _wrap1(phi - dd)
+    if abs(_wrap1(root_a - ref_ang)) <= abs(_wrap1(root_b - ref_ang)):
+        return False, root_a, root_b
+    return False, root_b, root_a
+
+
+@njit(cache=True)
 def _estimate_one(m, ms, visible, prev, refine, opt, rho, work):
     """One problem (row); returns (theta, tx, ty, ref_index, residual, status, reason, model),
     rho filled (0 where not visible)."""
@@ -370,27 +395,9 @@ def _estimate_one(m, ms, visible, prev, refine, opt, rho, work):
     two = n_use == 2
     pure_rot, has_rot, theta_rot, root_far = False, False, 0.0, 0.0
     if two:
-        ylo = yhi = ylos = yhis = 0.0
-        first = True
-        for j in range(N):
-            if use[j]:
-                if first:
-                    ylo = yhi = y[j]
-                    ylos = yhis = ys[j]
-                    first = False
-                ylo, yhi, ylos, yhis = min(ylo, y[j]), max(yhi, y[j]), min(ylos, ys[j]), max(yhis, ys[j])
-        rr = math.hypot(a2, b2)
-        if (yhi - ylo < opt[O_TOL_VERT] and yhis - ylos < opt[O_TOL_VERT]) or rr <= 1e-14:
+        degenerate, theta_cf, root_far = _two_point(y, ys, use, a2, b2, c2, prev if has_prev else 0.0, opt)
+        if degenerate:
             return fallback, 0.0, 0.0, 0, math.inf, STATUS_DEGENERATE, 3, MODEL_PLANAR
-        phi = math.atan2(a2, b2)
-        v = -c2 / (rr if rr > 0 else 1.0)
-        dd = math.acos(-1.0 if v < -1.0 else (1.0 if v > 1.0 else v))
-        root_a, root_b = _wrap1(phi + dd), _wrap1(phi - dd)
-        ref_ang = prev if has_prev else 0.0
-        if abs(_wrap1(root_a - ref_ang)) <= abs(_wrap1(root_b - ref_ang)):
-            theta_cf, root_far = root_a, root_b
-        else:
-            theta_cf, root_far = root_b, root_a
         if n_vis == 2:
             status = STATUS_TWO_POINT
     else:
