@@ -142,9 +142,8 @@ class ParkingSim:
     ``max_episode_steps`` (vector env only) makes the kernel report truncation.  With
     ``reuse_scalars`` the float, bool and int outputs (``of``, ``ob``, ``oi``) are
     overwritten at every call instead of fresh (the single env turns them into Python
-    scalars at once).  Assigning
-    ``cfg`` (domain randomization, curricula) takes effect at the next reset or step; the
-    scene kind, camera and number of features must stay the same.
+    scalars at once).  Assigning ``cfg`` (domain randomization, curricula) takes effect at
+    the next reset or step; the scene kind, camera and number of features must stay the same.
     """
 
     def __init__(self, config: ParkingConfig, num_envs: int = 1, max_episode_steps: int | None = None,
