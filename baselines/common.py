@@ -170,8 +170,8 @@ class DomainRandomization(gym.Wrapper):
     """Draw config fields uniformly per episode, e.g. ``{"noise_px": (0, 1), "dropout": (0, 0.2)}``.
 
     At each reset the frozen :class:`~vservo_gym.sim.ParkingConfig` is rebuilt with
-    ``dataclasses.replace`` and assigned to both ``env.unwrapped.config`` and
-    ``env.unwrapped.sim.cfg`` (the simulator reads ``noise_px``/``dropout``/... from its ``cfg``
+    ``dataclasses.replace`` and assigned to ``env.unwrapped.config`` (the simulator's ``cfg``:
+    it reads ``noise_px``/``dropout``/... from it
     at every measurement).  Only fields that do not change shapes are allowed (not
     ``scene``, ``n_features``, ``camera``).  For the native vector env all envs share one
     config, so DR runs on SB3's ``DummyVecEnv`` of wrapped single envs.
@@ -201,7 +201,6 @@ class DomainRandomization(gym.Wrapper):
                 values[k] = int(round(values[k]))
         cfg = dataclasses.replace(base.config, **values)
         base.config = cfg
-        base.sim.cfg = cfg
         return self.env.reset(seed=seed, options=options)
 
 

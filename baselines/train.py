@@ -198,7 +198,6 @@ def _callbacks(out: Path, block: dict[str, Any], env_id: str, eval_env: Any, tot
             for t in targets:
                 cfg = dataclasses.replace(t.config, **kw)
                 t.config = cfg
-                t.sim.cfg = cfg
             tqdm.write(f"[curriculum] step {self.model.num_timesteps}: {kw}")
 
     class LogStdFloor(BaseCallback):

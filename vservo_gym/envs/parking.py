@@ -130,11 +130,11 @@ class ParkingEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
-        self.config = ParkingConfig.from_kwargs(**kwargs)
+        config = ParkingConfig.from_kwargs(**kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
-        self.sim = ParkingSim(self.config, 1, reuse_scalars=True)  # the vector env's kernel, B = 1
+        self.sim = ParkingSim(config, 1, reuse_scalars=True)  # the vector env's kernel, B = 1
         self._zero = np.zeros(1, np.intp)
         self._seeded = False  # the episode stream is drawn from np_random at the first or a seeded reset
         self.observation_space, self.action_space = make_spaces(self.sim)
@@ -151,48 +151,47 @@ class ParkingEnv(gym.Env):
         """True camera pose ``(x, y, h)`` in ``F*`` (h not wrapped)."""
         return self.sim.S[0, :3].copy()
 
+    @property
+    def config(self) -> ParkingConfig:
+        """The env's :class:`~vservo_gym.sim.ParkingConfig` (the simulator's); assigning one
+        (domain randomization, curricula) takes effect at the next reset or step."""
+        return self.sim.cfg
+
+    @config.setter
+    def config(self, config: ParkingConfig) -> None:
+        self.sim.cfg = config
+
     def _obs(self, last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return {"features": last["features"][0], "visible": last["visible"][0], "desired": last["desired"][0]}
 
     @staticmethod
-    def _info(last: dict[str, np.ndarray]) -> tuple[list[float], dict[str, Any]]:
-        """The kernel's float outputs of the env, and the ``info`` dict built from them."""
-        f = last["of"][:, 0].tolist()
-        failure, n_visible = last["oi"][:, 0].tolist()
+    def _info(last: dict[str, np.ndarray], success: bool, failure: int, n_visible: int, time: float, effort: float,
+              pos: float, head: float) -> dict[str, Any]:
+        """The ``info`` dict (the class docstring's keys): ``pose`` and ``command`` views of
+        the kernel's fresh pose row, the rest the kernel's scalars."""
         pose = last["pose"][0]
-        return f, {
-            "pose": pose[:3],
-            "position_error": f[K.F_POS],
-            "heading_error": f[K.F_HEAD],
-            "n_visible": n_visible,
-            "is_success": bool(last["ob"][K.B_SUCC, 0]),
-            "failure": FAILURE_NAMES[failure],
-            "time": f[K.F_TIME],
-            "effort": f[K.F_EFF],
-            "command": pose[3:],
-        }
+        return {"pose": pose[:3], "position_error": pos, "heading_error": head, "n_visible": n_visible,
+                "is_success": success, "failure": FAILURE_NAMES[failure], "time": time, "effort": effort,
+                "command": pose[3:]}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if self.sim.cfg is not self.config:  # a wrapper replaced the config (domain randomization)
-            self.sim.cfg = self.config
         if seed is not None or not self._seeded:
             self.sim.seed_envs(self._zero, [self.np_random])
             self._seeded = True
         last = self.sim.reset_envs(self._zero)
         self._trail = [self.pose[:2]]
-        return self._obs(last), self._info(last)[1]
+        f, (failure, n_visible) = last["of"][:, 0].tolist(), last["oi"][:, 0].tolist()
+        info = self._info(last, bool(last["ob"][K.B_SUCC, 0]), failure, n_visible, f[K.F_TIME], f[K.F_EFF], f[K.F_POS],
+                          f[K.F_HEAD])
+        return self._obs(last), info
 
     def step(self, action):
-        reward, terminated, success, failure, n_visible, time, effort, pos, head = self.sim.step_one(action)
-        last = self.sim.last
-        pose = last["pose"][0]
+        reward, terminated, *scalars = self.sim.step_one(action)
         if self.render_mode is not None:
             self._trail.append(self.pose[:2])
-        info = {"pose": pose[:3], "position_error": pos, "heading_error": head, "n_visible": n_visible,
-                "is_success": success, "failure": FAILURE_NAMES[failure], "time": time, "effort": effort,
-                "command": pose[3:]}
-        return self._obs(last), reward, terminated, False, info
+        last = self.sim.last
+        return self._obs(last), reward, terminated, False, self._info(last, *scalars)
 
     def render(self):
         if self.render_mode is None:

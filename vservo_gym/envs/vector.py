@@ -69,8 +69,7 @@ class ParkingVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.render_mode = render_mode
-        self.config = ParkingConfig.from_kwargs(**kwargs)
-        self.sim = ParkingSim(self.config, self.num_envs, self.max_episode_steps)
+        self.sim = ParkingSim(ParkingConfig.from_kwargs(**kwargs), self.num_envs, self.max_episode_steps)
         self.single_observation_space, self.single_action_space = make_spaces(self.sim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -80,6 +79,16 @@ class ParkingVectorEnv(VectorEnv):
         self._masks = {f"_{k}": self._all for k in _INFO_KEYS}
         self._no_failure = np.full(self.num_envs, FAILURE_NAMES[0], dtype=_FAILURE_STR.dtype)
         self._next_step = mode == AutoresetMode.NEXT_STEP
+
+    @property
+    def config(self) -> ParkingConfig:
+        """The :class:`~vservo_gym.sim.ParkingConfig` shared by all envs (the simulator's);
+        assigning one (curricula) takes effect at the next reset or step."""
+        return self.sim.cfg
+
+    @config.setter
+    def config(self, config: ParkingConfig) -> None:
+        self.sim.cfg = config
 
     @staticmethod
     def _obs(last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -111,8 +120,6 @@ class ParkingVectorEnv(VectorEnv):
             if seeds[i] is not None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
             self._seeded[i] = True
-        if self.sim.cfg is not self.config:  # a caller replaced the config (curriculum)
-            self.sim.cfg = self.config
         if fresh:
             self.sim.seed_envs(fresh, [self._rngs[i] for i in fresh])
         last = self.sim.reset_envs(np.arange(self.num_envs))
@@ -122,8 +129,6 @@ class ParkingVectorEnv(VectorEnv):
         actions = np.asarray(actions, dtype=np.float64)
         if actions.size != 2 * self.num_envs:
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got shape {actions.shape}")
-        if self.sim.cfg is not self.config:
-            self.sim.cfg = self.config
         last = self.sim.step(actions)  # envs done at the last step start their next episode here
         reward, terminated, truncated = last["of"][K.F_REW], last["ob"][K.B_TERM], last["ob"][K.B_TRUNC]
         if self._next_step:
