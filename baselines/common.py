@@ -15,6 +15,11 @@ log-scaled error      2N       optional (``obs_log_diff: s``): sign(e) log(1 + |
 command (optional)    2        the last command ``(v / v_max, w / w_max)`` as the robot applied
                                it: the agent's own action passed through the known speed and
                                acceleration limits (:func:`vservo_gym.sim.kinematics.limit_command`)
+motion (optional)     4        ``motion_obs: true``: the paper's motion estimate computed from the
+                               rows above (:class:`MotionTracker`): heading ``h = -theta``, the
+                               direction ``c / |c|`` of the camera's position in ``F*`` (scale-free;
+                               :func:`~vservo_gym.vision.estimation.pose_from_motion`) and 1 where
+                               the estimate is fresh (0: held from the last good frame)
 ====================  =======  ==============================================================
 
 Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
@@ -36,6 +41,7 @@ from vservo_gym.sim import ParkingConfig
 __all__ = [
     "ObsSpec",
     "CommandTracker",
+    "MotionTracker",
     "ParkingRLWrapper",
     "DomainRandomization",
     "SB3VecEnv",
@@ -61,23 +67,26 @@ class ObsSpec:
     a_w_max: float = float(np.deg2rad(100.0))
     dt: float = 0.1
     log_diff: float = 0.0  #: > 0: append sign(e) * log1p(|e| / log_diff) of e = features - desired
+    motion: bool = False  #: append the 4 motion-estimate entries (:class:`MotionTracker`)
 
     @classmethod
-    def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True, log_diff: float = 0.0) -> "ObsSpec":
+    def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True, log_diff: float = 0.0,
+                        motion: bool = False) -> "ObsSpec":
         """Spec for ``gym.make("vservo/Parking-v0", **env_kwargs)`` (limits and dt from its config)."""
         kw = {k: v for k, v in dict(env_kwargs or {}).items() if k not in ("max_episode_steps", "render_mode")}
         cfg = ParkingConfig.from_kwargs(**kw)
         lim = cfg.limits
-        return cls(cfg.num_features, command, lim.v_max, lim.w_max, lim.a_v_max, lim.a_w_max, cfg.dt, float(log_diff))
+        return cls(cfg.num_features, command, lim.v_max, lim.w_max, lim.a_v_max, lim.a_w_max, cfg.dt, float(log_diff), bool(motion))
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> "ObsSpec":
-        """Spec of a training config block (keys ``env_kwargs``, ``command_obs``, ``obs_log_diff``)."""
-        return cls.from_env_kwargs(config.get("env_kwargs"), bool(config.get("command_obs", True)), float(config.get("obs_log_diff", 0.0)))
+        """Spec of a training config block (keys ``env_kwargs``, ``command_obs``, ``obs_log_diff``, ``motion_obs``)."""
+        return cls.from_env_kwargs(config.get("env_kwargs"), bool(config.get("command_obs", True)),
+                                   float(config.get("obs_log_diff", 0.0)), bool(config.get("motion_obs", False)))
 
     @property
     def dim(self) -> int:
-        return (9 if self.log_diff > 0 else 7) * self.n_features + (2 if self.command else 0)
+        return (9 if self.log_diff > 0 else 7) * self.n_features + (2 if self.command else 0) + (4 if self.motion else 0)
 
     @property
     def scale(self) -> np.ndarray:
@@ -100,14 +109,18 @@ class ObsSpec:
             o += 2 * N
         if self.command:
             sign[o + 1] = -1.0
+            o += 2
+        if self.motion:  # heading and the lateral direction flip
+            sign[o] = sign[o + 2] = -1.0
         return sign
 
     def space(self) -> spaces.Box:
         return spaces.Box(-np.inf, np.inf, (self.dim,), dtype=np.float32)
 
-    def flatten(self, obs: dict[str, np.ndarray], command: np.ndarray | None = None) -> np.ndarray:
-        """``(B, dim)`` float32 from a batched raw observation (``features`` ``(B, N, 2)``) and
-        the applied commands ``(B, 2)`` in env units (ignored unless ``self.command``)."""
+    def flatten(self, obs: dict[str, np.ndarray], command: np.ndarray | None = None, motion: np.ndarray | None = None) -> np.ndarray:
+        """``(B, dim)`` float32 from a batched raw observation (``features`` ``(B, N, 2)``),
+        the applied commands ``(B, 2)`` in env units (ignored unless ``self.command``) and the
+        motion entries ``(B, 4)`` of a :class:`MotionTracker` (ignored unless ``self.motion``)."""
         f = np.asarray(obs["features"], dtype=np.float32)
         B = f.shape[0]
         vis = np.asarray(obs["visible"], dtype=np.float32).reshape(B, -1)
@@ -120,6 +133,10 @@ class ObsSpec:
         if self.command:
             c = np.zeros((B, 2), np.float32) if command is None else np.asarray(command, np.float32).reshape(B, 2)
             parts.append(c / self.scale)
+        if self.motion:
+            if motion is None:
+                raise ValueError("this ObsSpec has motion=True: pass the (B, 4) entries of a MotionTracker")
+            parts.append(np.asarray(motion, np.float32).reshape(B, 4))
         return np.concatenate(parts, axis=1).astype(np.float32)
 
 
@@ -141,6 +158,52 @@ class CommandTracker:
         return self.command
 
 
+class MotionTracker:
+    """The paper's motion estimate as 4 observation entries per env, from the images only.
+
+    Each frame: :func:`~vservo_gym.vision.estimation.estimate_motion_batch` on the visible
+    features and the desired image (``prev_theta`` = the last good estimate of that env),
+    then ``(h, c_x / |c|, c_y / |c|, fresh)`` with ``h = -theta`` and ``c`` the camera's
+    position in ``F*`` up to scale (:func:`~vservo_gym.vision.estimation.pose_from_motion`).
+    Where the status is not ``ok``/``two_point`` (too few features) the last good entries are
+    held and ``fresh = 0``; at an episode start they are 0.  Nothing privileged is used.
+    """
+
+    def __init__(self, num_envs: int) -> None:
+        self.prev = np.full(num_envs, np.nan)
+        self.value = np.zeros((num_envs, 4))
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        m = slice(None) if mask is None else np.asarray(mask, dtype=bool)
+        self.prev[m] = np.nan
+        self.value[m] = 0.0
+
+    def _estimate(self, obs: dict[str, np.ndarray], prev: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from vservo_gym.vision.estimation import estimate_motion_batch, pose_from_motion
+
+        f = np.asarray(obs["features"], np.float64)
+        B = f.shape[0]
+        vis = np.asarray(obs["visible"], bool).reshape(B, -1)
+        d = np.asarray(obs["desired"], np.float64).reshape(f.shape)
+        est = estimate_motion_batch(f, d, vis, prev)
+        good = (est.status <= 1) & np.isfinite(est.theta) & np.isfinite(est.t_scaled).all(axis=1)
+        h, c = pose_from_motion(est.theta, est.t_scaled)
+        n = np.hypot(c[:, 0], c[:, 1])
+        direction = np.where(n[:, None] > 1e-9, c / np.maximum(n, 1e-9)[:, None], 0.0)
+        new = np.column_stack([np.arctan2(np.sin(h), np.cos(h)), direction, np.ones(B)])
+        out = np.where(good[:, None], new, value * np.array([1.0, 1.0, 1.0, 0.0]))
+        return np.where(good, est.theta, prev), np.nan_to_num(out)
+
+    def update(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Estimate on a batched raw observation; returns (and keeps) the ``(B, 4)`` entries."""
+        self.prev, self.value = self._estimate(obs, self.prev, self.value)
+        return self.value
+
+    def peek(self, obs: dict[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
+        """The entries of envs ``idx`` for ``obs`` (their rows) without keeping them (terminal obs)."""
+        return self._estimate(obs, self.prev[idx], self.value[idx])[1]
+
+
 class ParkingRLWrapper(gym.Wrapper):
     """Single-env wrapper: flat observation (:class:`ObsSpec`) and ``[-1, 1]^2`` actions."""
 
@@ -150,13 +213,17 @@ class ParkingRLWrapper(gym.Wrapper):
         self.observation_space = spec.space()
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self._cmd = CommandTracker(spec, 1)
+        self._motion = MotionTracker(1)
 
     def _flat(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return self.obs_spec.flatten({k: np.asarray(v)[None] for k, v in obs.items()}, self._cmd.command)[0]
+        batch = {k: np.asarray(v)[None] for k, v in obs.items()}
+        motion = self._motion.update(batch) if self.obs_spec.motion else None
+        return self.obs_spec.flatten(batch, self._cmd.command, motion)[0]
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
         self._cmd.reset()
+        self._motion.reset()
         return self._flat(obs), info
 
     def step(self, action):
@@ -255,6 +322,7 @@ class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
         self.render_mode = None
         super().__init__(num_envs, self.obs_spec.space(), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32))
         self._cmd = CommandTracker(self.obs_spec, num_envs)
+        self._motion = MotionTracker(num_envs)
         self._actions = np.zeros((num_envs, 2), np.float32)
         self.env_step_time = 0.0  #: seconds spent in the native env's step (for benchmarks)
 
@@ -265,7 +333,11 @@ class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
         self._reset_seeds()
         self._reset_options()
         self._cmd.reset()
-        return self.obs_spec.flatten(obs, self._cmd.command)
+        self._motion.reset()
+        return self.obs_spec.flatten(obs, self._cmd.command, self._motion_entries(obs))
+
+    def _motion_entries(self, obs: dict[str, np.ndarray]) -> np.ndarray | None:
+        return self._motion.update(obs) if self.obs_spec.motion else None
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.clip(np.asarray(actions, np.float32).reshape(self.num_envs, 2), -1.0, 1.0) * self.obs_spec.scale
@@ -283,7 +355,8 @@ class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
             final_obs, final_info = info["final_obs"], info["final_info"]
             idx = np.flatnonzero(done)
             last = {k: np.stack([final_obs[i][k] for i in idx]) for k in final_obs[idx[0]]}
-            term_flat = self.obs_spec.flatten(last, self._cmd.command[idx])
+            term_motion = self._motion.peek(last, idx) if self.obs_spec.motion else None
+            term_flat = self.obs_spec.flatten(last, self._cmd.command[idx], term_motion)
             for j, i in enumerate(idx):
                 fi = final_info[i]
                 infos[i] = {k: fi[k] for k in self.INFO_KEYS}
@@ -291,9 +364,10 @@ class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
                 infos[i]["terminal_observation"] = term_flat[j]
                 infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
             self._cmd.reset(done)
+            self._motion.reset(done)
         if self.reward_shaping is not None:
             reward = self._shape(reward, info, done)
-        flat = self.obs_spec.flatten(obs, self._cmd.command)
+        flat = self.obs_spec.flatten(obs, self._cmd.command, self._motion_entries(obs))
         return flat, reward.astype(np.float32), done, infos
 
     def _shape(self, reward: np.ndarray, info: dict[str, Any], done: np.ndarray) -> np.ndarray:
@@ -364,13 +438,14 @@ def make_vec_env(
     domain_randomization: dict[str, Sequence[float]] | None = None,
     log_diff: float = 0.0,
     reward_shaping: dict[str, float] | None = None,
+    motion: bool = False,
 ):
     """``VecMonitor(SB3VecEnv)`` (native) or ``VecMonitor(DummyVecEnv)`` (fallback, and
     always with domain randomization), seeded ``seed + i`` on the first reset."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     env_kwargs = dict(env_kwargs or {})
-    spec = ObsSpec.from_env_kwargs(env_kwargs, command=command, log_diff=log_diff)
+    spec = ObsSpec.from_env_kwargs(env_kwargs, command=command, log_diff=log_diff, motion=motion)
     if native and not domain_randomization and env_id == "vservo/Parking-v0":
         venv = SB3VecEnv(n_envs, spec, env_id, reward_shaping=reward_shaping, **env_kwargs)
     else:
@@ -406,6 +481,7 @@ def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str =
         config.get("domain_randomization"),
         float(config.get("obs_log_diff", 0.0)),
         config.get("reward_shaping"),
+        bool(config.get("motion_obs", False)),
     )
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:
@@ -421,7 +497,7 @@ def make_eval_env(config: dict[str, Any], n_envs: int = 10, seed: int = EVAL_SEE
 
     venv = make_vec_env(
         n_envs, config.get("env_kwargs"), seed, env_id, bool(config.get("native_vec_env", True)), bool(config.get("command_obs", True)),
-        log_diff=float(config.get("obs_log_diff", 0.0)),
+        log_diff=float(config.get("obs_log_diff", 0.0)), motion=bool(config.get("motion_obs", False)),
     )
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:

@@ -10,7 +10,8 @@ dict or ``"dict(...)"`` string), ``env_kwargs``, the algorithm's hyperparameters
 (``learning_rate: lin_3e-4`` is a linear schedule; ``policy_kwargs``/``replay_buffer_kwargs``
 may be ``"dict(...)"`` strings), plus our keys ``native_vec_env`` (default true: the
 :class:`~baselines.common.SB3VecEnv` adapter), ``command_obs`` (default true: the last
-applied command is an input), ``obs_log_diff`` (> 0: also log-scaled image errors),
+applied command is an input), ``obs_log_diff`` (> 0: also log-scaled image errors), ``motion_obs`` (the paper's
+motion estimate as 4 inputs, :class:`~baselines.common.MotionTracker`),
 ``policy: MirrorPolicy`` (mirror-equivariant actor-critic, :class:`~baselines.common.MirrorPolicy`),
 ``reward_shaping`` (training env only: ``{k, r0, step_cost}``, see
 :func:`~baselines.common.parking_potential`), ``log_std_min`` (floor on the policy's log std),
@@ -50,7 +51,7 @@ from .zoo import AGENTS_DIR, save_sidecar
 __all__ = ["load_config", "build_model", "train", "main"]
 
 _OWN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "native_vec_env", "command_obs", "obs_log_diff",
-             "domain_randomization", "curriculum", "eval_n_envs", "reward_shaping", "log_std_min")
+             "domain_randomization", "curriculum", "eval_n_envs", "reward_shaping", "log_std_min", "motion_obs")
 
 
 def _literal(value: Any) -> Any:

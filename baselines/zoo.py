@@ -16,7 +16,8 @@ Example::
     >>> obs, info = env.reset(seed=10_000_000)                # doctest: +SKIP
     >>> action, _ = agent.predict(obs, episode_start=True)   # doctest: +SKIP
 
-The agent keeps, per env, the command it last applied (an input of the network); it
+The agent keeps, per env, the command it last applied (an input of the network) and, for
+agents with ``motion`` inputs, the last motion estimate (:class:`~baselines.common.MotionTracker`); it
 resets that memory where ``episode_start[b]`` is true, when the batch size changes, or on
 :meth:`Agent.reset`.  Without ``episode_start`` a call continues the current episode:
 call :meth:`Agent.reset` (or pass ``episode_start=True``) at the start of each episode.
@@ -32,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .common import EVAL_SEED, CommandTracker, ObsSpec
+from .common import EVAL_SEED, CommandTracker, MotionTracker, ObsSpec
 
 __all__ = ["Agent", "load", "save_sidecar", "evaluate", "AGENTS_DIR"]
 
@@ -61,9 +62,10 @@ class Agent:
         else:
             self._mean = None
         self._tracker: CommandTracker | None = None
+        self._motion: MotionTracker | None = None
 
     def reset(self) -> None:
-        """Forget the per-env memory (the last commands): the next call starts episodes."""
+        """Forget the per-env memory (last commands, motion estimates): the next call starts episodes."""
         self._tracker = None
 
     def normalize(self, flat: np.ndarray) -> np.ndarray:
@@ -85,10 +87,13 @@ class Agent:
         batch = {k: (np.asarray(v)[None] if single else np.asarray(v)) for k, v in obs.items() if k in ("features", "visible", "desired")}
         B = batch["features"].shape[0]
         if self._tracker is None or self._tracker.command.shape[0] != B:
-            self._tracker = CommandTracker(self.spec, B)
+            self._tracker, self._motion = CommandTracker(self.spec, B), MotionTracker(B)
         elif episode_start is not None:
-            self._tracker.reset(np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,)))
-        flat = self.normalize(self.spec.flatten(batch, self._tracker.command))
+            start = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,))
+            self._tracker.reset(start)
+            self._motion.reset(start)
+        motion = self._motion.update(batch) if self.spec.motion else None
+        flat = self.normalize(self.spec.flatten(batch, self._tracker.command, motion))
         act, _ = self.model.predict(flat, deterministic=deterministic)
         act = np.clip(np.asarray(act, np.float32).reshape(B, 2), -1.0, 1.0) * self.spec.scale
         self._tracker.update(act)

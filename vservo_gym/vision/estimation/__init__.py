@@ -72,7 +72,7 @@ __all__ = [
     "STATUS_OK", "STATUS_TWO_POINT", "STATUS_DEGENERATE", "STATUS_INSUFFICIENT",
     "STATUS_NAMES", "REASONS", "MODEL_PLANAR", "MODEL_ROTATION", "MODEL_NAMES", "EstimatorOptions", "MotionEstimate", "MotionEstimateBatch",
     "pair_coefficients", "two_point_roots", "predict_image", "closed_form_motion",
-    "estimate_motion", "estimate_motion_batch",
+    "estimate_motion", "estimate_motion_batch", "pose_from_motion",
 ]
 
 
@@ -152,3 +152,18 @@ def closed_form_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | 
                        options: EstimatorOptions = DEFAULT_OPTIONS) -> MotionEstimate:
     """The closed form alone: Eqs. (22)-(28) and (15)-(16) (two roots: (25)-(26))."""
     return estimate_motion(m, m_star, visible, prev_theta, refine=False, options=options)
+
+
+def pose_from_motion(theta: np.ndarray, t_scaled: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(h, c)``: heading ``h = -theta`` and position ``c = -R(h) t`` of the current camera in
+    ``F*``, in units of the reference point's depth ``X_ref*`` (inverting Eq. (7),
+    ``P = R(theta) P* + T``: ``T = -R(theta) c``).  ``theta`` ``(B,)``, ``t_scaled`` ``(B, 2)``.
+
+    >>> h, c = pose_from_motion(np.array([-0.3]), np.array([[0.4073784, -0.2211761]]))
+    >>> h.round(6).tolist(), (c * 2.2).round(4).tolist()   # X_ref* = 2.2 m
+    ([0.3], [[-1.0, 0.2]])
+    """
+    h = -np.asarray(theta, dtype=float)
+    t = np.asarray(t_scaled, dtype=float)
+    c, s = np.cos(h), np.sin(h)
+    return h, -np.stack([c * t[..., 0] - s * t[..., 1], s * t[..., 0] + c * t[..., 1]], axis=-1)
