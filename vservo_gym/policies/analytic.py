@@ -451,11 +451,10 @@ class AnalyticPolicy(_ServoBase):
         u[~good | self.stopped] = 0.0  # safe action (and the latched stop): stand still
         return u
 
-    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
-                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """SB3-style predict for one obs dict or a batch; returns ``((B,) 2 actions, state)``.
-        ``episode_start``: see the class docstring (NEXT_STEP convention)."""
-        o, single = self._batch(observation, episode_start)
+    def _observe(self, o: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Episode starts, the estimator (once for all envs), the structure and the theta filter:
+        returns the filtered ``theta`` and the measured ``t = T/X_i*`` (NaN where not estimated)
+        of this frame.  The ``t`` filter runs in the command step (error-from-motion mode)."""
         f, vis, des = o["features"], o["visible"].astype(bool), o["desired"]
         B, N = f.shape[:2]
         starts = np.flatnonzero(self._need_start)
@@ -464,15 +463,24 @@ class AnalyticPolicy(_ServoBase):
         self._need_start[:] = False
         est = BatchEstimate(self.estimator(f, des, vis.astype(np.int8), self.prev_theta.copy()), B, N)
         self.last_estimate = est
-        ar = np.arange(B)
-        idx = self.index
         ratio, inv_kappa = self._ratio_to_point(est)
+        self.inv_kappa = inv_kappa
         theta_m = np.where(est.ok, est.theta, np.nan)
         t_i = np.where(est.ok[:, None], est.t_scaled * ratio[:, None], np.nan)  # T/X_i*
         if self.structure_refine:
             theta_m, t_i = refine_known_structure(f, des, vis, inv_kappa, theta_m, t_i)
         self.prev_theta = np.where(np.isfinite(theta_m), theta_m, self.prev_theta)
-        theta = self._filter_theta(theta_m)
+        return self._filter_theta(theta_m), t_i
+
+    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
+                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3-style predict for one obs dict or a batch; returns ``((B,) 2 actions, state)``.
+        ``episode_start``: see the class docstring (NEXT_STEP convention)."""
+        o, single = self._batch(observation, episode_start)
+        theta, t_i = self._observe(o)
+        f, vis, des = o["features"], o["visible"].astype(bool), o["desired"]
+        ar = np.arange(f.shape[0])
+        idx = self.index
         zs_i = des[ar, idx, 1]
         if self.error_from_motion:
             t_f = self._filter_t(t_i)

@@ -1,0 +1,369 @@
+"""Visibility-aware receding-horizon planner: :class:`VisibilityPlanner` (image-based, on the
+paper's motion estimate) and :class:`PlannerOracle` (the same planner on the true state).
+
+Why: the paper's law (49)-(57) has no visibility constraint; every failure of the analytic
+and oracle policies on the benchmark is ``features_lost``.  Of the approaches in the
+literature (optimal FOV-constrained paths: Bhattacharya, Murrieta-Cid, Hutchinson, T-RO 2007;
+Salaris et al., T-RO 2010; switching epipolar schemes: Lopez-Nicolas et al., Xu et al. 2014)
+the optimal-path families are derived for one feature and a symmetric FOV, and the switching
+schemes for a fixed sequence of motions; a receding-horizon search over ``(v, w)`` that
+predicts visibility from the estimated structure handles any number of points, an
+asymmetric image, occlusion-free random scenes and the robot's acceleration limits, at a
+cost that a compiled rollout makes small.
+
+The method, each control period (:func:`plan_batch`, one compiled kernel for all envs):
+
+1. **State**: the camera pose ``(x, y, h)`` in the goal frame ``F*`` and the points ``P_j``.
+   :class:`VisibilityPlanner` takes them from the paper's motion estimate, filtered as in
+   :class:`~vservo_gym.policies.AnalyticPolicy` (its mechanisms 2-4): ``h = -theta``,
+   ``p = -R(h) T`` (:func:`~vservo_gym.vision.estimation.pose_from_motion`) with ``T = t /
+   s``, ``s = 1/X_i*`` the online scale of point ``i`` (least squares of the image motion on
+   the commanded ``v``, with a prior ``depth_prior`` that only matters before the robot has
+   moved), and ``P_j = (X_j*/X_i*) / s * (1, y_j*, z_j*)`` from the desired image and the
+   averaged depth ratios (Eqs. (11)-(14)).  Nothing privileged is used.
+2. **Candidates**: a first segment of ``switch_s`` seconds at a constant command from the grid
+   ``v_levels x w_levels`` (times the speed limits), or the tail law itself, followed by the
+   **tail law** up to ``horizon_s``: the polar-coordinate law of Aicardi et al. (1995), in
+   its forward form or its backward form (the law on the pose rotated by pi: ``(v, w) ->
+   (-v', w')`` of the law at ``(-x, -y, h)``), both globally convergent to the goal pose.
+   The rollout applies the robot's speed and acceleration limits (the env's exact arc).
+3. **Cost** of a rollout: ``sum dt (|p| + heading_weight |h|)`` plus ``final_weight`` times the
+   final value, plus ``visibility_weight`` per second with fewer than ``need_visible``
+   points predicted inside the image shrunk by ``fov_shrink`` (and ``lost_weight`` per second
+   with fewer than 2: the env's ``features_lost``), ``collision_weight`` nearer than
+   ``collision_distance`` to a point, and ``switch_cost`` for changing between forward and
+   backward tail laws (hysteresis).
+4. The first command of the cheapest rollout is applied; near the goal (``|p| <
+   goal_radius``) the tail law rotates in place and stops within ``goal_heading``.
+
+Example::
+
+    >>> import gymnasium as gym, vservo_gym
+    >>> env = gym.make("vservo/ParkingBenchmark-v0")
+    >>> pol = VisibilityPlanner.from_env(env)
+    >>> obs, info = env.reset(seed=3)
+    >>> for _ in range(300):
+    ...     action, _ = pol.predict(obs)
+    ...     obs, r, terminated, truncated, info = env.step(action)
+    ...     if terminated or truncated:
+    ...         break
+    >>> bool(info["is_success"])
+    True
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable, Mapping
+
+import numpy as np
+from numba import njit, prange
+
+from vservo_gym.policies.analytic import AnalyticPolicy
+from vservo_gym.policies.base import _ServoBase
+from vservo_gym.sim.kinematics import arc_step, clip_command
+
+__all__ = ["PlannerOptions", "VisibilityPlanner", "PlannerOracle", "plan_batch", "image_box"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerOptions:
+    """Settings of the planner (module docstring, steps 2-4).  Times in s, lengths in m."""
+
+    horizon_s: float = 12.0
+    switch_s: float = 1.0
+    step_s: float = 0.2  #: rollout time step (the commands are recomputed every control period)
+    v_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    w_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    gamma: float = 0.5  #: tail law: v = gamma cos(a) e
+    k: float = 1.0  #: tail law: bearing gain
+    h_gain: float = 1.5  #: tail law: approach-direction gain
+    heading_weight: float = 0.5
+    final_weight: float = 5.0
+    need_visible: int = 3
+    visibility_weight: float = 2.0
+    lost_weight: float = 50.0
+    fov_shrink: float = 0.9
+    collision_distance: float = 0.3
+    collision_weight: float = 100.0
+    switch_cost: float = 0.3
+    goal_radius: float = 0.003
+    goal_heading: float = 0.003
+    depth_prior: float = 2.5  #: prior depth X_i* (m) until the online scale is known
+    prior_weight: float = 0.02  #: weight of the prior, in m^2 of commanded motion
+
+    def __post_init__(self) -> None:
+        for name in ("horizon_s", "switch_s", "step_s", "gamma", "k", "depth_prior"):
+            val = getattr(self, name)
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+                raise ValueError(f"PlannerOptions.{name} must be a finite number > 0, got {val!r}")
+        if self.switch_s > self.horizon_s:
+            raise ValueError(f"PlannerOptions.switch_s ({self.switch_s}) must not exceed horizon_s ({self.horizon_s})")
+        if not 0 < self.fov_shrink <= 1:
+            raise ValueError(f"PlannerOptions.fov_shrink must lie in (0, 1], got {self.fov_shrink!r}")
+        if not self.v_levels or not self.w_levels or any(abs(x) > 1 for x in self.v_levels + self.w_levels):
+            raise ValueError("PlannerOptions.v_levels and w_levels must be non-empty, in [-1, 1] (fractions of the limits)")
+
+    def pack(self) -> np.ndarray:
+        """The scalar settings as the kernel's float64 vector."""
+        return np.array([self.horizon_s, self.switch_s, self.step_s, self.gamma, self.k, self.h_gain, self.heading_weight,
+                         self.final_weight, self.need_visible, self.visibility_weight, self.lost_weight,
+                         self.collision_distance, self.collision_weight, self.switch_cost, self.goal_radius,
+                         self.goal_heading], dtype=np.float64)
+
+    def grid(self) -> np.ndarray:
+        """``(K, 2)`` first-segment commands as fractions of ``(v_max, w_max)``."""
+        return np.array([(v, w) for v in self.v_levels for w in self.w_levels], dtype=np.float64)
+
+
+def image_box(camera: Any, shrink: float = 1.0) -> np.ndarray:
+    """``(y_lo, y_hi, z_lo, z_hi)``: the normalized coordinates of the usable image (inside
+    ``margin_px``), shrunk about its centre by ``shrink``."""
+    mu, mv = camera.margin_px
+    y_hi, y_lo = (camera.u0 - mu) / camera.fu, (camera.u0 - camera.width + mu) / camera.fu
+    z_hi, z_lo = (camera.v0 - mv) / camera.fv, (camera.v0 - camera.height + mv) / camera.fv
+    yc, zc = 0.5 * (y_hi + y_lo), 0.5 * (z_hi + z_lo)
+    return np.array([yc + shrink * (y_lo - yc), yc + shrink * (y_hi - yc), zc + shrink * (z_lo - zc), zc + shrink * (z_hi - zc)])
+
+
+# --------------------------------------------------------------------------- compiled kernel
+@njit(cache=True)
+def _wrap(a):
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+@njit(cache=True)
+def _polar(x, y, h, backward, gamma, k, h_gain, eps_pos, eps_h):
+    """Aicardi et al.'s law at pose ``(x, y, h)``; ``backward``: the law of the pose rotated by pi."""
+    if backward:
+        x, y = -x, -y
+    e = math.hypot(x, y)
+    if e < eps_pos:  # at the goal: rotate in place, then stop
+        hw = _wrap(h)
+        return 0.0, (0.0 if abs(hw) < eps_h else -k * hw)
+    phi = math.atan2(-y, -x)
+    a = _wrap(phi - h)
+    sinc = math.sin(a) / a if a != 0.0 else 1.0
+    v = gamma * math.cos(a) * e
+    w = k * a + gamma * math.cos(a) * sinc * (a + h_gain * phi)
+    return (-v if backward else v), w
+
+
+@njit(cache=True)
+def _n_visible(x, y, h, P, box, min_depth):
+    c, s = math.cos(h), math.sin(h)
+    n = 0
+    near = 1e9
+    for j in range(P.shape[0]):
+        dx, dy = P[j, 0] - x, P[j, 1] - y
+        near = min(near, math.hypot(dx, dy))
+        X = c * dx + s * dy
+        if X <= min_depth:
+            continue
+        yn, zn = (-s * dx + c * dy) / X, P[j, 2] / X
+        if box[0] <= yn <= box[1] and box[2] <= zn <= box[3]:
+            n += 1
+    return n, near
+
+
+@njit(cache=True)
+def _rollout(x, y, h, v0, w0, cand_v, cand_w, use_law, backward, P, box, min_depth, lim, opt):
+    """Cost of one candidate (module docstring, step 3) and its first command."""
+    horizon, switch, dt = opt[0], opt[1], opt[2]
+    gamma, k, h_gain, hw, fw = opt[3], opt[4], opt[5], opt[6], opt[7]
+    need, vis_w, lost_w, col_d, col_w = opt[8], opt[9], opt[10], opt[11], opt[12]
+    eps_pos, eps_h = opt[14], opt[15]
+    v_max, w_max, dv, dw = lim[0], lim[1], lim[2] * dt, lim[3] * dt
+    n_steps = int(round(horizon / dt))
+    n_first = int(round(switch / dt))
+    cost, first_v, first_w = 0.0, 0.0, 0.0
+    v, w = v0, w0
+    for n in range(n_steps):
+        if n < n_first and not use_law:
+            cv, cw = cand_v * v_max, cand_w * w_max
+        else:
+            cv, cw = _polar(x, y, h, backward, gamma, k, h_gain, eps_pos, eps_h)
+        if n == 0:
+            first_v, first_w = cv, cw
+        v, w = clip_command(cv, cw, v, w, v_max, w_max, dv, dw)
+        x, y, h = arc_step(x, y, h, v, w, dt, 0.0)
+        nv, near = _n_visible(x, y, h, P, box, min_depth)
+        cost += dt * (math.hypot(x, y) + hw * abs(_wrap(h)))
+        if nv < need:
+            cost += dt * vis_w * (need - nv)
+        if nv < 2:
+            cost += dt * lost_w
+        if near < col_d:
+            cost += dt * col_w
+    cost += fw * (math.hypot(x, y) + hw * abs(_wrap(h)))
+    return cost, first_v, first_w
+
+
+@njit(cache=True, parallel=True)
+def plan_batch(pose, points, u_prev, last_dir, ok, box, min_depth, lim, opt, grid, out, out_dir):
+    """The planner for every env ``b``: ``pose`` ``(B, 3)``, ``points`` ``(B, N, 3)`` in ``F*``,
+    ``u_prev`` ``(B, 2)`` the applied command, ``last_dir`` ``(B,)`` the tail law chosen last
+    (0 forward, 1 backward, -1 none), ``ok`` ``(B,)`` whether the state is known (else the
+    command is 0).  Writes the command ``out`` ``(B, 2)`` and the chosen tail law ``out_dir``."""
+    K = grid.shape[0]
+    for b in prange(pose.shape[0]):
+        if not ok[b]:
+            out[b, 0], out[b, 1], out_dir[b] = 0.0, 0.0, last_dir[b]
+            continue
+        best, bv, bw, bd = 1e300, 0.0, 0.0, 0
+        for d in range(2):
+            extra = opt[13] if (last_dir[b] >= 0 and d != last_dir[b]) else 0.0
+            for c in range(K + 1):
+                law = c == K
+                cv, cw = (0.0, 0.0) if law else (grid[c, 0], grid[c, 1])
+                cost, fv, fw = _rollout(pose[b, 0], pose[b, 1], pose[b, 2], u_prev[b, 0], u_prev[b, 1], cv, cw, law,
+                                        d == 1, points[b], box, min_depth, lim, opt)
+                cost += extra
+                if cost < best:
+                    best, bv, bw, bd = cost, fv, fw, d
+        out[b, 0], out[b, 1], out_dir[b] = bv, bw, bd
+
+
+# --------------------------------------------------------------------------- policies
+class _PlannerMixin:
+    """Shared planning step: limits, the image box and the kernel call."""
+
+    def _setup_planner(self, camera: Any, min_depth: float, limits: Any, options: PlannerOptions | None) -> None:
+        if camera is None:
+            raise ValueError("the planner needs the camera (CameraIntrinsics) to predict visibility; use from_env(env)")
+        self.planner_options = options or PlannerOptions()
+        self.camera, self.min_depth = camera, float(min_depth)
+        self.box = image_box(camera, self.planner_options.fov_shrink)
+        lim = limits
+        self.lim = np.array([min(lim.v_max, self.high[0]), min(lim.w_max, self.high[1]), lim.a_v_max, lim.a_w_max], float)
+        self._opt, self._grid = self.planner_options.pack(), self.planner_options.grid()
+
+    def _plan(self, pose: np.ndarray, points: np.ndarray, u_prev: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        B = pose.shape[0]
+        if getattr(self, "_dir", None) is None or self._dir.shape[0] != B:
+            self._dir = np.full(B, -1, np.int64)
+        self._dir[self._need_plan_start] = -1
+        out, out_dir = np.zeros((B, 2)), np.zeros(B, np.int64)
+        plan_batch(np.ascontiguousarray(np.nan_to_num(pose)), np.ascontiguousarray(np.nan_to_num(points)),
+                   np.ascontiguousarray(u_prev, dtype=float), self._dir, np.ascontiguousarray(ok), self.box, self.min_depth,
+                   self.lim, self._opt, self._grid, out, out_dir)
+        self._dir = out_dir
+        return out
+
+    def _limit(self, u: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """The command as the robot will apply it (speed and acceleration limits)."""
+        u = np.clip(u, self.low, self.high)
+        step = self.lim[2:] * self.dt
+        return np.clip(u, u_prev - step, u_prev + step)
+
+
+def _env_parts(env: Any) -> dict[str, Any]:
+    base = env.unwrapped
+    cfg = base.config
+    return {"dt": float(cfg.dt), "camera": cfg.effective_camera, "min_depth": float(cfg.min_depth), "limits": cfg.limits,
+            "action_space": getattr(env, "single_action_space", env.action_space)}
+
+
+class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
+    """The receding-horizon planner on the paper's motion estimate (image-based; module docstring).
+
+    :param dt: control period (s).
+    :param camera: the camera's :class:`~vservo_gym.vision.camera.CameraIntrinsics` (the usable
+        image, for the predicted visibility).
+    :param min_depth: a point nearer than this along the optical axis is not seen (m).
+    :param limits: the robot's :class:`~vservo_gym.sim.kinematics.RobotLimits` (what the rollouts apply).
+    :param options: :class:`PlannerOptions`.
+    :param action_space, v_max, w_max: the action box, as in :class:`AnalyticPolicy`.
+    :param analytic: fields of :class:`~vservo_gym.policies.AnalyticOptions` for the estimate's
+        filters (mechanisms 2-4).
+    """
+
+    def __init__(self, dt: float = 0.1, camera: Any = None, min_depth: float = 0.2, limits: Any = None,
+                 options: PlannerOptions | None = None, action_space: Any = None, v_max: float | None = None,
+                 w_max: float | None = None, **analytic: Any) -> None:
+        from vservo_gym.sim.kinematics import RobotLimits
+
+        super().__init__(dt=dt, action_space=action_space, v_max=v_max, w_max=w_max, **analytic)
+        self._setup_planner(camera, min_depth, limits or RobotLimits(), options)
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> "VisibilityPlanner":
+        """The planner with the camera, limits and ``dt`` of ``env`` (single or native vector env)."""
+        return cls(**{**_env_parts(env), **kwargs})
+
+    def _alloc(self, B: int, N: int) -> None:
+        super()._alloc(B, N)
+        self._dir = np.full(B, -1, np.int64)
+
+    def estimated_state(self, theta: np.ndarray, t_f: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(pose (B, 3), points (B, N, 3), ok (B,))`` in metres from the filtered estimate."""
+        o = self.planner_options
+        w0 = o.prior_weight
+        s = (self.scale_num + w0 / o.depth_prior) / (self.scale_den + w0)  # 1/X_i*, the prior until the robot moved
+        s = np.where(s > 1e-3, s, 1.0 / o.depth_prior)
+        h = -theta
+        c, sn = np.cos(h), np.sin(h)
+        T = t_f / s[:, None]
+        pos = -np.stack([c * T[:, 0] - sn * T[:, 1], sn * T[:, 0] + c * T[:, 1]], axis=1)
+        kappa = np.where(np.isfinite(self.inv_kappa) & (self.inv_kappa > 0), 1.0 / np.where(self.inv_kappa > 0, self.inv_kappa, 1.0), 1.0)
+        X = kappa / s[:, None]  # X_j* (m)
+        points = np.stack([X, X * desired[..., 0], X * desired[..., 1]], axis=-1)
+        pose = np.column_stack([pos, h])
+        return pose, points, np.isfinite(pose).all(axis=1)
+
+    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
+                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3-style predict (NEXT_STEP ``episode_start`` as in :class:`AnalyticPolicy`)."""
+        o, single = self._batch(observation, episode_start)
+        self._need_plan_start = self._need_start.copy()
+        theta, t_i = self._observe(o)
+        t_f = self._filter_t(t_i)
+        pose, points, ok = self.estimated_state(theta, t_f, o["desired"])
+        self.last_pose = pose
+        u = self._limit(self._plan(pose, points, self.u_prev, ok), self.u_prev)
+        self.u_prev = u
+        return self._finish(u, single, state)
+
+
+class PlannerOracle(_PlannerMixin, _ServoBase):
+    """The same planner on the **true** pose and scene (the ceiling of the approach; cheats).
+
+    :param points_fn: returns the scene points ``(B, N, 3)`` (or ``(N, 3)``) in ``F*``.
+    :param pose_fn: returns the true camera poses ``(B, 3)`` (or ``(3,)``).
+    Other parameters as :class:`VisibilityPlanner`.  Build it with :meth:`from_env`.
+    """
+
+    def __init__(self, points_fn: Callable[[], np.ndarray], pose_fn: Callable[[], np.ndarray], dt: float = 0.1,
+                 camera: Any = None, min_depth: float = 0.2, limits: Any = None, options: PlannerOptions | None = None,
+                 action_space: Any = None, v_max: float | None = None, w_max: float | None = None) -> None:
+        from vservo_gym.sim.kinematics import RobotLimits
+
+        super().__init__(dt, v_max, w_max, action_space)
+        self.points_fn, self.pose_fn = points_fn, pose_fn
+        self._setup_planner(camera, min_depth, limits or RobotLimits(), options)
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> "PlannerOracle":
+        """Oracle reading the true state of ``env`` (single env, or native vector env ``sim``);
+        the env object passed must be the one stepped."""
+        sim = env.unwrapped.sim
+        return cls(lambda: np.asarray(sim.points, float), lambda: np.asarray(sim.pose, float), **{**_env_parts(env), **kwargs})
+
+    def _alloc(self, B: int, N: int) -> None:
+        super()._alloc(B, N)
+        self.u_prev = np.zeros((B, 2))
+        self._dir = np.full(B, -1, np.int64)
+
+    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
+                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3-style predict; the observation gives only the batch size."""
+        o, single = self._batch(observation, episode_start)
+        B, N = o["features"].shape[:2]
+        self._need_plan_start = self._need_start.copy()
+        self.u_prev[self._need_start] = 0.0
+        self._need_start[:] = False
+        pose = np.asarray(self.pose_fn(), float).reshape(B, 3)
+        points = np.broadcast_to(np.asarray(self.points_fn(), float).reshape(-1, N, 3), (B, N, 3))
+        u = self._limit(self._plan(pose, points, self.u_prev, np.ones(B, bool)), self.u_prev)
+        self.u_prev = u
+        return self._finish(u, single, state)
