@@ -88,7 +88,7 @@ GRIDS: dict[str, dict[str, tuple]] = {
     "default": {"noise_px": (0.0, 0.3, 1.0, 2.0), "dropout": (0.0, 0.1, 0.3), "fov": ("default", "narrow")},
     "small": {"noise_px": (0.3,), "dropout": (0.0, 0.3), "fov": ("default",)},
 }
-BUILTIN_POLICIES = ("analytic", "oracle", "pbvs")
+BUILTIN_POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle")
 AGENTS_DIR = Path(__file__).resolve().parent / "agents"
 
 # ----------------------------------------------------------------------------- grid
@@ -224,6 +224,15 @@ def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR
         from vservo_gym.tools.evaluation import make_policy as make_reference
 
         return make_reference(name, dt=batch.dt, action_space=space)
+    if name in ("planner", "planner_oracle"):
+        from vservo_gym.policies import PlannerOracle, VisibilityPlanner
+
+        sim = batch.sims[0]
+        common = {"dt": batch.dt, "action_space": space, "camera": [batch.cameras[c] for c in batch.cell_index],
+                  "min_depth": sim.cfg.min_depth, "limits": sim.cfg.limits}
+        if name == "planner":
+            return VisibilityPlanner(**common)
+        return PlannerOracle(lambda: batch.points, lambda: batch.pose, **common)
     if name == "oracle":
         from vservo_gym.policies import OraclePolicy
 

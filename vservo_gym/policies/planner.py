@@ -167,8 +167,9 @@ def _n_visible(x, y, h, P, box, min_depth):
 
 
 @njit(cache=True)
-def _rollout(x, y, h, v0, w0, cand_v, cand_w, use_law, backward, P, box, min_depth, lim, opt):
-    """Cost of one candidate (module docstring, step 3) and its first command."""
+def _rollout(x, y, h, v0, w0, cand_v, cand_w, use_law, backward, P, box, min_depth, lim, opt, bound):
+    """Cost of one candidate (module docstring, step 3) and its first command; stops early
+    (returning a cost above ``bound``) once the running cost exceeds ``bound``."""
     horizon, switch, dt = opt[0], opt[1], opt[2]
     gamma, k, h_gain, hw, fw = opt[3], opt[4], opt[5], opt[6], opt[7]
     need, vis_w, lost_w, col_d, col_w = opt[8], opt[9], opt[10], opt[11], opt[12]
@@ -195,6 +196,8 @@ def _rollout(x, y, h, v0, w0, cand_v, cand_w, use_law, backward, P, box, min_dep
             cost += dt * lost_w
         if near < col_d:
             cost += dt * col_w
+        if cost > bound:  # every term is >= 0: this candidate cannot win any more
+            return cost, first_v, first_w
     cost += fw * (math.hypot(x, y) + hw * abs(_wrap(h)))
     return cost, first_v, first_w
 
@@ -204,7 +207,7 @@ def plan_batch(pose, points, u_prev, last_dir, ok, box, min_depth, lim, opt, gri
     """The planner for every env ``b``: ``pose`` ``(B, 3)``, ``points`` ``(B, N, 3)`` in ``F*``,
     ``u_prev`` ``(B, 2)`` the applied command, ``last_dir`` ``(B,)`` the tail law chosen last
     (0 forward, 1 backward, -1 none), ``ok`` ``(B,)`` whether the state is known (else the
-    command is 0).  Writes the command ``out`` ``(B, 2)`` and the chosen tail law ``out_dir``."""
+    command is 0), ``box`` ``(B, 4)`` each env's image box (:func:`image_box`).  Writes the command ``out`` ``(B, 2)`` and the chosen tail law ``out_dir``."""
     K = grid.shape[0]
     for b in prange(pose.shape[0]):
         if not ok[b]:
@@ -213,11 +216,12 @@ def plan_batch(pose, points, u_prev, last_dir, ok, box, min_depth, lim, opt, gri
         best, bv, bw, bd = 1e300, 0.0, 0.0, 0
         for d in range(2):
             extra = opt[13] if (last_dir[b] >= 0 and d != last_dir[b]) else 0.0
-            for c in range(K + 1):
+            for cc in range(K + 1):
+                c = (cc + K) % (K + 1)  # the tail law alone first: it usually wins, a tight bound early
                 law = c == K
                 cv, cw = (0.0, 0.0) if law else (grid[c, 0], grid[c, 1])
                 cost, fv, fw = _rollout(pose[b, 0], pose[b, 1], pose[b, 2], u_prev[b, 0], u_prev[b, 1], cv, cw, law,
-                                        d == 1, points[b], box, min_depth, lim, opt)
+                                        d == 1, points[b], box[b], min_depth, lim, opt, best - extra)
                 cost += extra
                 if cost < best:
                     best, bv, bw, bd = cost, fv, fw, d
@@ -233,7 +237,8 @@ class _PlannerMixin:
             raise ValueError("the planner needs the camera (CameraIntrinsics) to predict visibility; use from_env(env)")
         self.planner_options = options or PlannerOptions()
         self.camera, self.min_depth = camera, float(min_depth)
-        self.box = image_box(camera, self.planner_options.fov_shrink)
+        cams = camera if isinstance(camera, (list, tuple)) else [camera]  # one camera, or one per env
+        self.box = np.array([image_box(c, self.planner_options.fov_shrink) for c in cams])
         lim = limits
         self.lim = np.array([min(lim.v_max, self.high[0]), min(lim.w_max, self.high[1]), lim.a_v_max, lim.a_w_max], float)
         self._opt, self._grid = self.planner_options.pack(), self.planner_options.grid()
@@ -244,8 +249,11 @@ class _PlannerMixin:
             self._dir = np.full(B, -1, np.int64)
         self._dir[self._need_plan_start] = -1
         out, out_dir = np.zeros((B, 2)), np.zeros(B, np.int64)
+        if len(self.box) not in (1, B):
+            raise ValueError(f"the planner has {len(self.box)} cameras for a batch of {B} envs")
+        box = np.ascontiguousarray(np.broadcast_to(self.box, (B, 4)))
         plan_batch(np.ascontiguousarray(np.nan_to_num(pose)), np.ascontiguousarray(np.nan_to_num(points)),
-                   np.ascontiguousarray(u_prev, dtype=float), self._dir, np.ascontiguousarray(ok), self.box, self.min_depth,
+                   np.ascontiguousarray(u_prev, dtype=float), self._dir, np.ascontiguousarray(ok), box, self.min_depth,
                    self.lim, self._opt, self._grid, out, out_dir)
         self._dir = out_dir
         return out
@@ -269,7 +277,7 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
 
     :param dt: control period (s).
     :param camera: the camera's :class:`~vservo_gym.vision.camera.CameraIntrinsics` (the usable
-        image, for the predicted visibility).
+        image, for the predicted visibility), or a list of one per env.
     :param min_depth: a point nearer than this along the optical axis is not seen (m).
     :param limits: the robot's :class:`~vservo_gym.sim.kinematics.RobotLimits` (what the rollouts apply).
     :param options: :class:`PlannerOptions`.

@@ -61,7 +61,7 @@ __all__ = [
     "main",
 ]
 
-POLICIES = ("analytic", "oracle", "pbvs")
+POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle")
 LOW_VISIBILITY = rollout.LOW_VISIBILITY  #: a step counts as "low visibility" with fewer measured features than this
 
 
@@ -189,8 +189,10 @@ def make_policy(name: str, envs: Any = None, *, dt: float | None = None, action_
     """The project's one factory of reference policies, by name, for ``envs`` (the native
     vector env or a single env; ``dt`` and the action space are read from it):
     ``analytic`` (estimator + controller of the paper), ``oracle`` (same controller on the
-    true state of each env, read from the simulator) or ``pbvs`` (polar-coordinate PBVS on
-    the estimate).  Without ``envs`` (another batch type), pass ``dt`` and
+    true state of each env, read from the simulator), ``pbvs`` (polar-coordinate PBVS on
+    the estimate), ``planner`` (the visibility-aware planner on the estimate,
+    :class:`~vservo_gym.policies.VisibilityPlanner`; needs ``envs`` for the camera) or
+    ``planner_oracle`` (the planner on the true state).  Without ``envs`` (another batch type), pass ``dt`` and
     ``action_space``; ``oracle`` then needs its own pose source."""
     from vservo_gym import policies
 
@@ -205,7 +207,12 @@ def make_policy(name: str, envs: Any = None, *, dt: float | None = None, action_
         return policies.PolarPBVSPolicy(dt=dt, action_space=action_space)
     if name == "oracle" and envs is not None:
         return policies.OraclePolicy.from_env(envs, dt=dt, action_space=action_space)
-    raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}" + (" (oracle needs envs)" if name == "oracle" else ""))
+    if name == "planner" and envs is not None:
+        return policies.VisibilityPlanner.from_env(envs, dt=dt, action_space=action_space)
+    if name == "planner_oracle" and envs is not None:
+        return policies.PlannerOracle.from_env(envs, dt=dt, action_space=action_space)
+    needs = name in ("oracle", "planner", "planner_oracle")
+    raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}" + (f" ({name} needs envs)" if needs else ""))
 
 
 PolicyLike = Any  # a name in POLICIES, an object with SB3 predict, or a callable(envs) -> policy
