@@ -33,8 +33,10 @@ The method, each control period (:func:`plan_batch`, one compiled kernel for all
    with fewer than 2: the env's ``features_lost``), ``collision_weight`` nearer than
    ``collision_distance`` to a point, and ``switch_cost`` for changing between forward and
    backward tail laws (hysteresis).
-4. The first command of the cheapest rollout is applied; near the goal (``|p| <
-   goal_radius``) the tail law rotates in place and stops within ``goal_heading``.
+4. The first command of the cheapest rollout is applied.  Within ``near_radius`` of the goal
+   (and 0.2 rad) the search is skipped and the tail law chosen last runs on (all features
+   are in view there); within ``goal_radius`` it rotates in place and stops within
+   ``goal_heading``.
 
 Example::
 
@@ -88,6 +90,7 @@ class PlannerOptions:
     collision_weight: float = 100.0
     switch_cost: float = 0.3
     goal_radius: float = 0.003
+    near_radius: float = 0.1  #: within this distance (and 0.2 rad) no search: the tail law chosen last
     goal_heading: float = 0.003
     depth_prior: float = 2.5  #: prior depth X_i* (m) until the online scale is known
     prior_weight: float = 0.02  #: weight of the prior, in m^2 of commanded motion
@@ -109,7 +112,7 @@ class PlannerOptions:
         return np.array([self.horizon_s, self.switch_s, self.step_s, self.gamma, self.k, self.h_gain, self.heading_weight,
                          self.final_weight, self.need_visible, self.visibility_weight, self.lost_weight,
                          self.collision_distance, self.collision_weight, self.switch_cost, self.goal_radius,
-                         self.goal_heading], dtype=np.float64)
+                         self.goal_heading, self.near_radius], dtype=np.float64)
 
     def grid(self) -> np.ndarray:
         """``(K, 2)`` first-segment commands as fractions of ``(v_max, w_max)``."""
@@ -212,6 +215,12 @@ def plan_batch(pose, points, u_prev, last_dir, ok, box, min_depth, lim, opt, gri
     for b in prange(pose.shape[0]):
         if not ok[b]:
             out[b, 0], out[b, 1], out_dir[b] = 0.0, 0.0, last_dir[b]
+            continue
+        x, y, h = pose[b, 0], pose[b, 1], pose[b, 2]
+        if math.hypot(x, y) < opt[16] and abs(_wrap(h)) < 0.2:  # at the goal the image is full: no search
+            d = max(last_dir[b], 0)
+            v, w = _polar(x, y, h, d == 1, opt[3], opt[4], opt[5], opt[14], opt[15])
+            out[b, 0], out[b, 1], out_dir[b] = v, w, d
             continue
         best, bv, bw, bd = 1e300, 0.0, 0.0, 0
         for d in range(2):
