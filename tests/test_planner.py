@@ -54,8 +54,8 @@ def test_tail_law_converges_forward_and_backward(backward):
 def test_planner_options_are_validated():
     with pytest.raises(ValueError, match="horizon_s"):
         PlannerOptions(horizon_s=float("nan"))
-    with pytest.raises(ValueError, match="switch_s"):
-        PlannerOptions(horizon_s=1.0, switch_s=2.0)
+    with pytest.raises(ValueError, match="segments_s"):
+        PlannerOptions(horizon_s=1.0, segments_s=(2.0,))
     with pytest.raises(ValueError, match="fov_shrink"):
         PlannerOptions(fov_shrink=0.0)
     with pytest.raises(ValueError, match="camera"):

@@ -21,22 +21,26 @@ The method, each control period (:func:`plan_batch`, one compiled kernel for all
    the commanded ``v``, with a prior ``depth_prior`` that only matters before the robot has
    moved), and ``P_j = (X_j*/X_i*) / s * (1, y_j*, z_j*)`` from the desired image and the
    averaged depth ratios (Eqs. (11)-(14)).  Nothing privileged is used.
-2. **Candidates**: a first segment of ``switch_s`` seconds at a constant command from the grid
-   ``v_levels x w_levels`` (times the speed limits), or the tail law itself, followed by the
+2. **Candidates**: a first segment of one of the durations ``segments_s`` at a constant command
+   from the grid ``v_levels x w_levels`` (times the speed limits), or the tail law itself, followed by the
    **tail law** up to ``horizon_s``: the polar-coordinate law of Aicardi et al. (1995), in
    its forward form or its backward form (the law on the pose rotated by pi: ``(v, w) ->
    (-v', w')`` of the law at ``(-x, -y, h)``), both globally convergent to the goal pose.
    The rollout applies the robot's speed and acceleration limits (the env's exact arc).
 3. **Cost** of a rollout: ``sum dt (|p| + heading_weight |h|)`` plus ``final_weight`` times the
    final value, plus ``visibility_weight`` per second with fewer than ``need_visible``
-   points predicted inside the image shrunk by ``fov_shrink`` (and ``lost_weight`` per second
-   with fewer than 2: the env's ``features_lost``), ``collision_weight`` nearer than
+   points (or fewer than the goal itself shows) predicted inside the image shrunk by ``fov_shrink`` (and ``lost_weight`` per second
+   with fewer than 2 for longer than ``lost_grace_s`` in a row: the env's ``features_lost``
+   comes after 1 s), ``collision_weight`` nearer than
    ``collision_distance`` to a point, and ``switch_cost`` for changing between forward and
    backward tail laws (hysteresis).
 4. The first command of the cheapest rollout is applied.  Within ``near_radius`` of the goal
    (and 0.2 rad) the search is skipped and the tail law chosen last runs on (all features
-   are in view there); within ``goal_radius`` it rotates in place and stops within
-   ``goal_heading``.
+   are in view there).  Within a **terminal band** (``goal_radius`` for the true state; for
+   the estimate, ``band_gain`` times the RMS of its own innovation, clipped to ``band_max``:
+   a few mm at 0.3 px, about 1 cm at 2 px) the position is at its noise floor and the robot
+   only turns to the goal heading (stopping within ``goal_heading``), until it is twice the
+   band away.
 
 Example::
 
@@ -73,7 +77,7 @@ class PlannerOptions:
     """Settings of the planner (module docstring, steps 2-4).  Times in s, lengths in m."""
 
     horizon_s: float = 12.0
-    switch_s: float = 1.0
+    segments_s: tuple[float, ...] = (1.0, 3.0)  #: durations of the constant first segment
     step_s: float = 0.2  #: rollout time step (the commands are recomputed every control period)
     v_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
     w_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
@@ -85,23 +89,27 @@ class PlannerOptions:
     need_visible: int = 3
     visibility_weight: float = 2.0
     lost_weight: float = 50.0
+    lost_grace_s: float = 0.5  #: fewer than 2 points costs lost_weight only after this long in a row (the env allows 1 s)
     fov_shrink: float = 0.9
     collision_distance: float = 0.3
     collision_weight: float = 100.0
     switch_cost: float = 0.3
     goal_radius: float = 0.003
     near_radius: float = 0.1  #: within this distance (and 0.2 rad) no search: the tail law chosen last
+    band_gain: float = 0.5  #: terminal band = band_gain x RMS position innovation (image-based planner)
+    band_rate: float = 0.05  #: its running-average rate per frame
+    band_max: float = 0.03
     goal_heading: float = 0.003
     depth_prior: float = 2.5  #: prior depth X_i* (m) until the online scale is known
     prior_weight: float = 0.02  #: weight of the prior, in m^2 of commanded motion
 
     def __post_init__(self) -> None:
-        for name in ("horizon_s", "switch_s", "step_s", "gamma", "k", "depth_prior"):
+        for name in ("horizon_s", "step_s", "gamma", "k", "depth_prior"):
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
                 raise ValueError(f"PlannerOptions.{name} must be a finite number > 0, got {val!r}")
-        if self.switch_s > self.horizon_s:
-            raise ValueError(f"PlannerOptions.switch_s ({self.switch_s}) must not exceed horizon_s ({self.horizon_s})")
+        if not self.segments_s or not all(isinstance(d, (int, float)) and 0 < d <= self.horizon_s for d in self.segments_s):
+            raise ValueError(f"PlannerOptions.segments_s must be durations in (0, horizon_s = {self.horizon_s}], got {self.segments_s!r}")
         if not 0 < self.fov_shrink <= 1:
             raise ValueError(f"PlannerOptions.fov_shrink must lie in (0, 1], got {self.fov_shrink!r}")
         if not self.v_levels or not self.w_levels or any(abs(x) > 1 for x in self.v_levels + self.w_levels):
@@ -109,14 +117,14 @@ class PlannerOptions:
 
     def pack(self) -> np.ndarray:
         """The scalar settings as the kernel's float64 vector."""
-        return np.array([self.horizon_s, self.switch_s, self.step_s, self.gamma, self.k, self.h_gain, self.heading_weight,
+        return np.array([self.horizon_s, 0.0, self.step_s, self.gamma, self.k, self.h_gain, self.heading_weight,
                          self.final_weight, self.need_visible, self.visibility_weight, self.lost_weight,
                          self.collision_distance, self.collision_weight, self.switch_cost, self.goal_radius,
-                         self.goal_heading, self.near_radius], dtype=np.float64)
+                         self.goal_heading, self.near_radius, self.lost_grace_s], dtype=np.float64)
 
     def grid(self) -> np.ndarray:
-        """``(K, 2)`` first-segment commands as fractions of ``(v_max, w_max)``."""
-        return np.array([(v, w) for v in self.v_levels for w in self.w_levels], dtype=np.float64)
+        """``(K, 3)`` first segments: commands as fractions of ``(v_max, w_max)`` and durations (s)."""
+        return np.array([(v, w, d) for d in self.segments_s for v in self.v_levels for w in self.w_levels], dtype=np.float64)
 
 
 def image_box(camera: Any, shrink: float = 1.0) -> np.ndarray:
@@ -170,17 +178,18 @@ def _n_visible(x, y, h, P, box, min_depth):
 
 
 @njit(cache=True)
-def _rollout(x, y, h, v0, w0, cand_v, cand_w, use_law, backward, P, box, min_depth, lim, opt, bound):
+def _rollout(x, y, h, v0, w0, cand_v, cand_w, switch, use_law, backward, P, box, min_depth, lim, opt, need, bound):
     """Cost of one candidate (module docstring, step 3) and its first command; stops early
     (returning a cost above ``bound``) once the running cost exceeds ``bound``."""
-    horizon, switch, dt = opt[0], opt[1], opt[2]
+    horizon, dt = opt[0], opt[2]
     gamma, k, h_gain, hw, fw = opt[3], opt[4], opt[5], opt[6], opt[7]
-    need, vis_w, lost_w, col_d, col_w = opt[8], opt[9], opt[10], opt[11], opt[12]
+    vis_w, lost_w, col_d, col_w = opt[9], opt[10], opt[11], opt[12]
+    lost = min(2.0, need)
     eps_pos, eps_h = opt[14], opt[15]
     v_max, w_max, dv, dw = lim[0], lim[1], lim[2] * dt, lim[3] * dt
     n_steps = int(round(horizon / dt))
     n_first = int(round(switch / dt))
-    cost, first_v, first_w = 0.0, 0.0, 0.0
+    cost, first_v, first_w, lost_run = 0.0, 0.0, 0.0, 0.0
     v, w = v0, w0
     for n in range(n_steps):
         if n < n_first and not use_law:
@@ -195,7 +204,8 @@ def _rollout(x, y, h, v0, w0, cand_v, cand_w, use_law, backward, P, box, min_dep
         cost += dt * (math.hypot(x, y) + hw * abs(_wrap(h)))
         if nv < need:
             cost += dt * vis_w * (need - nv)
-        if nv < 2:
+        lost_run = lost_run + dt if nv < lost else 0.0
+        if lost_run > opt[17]:
             cost += dt * lost_w
         if near < col_d:
             cost += dt * col_w
@@ -206,31 +216,42 @@ def _rollout(x, y, h, v0, w0, cand_v, cand_w, use_law, backward, P, box, min_dep
 
 
 @njit(cache=True, parallel=True)
-def plan_batch(pose, points, u_prev, last_dir, ok, box, min_depth, lim, opt, grid, out, out_dir):
+def plan_batch(pose, points, u_prev, last_dir, ok, box, band, settled, min_depth, lim, opt, grid, out, out_dir):
     """The planner for every env ``b``: ``pose`` ``(B, 3)``, ``points`` ``(B, N, 3)`` in ``F*``,
     ``u_prev`` ``(B, 2)`` the applied command, ``last_dir`` ``(B,)`` the tail law chosen last
     (0 forward, 1 backward, -1 none), ``ok`` ``(B,)`` whether the state is known (else the
-    command is 0), ``box`` ``(B, 4)`` each env's image box (:func:`image_box`).  Writes the command ``out`` ``(B, 2)`` and the chosen tail law ``out_dir``."""
+    command is 0), ``box`` ``(B, 4)`` each env's image box (:func:`image_box`), ``band``
+    ``(B,)`` the terminal band (m) and ``settled`` ``(B,)`` int8, updated in place: inside the
+    band the robot only turns to the goal heading (left again beyond twice the band).  Writes the command ``out`` ``(B, 2)`` and the chosen tail law ``out_dir``."""
     K = grid.shape[0]
     for b in prange(pose.shape[0]):
         if not ok[b]:
             out[b, 0], out[b, 1], out_dir[b] = 0.0, 0.0, last_dir[b]
             continue
         x, y, h = pose[b, 0], pose[b, 1], pose[b, 2]
-        if math.hypot(x, y) < opt[16] and abs(_wrap(h)) < 0.2:  # at the goal the image is full: no search
+        e = math.hypot(x, y)
+        settled[b] = 1 if (e < band[b] or (settled[b] == 1 and e < 2.0 * band[b])) else 0
+        if settled[b] == 1:  # the position is at its noise floor: align the heading only
+            hw = _wrap(h)
+            out[b, 0], out[b, 1], out_dir[b] = 0.0, (0.0 if abs(hw) < opt[15] else -opt[4] * hw), last_dir[b]
+            continue
+        if e < opt[16] and abs(_wrap(h)) < 0.2:  # at the goal the image is full: no search
             d = max(last_dir[b], 0)
             v, w = _polar(x, y, h, d == 1, opt[3], opt[4], opt[5], opt[14], opt[15])
             out[b, 0], out[b, 1], out_dir[b] = v, w, d
             continue
+        # what the goal itself shows in the shrunk image bounds the requirement (else waiting
+        # far away looks cheaper than arriving: the penalty would never end at the goal)
+        need = min(opt[8], float(_n_visible(0.0, 0.0, 0.0, points[b], box[b], min_depth)[0]))
         best, bv, bw, bd = 1e300, 0.0, 0.0, 0
         for d in range(2):
             extra = opt[13] if (last_dir[b] >= 0 and d != last_dir[b]) else 0.0
             for cc in range(K + 1):
                 c = (cc + K) % (K + 1)  # the tail law alone first: it usually wins, a tight bound early
                 law = c == K
-                cv, cw = (0.0, 0.0) if law else (grid[c, 0], grid[c, 1])
-                cost, fv, fw = _rollout(pose[b, 0], pose[b, 1], pose[b, 2], u_prev[b, 0], u_prev[b, 1], cv, cw, law,
-                                        d == 1, points[b], box[b], min_depth, lim, opt, best - extra)
+                cv, cw, sw = (0.0, 0.0, 0.0) if law else (grid[c, 0], grid[c, 1], grid[c, 2])
+                cost, fv, fw = _rollout(pose[b, 0], pose[b, 1], pose[b, 2], u_prev[b, 0], u_prev[b, 1], cv, cw, sw, law,
+                                        d == 1, points[b], box[b], min_depth, lim, opt, need, best - extra)
                 cost += extra
                 if cost < best:
                     best, bv, bw, bd = cost, fv, fw, d
@@ -252,17 +273,20 @@ class _PlannerMixin:
         self.lim = np.array([min(lim.v_max, self.high[0]), min(lim.w_max, self.high[1]), lim.a_v_max, lim.a_w_max], float)
         self._opt, self._grid = self.planner_options.pack(), self.planner_options.grid()
 
-    def _plan(self, pose: np.ndarray, points: np.ndarray, u_prev: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    def _plan(self, pose: np.ndarray, points: np.ndarray, u_prev: np.ndarray, ok: np.ndarray,
+              band: np.ndarray | None = None) -> np.ndarray:
         B = pose.shape[0]
         if getattr(self, "_dir", None) is None or self._dir.shape[0] != B:
-            self._dir = np.full(B, -1, np.int64)
+            self._dir, self._settled = np.full(B, -1, np.int64), np.zeros(B, np.int8)
         self._dir[self._need_plan_start] = -1
+        self._settled[self._need_plan_start] = 0
+        band = np.full(B, self.planner_options.goal_radius) if band is None else np.ascontiguousarray(band, dtype=float)
         out, out_dir = np.zeros((B, 2)), np.zeros(B, np.int64)
         if len(self.box) not in (1, B):
             raise ValueError(f"the planner has {len(self.box)} cameras for a batch of {B} envs")
         box = np.ascontiguousarray(np.broadcast_to(self.box, (B, 4)))
         plan_batch(np.ascontiguousarray(np.nan_to_num(pose)), np.ascontiguousarray(np.nan_to_num(points)),
-                   np.ascontiguousarray(u_prev, dtype=float), self._dir, np.ascontiguousarray(ok), box, self.min_depth,
+                   np.ascontiguousarray(u_prev, dtype=float), self._dir, np.ascontiguousarray(ok), box, band, self._settled, self.min_depth,
                    self.lim, self._opt, self._grid, out, out_dir)
         self._dir = out_dir
         return out
@@ -310,7 +334,20 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
 
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)
-        self._dir = np.full(B, -1, np.int64)
+        self._dir, self._settled = np.full(B, -1, np.int64), np.zeros(B, np.int8)
+        self.noise_ms = np.zeros(B)  # running mean square of the position innovation (m^2)
+
+    def terminal_band(self, raw: np.ndarray, filtered: np.ndarray) -> np.ndarray:
+        """``band_gain`` times the running RMS of the raw-minus-filtered position (the
+        estimate's own noise), clipped to ``[goal_radius, band_max]``: at 0.3 px a few mm,
+        at 2 px about a centimetre, so that the heading is aligned where the position's
+        direction is noise (the tail law's bearing is undefined there)."""
+        o = self.planner_options
+        d2 = np.sum((raw[:, :2] - filtered[:, :2]) ** 2, axis=1)
+        fresh = np.isfinite(d2)
+        self.noise_ms = np.where(self._need_plan_start, np.where(fresh, d2, 0.0), self.noise_ms)
+        self.noise_ms = np.where(fresh, (1 - o.band_rate) * self.noise_ms + o.band_rate * np.nan_to_num(d2), self.noise_ms)
+        return np.clip(o.band_gain * np.sqrt(self.noise_ms), o.goal_radius, o.band_max)
 
     def estimated_state(self, theta: np.ndarray, t_f: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(pose (B, 3), points (B, N, 3), ok (B,))`` in metres from the filtered estimate."""
@@ -336,8 +373,10 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
         theta, t_i = self._observe(o)
         t_f = self._filter_t(t_i)
         pose, points, ok = self.estimated_state(theta, t_f, o["desired"])
-        self.last_pose = pose
-        u = self._limit(self._plan(pose, points, self.u_prev, ok), self.u_prev)
+        raw, _, _ = self.estimated_state(theta, t_i, o["desired"])
+        band = self.terminal_band(raw, pose)
+        self.last_pose, self.last_band = pose, band
+        u = self._limit(self._plan(pose, points, self.u_prev, ok, band), self.u_prev)
         self.u_prev = u
         return self._finish(u, single, state)
 
@@ -369,7 +408,7 @@ class PlannerOracle(_PlannerMixin, _ServoBase):
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)
         self.u_prev = np.zeros((B, 2))
-        self._dir = np.full(B, -1, np.int64)
+        self._dir, self._settled = np.full(B, -1, np.int64), np.zeros(B, np.int8)
 
     def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
                 episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
