@@ -28,13 +28,15 @@ The method, each control period (:func:`plan_batch`, one compiled kernel for all
    (-v', w')`` of the law at ``(-x, -y, h)``), both globally convergent to the goal pose.
    The rollout applies the robot's speed and acceleration limits (the env's exact arc).
 3. **Cost** of a rollout: ``sum dt (|p| + heading_weight |h|)`` plus ``final_weight`` times the
-   final value, plus ``visibility_weight`` per second with fewer than ``need_visible``
-   points (or fewer than the goal itself shows) predicted inside the image shrunk by ``fov_shrink`` (and ``lost_weight`` per second
-   with fewer than 2 for longer than ``lost_grace_s`` in a row: the env's ``features_lost``
-   comes after 1 s), ``collision_weight`` nearer than
-   ``collision_distance`` to a point, and ``switch_cost`` for changing between forward and
-   backward tail laws (hysteresis).
-4. The first command of the cheapest rollout is applied.  Within ``near_radius`` of the goal
+   final value, plus ``visibility_weight`` per second and missing point below ``need_visible``
+   points (or below what the goal itself shows) predicted inside the image shrunk by
+   ``fov_shrink``, ``lost_weight`` per second with fewer than 2 for longer than
+   ``lost_grace_s`` in a row (the env's ``features_lost`` comes after 1 s), and
+   ``collision_weight`` per second nearer than ``collision_distance`` to a point.
+4. **Commitment**: the plan chosen last (the rest of its segment, then its tail law) is
+   re-costed each period and kept unless another is cheaper by ``switch_cost`` (near-ties
+   otherwise make the first command chatter between forward and backward).
+5. The first command of the cheapest rollout is applied.  Within ``near_radius`` of the goal
    (and 0.2 rad) the search is skipped and the tail law chosen last runs on (all features
    are in view there).  Within a **terminal band** (``goal_radius`` for the true state; for
    the estimate, ``band_gain`` times the RMS of its own innovation, clipped to ``band_max``:
@@ -215,47 +217,60 @@ def _rollout(x, y, h, v0, w0, cand_v, cand_w, switch, use_law, backward, P, box,
     return cost, first_v, first_w
 
 
-@njit(cache=True, parallel=True)
-def plan_batch(pose, points, u_prev, last_dir, ok, box, band, settled, min_depth, lim, opt, grid, out, out_dir):
-    """The planner for every env ``b``: ``pose`` ``(B, 3)``, ``points`` ``(B, N, 3)`` in ``F*``,
-    ``u_prev`` ``(B, 2)`` the applied command, ``last_dir`` ``(B,)`` the tail law chosen last
-    (0 forward, 1 backward, -1 none), ``ok`` ``(B,)`` whether the state is known (else the
-    command is 0), ``box`` ``(B, 4)`` each env's image box (:func:`image_box`), ``band``
-    ``(B,)`` the terminal band (m) and ``settled`` ``(B,)`` int8, updated in place: inside the
-    band the robot only turns to the goal heading (left again beyond twice the band).  Writes the command ``out`` ``(B, 2)`` and the chosen tail law ``out_dir``."""
+@njit(cache=True)
+def _plan_one(x, y, h, v0, w0, P, box, band, mem, min_depth, lim, opt, grid, dt_ctrl):
+    """One env's planning step (see :func:`plan_batch`); returns the command, updates ``mem``."""
     K = grid.shape[0]
+    e = math.hypot(x, y)
+    mem[3] = 1.0 if (e < band or (mem[3] == 1.0 and e < 2.0 * band)) else 0.0
+    if mem[3] == 1.0:  # the position is at its noise floor: align the heading only
+        hw = _wrap(h)
+        return 0.0, (0.0 if abs(hw) < opt[15] else -opt[4] * hw)
+    if e < opt[16] and abs(_wrap(h)) < 0.2:  # at the goal the image is full: no search
+        d = max(int(mem[0]), 0)
+        mem[0], mem[1], mem[2] = d, K, 0.0
+        return _polar(x, y, h, d == 1, opt[3], opt[4], opt[5], opt[14], opt[15])
+    # what the goal itself shows in the shrunk image bounds the requirement (else waiting
+    # far away looks cheaper than arriving: the penalty would never end at the goal)
+    need = min(opt[8], float(_n_visible(0.0, 0.0, 0.0, P, box, min_depth)[0]))
+    best, bv, bw, bd, bc = 1e300, 0.0, 0.0, 0, K
+    d0, c0 = int(mem[0]), int(mem[1])
+    if d0 >= 0 and c0 >= 0:  # the plan being followed: the rest of its segment, then its tail law
+        law = c0 == K or mem[2] >= grid[c0, 2]
+        cv, cw, sw = (0.0, 0.0, 0.0) if law else (grid[c0, 0], grid[c0, 1], grid[c0, 2] - mem[2])
+        best, bv, bw = _rollout(x, y, h, v0, w0, cv, cw, sw, law, d0 == 1, P, box, min_depth, lim, opt, need, 1e300)
+        bd, bc = d0, (K if law else c0)
+    # another plan must be better by switch_cost (hysteresis: no chattering between near-ties)
+    extra = opt[13] if best < 1e300 else 0.0
+    for d in range(2):
+        for cc in range(K + 1):
+            c = (cc + K) % (K + 1)  # the tail law alone first: it usually wins, a tight bound early
+            law = c == K
+            cv, cw, sw = (0.0, 0.0, 0.0) if law else (grid[c, 0], grid[c, 1], grid[c, 2])
+            cost, fv, fw = _rollout(x, y, h, v0, w0, cv, cw, sw, law, d == 1, P, box, min_depth, lim, opt, need, best - extra)
+            if cost + extra < best:
+                best, bv, bw, bd, bc = cost + extra, fv, fw, d, c
+                mem[2] = 0.0
+    mem[0], mem[1] = bd, bc
+    mem[2] += dt_ctrl
+    return bv, bw
+
+
+@njit(cache=True, parallel=True)
+def plan_batch(pose, points, u_prev, ok, box, band, memory, min_depth, lim, opt, grid, dt_ctrl, out):
+    """The planner for every env ``b``: ``pose`` ``(B, 3)``, ``points`` ``(B, N, 3)`` in ``F*``,
+    ``u_prev`` ``(B, 2)`` the applied command, ``ok`` ``(B,)`` whether the state is known (else
+    the command is 0), ``box`` ``(B, 4)`` each env's image box (:func:`image_box`), ``band``
+    ``(B,)`` the terminal band (m).  ``memory`` ``(B, 4)`` is updated in place: the tail law
+    followed (0 forward, 1 backward, -1 none), the candidate followed (``K`` = the tail law
+    alone, -1 none), the time since it was chosen, and 1 while settled in the band (left
+    beyond twice the band).  Writes the command ``out`` ``(B, 2)``."""
     for b in prange(pose.shape[0]):
         if not ok[b]:
-            out[b, 0], out[b, 1], out_dir[b] = 0.0, 0.0, last_dir[b]
+            out[b, 0], out[b, 1] = 0.0, 0.0
             continue
-        x, y, h = pose[b, 0], pose[b, 1], pose[b, 2]
-        e = math.hypot(x, y)
-        settled[b] = 1 if (e < band[b] or (settled[b] == 1 and e < 2.0 * band[b])) else 0
-        if settled[b] == 1:  # the position is at its noise floor: align the heading only
-            hw = _wrap(h)
-            out[b, 0], out[b, 1], out_dir[b] = 0.0, (0.0 if abs(hw) < opt[15] else -opt[4] * hw), last_dir[b]
-            continue
-        if e < opt[16] and abs(_wrap(h)) < 0.2:  # at the goal the image is full: no search
-            d = max(last_dir[b], 0)
-            v, w = _polar(x, y, h, d == 1, opt[3], opt[4], opt[5], opt[14], opt[15])
-            out[b, 0], out[b, 1], out_dir[b] = v, w, d
-            continue
-        # what the goal itself shows in the shrunk image bounds the requirement (else waiting
-        # far away looks cheaper than arriving: the penalty would never end at the goal)
-        need = min(opt[8], float(_n_visible(0.0, 0.0, 0.0, points[b], box[b], min_depth)[0]))
-        best, bv, bw, bd = 1e300, 0.0, 0.0, 0
-        for d in range(2):
-            extra = opt[13] if (last_dir[b] >= 0 and d != last_dir[b]) else 0.0
-            for cc in range(K + 1):
-                c = (cc + K) % (K + 1)  # the tail law alone first: it usually wins, a tight bound early
-                law = c == K
-                cv, cw, sw = (0.0, 0.0, 0.0) if law else (grid[c, 0], grid[c, 1], grid[c, 2])
-                cost, fv, fw = _rollout(pose[b, 0], pose[b, 1], pose[b, 2], u_prev[b, 0], u_prev[b, 1], cv, cw, sw, law,
-                                        d == 1, points[b], box[b], min_depth, lim, opt, need, best - extra)
-                cost += extra
-                if cost < best:
-                    best, bv, bw, bd = cost, fv, fw, d
-        out[b, 0], out[b, 1], out_dir[b] = bv, bw, bd
+        out[b, 0], out[b, 1] = _plan_one(pose[b, 0], pose[b, 1], pose[b, 2], u_prev[b, 0], u_prev[b, 1], points[b], box[b],
+                                         band[b], memory[b], min_depth, lim, opt, grid, dt_ctrl)
 
 
 # --------------------------------------------------------------------------- policies
@@ -276,19 +291,17 @@ class _PlannerMixin:
     def _plan(self, pose: np.ndarray, points: np.ndarray, u_prev: np.ndarray, ok: np.ndarray,
               band: np.ndarray | None = None) -> np.ndarray:
         B = pose.shape[0]
-        if getattr(self, "_dir", None) is None or self._dir.shape[0] != B:
-            self._dir, self._settled = np.full(B, -1, np.int64), np.zeros(B, np.int8)
-        self._dir[self._need_plan_start] = -1
-        self._settled[self._need_plan_start] = 0
+        if getattr(self, "_memory", None) is None or self._memory.shape[0] != B:
+            self._memory = np.tile([-1.0, -1.0, 0.0, 0.0], (B, 1))
+        self._memory[self._need_plan_start] = [-1.0, -1.0, 0.0, 0.0]
         band = np.full(B, self.planner_options.goal_radius) if band is None else np.ascontiguousarray(band, dtype=float)
-        out, out_dir = np.zeros((B, 2)), np.zeros(B, np.int64)
+        out = np.zeros((B, 2))
         if len(self.box) not in (1, B):
             raise ValueError(f"the planner has {len(self.box)} cameras for a batch of {B} envs")
         box = np.ascontiguousarray(np.broadcast_to(self.box, (B, 4)))
         plan_batch(np.ascontiguousarray(np.nan_to_num(pose)), np.ascontiguousarray(np.nan_to_num(points)),
-                   np.ascontiguousarray(u_prev, dtype=float), self._dir, np.ascontiguousarray(ok), box, band, self._settled, self.min_depth,
-                   self.lim, self._opt, self._grid, out, out_dir)
-        self._dir = out_dir
+                   np.ascontiguousarray(u_prev, dtype=float), np.ascontiguousarray(ok), box, band, self._memory,
+                   self.min_depth, self.lim, self._opt, self._grid, self.dt, out)
         return out
 
     def _limit(self, u: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
@@ -334,7 +347,7 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
 
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)
-        self._dir, self._settled = np.full(B, -1, np.int64), np.zeros(B, np.int8)
+        self._memory = np.tile([-1.0, -1.0, 0.0, 0.0], (B, 1))
         self.noise_ms = np.zeros(B)  # running mean square of the position innovation (m^2)
 
     def terminal_band(self, raw: np.ndarray, filtered: np.ndarray) -> np.ndarray:
@@ -408,7 +421,7 @@ class PlannerOracle(_PlannerMixin, _ServoBase):
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)
         self.u_prev = np.zeros((B, 2))
-        self._dir, self._settled = np.full(B, -1, np.int64), np.zeros(B, np.int8)
+        self._memory = np.tile([-1.0, -1.0, 0.0, 0.0], (B, 1))
 
     def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
                 episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
