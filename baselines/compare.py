@@ -71,6 +71,7 @@ import numpy as np
 
 import gymnasium as gym
 import vservo_gym  # noqa: F401  (registers the envs)
+from vservo_gym.envs.benchmark import NARROW_MARGIN_PX, TEST_SEED
 from vservo_gym.sim import ParkingConfig
 from vservo_gym.tools.rollout import Recorder, run
 
@@ -82,11 +83,12 @@ __all__ = [
     "cell_metrics", "run_comparison", "main",
 ]
 
-SEED_BASE = 20_000_000  #: episode k of every cell uses seed SEED_BASE + k (no training used these)
-NARROW_MARGIN_PX = (140.0, 60.0)  #: narrow FOV: 400x300 px usable of the 680x420 image
+SEED_BASE = TEST_SEED  #: episode k of every cell uses seed SEED_BASE + k (no training used these)
 GRIDS: dict[str, dict[str, tuple]] = {
     "default": {"noise_px": (0.0, 0.3, 1.0, 2.0), "dropout": (0.0, 0.1, 0.3), "fov": ("default", "narrow")},
     "small": {"noise_px": (0.3,), "dropout": (0.0, 0.3), "fov": ("default",)},
+    # the named benchmark settings (vservo_gym.envs.benchmark): benchmark, noise_2px, dropout_0.3, narrow_fov
+    "benchmark": {"cells": ((0.3, 0.0, "default"), (2.0, 0.0, "default"), (0.3, 0.3, "default"), (0.3, 0.0, "narrow"))},
 }
 BUILTIN_POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle")
 AGENTS_DIR = Path(__file__).resolve().parent / "agents"
@@ -122,6 +124,8 @@ class Cell:
 def grid_cells(grid: str | dict[str, Sequence]) -> list[Cell]:
     """The cells of a named grid (:data:`GRIDS`) or of a dict with the same keys."""
     g = GRIDS[grid] if isinstance(grid, str) else grid
+    if "cells" in g:  # an explicit list of (noise_px, dropout, fov)
+        return [Cell(float(n), float(d), f) for n, d, f in g["cells"]]
     return [Cell(float(n), float(d), f) for f in g["fov"] for d in g["dropout"] for n in g["noise_px"]]
 
 
