@@ -76,3 +76,20 @@ def cell_metrics(ep: dict[str, np.ndarray], n_boot: int = 1000, seed: int = 0) -
             row[f"n_{name}"] = int(np.sum(ep["failure"][sel] == name))
         rows.append(row)
     return rows
+
+
+def wilson_ci(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a binomial rate (95 % by default).
+
+    >>> [round(x, 3) for x in wilson_ci(98, 100)]
+    [0.93, 0.994]
+    """
+    if n <= 0:
+        raise ValueError(f"n must be > 0, got {n}")
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes must lie in [0, n = {n}], got {successes}")
+    p = successes / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return float(centre - half), float(centre + half)
