@@ -52,3 +52,29 @@ def test_entries_are_held_and_marked_stale_without_features():
     tr.reset(np.array([True, False, False, False]))
     assert (tr.value[0] == 0).all() and np.isnan(tr.prev[0])
     assert np.isfinite(tr.update(o)).all()
+
+
+def test_shipped_ppo_motion_parks_and_its_single_env_path_agrees():
+    """The shipped agent with motion inputs parks on held-out benchmark episodes, and its
+    batched run matches its single-env run on the same seed (the MotionTracker's memory is
+    per env and reset at episode starts)."""
+    import gymnasium as gym
+
+    from baselines.zoo import evaluate, load
+    from vservo_gym.envs.benchmark import BENCHMARK, TEST_SEED
+
+    agent = load("ppo_motion")
+    assert agent.spec.motion and agent.spec.dim == 9 * 4 + 2 + 4
+    res = evaluate(agent, 10, TEST_SEED, BENCHMARK.kwargs(), n_envs=5)
+    assert sum(res["is_success"]) >= 9, res["failures"]
+    env = gym.make(BENCHMARK.id)
+    agent.reset()
+    obs, _ = env.reset(seed=TEST_SEED + 1)
+    done, start = False, True
+    while not done:
+        a, _ = agent.predict(obs, episode_start=start)
+        obs, _, term, trunc, info = env.step(a)
+        done, start = term or trunc, False
+    assert info["is_success"] == res["is_success"][1]
+    # the network's float32 arithmetic depends a little on the batch size (BLAS), nothing else
+    assert abs(info["position_error"] - res["position_error"][1]) < 1e-3

@@ -122,3 +122,31 @@ def test_training_configs_and_comparison_use_the_benchmark():
         assert block["env_kwargs"] == BENCHMARK.kwargs(), name
     cell = Cell(0.3, 0.0, "narrow").env_kwargs()
     assert cell["camera"] == SETTINGS["narrow_fov"].kwargs()["camera"]
+
+
+def test_comparison_benchmark_grid_is_the_named_settings():
+    """``--grid benchmark`` runs exactly the four named settings."""
+    from baselines.compare import grid_cells
+
+    cells = grid_cells("benchmark")
+    assert len(cells) == len(SETTINGS)
+    for cell, bench in zip(cells, SETTINGS.values()):
+        kw, ref = cell.env_kwargs(), bench.kwargs()
+        assert (kw["noise_px"], kw["dropout"], kw["n_features"], kw["scene"]) == \
+            (ref["noise_px"], ref["dropout"], ref["n_features"], ref["scene"]), bench.name
+        assert kw.get("camera") == ref.get("camera"), bench.name
+
+
+def test_training_curves_interpolate_wall_time(tmp_path):
+    from baselines.curves import write_curves
+
+    rows = "time/total_timesteps,time/time_elapsed,eval/success_rate\n0,0,\n1000,60,\n1500,,0.5\n2000,180,\n"
+    (tmp_path / "run_progress.csv").write_text(rows)
+    np.savez(tmp_path / "run_evaluations.npz", timesteps=np.array([1500, 2000]),
+             successes=np.array([[1, 0, 1, 0], [1, 1, 1, 1]], float))
+    res = write_curves(tmp_path, plots=False)
+    r = res["runs"]["run"]
+    np.testing.assert_allclose(r["wall_min"], [2.0, 3.0])  # 1500 steps: halfway between 60 s and 180 s
+    np.testing.assert_allclose(r["success"], [0.5, 1.0])
+    md = (tmp_path / "curves.md").read_text()
+    assert "| 1,500 | 2.0 | 0.50 [0.15, 0.85] |" in md

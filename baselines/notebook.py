@@ -1,0 +1,180 @@
+"""The comparison notebook ``notebooks/02_rl_vs_analytic.ipynb``, built with nbformat
+(``python -m baselines.report --notebook notebooks/02_rl_vs_analytic.ipynb``): its cells read
+the committed results (``results/benchmark``, ``results/compare``) at run time."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from vservo_gym.tools.atomic import write_text
+
+__all__ = ["build_notebook"]
+
+
+# ----------------------------------------------------------------------------- notebook
+_NB_INTRO = """# RL vs the analytic controller: where does learning help?
+
+This notebook tells the story of the comparison of `baselines/compare.py`:
+the paper's motion-estimation-based controller (**analytic**: Zhang, Fang, Liu, T-RO 2011),
+the same controller on the true state (**oracle**, an upper reference that cheats), a
+classical polar position-based controller on the estimated pose (**pbvs**), the
+visibility-aware receding-horizon planner on the paper's motion estimate (**planner**) and
+on the true state (**planner_oracle**), and the learned agents shipped in `baselines/agents`
+(PPO on the image, `ppo`; PPO with the paper's motion estimate as four more inputs,
+`ppo_motion`; a domain-randomized PPO `ppo_dr`; SAC; behaviour cloning `bc`, `bc_clock`).
+
+Two studies, each committed under `results/`:
+
+* **the benchmark** (`results/benchmark`, `python -m baselines.compare --grid benchmark
+  --episodes 200 --out results/benchmark`): the four named settings of
+  `vservo_gym.envs.benchmark` (random 4-point scenes at 0.3 px; at 2 px; at dropout 0.3; in
+  the narrow FOV), 200 held-out episodes each;
+* **the grid** (`results/compare`, `python -m baselines.compare`): pixel noise sigma in
+  {0, 0.3, 1, 2} px x feature dropout in {0, 0.1, 0.3} x field of view (default 680x420 at
+  f = 700 px, or *narrow*: a 140/60 px margin, i.e. 400x300 px usable), 100 episodes per cell.
+
+Every policy sees the same episodes (seeds 20,000,000 + k, never used in training or
+validation). By default the notebook reads the precomputed `summary.csv` files. With
+`VSERVO_NOTEBOOK_SMALL=1` (CI), or when a file is missing, it runs a 2-cell grid with
+a few short episodes instead, so that it always executes."""
+
+_NB_SETUP = """import os, sys, json
+from pathlib import Path
+ROOT = Path.cwd()
+while not (ROOT / "baselines").is_dir() and ROOT.parent != ROOT:
+    ROOT = ROOT.parent
+sys.path.insert(0, str(ROOT))
+import numpy as np
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from IPython.display import Image, Markdown, display
+from baselines import compare, report
+
+SMALL = os.environ.get("VSERVO_NOTEBOOK_SMALL", "0") not in ("", "0")
+RESULTS = ROOT / "results" / "compare"
+if SMALL or not (RESULTS / "summary.csv").is_file():
+    import tempfile
+    RESULTS = Path(tempfile.mkdtemp(prefix="vservo_nb_"))
+    res = compare.run_comparison(["analytic", "oracle"], grid="small",
+                                 episodes=int(os.environ.get("VSERVO_NOTEBOOK_EPISODES", "3")),
+                                 max_steps=int(os.environ.get("VSERVO_NOTEBOOK_STEPS", "150")),
+                                 out=RESULTS, n_boot=200, progress=False)
+    print(f"small run: {len(res['rows'])} rows in {res['runtime_s']:.1f} s -> {RESULTS}")
+rows = report.read_csv(RESULTS / "summary.csv")
+meta = json.loads((RESULTS / "meta.json").read_text())
+print("policies:", sorted({r['policy'] for r in rows}), "| cells:", len({(r['noise_px'], r['dropout'], r['fov']) for r in rows}))
+print("settings:", meta["settings"], "| runtime %.0f s" % meta["runtime_s"])"""
+
+_NB_BENCH_MD = """## 0. The benchmark: success on the four named settings
+
+`success rate [95 % bootstrap CI]` over 200 held-out episodes per setting."""
+
+_NB_BENCH = """BENCH = ROOT / "results" / "benchmark"
+if not SMALL and (BENCH / "summary.csv").is_file():
+    display(Markdown(report._table(report.read_csv(BENCH / "summary.csv"), "success_rate")))
+    display(Markdown(report._table(report.read_csv(BENCH / "summary.csv"), "settled_pos_err_m_median", 3)))
+else:
+    print("results/benchmark not read (small run)")"""
+
+_NB_TABLE_MD = """## 1. Success rate per cell of the grid
+
+Each entry is `success rate [95 % bootstrap CI]`. The oracle ignores the image (it reads
+the true pose), so it changes only through the field of view (features leaving the
+image end an episode as `features_lost`)."""
+
+_NB_TABLE = """display(Markdown(report._table(rows, "success_rate")))"""
+
+_NB_FIND_MD = """## 2. Where does RL win, where does it lose?
+
+Sentences generated from the numbers: a cell counts as a win (loss) only when the two 95 %
+confidence intervals of the success rate do not overlap."""
+
+_NB_FIND = """for s in report.findings(rows):
+    display(Markdown("- " + s))"""
+
+_NB_PLOTS_MD = """## 3. Success vs noise and vs dropout
+
+Solid lines: hand-designed controllers; dashed: learned agents."""
+
+_NB_PLOTS = """for name in ("success_vs_noise.png", "success_vs_dropout.png"):
+    if (RESULTS / name).is_file():
+        display(Image(filename=str(RESULTS / name)))"""
+
+_NB_PREC_MD = """## 4. Final precision
+
+The success criterion (5 cm, 2 deg) says nothing about how well a policy *settles*. The
+same episodes, run for 100 s without stopping at success, give the settled error: the
+analytic controller latches its command to zero once its image error is below eps
+(Remark 3 of the paper), so its precision is set by the estimator's noise; a learned
+policy has no such stop and may keep dithering around the goal."""
+
+_NB_PREC = """display(Markdown(report._table(rows, "settled_pos_err_m_median", 3)))
+if (RESULTS / "precision_vs_noise.png").is_file():
+    display(Image(filename=str(RESULTS / "precision_vs_noise.png")))"""
+
+_NB_TRAJ_MD = """## 5. The same episode, analytic vs learned
+
+Top-down path in the goal frame (left of each pair) and the feature trajectories in the
+image (right; x = desired image, dashed box = usable image)."""
+
+_NB_TRAJ = """if (RESULTS / "trajectories.png").is_file():
+    display(Image(filename=str(RESULTS / "trajectories.png")))"""
+
+_NB_OTHER_MD = """## 6. Cost of success and visibility
+
+Time to success, and the fraction of steps in which fewer than 3 features were measured
+(the estimator needs 3 for its closed form; with 2 it falls back on motion continuity)."""
+
+_NB_OTHER = """display(Markdown(report._table(rows, "time_to_success_s", 1)))
+display(Markdown(report._table(rows, "frac_lt3_visible", 2)))"""
+
+_NB_READ_MD = """## 7. Reading (of the committed full grid, `results/compare`, 100 episodes per cell)
+
+* **The analytic policy wins where the image is clean and wide.** In the default FOV at
+  0-0.3 px and dropout <= 0.1 it succeeds in 0.64-0.75 of the episodes and settles to
+  about 2 mm (0 px) or 1.6-3 cm (0.3 px) after 100 s; PPO reaches 0.47-0.59 there and
+  stalls 0.3-0.6 m short in the episodes it fails.
+* **Its failures are field-of-view failures.** The oracle (the same controller on the true
+  pose) fails exactly as often at 0 px (0.75): all 25 failures are `features_lost`. The
+  paper's time-varying law has no visibility constraint; in the narrow FOV 84 of 100
+  oracle episodes lose the features, and analytic/oracle fall to 0.16.
+* **PPO wins where the image is poor:** at 1-2 px noise (0.57-0.58 vs 0.19-0.40 for the
+  analytic policy) and in the narrow FOV at dropout <= 0.1 (0.30-0.52 vs 0.03-0.17). It
+  almost never loses the features (< 1 % of the steps with fewer than 3 visible at
+  dropout 0) and is about four times quicker when it succeeds (about 15 s vs 67 s). Its
+  success hardly depends on pixel noise: it servoes on the image error directly.
+* **Dropout: domain randomization matters.** The `ppo` trained without dropout collapses
+  at dropout 0.3 (0.00, driving off): it reads a dropped feature's zeros as a real
+  measurement. `ppo_dr`, trained under noise U(0, 2) px and dropout U(0, 0.3), holds
+  0.35-0.41 in every dropout-0.3 cell (the best non-oracle policy there at 2 px, and in the
+  narrow FOV from 1 px), but gives
+  up about half of `ppo`'s success on clean images (0.29 vs 0.57-0.59). The analytic
+  estimator simply ignores invisible points (0.59 at 0.3 px, dropout 0.3).
+* **Noise limits the analytic policy** beyond 0.3 px: 0.40 at 1 px, 0.19 at 2 px, while
+  the oracle stays at 0.75; PBVS on the same estimate degrades the same way, so the pose
+  estimate, not the control law, is the bottleneck. PBVS, whose path keeps the target
+  more centred, is the best hand-designed policy in the narrow FOV (0.12-0.45).
+* **SAC and behaviour cloning fail** (1-14 %): SAC had a 1 M-step budget; BC (and DAgger)
+  cannot imitate a teacher whose action depends on its internal estimator and filter
+  state and its clock, not only on the image."""
+
+
+def build_notebook(path: str | Path = "notebooks/02_rl_vs_analytic.ipynb") -> Path:
+    """Write the notebook (nbformat v4, no outputs) atomically."""
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+    cells = []
+    for md, code in ((_NB_INTRO, _NB_SETUP), (_NB_BENCH_MD, _NB_BENCH), (_NB_TABLE_MD, _NB_TABLE), (_NB_FIND_MD, _NB_FIND),
+                     (_NB_PLOTS_MD, _NB_PLOTS), (_NB_PREC_MD, _NB_PREC), (_NB_TRAJ_MD, _NB_TRAJ),
+                     (_NB_OTHER_MD, _NB_OTHER), (_NB_READ_MD, None)):
+        cells.append(new_markdown_cell(md))
+        if code:
+            cells.append(new_code_cell(code))
+    for i, c in enumerate(cells):
+        c["id"] = f"cell-{i:02d}"  # fixed ids: the build is reproducible byte for byte
+    nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
+                                              "language_info": {"name": "python"}})
+    return write_text(path, nbformat.writes(nb))
+
+
