@@ -150,3 +150,12 @@ def test_training_curves_interpolate_wall_time(tmp_path):
     np.testing.assert_allclose(r["success"], [0.5, 1.0])
     md = (tmp_path / "curves.md").read_text()
     assert "| 1,500 | 2.0 | 0.50 [0.15, 0.85] |" in md
+
+
+def test_cli_evaluate_runs_a_benchmark_setting(capsys):
+    from vservo_gym.tools.evaluation import main
+
+    assert main(["--policy", "planner_oracle", "--benchmark", "dropout_0.3", "--episodes", "2", "--num-envs", "2",
+                 "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "dropout=0.3" in out and "seeds 20000000..20000001" in out and "2/2" in out

@@ -341,6 +341,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vservo-gym evaluate",
                                 description="Evaluate a policy on vservo/Parking-v0 over seeded episodes.")
     p.add_argument("--policy", default="analytic", choices=POLICIES, help="policy (default: analytic)")
+    from vservo_gym.envs.benchmark import SETTINGS
+
+    p.add_argument("--benchmark", default=None, choices=sorted(SETTINGS),
+                   help="a named benchmark setting (vservo_gym.envs.benchmark): its env kwargs replace --scene, "
+                        "--noise-px and --dropout, and the default --seed becomes its test seed 20,000,000")
     p.add_argument("--scene", default="paper", choices=SCENE_NAMES, help="scene (default: paper)")
     p.add_argument("--episodes", type=_positive_int, default=100, help="number of episodes (default: 100)")
     p.add_argument("--noise-px", type=_float_in(0.0, None), default=0.3, help="pixel noise std (default: 0.3)")
@@ -350,7 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run every episode to the time limit instead of ending it on success")
     p.add_argument("--max-steps", type=_positive_int, default=None,
                    help="truncate episodes after this many steps (default: the env's 1000 = 100 s)")
-    p.add_argument("--seed", type=_nonneg_int, default=0, help="seed of episode 0; episode k uses seed+k (default: 0)")
+    p.add_argument("--seed", type=_nonneg_int, default=None,
+                   help="seed of episode 0; episode k uses seed+k (default: 0, or the test seed with --benchmark)")
     p.add_argument("--num-envs", type=_positive_int, default=32, help="robots simulated at once (default: 32)")
     p.add_argument("--json", metavar="PATH", default=None, help="also write the summary and per-episode records here")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -366,10 +372,16 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--json {args.json!r} is a directory; give a file name")
         if os.path.exists(d) and not os.path.isdir(d):
             p.error(f"--json: {d!r} is not a directory")
-    env_kwargs = {"scene": args.scene, "noise_px": args.noise_px, "dropout": args.dropout,
-                  "terminate_on_success": not args.no_terminate_on_success}
+    env_kwargs = {"scene": args.scene, "noise_px": args.noise_px, "dropout": args.dropout}
+    seed = 0 if args.seed is None else args.seed
+    if args.benchmark is not None:
+        from vservo_gym.envs.benchmark import SETTINGS, TEST_SEED
+
+        env_kwargs = SETTINGS[args.benchmark].kwargs()
+        seed = TEST_SEED if args.seed is None else args.seed
+    env_kwargs["terminate_on_success"] = not args.no_terminate_on_success
     try:
-        res = evaluate(args.policy, env_kwargs, args.episodes, seed=args.seed, num_envs=args.num_envs,
+        res = evaluate(args.policy, env_kwargs, args.episodes, seed=seed, num_envs=args.num_envs,
                        progress=not args.no_progress, max_episode_steps=args.max_steps)
     except (ValueError, TypeError) as exc:
         print(f"vservo-gym evaluate: error: {exc}", file=sys.stderr)
