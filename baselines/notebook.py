@@ -128,35 +128,30 @@ Time to success, and the fraction of steps in which fewer than 3 features were m
 _NB_OTHER = """display(Markdown(report._table(rows, "time_to_success_s", 1)))
 display(Markdown(report._table(rows, "frac_lt3_visible", 2)))"""
 
-_NB_READ_MD = """## 7. Reading (of the committed full grid, `results/compare`, 100 episodes per cell)
+_NB_READ_MD = """## 7. Reading (of the committed results: `results/benchmark`, 200 episodes per setting, and `results/compare`, 100 per cell)
 
-* **The analytic policy wins where the image is clean and wide.** In the default FOV at
-  0-0.3 px and dropout <= 0.1 it succeeds in 0.64-0.75 of the episodes and settles to
-  about 2 mm (0 px) or 1.6-3 cm (0.3 px) after 100 s; PPO reaches 0.47-0.59 there and
-  stalls 0.3-0.6 m short in the episodes it fails.
-* **Its failures are field-of-view failures.** The oracle (the same controller on the true
-  pose) fails exactly as often at 0 px (0.75): all 25 failures are `features_lost`. The
-  paper's time-varying law has no visibility constraint; in the narrow FOV 84 of 100
-  oracle episodes lose the features, and analytic/oracle fall to 0.16.
-* **PPO wins where the image is poor:** at 1-2 px noise (0.57-0.58 vs 0.19-0.40 for the
-  analytic policy) and in the narrow FOV at dropout <= 0.1 (0.30-0.52 vs 0.03-0.17). It
-  almost never loses the features (< 1 % of the steps with fewer than 3 visible at
-  dropout 0) and is about four times quicker when it succeeds (about 15 s vs 67 s). Its
-  success hardly depends on pixel noise: it servoes on the image error directly.
-* **Dropout: domain randomization matters.** The `ppo` trained without dropout collapses
-  at dropout 0.3 (0.00, driving off): it reads a dropped feature's zeros as a real
-  measurement. `ppo_dr`, trained under noise U(0, 2) px and dropout U(0, 0.3), holds
-  0.35-0.41 in every dropout-0.3 cell (the best non-oracle policy there at 2 px, and in the
-  narrow FOV from 1 px), but gives
-  up about half of `ppo`'s success on clean images (0.29 vs 0.57-0.59). The analytic
-  estimator simply ignores invisible points (0.59 at 0.3 px, dropout 0.3).
-* **Noise limits the analytic policy** beyond 0.3 px: 0.40 at 1 px, 0.19 at 2 px, while
-  the oracle stays at 0.75; PBVS on the same estimate degrades the same way, so the pose
-  estimate, not the control law, is the bottleneck. PBVS, whose path keeps the target
-  more centred, is the best hand-designed policy in the narrow FOV (0.12-0.45).
-* **SAC and behaviour cloning fail** (1-14 %): SAC had a 1 M-step budget; BC (and DAgger)
-  cannot imitate a teacher whose action depends on its internal estimator and filter
-  state and its clock, not only on the image."""
+* **The paper's law is limited by visibility, not by its estimate.** The oracle (the same
+  controller on the true pose) succeeds 0.75 at every noise level and 0.13 in the narrow
+  FOV; all its failures are `features_lost`: the time-varying law has no visibility
+  constraint.
+* **A planner that keeps the features in view solves the clean task.** `planner` (the
+  receding-horizon search of `vservo_gym.policies.planner` on the paper's estimate) parks
+  0.98-1.00 in the default FOV at 0-0.3 px with or without dropout, 0.79-0.95 in the narrow
+  FOV, in about 10 s instead of 68 s, and settles to 7-9 mm. On the true state
+  (`planner_oracle`) it parks 0.96-1.00 in every cell: the ceiling of the approach.
+* **RL wins where the estimate is poor.** `ppo_motion` (PPO given the paper's motion
+  estimate as four inputs) parks 0.51-0.77 at 2 px against the planner's 0.30-0.47, and
+  0.96 against 0.79 in the narrow FOV with dropout 0.3. The planner's limit at 2 px is the
+  estimate (`benchmarks/estimate_bias.py`: a 17 cm / 4 deg per-frame spread along the
+  lateral/heading ambiguity, biased towards zero translation), not its planning.
+* **The reference wins on precision.** `ppo_motion` keeps moving after it arrives (11-21 cm
+  after 100 s); `ppo_motion_settle`, fine-tuned to stay parked, settles to about 3 cm but
+  gives up task success, most under dropout.
+* **The motion inputs are what the image-only agents lacked.** Without them the same PPO
+  (`ppo`) parks 0.53 and collapses under dropout (0.00); `ppo_dr` (domain randomization)
+  bought dropout robustness with half the clean success; SAC and behaviour cloning fail
+  (SAC with motion inputs: 0.23 after 18 min; BC cannot imitate a teacher whose action
+  depends on its internal filter state and clock)."""
 
 
 def build_notebook(path: str | Path = "notebooks/02_rl_vs_analytic.ipynb") -> Path:
