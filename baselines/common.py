@@ -38,6 +38,8 @@ import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.sim.kinematics import RobotLimits, limit_command
 from vservo_gym.sim import ParkingConfig
 
+from vservo_gym.envs.benchmark import TEST_SEED, TRAIN_SEED as BENCH_TRAIN_SEED, VALIDATION_SEED
+
 from .motion import MotionTracker
 
 __all__ = [
@@ -51,10 +53,11 @@ __all__ = [
     "make_eval_env",
     "TRAIN_SEED",
     "EVAL_SEED",
+    "TEST_SEED",
 ]
 
-TRAIN_SEED = 0  #: training envs are seeded ``seed + i``
-EVAL_SEED = 10_000_000  #: held-out evaluation seeds start here (disjoint from training)
+TRAIN_SEED = BENCH_TRAIN_SEED  #: training envs are seeded ``seed + i``
+EVAL_SEED = VALIDATION_SEED  #: validation during training (checkpoint selection); reports use TEST_SEED
 
 
 @dataclass(frozen=True)

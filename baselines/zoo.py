@@ -13,7 +13,7 @@ Example::
     >>> from baselines.zoo import load
     >>> agent = load("ppo")                                   # doctest: +SKIP
     >>> env = gym.make("vservo/Parking-v0", scene="random")   # doctest: +SKIP
-    >>> obs, info = env.reset(seed=10_000_000)                # doctest: +SKIP
+    >>> obs, info = env.reset(seed=20_000_000)                # doctest: +SKIP
     >>> action, _ = agent.predict(obs, episode_start=True)   # doctest: +SKIP
 
 The agent keeps, per env, the command it last applied (an input of the network) and, for
@@ -22,7 +22,8 @@ resets that memory where ``episode_start[b]`` is true, when the batch size chang
 :meth:`Agent.reset`.  Without ``episode_start`` a call continues the current episode:
 call :meth:`Agent.reset` (or pass ``episode_start=True``) at the start of each episode.
 
-``python -m baselines.zoo ppo --episodes 200`` evaluates an agent on held-out seeds.
+``python -m baselines.zoo ppo --episodes 200`` evaluates an agent on the benchmark's test
+seeds (from 20,000,000; :mod:`vservo_gym.envs.benchmark`).
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .common import EVAL_SEED, CommandTracker, MotionTracker, ObsSpec
+from .common import TEST_SEED, CommandTracker, MotionTracker, ObsSpec
 
 __all__ = ["Agent", "load", "save_sidecar", "evaluate", "AGENTS_DIR"]
 
@@ -151,7 +152,7 @@ def save_sidecar(zip_path: str | Path, algo: str, env_id: str, env_kwargs: dict[
 def evaluate(
     agent: Any,
     n_episodes: int = 100,
-    seed: int = EVAL_SEED,
+    seed: int = TEST_SEED,
     env_kwargs: dict[str, Any] | None = None,
     n_envs: int = 50,
     deterministic: bool = True,
@@ -199,7 +200,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("name", nargs="?", default="ppo")
     p.add_argument("--path", default=None, help="a .zip (with its .json) instead of baselines/agents/<name>.zip")
     p.add_argument("--episodes", type=int, default=200)
-    p.add_argument("--seed", type=int, default=EVAL_SEED)
+    p.add_argument("--seed", type=int, default=TEST_SEED, help="seed of episode 0 (default: the benchmark's test seeds)")
     p.add_argument("--env-kwargs", default=None, help="JSON dict overriding the agent's env kwargs")
     a = p.parse_args(argv)
     import torch
