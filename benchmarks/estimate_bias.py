@@ -1,6 +1,6 @@
 """Why image-based policies miss at 2 px: the motion estimate near the goal, per frame.
 
-    python benchmarks/estimate_bias.py [--noise-px 2] [--frames 200] [--scenes 40]
+    python benchmarks/estimate_bias.py [--noise-px 2] [--frames 200] [--scenes 200]
 
 On the benchmark's random scenes (held-out seeds from 20,000,000), the camera is held at a
 pose near the goal along the lateral/heading ambiguity (10 cm to the left, -2.5 deg: for
@@ -34,7 +34,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--noise-px", type=float, default=2.0)
     p.add_argument("--frames", type=int, default=200)
-    p.add_argument("--scenes", type=int, default=40)
+    p.add_argument("--scenes", type=int, default=200)
     a = p.parse_args()
     B = a.scenes
     env = gym.make_vec("vservo/Parking-v0", num_envs=B, vectorization_mode="vector_entry_point", **SETTINGS["benchmark"].kwargs())
