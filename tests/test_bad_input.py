@@ -67,5 +67,23 @@ def test_bad_vector_sizes():
 def test_action_of_wrong_shape():
     env = gym.make("vservo/Parking-v0")
     env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"shape \(1, 2\)"):
+    with pytest.raises(ValueError, match=r"shape \(2,\) = \(v, w\), got shape \(3,\)"):
         env.step(np.zeros(3, np.float32))
+
+
+def test_actions_are_checked_by_shape_not_size():
+    """A (2, B) stack of (v, w) has the right size but would apply v[1] as env 0's yaw rate:
+    only (B, 2) is accepted by the vector env, only (2,) by the single env."""
+    venv = gym.make_vec("vservo/Parking-v0", num_envs=3, vectorization_mode="vector_entry_point", scene="random")
+    venv.reset(seed=0)
+    v, w = np.array([0.1, 0.2, 0.3]), np.array([0.3, 0.4, 0.5])
+    for bad in (np.stack([v, w]), np.zeros(6), np.zeros((3, 2, 1))):
+        with pytest.raises(ValueError, match=r"shape \(3, 2\), one \(v, w\) row per env"):
+            venv.step(bad)
+    venv.step(np.stack([v, w], axis=1))  # (B, 2): the one accepted layout
+    env = gym.make("vservo/Parking-v0")
+    env.reset(seed=0)
+    for bad in ((2, 1), (1, 2), (3,)):
+        with pytest.raises(ValueError, match=r"shape \(2,\) = \(v, w\)"):
+            env.step(np.zeros(bad, np.float32))
+    env.step([0.1, 0.0])  # a list of two numbers is an action

@@ -127,8 +127,8 @@ class ParkingVectorEnv(VectorEnv):
 
     def step(self, actions):
         actions = np.asarray(actions, dtype=np.float64)
-        if actions.size != 2 * self.num_envs:
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got shape {actions.shape}")
+        if actions.shape != (self.num_envs, 2):  # exact: (2, B) would swap v and w across envs
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), one (v, w) row per env, got shape {actions.shape}")
         last = self.sim.step(actions)  # envs done at the last step start their next episode here
         reward, terminated, truncated = last["of"][K.F_REW], last["ob"][K.B_TERM], last["ob"][K.B_TRUNC]
         if self._next_step:

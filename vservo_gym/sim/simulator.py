@@ -284,9 +284,9 @@ class ParkingSim:
             v, w = action.tolist()
         else:
             a = np.asarray(action, dtype=np.float64)
-            if a.size != 2:
-                raise ValueError(f"action must have shape (1, 2) (v, w) per env, got shape {a.shape}")
-            v, w = a.reshape(2).tolist()
+            if a.shape != (2,):  # exact: a (2, 1) or (1, 2) array is refused, not reinterpreted
+                raise ValueError(f"action must have shape (2,) = (v, w), got shape {a.shape}")
+            v, w = a.tolist()
         of, ob, oi = self._scalars or self._outputs()[:3]
         pose, feat, vis, des = np.empty((1, 5)), np.empty(self._obs_shape, np.float32), np.empty((1, self.N), np.int8), \
             np.empty(self._obs_shape, np.float32)
@@ -308,9 +308,8 @@ class ParkingSim:
         ``visible``, ``desired``.
         """
         action = np.asarray(action, dtype=np.float64)
-        if action.size != 2 * self.B:
-            raise ValueError(f"action must have shape ({self.B}, 2) (v, w) per env, got shape {action.shape}")
-        action = action.reshape(self.B, 2)
+        if action.shape != (self.B, 2):  # exact: (2, B) would silently swap v and w across envs
+            raise ValueError(f"action must have shape ({self.B}, 2), one (v, w) row per env, got shape {action.shape}")
         out = self._outputs()
         code = K.step_batch(action, self.needs_reset, self.params, self.S, *out)
         if code == K.BAD_ACTION:
