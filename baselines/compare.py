@@ -59,7 +59,6 @@ behaviour-cloned ``bc`` (``baselines/agents/bc.pt``, :mod:`baselines.imitation`)
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -71,8 +70,7 @@ import numpy as np
 
 import gymnasium as gym
 import vservo_gym  # noqa: F401  (registers the envs)
-from vservo_gym.envs.benchmark import NARROW_MARGIN_PX, TEST_SEED
-from vservo_gym.sim import ParkingConfig
+from vservo_gym.envs.benchmark import NARROW_MARGIN_PX, TEST_SEED, camera_with_margin
 from vservo_gym.tools.rollout import Recorder, run
 
 from baselines.stats import METRICS, bootstrap_ci, cell_metrics
@@ -116,8 +114,7 @@ class Cell:
         if scene == "random":
             kw["n_features"] = int(n_features)
         if self.fov == "narrow":
-            cam = ParkingConfig.from_kwargs(**{k: v for k, v in kw.items() if k != "max_episode_steps"}).effective_camera
-            kw["camera"] = dataclasses.replace(cam, margin_px=NARROW_MARGIN_PX)
+            kw["camera"] = camera_with_margin(kw, NARROW_MARGIN_PX)
         return kw
 
 

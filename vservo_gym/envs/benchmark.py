@@ -46,7 +46,7 @@ from typing import Any, Mapping
 from vservo_gym import BENCHMARK_IDS, MAX_EPISODE_STEPS
 
 __all__ = ["Benchmark", "SETTINGS", "BENCHMARK", "TRAIN_SEED", "VALIDATION_SEED", "TEST_SEED", "TEST_EPISODES",
-           "NARROW_MARGIN_PX", "make_env", "make_vector_env"]
+           "NARROW_MARGIN_PX", "camera_with_margin", "make_env", "make_vector_env"]
 
 TRAIN_SEED = 0  #: training envs are seeded ``TRAIN_SEED + i``
 VALIDATION_SEED = 10_000_000  #: training runs' evaluations (best-checkpoint selection)
@@ -80,11 +80,17 @@ class Benchmark:
         margin = kw.pop("camera_margin_px", None)
         kw.update(overrides)
         if margin is not None and "camera" not in overrides:
-            from vservo_gym.sim import ParkingConfig
-
-            cam = ParkingConfig.from_kwargs(**{k: v for k, v in kw.items() if k != "max_episode_steps"}).effective_camera
-            kw["camera"] = dataclasses.replace(cam, margin_px=tuple(float(m) for m in margin))
+            kw["camera"] = camera_with_margin(kw, margin)
         return kw
+
+
+def camera_with_margin(env_kwargs: Mapping[str, Any], margin_px: tuple[float, float]):
+    """The camera that ``env_kwargs`` would use, with ``margin_px`` (a narrower usable image,
+    same intrinsics: a pixel of noise stays the same angle)."""
+    from vservo_gym.sim import ParkingConfig
+
+    kw = {k: v for k, v in env_kwargs.items() if k != "max_episode_steps"}
+    return dataclasses.replace(ParkingConfig.from_kwargs(**kw).effective_camera, margin_px=tuple(float(m) for m in margin_px))
 
 
 _BASE = {"scene": "random", "n_features": 4, "noise_px": 0.3, "dropout": 0.0}

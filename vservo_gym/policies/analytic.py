@@ -376,10 +376,11 @@ class AnalyticPolicy(_ServoBase):
         under the acceleration limit if ``v = 0`` is commanded now.  NaN until ``s`` is known."""
         known = (self.scale_den > self.scale_min) & (self.scale_num > 0)
         s = np.where(known, self.scale_num / np.where(known, self.scale_den, 1.0), np.nan)
-        h = -theta
+        from vservo_gym.vision.estimation import pose_from_motion  # lazily, as the estimator (policies.base)
+
+        h, p = pose_from_motion(theta, self.t_f / s[:, None])
         c, sn = np.cos(h), np.sin(h)
         T = self.t_f / s[:, None]
-        p = -np.stack([c * T[:, 0] - sn * T[:, 1], sn * T[:, 0] + c * T[:, 1]], axis=1)
         v = self.u_prev[:, 0]
         if self.accel_limits is not None:  # sum_k max(|v| - k a dt, 0) dt
             a = self.accel_limits[0] * self.dt

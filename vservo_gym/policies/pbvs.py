@@ -158,10 +158,10 @@ def polar_command(h: np.ndarray, T: np.ndarray, gamma: float, k: float, h_gain: 
     >>> polar_command(np.zeros(1), np.array([[1.0, 0.0]]), 0.3, 0.8, 1.5).round(3).tolist()
     [[0.3, 0.0]]
     """
-    h = np.asarray(h, dtype=float)
-    T = np.asarray(T, dtype=float)
-    c, s = np.cos(h), np.sin(h)
-    x, y = -(c * T[:, 0] - s * T[:, 1]), -(s * T[:, 0] + c * T[:, 1])  # p = -R(h) T
+    from vservo_gym.vision.estimation import pose_from_motion  # lazily, as the estimator (policies.base)
+
+    h, p = pose_from_motion(-np.asarray(h, dtype=float), T)  # p = -R(h) T
+    x, y = p[:, 0], p[:, 1]
     e = np.hypot(x, y)
     phi = np.arctan2(-y, -x)
     a = np.angle(np.exp(1j * (phi - h)))

@@ -274,8 +274,15 @@ def plan_batch(pose, points, u_prev, ok, box, band, memory, min_depth, lim, opt,
 
 
 # --------------------------------------------------------------------------- policies
+_MEMORY0 = (-1.0, -1.0, 0.0, 0.0)  #: a plan_batch memory row: no tail law, no candidate, 0 s, not settled
+
+
 class _PlannerMixin:
-    """Shared planning step: limits, the image box and the kernel call."""
+    """Shared planning step: limits, the image box, the per-env plan memory and the kernel call."""
+
+    def _alloc(self, B: int, N: int) -> None:
+        super()._alloc(B, N)
+        self._memory = np.tile(_MEMORY0, (B, 1))
 
     def _setup_planner(self, camera: Any, min_depth: float, limits: Any, options: PlannerOptions | None) -> None:
         if camera is None:
@@ -291,9 +298,7 @@ class _PlannerMixin:
     def _plan(self, pose: np.ndarray, points: np.ndarray, u_prev: np.ndarray, ok: np.ndarray,
               band: np.ndarray | None = None) -> np.ndarray:
         B = pose.shape[0]
-        if getattr(self, "_memory", None) is None or self._memory.shape[0] != B:
-            self._memory = np.tile([-1.0, -1.0, 0.0, 0.0], (B, 1))
-        self._memory[self._need_plan_start] = [-1.0, -1.0, 0.0, 0.0]
+        self._memory[self._need_plan_start] = _MEMORY0
         band = np.full(B, self.planner_options.goal_radius) if band is None else np.ascontiguousarray(band, dtype=float)
         out = np.zeros((B, 2))
         if len(self.box) not in (1, B):
@@ -347,7 +352,6 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
 
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)
-        self._memory = np.tile([-1.0, -1.0, 0.0, 0.0], (B, 1))
         self.noise_ms = np.zeros(B)  # running mean square of the position innovation (m^2)
 
     def terminal_band(self, raw: np.ndarray, filtered: np.ndarray) -> np.ndarray:
@@ -362,20 +366,28 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
         self.noise_ms = np.where(fresh, (1 - o.band_rate) * self.noise_ms + o.band_rate * np.nan_to_num(d2), self.noise_ms)
         return np.clip(o.band_gain * np.sqrt(self.noise_ms), o.goal_radius, o.band_max)
 
-    def estimated_state(self, theta: np.ndarray, t_f: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(pose (B, 3), points (B, N, 3), ok (B,))`` in metres from the filtered estimate."""
+    def _scale(self) -> np.ndarray:
+        """``s = 1/X_i*`` per env: the online least squares, with the prior until the robot moved."""
         o = self.planner_options
         w0 = o.prior_weight
-        s = (self.scale_num + w0 / o.depth_prior) / (self.scale_den + w0)  # 1/X_i*, the prior until the robot moved
-        s = np.where(s > 1e-3, s, 1.0 / o.depth_prior)
-        h = -theta
-        c, sn = np.cos(h), np.sin(h)
-        T = t_f / s[:, None]
-        pos = -np.stack([c * T[:, 0] - sn * T[:, 1], sn * T[:, 0] + c * T[:, 1]], axis=1)
+        s = (self.scale_num + w0 / o.depth_prior) / (self.scale_den + w0)
+        return np.where(s > 1e-3, s, 1.0 / o.depth_prior)
+
+    @staticmethod
+    def _metric_pose(theta: np.ndarray, t: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """``(B, 3)`` camera pose in metres from ``theta`` and ``t = T/X_i*`` at scale ``s``."""
+        from vservo_gym.vision.estimation import pose_from_motion  # lazily, as the estimator (policies.base)
+
+        h, pos = pose_from_motion(theta, t / s[:, None])
+        return np.column_stack([pos, h])
+
+    def estimated_state(self, theta: np.ndarray, t_f: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(pose (B, 3), points (B, N, 3), ok (B,))`` in metres from the filtered estimate."""
+        s = self._scale()
+        pose = self._metric_pose(theta, t_f, s)
         kappa = np.where(np.isfinite(self.inv_kappa) & (self.inv_kappa > 0), 1.0 / np.where(self.inv_kappa > 0, self.inv_kappa, 1.0), 1.0)
         X = kappa / s[:, None]  # X_j* (m)
         points = np.stack([X, X * desired[..., 0], X * desired[..., 1]], axis=-1)
-        pose = np.column_stack([pos, h])
         return pose, points, np.isfinite(pose).all(axis=1)
 
     def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
@@ -386,8 +398,7 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
         theta, t_i = self._observe(o)
         t_f = self._filter_t(t_i)
         pose, points, ok = self.estimated_state(theta, t_f, o["desired"])
-        raw, _, _ = self.estimated_state(theta, t_i, o["desired"])
-        band = self.terminal_band(raw, pose)
+        band = self.terminal_band(self._metric_pose(theta, t_i, self._scale()), pose)  # raw against filtered
         self.last_pose, self.last_band = pose, band
         u = self._limit(self._plan(pose, points, self.u_prev, ok, band), self.u_prev)
         self.u_prev = u
@@ -421,7 +432,6 @@ class PlannerOracle(_PlannerMixin, _ServoBase):
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)
         self.u_prev = np.zeros((B, 2))
-        self._memory = np.tile([-1.0, -1.0, 0.0, 0.0], (B, 1))
 
     def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
                 episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
