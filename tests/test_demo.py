@@ -56,10 +56,25 @@ def test_demo_zero_policy_does_not_move(tmp_path, capsys):
     assert (first[:, w:] == last[:, w:]).all()
 
 
-def test_demo_bad_arguments(tmp_path, capsys):
-    assert demo.main(["--policy", "zero", "--steps", "0", "--out", str(tmp_path)]) == 2
-    with pytest.raises(SystemExit):
-        demo.main(["--policy", "nonsense", "--out", str(tmp_path)])
+@pytest.mark.parametrize("extra, message", [
+    (["--steps", "0"], "--steps and --every must be >= 1"),
+    (["--seed", "-1"], "--seed must be >= 0"),
+    (["--policy", "nonsense"], "invalid choice"),
+])
+def test_demo_bad_arguments_exit_2_with_a_message(tmp_path, capsys, extra, message):
+    with pytest.raises(SystemExit) as exc:
+        demo.main(["--policy", "zero", "--out", str(tmp_path), *extra])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_demo_out_that_is_a_file_is_refused_before_any_work(tmp_path, capsys):
+    existing = tmp_path / "taken.txt"
+    existing.write_text("keep me")
+    with pytest.raises(SystemExit) as exc:
+        demo.main(["--policy", "zero", "--steps", "3", "--out", str(existing)])
+    assert exc.value.code == 2 and "is not a folder" in capsys.readouterr().err
+    assert existing.read_text() == "keep me"
 
 
 def test_demo_unavailable_policy_message(tmp_path, capsys, monkeypatch):

@@ -1,6 +1,12 @@
-"""Atomic result files: write to a temporary file in the destination's folder, then
-:func:`os.replace` it into place, so that an interrupted run never leaves a half-written
-file and readers never see one.
+"""Atomic result files: write to a temporary file in the destination's folder, flush it to
+disk, then :func:`os.replace` it into place, so that an interrupted run never leaves a
+half-written file and readers never see one.
+
+Destinations are regular files only.  A symlink is written *through*: its target is
+replaced and the link kept.  A named pipe, a device, a socket or a folder is refused with
+a ``ValueError`` that names it (replacing ``/dev/full`` or a pipe with a file would
+silently lose the output).  :func:`check_destination` applies the same rules without
+writing, so a command can refuse a bad ``--json`` before it spends minutes on the work.
 
 Example::
 
@@ -9,16 +15,21 @@ Example::
     >>> p = write_text(os.path.join(tempfile.mkdtemp(), "out", "a.txt"), "done\\n")
     >>> open(p).read()
     'done\\n'
+    >>> write_text("", "x")
+    Traceback (most recent call last):
+    ...
+    ValueError: output path is empty
 """
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
-__all__ = ["atomic_path", "write_text", "write_bytes", "save_figure"]
+__all__ = ["atomic_path", "check_destination", "write_text", "write_bytes", "save_figure"]
 
 
 def _umask() -> int:
@@ -27,20 +38,59 @@ def _umask() -> int:
     return mask
 
 
+def check_destination(path: str | os.PathLike) -> Path:
+    """The regular file that writing ``path`` would replace (a symlink resolved to its
+    target), or ``ValueError`` when ``path`` is empty, names a folder, a pipe, a device or
+    a socket, or when a part of its folder is an existing non-folder.  Creates nothing."""
+    if path is None or str(path) == "":
+        raise ValueError("output path is empty")
+    real = Path(os.path.realpath(os.fspath(path)))  # write through symlinks (also dangling ones)
+    if real.exists():
+        mode = os.stat(real).st_mode
+        if stat.S_ISDIR(mode):
+            raise ValueError(f"output path {os.fspath(path)!r} is a folder, not a file")
+        if not stat.S_ISREG(mode):
+            kind = "named pipe" if stat.S_ISFIFO(mode) else "device" if (stat.S_ISCHR(mode) or stat.S_ISBLK(mode)) else "socket or special file"
+            raise ValueError(f"output path {os.fspath(path)!r} is a {kind}; results are written to regular files only")
+    parent = real.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"output path {os.fspath(path)!r}: {parent} is not a folder")
+    return real
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # some platforms cannot open folders; the rename is still atomic
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[str]:
-    """Yield a temporary path beside ``path`` (creating its folder); when the block ends
-    without an exception it replaces ``path`` (with the usual permissions, not mkstemp's
-    0600), otherwise it is deleted.  ``suffix`` keeps an extension for writers that
-    infer the format from it (matplotlib, OpenCV)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix or ".tmp")
+    """Yield a temporary path beside ``path``'s target (creating its folder); when the
+    block ends without an exception the file is flushed to disk and replaces the target
+    (with the usual permissions, not mkstemp's 0600), otherwise it is deleted.  ``suffix``
+    keeps an extension for writers that infer the format from it (matplotlib, OpenCV)."""
+    real = check_destination(path)
+    real.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=suffix or ".tmp")
     os.close(fd)
     try:
         yield tmp
+        with open(tmp, "rb+") as f:  # the data must be on disk before the rename makes it visible
+            os.fsync(f.fileno())
         os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        check_destination(path)  # refuse a pipe or device that appeared meanwhile
+        os.replace(tmp, real)
+        _fsync_dir(real.parent)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -108,10 +108,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if args.steps < 1 or args.every < 1:
-        print("vservo-gym demo: --steps and --every must be >= 1", file=sys.stderr)
-        return 2
+        parser.error("--steps and --every must be >= 1")
+    if args.seed < 0:
+        parser.error(f"--seed must be >= 0, got {args.seed}")
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        parser.error(f"--out {args.out!r} exists and is not a folder (frames and summary.json are written into a folder)")
 
     import gymnasium as gym
 

@@ -50,7 +50,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from vservo_gym.tools import rollout
-from vservo_gym.tools.atomic import write_text
+from vservo_gym.tools.atomic import check_destination, write_text
 
 __all__ = [
     "POLICIES",
@@ -367,11 +367,10 @@ def main(argv: list[str] | None = None) -> int:
     p = build_parser()
     args = p.parse_args(argv)
     if args.json is not None:
-        d = os.path.dirname(os.path.abspath(args.json))
-        if os.path.isdir(args.json):
-            p.error(f"--json {args.json!r} is a directory; give a file name")
-        if os.path.exists(d) and not os.path.isdir(d):
-            p.error(f"--json: {d!r} is not a directory")
+        try:  # before the work: an empty path, a folder, a pipe or a device is refused now
+            check_destination(args.json)
+        except ValueError as exc:
+            p.error(f"--json: {exc}")
     env_kwargs = {"scene": args.scene, "noise_px": args.noise_px, "dropout": args.dropout}
     seed = 0 if args.seed is None else args.seed
     if args.benchmark is not None:
