@@ -118,25 +118,50 @@ class BCAgent:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
-        torch.save({"state_dict": self.net.state_dict(), "hidden": self.meta.get("hidden", [128, 128]), "clock": self.clock,
-                    "spec": dataclasses.asdict(self.spec), "mean": self.mean, "std": self.std,
+        # tensors and plain containers only, so that load_bc can use weights_only=True
+        torch.save({"state_dict": self.net.state_dict(), "hidden": [int(h) for h in self.meta.get("hidden", [128, 128])],
+                    "clock": bool(self.clock), "spec": dataclasses.asdict(self.spec),
+                    "mean": torch.as_tensor(np.asarray(self.mean, np.float32)), "std": torch.as_tensor(np.asarray(self.std, np.float32)),
                     "meta": json.loads(json.dumps(self.meta, default=str))}, buf)
         write_bytes(path, buf.getvalue())
         return path
 
 
-def load_bc(path: str | Path) -> BCAgent:
-    """Load a :class:`BCAgent` written by :meth:`BCAgent.save`."""
+def load_bc(path: str | Path, trust: bool = False) -> BCAgent:
+    """Load a :class:`BCAgent` written by :meth:`BCAgent.save`.
+
+    Read with ``torch.load(weights_only=True)``: tensors and plain containers, no code
+    runs.  A file holding other pickled objects raises ``ValueError`` unless ``trust``.
+    Shipped files are checked against ``baselines/agents/SHA256SUMS``.
+    """
+    import pickle
+
     import torch
 
-    d = torch.load(str(path), map_location="cpu", weights_only=False)
-    spec = ObsSpec(**d["spec"])
-    clock = bool(d.get("clock", False))
-    net = make_net(spec.dim + clock, d["hidden"])
-    net.load_state_dict(d["state_dict"])
+    from .safe_io import verify_checksum
+    from .zoo import AGENTS_DIR
+
+    path = Path(path)
+    verify_checksum(path, required=path.resolve().parent == AGENTS_DIR.resolve())
+    try:
+        d = torch.load(str(path), map_location="cpu", weights_only=not trust)
+    except pickle.UnpicklingError as exc:
+        raise ValueError(f"{path}: holds pickled objects beyond tensors, refused without trust=True ({str(exc)[:200]})") from None
+    except (RuntimeError, EOFError, OSError) as exc:
+        raise ValueError(f"{path}: not a readable BC agent ({type(exc).__name__}: {str(exc)[:200]})") from None
+    try:
+        spec = ObsSpec(**d["spec"])
+        clock = bool(d.get("clock", False))
+        net = make_net(spec.dim + clock, d["hidden"])
+        net.load_state_dict(d["state_dict"])
+        mean, std = (np.asarray(d[k], np.float32).reshape(-1) for k in ("mean", "std"))
+    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
+        raise ValueError(f"{path}: not a BC agent of this project ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if mean.shape != (spec.dim + clock,) or std.shape != mean.shape or not (np.isfinite(mean).all() and (std > 0).all()):
+        raise ValueError(f"{path}: normalization must hold {spec.dim + clock} finite means and positive stds")
     meta = dict(d.get("meta", {}))
-    meta.setdefault("name", Path(path).stem)
-    return BCAgent(net, spec, d["mean"], d["std"], meta, clock)
+    meta.setdefault("name", path.stem)
+    return BCAgent(net, spec, mean, std, meta, clock)
 
 
 def with_clock(flat: np.ndarray, t: np.ndarray) -> np.ndarray:

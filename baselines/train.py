@@ -20,15 +20,20 @@ episode; uses ``DummyVecEnv``) and ``curriculum`` (``[[fraction_of_budget, {posi
 ..., heading_tol: ...}], ...]``: tolerances applied to the *training* env from that fraction
 on; evaluation always uses the env's defaults unless ``env_kwargs`` set them).
 
-Outputs in ``--out``: ``checkpoints/`` (model, VecNormalize stats, replay buffer for
-off-policy algorithms), ``best/best_model.zip`` (+ ``.json``), ``final.zip`` + ``final.json``
-(+ ``final_vecnormalize.pkl``), ``evaluations.npz``, ``progress.csv`` and TensorBoard logs
-under ``tb/`` when tensorboard is installed.  ``--resume`` restarts from the newest
-checkpoint: model, replay buffer, VecNormalize statistics and the step counter
-(``reset_num_timesteps=False``).  ``--ship NAME`` copies the final agent to
-``baselines/agents/NAME.zip`` + ``NAME.json``.  Training seeds are ``seed + i``;
-evaluation uses held-out seeds from 10,000,000 (re-seeded at each evaluation, so every
-evaluation sees the same episodes).
+Outputs in ``--out``: ``checkpoints/`` (:mod:`baselines.checkpoints`: model, VecNormalize
+statistics as JSON, replay buffer as ``.npz``, the best model so far, and a manifest written
+last), ``best/best_model.zip`` (+ ``.json``: the best evaluation seen), ``final.zip`` +
+``final.json`` (+ ``final_vecnormalize.json``), ``evaluations.npz``, ``progress.csv`` and
+TensorBoard logs under ``tb/`` when tensorboard is installed.  Every file is written
+atomically.  ``--resume`` continues from the newest *complete* checkpoint (it says which,
+and why it skipped newer ones) as if the run had never stopped: model, replay buffer,
+normalization statistics, step counter, evaluation history, best model and
+``progress.csv`` are rewound to that step and carried on; evaluations and checkpoints stay
+on the same grid of env steps.  Loading a checkpoint runs no code from it
+(:mod:`baselines.safe_io`).  ``--ship NAME`` copies the final agent to
+``baselines/agents/NAME.zip`` + ``NAME.json`` and updates ``SHA256SUMS``.  Training seeds
+are ``seed + i``; evaluation uses held-out seeds from 10,000,000 (re-seeded at each
+evaluation, so every evaluation sees the same episodes).
 """
 from __future__ import annotations
 
@@ -37,7 +42,6 @@ import dataclasses
 import importlib.util
 import json
 import re
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -45,22 +49,16 @@ from typing import Any
 import numpy as np
 import yaml
 
+from vservo_gym.tools.atomic import write_bytes, write_text
+
 from .common import EVAL_SEED, ObsSpec, make_eval_env, make_train_env
+from .safe_io import parse_literal
 from .zoo import AGENTS_DIR, save_sidecar
 
 __all__ = ["load_config", "build_model", "train", "main"]
 
 _OWN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "native_vec_env", "command_obs", "obs_log_diff",
              "domain_randomization", "curriculum", "eval_n_envs", "reward_shaping", "log_std_min", "motion_obs")
-
-
-def _literal(value: Any) -> Any:
-    """``"dict(a=1, b=[2, 3])"`` -> dict (the RL Zoo's string form), other values unchanged."""
-    if isinstance(value, str) and value.strip().startswith("dict("):
-        import torch.nn as nn
-
-        return eval(value, {"__builtins__": {}}, {"dict": dict, "nn": nn, "list": list, "tuple": tuple})  # noqa: S307
-    return value
 
 
 def _schedule(value: Any) -> Any:
@@ -72,13 +70,18 @@ def _schedule(value: Any) -> Any:
 
 def load_config(path: str | Path, env_id: str | None = None) -> tuple[str, dict[str, Any]]:
     """``(env_id, block)`` from an RL-Zoo-style YAML (the first env id unless ``env_id``)."""
-    data = yaml.safe_load(Path(path).read_text())
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict) or not data or not all(isinstance(v, dict) for v in data.values()):
+        raise ValueError(f"{path}: expected 'env id: {{hyperparameters}}' blocks (the RL Zoo's format)")
     if env_id is None:
         env_id = next(iter(data))
     if env_id not in data:
         raise KeyError(f"{env_id!r} not in {path}; it has {list(data)}")
     block = dict(data[env_id])
-    block["normalize"] = _literal(block.get("normalize", False))
+    block["normalize"] = parse_literal(block.get("normalize", False))
     return env_id, block
 
 
@@ -92,7 +95,7 @@ def _hyperparams(block: dict[str, Any]) -> dict[str, Any]:
     hp = {k: v for k, v in block.items() if k not in _OWN_KEYS}
     for k in ("policy_kwargs", "replay_buffer_kwargs", "train_freq"):
         if k in hp:
-            hp[k] = _literal(hp[k])
+            hp[k] = parse_literal(hp[k])
     if isinstance(hp.get("train_freq"), list):
         hp["train_freq"] = tuple(hp["train_freq"])
     for k in ("learning_rate", "clip_range"):
@@ -153,8 +156,8 @@ def build_model(algo: str, block: dict[str, Any], env: Any, seed: int, tb_log: s
 
 
 # --------------------------------------------------------------------------- callbacks
-def _callbacks(out: Path, block: dict[str, Any], env_id: str, eval_env: Any, total: int, args: argparse.Namespace, n_envs: int):
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+def _callbacks(block: dict[str, Any], total: int, recorder: Any):
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
     from tqdm import tqdm
 
     class TqdmCallback(BaseCallback):
@@ -220,31 +223,7 @@ def _callbacks(out: Path, block: dict[str, Any], env_id: str, eval_env: Any, tot
         def _on_step(self) -> bool:
             return True
 
-    class ReseedEval(EvalCallback):
-        """EvalCallback that re-seeds the held-out env before each evaluation and writes
-        the best model's sidecar json."""
-
-        def _on_step(self) -> bool:
-            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-                self.eval_env.seed(EVAL_SEED)
-            best = self.best_mean_reward
-            ok = super()._on_step()
-            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-                sr = float(np.mean(self._is_success_buffer)) if self._is_success_buffer else float("nan")
-                tqdm.write(f"[eval] step {self.num_timesteps}: return {self.last_mean_reward:.2f}  success {sr:.3f}")
-                self.logger.record("eval/success_rate", sr)
-                if self.best_mean_reward > best and self.best_model_save_path is not None:
-                    _write_sidecar(Path(self.best_model_save_path) / "best_model.zip", args.algo, env_id, block, self.model)
-            return ok
-
-    save_freq = max(args.save_freq // n_envs, 1)
-    eval_freq = max(args.eval_freq // n_envs, 1)
-    cbs = [
-        TqdmCallback(),
-        CheckpointCallback(save_freq, str(out / "checkpoints"), "model", save_replay_buffer=True, save_vecnormalize=True),
-        ReseedEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=eval_freq, log_path=str(out),
-                   best_model_save_path=str(out / "best"), deterministic=True, verbose=0),
-    ]
+    cbs = [TqdmCallback(), recorder.callback()]
     if block.get("curriculum"):
         cbs.append(CurriculumCallback(block["curriculum"]))
     if block.get("log_std_min") is not None:
@@ -252,33 +231,107 @@ def _callbacks(out: Path, block: dict[str, Any], env_id: str, eval_env: Any, tot
     return CallbackList(cbs)
 
 
-def _write_sidecar(zip_path: Path, algo: str, env_id: str, block: dict[str, Any], model: Any) -> None:
+def _write_sidecar(zip_path: Path, algo: str, env_id: str, block: dict[str, Any], model: Any, **extra: Any) -> None:
     from stable_baselines3.common.vec_env import VecNormalize
 
-    if env_id != "vservo/Parking-v0":
-        return  # goal-env agents take the flat goal obs directly; zoo.load is for Parking-v0
-    env_kwargs = dict(block.get("env_kwargs") or {})
-    spec = ObsSpec.from_config(block)
+    from vservo_gym.tools.atomic import write_text
+
+    if env_id != "vservo/Parking-v0":  # goal-env agents take the flat goal obs directly; zoo.load is for Parking-v0
+        meta = {"algo": algo, "env_id": env_id, "env_kwargs": dict(block.get("env_kwargs") or {}), "num_timesteps": int(model.num_timesteps), **extra}
+        write_text(Path(zip_path).with_suffix(".json"), json.dumps(meta, indent=1, default=str))
+        return
     vn = model.get_vec_normalize_env()
-    save_sidecar(zip_path, algo, env_id, env_kwargs, spec, vn if isinstance(vn, VecNormalize) else None,
-                 num_timesteps=int(model.num_timesteps))
+    save_sidecar(zip_path, algo, env_id, dict(block.get("env_kwargs") or {}), ObsSpec.from_config(block),
+                 vn if isinstance(vn, VecNormalize) else None, policy_kwargs=getattr(model, "policy_kwargs", None),
+                 num_timesteps=int(model.num_timesteps), **extra)
 
 
-def _latest_checkpoint(out: Path) -> tuple[Path, int] | None:
-    best = None
-    for p in (out / "checkpoints").glob("model_*_steps.zip"):
-        m = re.fullmatch(r"model_(\d+)_steps\.zip", p.name)
-        if m and (best is None or int(m.group(1)) > best[1]):
-            best = (p, int(m.group(1)))
-    return best
+def _save_model(algo: str, env_id: str, block: dict[str, Any]):
+    """``save(model, zip_path, extra)``: the model zip and its sidecar, both atomically."""
+    import io
+
+    from vservo_gym.tools.atomic import write_bytes
+
+    def save(model: Any, zip_path: Path, extra: dict[str, Any] | None = None) -> None:
+        buf = io.BytesIO()
+        model.save(buf)
+        write_bytes(zip_path, buf.getvalue())
+        _write_sidecar(zip_path, algo, env_id, block, model, **(extra or {}))
+
+    return save
+
+
+def _evaluator(eval_env: Any, n_episodes: int):
+    """``evaluate(model) -> (returns, lengths, successes)`` on the held-out seeds (re-seeded
+    each time, so every evaluation sees the same episodes; SB3's ``evaluate_policy``)."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    def evaluate(model: Any) -> tuple[list[float], list[int], list[bool]]:
+        if model.get_vec_normalize_env() is not None:
+            sync_envs_normalization(model.get_env(), eval_env)
+        eval_env.seed(EVAL_SEED)
+        successes: list[bool] = []
+
+        def on_step(local: dict[str, Any], _globals: dict[str, Any]) -> None:
+            if local["done"] and "is_success" in local["info"]:
+                successes.append(bool(local["info"]["is_success"]))
+
+        rewards, lengths = evaluate_policy(model, eval_env, n_eval_episodes=n_episodes, deterministic=True,
+                                           return_episode_rewards=True, callback=on_step)
+        return list(rewards), list(lengths), successes
+
+    return evaluate
+
+
+def _rebuild(algo: str, block: dict[str, Any]) -> dict[str, Any]:
+    """What :func:`baselines.safe_io.load_model` needs to rebuild a checkpoint of this config."""
+    hp = _hyperparams(block)
+    if block.get("policy") == "MirrorPolicy":
+        from .common import MirrorPolicy
+
+        hp["policy_class"] = MirrorPolicy
+        hp["policy_kwargs"] = {**dict(hp.get("policy_kwargs") or {}), "mirror_sign": ObsSpec.from_config(block).mirror_sign().tolist()}
+    return hp
+
+
+def _resume(out: Path, algo: str, block: dict[str, Any], train_env: Any, tb_log: str | None):
+    """``(model, train_env, history)`` from the newest complete checkpoint, or ``None``."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .checkpoints import latest_complete, restore_run
+    from .safe_io import load_model, load_replay_buffer, vecnormalize_from_state
+
+    manifest = latest_complete(out)
+    if manifest is None:
+        return None
+    N, ck = int(manifest["num_timesteps"]), out / "checkpoints"
+    vn_path = ck / f"model_vecnormalize_{N}_steps.json"
+    if isinstance(train_env, VecNormalize):
+        if not vn_path.is_file():
+            raise ValueError(f"{ck}: the checkpoint at step {N} has no VecNormalize statistics, but the config normalizes")
+        train_env = vecnormalize_from_state(train_env.venv, json.loads(vn_path.read_text()), training=True)
+    model = load_model(_algo_class(algo), ck / f"model_{N}_steps.zip", env=train_env, rebuild=_rebuild(algo, block))
+    model.tensorboard_log = tb_log
+    rb = ck / f"model_replay_buffer_{N}_steps.npz"
+    if getattr(model, "replay_buffer", None) is not None and rb.is_file():
+        load_replay_buffer(model.replay_buffer, rb)
+        if hasattr(model.replay_buffer, "truncate_last_trajectory"):  # HER: the interrupted episode is cut
+            model.replay_buffer.truncate_last_trajectory()
+    history = restore_run(out, manifest)
+    print(f"resumed from the checkpoint at step {N} ({ck / f'checkpoint_{N}.json'}); "
+          f"{len(history.timesteps)} evaluations kept, best {history.best_mean_reward:.3f} at step {history.best_timestep}")
+    return model, train_env, history
 
 
 # --------------------------------------------------------------------------- main
 def train(args: argparse.Namespace) -> Any:
     """Build (or resume) and train; returns the model.  See the module docstring."""
     import torch
-    from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.logger import Logger, make_output_format
+
+    from .checkpoints import RunRecorder, resumable_csv
+    from .safe_io import write_checksums
 
     torch.set_num_threads(args.threads)
     env_id, block = load_config(args.config, args.env)
@@ -286,50 +339,55 @@ def train(args: argparse.Namespace) -> Any:
         block["n_envs"] = args.n_envs
     total = int(args.timesteps or block.get("n_timesteps", 1_000_000))
     out = Path(args.out or f"runs/{args.algo}")
+    if not args.resume and any((out / "checkpoints").glob("checkpoint_*.json")):
+        raise SystemExit(f"{out} holds checkpoints of an earlier run: pass --resume to continue it, or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
-    n_envs = int(block.get("n_envs", 1))
     train_env, eval_env = make_envs(env_id, block, args.seed)
     tb_log = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
 
-    ckpt = _latest_checkpoint(out) if args.resume else None
-    if args.resume and ckpt is None:
-        print(f"--resume: no checkpoint in {out / 'checkpoints'}, starting fresh")
-    if ckpt is not None:
-        path, steps = ckpt
-        vn_path = out / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
-        if isinstance(train_env, VecNormalize) and vn_path.is_file():
-            train_env = VecNormalize.load(str(vn_path), train_env.venv)
-            train_env.training = True
-        model = _algo_class(args.algo).load(str(path), env=train_env, device="cpu", tensorboard_log=tb_log)
-        rb = out / "checkpoints" / f"model_replay_buffer_{steps}_steps.pkl"
-        if hasattr(model, "load_replay_buffer") and rb.is_file():
-            model.load_replay_buffer(str(rb))
-        print(f"resumed from {path} at num_timesteps={model.num_timesteps}")
+    resumed = _resume(out, args.algo, block, train_env, tb_log) if args.resume else None
+    if args.resume and resumed is None:
+        print(f"--resume: no complete checkpoint in {out / 'checkpoints'}, starting fresh")
+    if resumed is not None:
+        model, train_env, history = resumed
     else:
-        model = build_model(args.algo, block, train_env, args.seed, tb_log)
-    fmts = ["csv", "log"] + (["tensorboard"] if tb_log else [])
-    model.set_logger(configure(str(out), fmts))
-    (out / "config.json").write_text(json.dumps({"env_id": env_id, "block": block, "args": vars(args)}, indent=1, default=str))
+        model, history = build_model(args.algo, block, train_env, args.seed, tb_log), None
+    formats = [resumable_csv(out / "progress.csv") if resumed else make_output_format("csv", str(out)), make_output_format("log", str(out))]
+    if tb_log:
+        formats.append(make_output_format("tensorboard", tb_log))
+    model.set_logger(Logger(str(out), formats))
+    write_text(out / "config.json", json.dumps({"env_id": env_id, "block": block, "args": vars(args)}, indent=1, default=str))
 
+    save = _save_model(args.algo, env_id, block)
+    recorder = RunRecorder(out, _evaluator(eval_env, args.eval_episodes), save, args.eval_freq, args.save_freq, history,
+                           log=_tqdm_write)
     remaining = max(total - model.num_timesteps, 0)
     t0 = time.perf_counter()
     if remaining:
-        model.learn(remaining, callback=_callbacks(out, block, env_id, eval_env, total, args, n_envs),
-                    reset_num_timesteps=ckpt is None, log_interval=1)
+        model.learn(remaining, callback=_callbacks(block, total, recorder), reset_num_timesteps=resumed is None, log_interval=1)
+        recorder.save_checkpoint(model)  # the end is a checkpoint too: a later --resume with more steps continues here
+    else:
+        print(f"the run in {out} is at {model.num_timesteps} >= {total} steps: nothing to train")
     wall = time.perf_counter() - t0
-    model.save(str(out / "final.zip"))
+    save(model, out / "final.zip")
     vn = model.get_vec_normalize_env()
     if vn is not None:
-        vn.save(str(out / "final_vecnormalize.pkl"))
-    _write_sidecar(out / "final.zip", args.algo, env_id, block, model)
+        from .safe_io import vecnormalize_state
+
+        write_text(out / "final_vecnormalize.json", json.dumps(vecnormalize_state(vn)))
     print(f"trained {model.num_timesteps} steps in {wall:.0f} s -> {out / 'final.zip'}")
     if args.ship:
-        AGENTS_DIR.mkdir(exist_ok=True)
-        shutil.copy(out / "final.zip", AGENTS_DIR / f"{args.ship}.zip")
-        if (out / "final.json").is_file():
-            shutil.copy(out / "final.json", AGENTS_DIR / f"{args.ship}.json")
-        print(f"shipped as {AGENTS_DIR / args.ship}.zip")
+        for ext in (".zip", ".json"):
+            write_bytes(AGENTS_DIR / f"{args.ship}{ext}", (out / f"final{ext}").read_bytes())
+        write_checksums(AGENTS_DIR)
+        print(f"shipped as {AGENTS_DIR / args.ship}.zip (checksums in {AGENTS_DIR / 'SHA256SUMS'})")
     return model
+
+
+def _tqdm_write(msg: str) -> None:
+    from tqdm import tqdm
+
+    tqdm.write(msg)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

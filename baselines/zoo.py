@@ -113,39 +113,107 @@ def _resolve(name: str, path: str | Path | None) -> tuple[Path, Path]:
     return zip_path, zip_path.with_suffix(".json")
 
 
-def load(name: str = "ppo", path: str | Path | None = None, device: str = "cpu") -> Agent:
+def _read_sidecar(meta_path: Path) -> dict[str, Any]:
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{meta_path}: not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
+    missing = [k for k in ("algo", "obs_spec") if k not in meta]
+    if missing:
+        raise ValueError(f"{meta_path}: missing {missing}; an agent sidecar holds algo, env_id, env_kwargs, obs_spec")
+    if str(meta["algo"]).lower() not in _ALGOS:
+        raise ValueError(f"unknown algorithm {meta['algo']!r} in {meta_path}; known: {_ALGOS}")
+    return meta
+
+
+def _obs_spec(meta: dict[str, Any], meta_path: Path) -> ObsSpec:
+    if not isinstance(meta["obs_spec"], dict):
+        raise ValueError(f"{meta_path}: obs_spec must be an object")
+    try:
+        return ObsSpec(**meta["obs_spec"])
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{meta_path}: bad obs_spec ({exc})") from None
+
+
+def _obs_rms(meta: dict[str, Any], dim: int, meta_path: Path) -> dict[str, Any] | None:
+    rms = meta.get("obs_rms")
+    if rms is None:
+        return None
+    try:
+        mean, var = np.asarray(rms["mean"], np.float64), np.asarray(rms["var"], np.float64)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{meta_path}: bad obs_rms ({type(exc).__name__}: {exc})") from None
+    if mean.shape != (dim,) or var.shape != (dim,) or not (np.isfinite(mean).all() and np.isfinite(var).all() and (var >= 0).all()):
+        raise ValueError(f"{meta_path}: obs_rms must hold {dim} finite means and variances >= 0 (the obs_spec's size)")
+    return rms
+
+
+def load(name: str = "ppo", path: str | Path | None = None, device: str = "cpu", trust: bool = False) -> Agent:
     """Load agent ``name`` from ``baselines/agents/<name>.zip`` (+ ``<name>.json``), or from
     ``path`` (a ``.zip`` file, or a folder holding ``<name>.zip``).
 
-    Raises ``FileNotFoundError`` (listing the shipped agents) when the files are missing.
+    No code from the files runs (:func:`baselines.safe_io.load_model`): the weights are
+    read as tensors, the policy and spaces rebuilt from the JSON sidecar.  Shipped agents
+    are checked against ``baselines/agents/SHA256SUMS``; a user folder's files are checked
+    when it has one.  ``trust=True`` uses SB3's unpickling loader instead.
+
+    Raises ``FileNotFoundError`` (listing the shipped agents) when the files are missing,
+    ``ValueError`` naming the file when one is corrupted or the two disagree.
     """
+    import gymnasium as gym
+
+    from .safe_io import load_model, policy_kwargs_from_json, read_zip_data, saved_shape, verify_checksum
+
     zip_path, meta_path = _resolve(name, path)
     if not zip_path.is_file() or not meta_path.is_file():
         shipped = sorted(p.stem for p in AGENTS_DIR.glob("*.zip")) if AGENTS_DIR.is_dir() else []
         raise FileNotFoundError(f"agent {name!r}: need {zip_path} and {meta_path}; shipped agents: {shipped}")
-    meta = json.loads(meta_path.read_text())
-    algo = meta.get("algo", name).lower()
-    if algo not in _ALGOS:
-        raise ValueError(f"unknown algorithm {algo!r} in {meta_path}; known: {_ALGOS}")
+    shipped = zip_path.resolve().parent == AGENTS_DIR.resolve()
+    for p in (zip_path, meta_path):
+        verify_checksum(p, required=shipped)
+    meta = _read_sidecar(meta_path)
+    spec = _obs_spec(meta, meta_path)
+    data = read_zip_data(zip_path)
+    shape = saved_shape(data, "observation_space")
+    if shape is not None and shape != (spec.dim,):
+        raise ValueError(f"{meta_path}: its obs_spec makes {spec.dim} inputs (n_features={spec.n_features}), "
+                         f"but the network in {zip_path} takes {shape}")
+    obs_rms = _obs_rms(meta, spec.dim, meta_path)
+    algo = str(meta["algo"]).lower()
     import stable_baselines3 as sb3
 
-    cls = getattr(sb3, algo.upper())
-    model = cls.load(str(zip_path), device=device)
+    rebuild: dict[str, Any] = {}
+    if isinstance(meta.get("policy_kwargs"), dict):
+        rebuild["policy_kwargs"] = policy_kwargs_from_json(meta["policy_kwargs"])
+    obs_space = gym.spaces.Box(-np.inf, np.inf, (spec.dim,), np.float32)
+    act_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    model = load_model(getattr(sb3, algo.upper()), zip_path, observation_space=obs_space, action_space=act_space,
+                       rebuild=rebuild, trust=trust, device=device)
     meta.setdefault("name", name)
-    return Agent(model, ObsSpec(**meta["obs_spec"]), meta.get("obs_rms"), meta)
+    return Agent(model, spec, obs_rms, meta)
 
 
-def save_sidecar(zip_path: str | Path, algo: str, env_id: str, env_kwargs: dict[str, Any], spec: ObsSpec, vecnorm: Any = None, **extra: Any) -> Path:
-    """Write the ``.json`` next to ``zip_path`` that :func:`load` needs (``vecnorm``: a
-    ``VecNormalize`` whose observation statistics are stored, or ``None``)."""
+def save_sidecar(zip_path: str | Path, algo: str, env_id: str, env_kwargs: dict[str, Any], spec: ObsSpec, vecnorm: Any = None,
+                 policy_kwargs: dict[str, Any] | None = None, **extra: Any) -> Path:
+    """Write (atomically) the ``.json`` next to ``zip_path`` that :func:`load` needs
+    (``vecnorm``: a ``VecNormalize`` whose observation statistics are stored, or ``None``;
+    ``policy_kwargs``: the network's, stored as JSON so that loading needs no pickle)."""
     from dataclasses import asdict
 
+    from vservo_gym.tools.atomic import write_text
+
+    from .safe_io import jsonable_policy_kwargs
+
     meta: dict[str, Any] = {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "obs_spec": asdict(spec), **extra}
+    if policy_kwargs is not None:
+        meta["policy_kwargs"] = jsonable_policy_kwargs(policy_kwargs)
     if vecnorm is not None and getattr(vecnorm, "norm_obs", False):
         rms = vecnorm.obs_rms
         meta["obs_rms"] = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "epsilon": vecnorm.epsilon, "clip_obs": vecnorm.clip_obs}
     out = Path(zip_path).with_suffix(".json")
-    out.write_text(json.dumps(meta, indent=1, default=str))
+    write_text(out, json.dumps(meta, indent=1, default=str))
     return out
 
 
@@ -202,11 +270,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=TEST_SEED, help="seed of episode 0 (default: the benchmark's test seeds)")
     p.add_argument("--env-kwargs", default=None, help="JSON dict overriding the agent's env kwargs")
+    p.add_argument("--trust", action="store_true", help="load with SB3's unpickling loader (only for files you trust)")
     a = p.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
-    agent = load(a.name, a.path)
+    agent = load(a.name, a.path, trust=a.trust)
     res = evaluate(agent, a.episodes, a.seed, json.loads(a.env_kwargs) if a.env_kwargs else None)
     print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list) or k == "seeds"}, indent=1))
 

@@ -123,7 +123,7 @@ def test_resume_continues_step_count(tmp_path, algo, first, total, freq):
     m1 = train.train(train.parse_args(common + ["--timesteps", str(first)]))
     before = m1.num_timesteps
     ckpts = sorted((out / "checkpoints").glob("model_*_steps.zip"))
-    assert ckpts and (out / "checkpoints").glob("model_vecnormalize_*_steps.pkl")
+    assert ckpts and list((out / "checkpoints").glob("model_vecnormalize_*_steps.json"))
     last_ckpt = max(int(p.stem.split("_")[1]) for p in ckpts)
     m2 = train.train(train.parse_args(common + ["--timesteps", str(total), "--resume"]))
     assert m2.num_timesteps > before and m2.num_timesteps >= total

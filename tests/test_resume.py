@@ -1,0 +1,182 @@
+"""Training that survives kills and resumes honestly (issue 10, defects 1 and 2)."""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from baselines import train  # noqa: E402
+from baselines.checkpoints import latest_complete  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = """vservo/Parking-v0:
+  n_timesteps: 2048
+  policy: MirrorPolicy
+  n_envs: 8
+  n_steps: 32
+  batch_size: 128
+  n_epochs: 1
+  normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.99)"
+  learning_rate: lin_3e-4
+  env_kwargs:
+    scene: random
+    max_episode_steps: 40
+  eval_n_envs: 2
+"""
+SAC_CONFIG = """vservo/Parking-v0:
+  n_timesteps: 600
+  policy: MlpPolicy
+  n_envs: 2
+  learning_starts: 100
+  buffer_size: 5000
+  batch_size: 32
+  normalize: true
+  policy_kwargs: "dict(net_arch=[16, 16], activation_fn=nn.ReLU)"
+  env_kwargs:
+    scene: random
+    max_episode_steps: 40
+  eval_n_envs: 2
+"""
+
+
+def _args(cfg: Path, out: Path, steps: int, algo: str = "ppo", resume: bool = False, freq: int = 256, save: int = 512):
+    a = ["--algo", algo, "--config", str(cfg), "--out", str(out), "--timesteps", str(steps), "--eval-freq", str(freq),
+         "--save-freq", str(save), "--eval-episodes", "2"]
+    return train.parse_args(a + (["--resume"] if resume else []))
+
+
+@pytest.fixture
+def cfg(tmp_path):
+    p = tmp_path / "ppo.yml"
+    p.write_text(CONFIG)
+    return p
+
+
+def _evaluations(out: Path) -> dict:
+    with np.load(out / "evaluations.npz") as z:
+        return {k: z[k] for k in z.files}
+
+
+def _progress_steps(out: Path) -> list[float]:
+    with open(out / "progress.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return [float(r["time/total_timesteps"]) for r in rows]
+
+
+def check_run(out: Path, total: int, freq: int) -> None:
+    """The artefacts of a finished run, however often it was killed and resumed."""
+    ev = _evaluations(out)
+    assert ev["timesteps"].tolist() == list(range(freq, total + 1, freq)), "one evaluation per grid step, none lost or repeated"
+    assert ev["results"].shape == (len(ev["timesteps"]), 2)
+    steps = _progress_steps(out)
+    assert steps == sorted(set(steps)) and total - freq < steps[-1] <= total, "progress.csv: each logged step once, in order, to the end"
+    best = json.loads((out / "best" / "best_model.json").read_text())
+    means = ev["results"].mean(axis=1)
+    assert best["best_mean_reward"] == pytest.approx(means.max())
+    assert best["eval_timestep"] == int(ev["timesteps"][int(np.argmax(means))])
+    assert json.loads((out / "final.json").read_text())["num_timesteps"] >= total
+    assert not list(out.rglob("*.pkl")), "no pickles written"
+    assert not list(out.rglob(".*.tmp")), "no temporaries left"
+
+
+def test_resume_continues_as_if_never_stopped(tmp_path, cfg):
+    out = tmp_path / "run"
+    train.train(_args(cfg, out, 1024))
+    m = train.train(_args(cfg, out, 2048, resume=True))
+    assert m.num_timesteps == 2048
+    check_run(out, 2048, 256)
+    # a run that is already finished: nothing changes
+    before = {p.name: p.read_bytes() for p in (out / "evaluations.npz", out / "progress.csv")}
+    train.train(_args(cfg, out, 2048, resume=True))
+    assert {p.name: p.read_bytes() for p in (out / "evaluations.npz", out / "progress.csv")} == before
+
+
+def test_a_worse_evaluation_after_resume_does_not_replace_the_best(tmp_path, cfg):
+    out = tmp_path / "run"
+    train.train(_args(cfg, out, 1024))
+    best = json.loads((out / "best" / "best_model.json").read_text())
+    model = train.train(_args(cfg, out, 1024 + 256, resume=True))
+    assert model.num_timesteps == 1280
+    after = json.loads((out / "best" / "best_model.json").read_text())
+    means = _evaluations(out)["results"].mean(axis=1)
+    if means[-1] <= best["best_mean_reward"]:
+        assert after == best  # the old rule (-inf after a resume) replaced it here
+    check_run(out, 1280, 256)
+
+
+def test_interrupted_checkpoint_is_skipped_and_the_run_rewound(tmp_path, cfg, capsys):
+    """A kill during a save leaves no manifest (it is written last); a damaged file fails
+    its checksum.  Resume takes the newest complete checkpoint and rewinds the artefacts."""
+    out = tmp_path / "run"
+    train.train(_args(cfg, out, 1536))
+    ck = out / "checkpoints"
+    (ck / "checkpoint_1536.json").unlink()  # killed while saving step 1536
+    (ck / "model_1536_steps.zip").write_bytes(b"")  # what SB3's in-place save left in that case
+    (ck / ".model_1536_steps.zip.x1.tmp").write_bytes(b"half")
+    (ck / "model_vecnormalize_1024_steps.json").write_text('{"norm_obs": tr')  # truncated
+    manifest = latest_complete(out, log=print)
+    assert manifest["num_timesteps"] == 512
+    err = capsys.readouterr().out
+    assert "step 1536: it has no manifest" in err and "step 1024: model_vecnormalize_1024_steps.json does not match its checksum" in err
+    model = train.train(_args(cfg, out, 2048, resume=True))
+    assert model.num_timesteps == 2048
+    assert "resumed from the checkpoint at step 512" in capsys.readouterr().out
+    check_run(out, 2048, 256)
+
+
+def test_fresh_start_refuses_a_folder_with_an_earlier_run(tmp_path, cfg):
+    out = tmp_path / "run"
+    train.train(_args(cfg, out, 512))
+    with pytest.raises(SystemExit, match="--resume"):
+        train.train(_args(cfg, out, 512))
+
+
+def test_off_policy_resume_restores_the_replay_buffer_without_pickles(tmp_path):
+    cfg = tmp_path / "sac.yml"
+    cfg.write_text(SAC_CONFIG)
+    out = tmp_path / "run"
+    m1 = train.train(_args(cfg, out, 400, algo="sac", freq=100, save=200))
+    rb = sorted((out / "checkpoints").glob("model_replay_buffer_*_steps.npz"))
+    assert [p.name for p in rb] == ["model_replay_buffer_200_steps.npz", "model_replay_buffer_400_steps.npz"]
+    (out / "checkpoints" / "checkpoint_400.json").unlink()  # resume from 200
+    m2 = train.train(_args(cfg, out, 600, algo="sac", resume=True, freq=100, save=200))
+    assert m2.num_timesteps == 600 and m2.replay_buffer.size() == 300  # 600 steps / 2 envs, the 200 before the checkpoint kept
+    np.testing.assert_array_equal(m2.replay_buffer.observations[:100], m1.replay_buffer.observations[:100])
+    check_run(out, 600, 100)
+
+
+@pytest.mark.slow
+def test_random_sigkills_then_resume(tmp_path, cfg):
+    """Kill ``python -m baselines.train`` with SIGKILL at random moments (saves included)
+    until a run finishes; the artefacts are those of an uninterrupted run's structure."""
+    out, total = tmp_path / "run", 4096
+    cmd = [sys.executable, "-m", "baselines.train", "--algo", "ppo", "--config", str(cfg), "--out", str(out), "--timesteps", str(total),
+           "--eval-freq", "256", "--save-freq", "512", "--eval-episodes", "2"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    rng = np.random.default_rng(7)
+    kills = 0
+    for attempt in range(12):
+        proc = subprocess.Popen(cmd + (["--resume"] if attempt else []), cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        try:
+            proc.wait(timeout=float(rng.uniform(4.0, 9.0)) if attempt < 6 else 120)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+            kills += 1
+            time.sleep(0.1)
+            continue
+        text = proc.stdout.read().decode()
+        assert proc.returncode == 0, text
+        break
+    else:
+        pytest.fail("the run never finished")
+    assert kills >= 1
+    check_run(out, total, 256)

@@ -1,0 +1,180 @@
+"""Loading runs no foreign code; corrupted agent files give errors that name them (issue 10, defect 3)."""
+import base64
+import json
+import pickle
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+import torch  # noqa: E402
+
+from baselines import imitation, safe_io, train, zoo  # noqa: E402
+from baselines.safe_io import UnsafeFileError, parse_literal  # noqa: E402
+
+SHIPPED = sorted(p.stem for p in zoo.AGENTS_DIR.glob("*.zip"))
+
+
+class _Payload:
+    """Unpickling this writes a marker file: proof that code from the file ran."""
+
+    marker = ""
+
+    def __reduce__(self):
+        return (Path(self.marker).write_text, ("ran",))
+
+
+def _payload(marker: Path) -> bytes:
+    _Payload.marker = str(marker)
+    return pickle.dumps(_Payload())
+
+
+def _rewrite_zip(src: Path, dst: Path, edit) -> None:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for name in zin.namelist():
+            data = zin.read(name)
+            if name == "data":
+                d = json.loads(data)
+                edit(d)
+                data = json.dumps(d).encode()
+            zout.writestr(name, data)
+
+
+def _copy_agent(name: str, folder: Path) -> Path:
+    for ext in (".zip", ".json"):
+        shutil.copy(zoo.AGENTS_DIR / f"{name}{ext}", folder / f"{name}{ext}")
+    return folder / f"{name}.zip"
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_safe_load_equals_sb3_load_for_every_shipped_agent(name):
+    agent = zoo.load(name)
+    trusted = zoo.load(name, trust=True)
+    x = np.random.default_rng(0).normal(size=(16, agent.spec.dim)).astype(np.float32)
+    np.testing.assert_array_equal(agent.model.predict(x, deterministic=True)[0], trusted.model.predict(x, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("key", ["policy_class", "observation_space", "_last_obs", "evil_extra"])
+def test_pickled_entries_in_an_agent_zip_do_not_run(tmp_path, key):
+    marker = tmp_path / "ran.txt"
+    src = _copy_agent("ppo", tmp_path)
+    bad = tmp_path / "bad" / "ppo.zip"
+    bad.parent.mkdir()
+    shutil.copy(src.with_suffix(".json"), bad.with_suffix(".json"))
+
+    def edit(d):
+        keep = {k: v for k, v in d.get(key, {}).items() if k != ":serialized:"} if isinstance(d.get(key), dict) else {}
+        d[key] = {**keep, ":serialized:": base64.b64encode(_payload(marker)).decode()}
+
+    _rewrite_zip(src, bad, edit)
+    try:
+        agent = zoo.load("ppo", bad)
+    except UnsafeFileError as exc:  # an entry it cannot rebuild: refused, named
+        assert key in str(exc) and "trust=True" in str(exc)
+    else:
+        assert agent.spec.dim == 38
+    assert not marker.exists(), "code from the file ran"
+
+
+def test_corrupted_and_inconsistent_agent_files_are_named(tmp_path):
+    src = _copy_agent("ppo", tmp_path)
+    cases = {
+        "truncated": lambda z, j: z.write_bytes(z.read_bytes()[:1000]),
+        "empty": lambda z, j: z.write_bytes(b""),
+        "json": lambda z, j: j.write_text("{not json"),
+        "no_spec": lambda z, j: j.write_text(json.dumps({k: v for k, v in json.loads(j.read_text()).items() if k != "obs_spec"})),
+        "n_features": lambda z, j: j.write_text(json.dumps({**json.loads(j.read_text()),
+                                                            "obs_spec": {**json.loads(j.read_text())["obs_spec"], "n_features": 6}})),
+        "algo": lambda z, j: j.write_text(json.dumps({**json.loads(j.read_text()), "algo": "sac"})),
+        "rms": lambda z, j: j.write_text(json.dumps({**json.loads(j.read_text()), "obs_rms": {"mean": [0.0], "var": [1.0]}})),
+    }
+    expect = {"truncated": "not an SB3 model zip", "empty": "not an SB3 model zip", "json": "not valid JSON", "no_spec": "missing ['obs_spec']",
+              "n_features": "the network in", "algo": "does not load as a SAC model", "rms": "obs_rms must hold 38"}
+    for case, damage in cases.items():
+        d = tmp_path / case
+        d.mkdir()
+        z = d / "ppo.zip"
+        shutil.copy(src, z)
+        shutil.copy(src.with_suffix(".json"), z.with_suffix(".json"))
+        damage(z, z.with_suffix(".json"))
+        with pytest.raises(ValueError) as exc:
+            zoo.load("ppo", z)
+        assert expect[case] in str(exc.value) and str(d) in str(exc.value), (case, str(exc.value))
+
+
+def test_shipped_agents_are_checked_against_their_checksums(tmp_path, monkeypatch):
+    shipped = tmp_path / "agents"
+    shutil.copytree(zoo.AGENTS_DIR, shipped)
+    monkeypatch.setattr(zoo, "AGENTS_DIR", shipped)
+    assert zoo.load("ppo").spec.dim == 38
+    data = bytearray((shipped / "ppo.zip").read_bytes())
+    data[-100] ^= 1
+    (shipped / "ppo.zip").write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="does not match its checksum"):
+        zoo.load("ppo")
+    shutil.copy(shipped / "sac.json", shipped / "extra.json")
+    shutil.copy(shipped / "sac.zip", shipped / "extra.zip")
+    with pytest.raises(ValueError, match="not listed"):
+        zoo.load("extra")
+
+
+def test_bc_files_load_weights_only(tmp_path):
+    marker = tmp_path / "ran.txt"
+    agent = imitation.load_bc(zoo.AGENTS_DIR / "bc.pt")
+    bad = tmp_path / "bc.pt"
+    d = torch.load(zoo.AGENTS_DIR / "bc.pt", weights_only=True)
+    _Payload.marker = str(marker)
+    d["meta"] = _Payload()
+    torch.save(d, bad)
+    with pytest.raises(ValueError, match="trust=True"):
+        imitation.load_bc(bad)
+    assert not marker.exists()
+    (tmp_path / "cut.pt").write_bytes((zoo.AGENTS_DIR / "bc.pt").read_bytes()[:500])
+    with pytest.raises(ValueError, match="cut.pt"):
+        imitation.load_bc(tmp_path / "cut.pt")
+    assert agent.spec.dim > 0
+
+
+@pytest.mark.parametrize("text", [
+    "dict(x=().__class__.__base__.__subclasses__())",
+    "dict(x=__import__('os').system('true'))",
+    "dict(f=open('/etc/passwd'))",
+    "dict(a=nn.Module)",
+    "dict(a=lambda: 1)",
+    "dict(**{'a': 1})",
+])
+def test_yaml_literals_are_parsed_not_evaluated(text):
+    with pytest.raises(ValueError, match="not allowed|not a valid"):
+        parse_literal(text)
+
+
+def test_yaml_literals_of_the_shipped_configs_parse():
+    assert parse_literal("dict(n_sampled_goal=4, goal_selection_strategy='future', copy_info_dict=True)") == {
+        "n_sampled_goal": 4, "goal_selection_strategy": "future", "copy_info_dict": True}
+    assert parse_literal("dict(net_arch=[16, 16], activation_fn=nn.ReLU)")["activation_fn"] is torch.nn.ReLU
+    for cfg in sorted((Path(train.__file__).parent / "configs").glob("*.yml")):
+        env_id, block = train.load_config(cfg)
+        train._hyperparams(block)  # every dict(...) string parses
+
+
+def test_vecnormalize_state_roundtrip_and_shape_check():
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from baselines.common import make_train_env
+
+    block = {"n_envs": 2, "normalize": True, "env_kwargs": {"scene": "random"}}
+    vn = make_train_env(block, 0)
+    assert isinstance(vn, VecNormalize)
+    vn.reset()
+    for _ in range(5):
+        vn.step(np.zeros((2, 2), np.float32))
+    state = json.loads(json.dumps(safe_io.vecnormalize_state(vn)))
+    back = safe_io.vecnormalize_from_state(vn.venv, state)
+    np.testing.assert_array_equal(back.obs_rms.mean, vn.obs_rms.mean)
+    np.testing.assert_array_equal(back.ret_rms.var, vn.ret_rms.var)
+    state["obs_rms"]["mean"] = state["obs_rms"]["mean"][:-1]
+    with pytest.raises(ValueError, match="obs_rms: shape"):
+        safe_io.vecnormalize_from_state(vn.venv, state)
