@@ -180,3 +180,26 @@ def test_random_sigkills_then_resume(tmp_path, cfg):
         pytest.fail("the run never finished")
     assert kills >= 1
     check_run(out, total, 256)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--timesteps", "-1"], "--timesteps: must be >= 1"),
+    (["--eval-freq", "0"], "--eval-freq: must be >= 1"),
+    (["--seed", "1.5"], "expected an integer"),
+    (["--config", "/no/such.yml"], "no such file"),
+    (["--env", "vservo/Nope-v0"], "'vservo/Nope-v0' not in"),
+    (["--ship", "../evil"], "--ship '../evil'"),
+])
+def test_train_cli_rejects_bad_arguments_with_exit_2(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        train.parse_args(argv)
+    assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_train_config_that_is_not_rl_zoo_yaml_is_named(tmp_path, capsys):
+    bad = tmp_path / "bad.yml"
+    for text in ("a: [1\n", "- just a list\n", "vservo/Parking-v0: 3\n"):
+        bad.write_text(text)
+        with pytest.raises(SystemExit):
+            train.parse_args(["--config", str(bad)])
+        assert str(bad) in capsys.readouterr().err
