@@ -308,7 +308,7 @@ def load_replay_buffer(buffer: Any, path: str | Path) -> None:
         name, _, sub = key.partition("/")
         current = getattr(buffer, name, None)
         target = current[sub] if sub and isinstance(current, dict) else current
-        if name in ("pos", "full", "_current_ep_start") and not sub:
+        if name in ("pos", "full", "_current_ep_start") and not sub and value.ndim == 0:
             setattr(buffer, name, value.item())
             continue
         if not isinstance(target, np.ndarray) or target.shape != value.shape:

@@ -317,7 +317,11 @@ def _resume(out: Path, algo: str, block: dict[str, Any], train_env: Any, tb_log:
     if getattr(model, "replay_buffer", None) is not None and rb.is_file():
         load_replay_buffer(model.replay_buffer, rb)
         if hasattr(model.replay_buffer, "truncate_last_trajectory"):  # HER: the interrupted episode is cut
-            model.replay_buffer.truncate_last_trajectory()
+            import warnings
+
+            with warnings.catch_warnings():  # SB3 warns that it does what we want here (the envs restart)
+                warnings.simplefilter("ignore")
+                model.replay_buffer.truncate_last_trajectory()
     history = restore_run(out, manifest)
     print(f"resumed from the checkpoint at step {N} ({ck / f'checkpoint_{N}.json'}); "
           f"{len(history.timesteps)} evaluations kept, best {history.best_mean_reward:.3f} at step {history.best_timestep}")

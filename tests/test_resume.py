@@ -203,3 +203,31 @@ def test_train_config_that_is_not_rl_zoo_yaml_is_named(tmp_path, capsys):
         with pytest.raises(SystemExit):
             train.parse_args(["--config", str(bad)])
         assert str(bad) in capsys.readouterr().err
+
+
+def test_her_resume_restores_its_episode_bookkeeping(tmp_path):
+    cfg = tmp_path / "her.yml"
+    cfg.write_text("""vservo/ParkingGoal-v0:
+  policy: MultiInputPolicy
+  n_envs: 2
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: "dict(n_sampled_goal=2, goal_selection_strategy='future', copy_info_dict=True)"
+  buffer_size: 2000
+  batch_size: 32
+  learning_starts: 60
+  policy_kwargs: "dict(net_arch=[16, 16])"
+  env_kwargs:
+    scene: random
+    max_episode_steps: 30
+  eval_n_envs: 2
+""")
+    out = tmp_path / "run"
+    m1 = train.train(_args(cfg, out, 200, algo="sac", freq=100, save=100))
+    (out / "checkpoints" / "checkpoint_200.json").unlink()
+    m2 = train.train(_args(cfg, out, 300, algo="sac", resume=True, freq=100, save=100))
+    rb1, rb2 = m1.replay_buffer, m2.replay_buffer
+    np.testing.assert_array_equal(rb2.observations["observation"][:40], rb1.observations["observation"][:40])
+    i1, i2 = rb1.infos[5][1], rb2.infos[5][1]
+    assert set(i2) == set(i1) and "penalty" in i2 and i2["penalty"] == pytest.approx(float(i1["penalty"]))
+    np.testing.assert_array_equal(rb2.ep_start[:40], rb1.ep_start[:40])
+    assert _evaluations(out)["timesteps"].tolist() == [100, 200, 300]

@@ -34,15 +34,22 @@ Pipeline:
 4. Two points (25)-(26): both roots; the one nearest ``prev_theta`` (angle-wrapped) is
    kept, or the one nearer 0 without ``prev_theta``.
 
-Degeneracies (status codes, :data:`STATUS_NAMES`): fewer than 2 finite visible points, or
-fewer than 2 with ``|z|, |z*| >= z_min`` -> ``"insufficient"``; two points on one vertical
-line (Property 1) or the rank condition (28) failing while the pure-rotation model does not
-fit (Property 2, one vertical plane) -> ``"degenerate"``.  Zero translation makes (28)
-rank 1 too; it is recognised by the pure-rotation fit (``y = tan(theta + atan y*)``) and
-reported ``"ok"``.  Non-finite input rows are treated as not visible (no ValueError;
-they can lead to ``"insufficient"``).  When the status is not ok/two_point, ``theta`` is
-``prev_theta`` if given else 0.0, ``t_scaled`` is 0, ``depth_ratios`` 0 and ``residual``
-``inf``: never NaN.
+Degeneracies (status codes, :data:`STATUS_NAMES`; the reason in ``message``/``reason``,
+:data:`REASONS`): fewer than 2 visible points, or fewer than 2 with ``|z|, |z*| >= z_min`` ->
+``"insufficient"``; a desired or current image collapsed to (nearly) one point (span below
+``min_spread * noise_sigma``, :class:`EstimatorOptions`), two points on one vertical line
+(Property 1) or the rank condition (28) failing while the pure-rotation model does not fit
+(Property 2, one vertical plane) -> ``"degenerate"``.  Zero translation makes (28) rank 1
+too; it is recognised by the pure-rotation fit (``y = tan(theta + atan y*)``) and reported
+``"ok"``.  Input rows that are not finite or beyond :data:`MAX_COORD` (1e6) in either
+image are treated as not visible (no ValueError; they can lead to ``"insufficient"``).
+``"ok"`` and ``"two_point"`` promise finite outputs: an answer with a non-finite theta, t,
+depth ratio or residual (no fit keeps every point in front of the camera; overflow) is
+``"degenerate"`` instead.  When the status is not ok/two_point,
+``theta`` is ``prev_theta`` if given (and finite) else 0.0, ``t_scaled`` is 0,
+``depth_ratios`` 0, ``ref_index`` 0, ``model`` planar and ``residual`` ``inf``: never NaN.
+Inputs of the wrong shape or type raise ValueError naming the argument (``options`` not an
+:class:`EstimatorOptions`, or ``refine`` not a bool: TypeError).
 
 Example::
 
@@ -63,31 +70,78 @@ import numpy as np
 
 from vservo_gym.vision.estimation.compiled import estimate_row, estimate_rows, pack_options
 from vservo_gym.vision.estimation.core import (
-    DEFAULT_OPTIONS, MODEL_NAMES, MODEL_PLANAR, MODEL_ROTATION, REASONS, STATUS_DEGENERATE, STATUS_INSUFFICIENT,
-    STATUS_NAMES, STATUS_OK, STATUS_TWO_POINT, EstimatorOptions, MotionEstimate, MotionEstimateBatch,
-    pair_coefficients, predict_image, two_point_roots,
+    DEFAULT_OPTIONS, MAX_COORD, MODEL_NAMES, MODEL_PLANAR, MODEL_ROTATION, REASON_AT_HORIZON, REASON_CURRENT_COLLAPSED,
+    REASON_DESIRED_COLLAPSED, REASON_FEW_POINTS, REASON_NO_FIT, REASON_NONFINITE, REASON_VERTICAL_LINE, REASON_VERTICAL_PLANE,
+    REASONS, STATUS_DEGENERATE, STATUS_INSUFFICIENT, STATUS_NAMES, STATUS_OK, STATUS_TWO_POINT, EstimatorOptions,
+    MotionEstimate, MotionEstimateBatch, pair_coefficients, predict_image, two_point_roots,
 )
 
 __all__ = [
-    "STATUS_OK", "STATUS_TWO_POINT", "STATUS_DEGENERATE", "STATUS_INSUFFICIENT",
-    "STATUS_NAMES", "REASONS", "MODEL_PLANAR", "MODEL_ROTATION", "MODEL_NAMES", "EstimatorOptions", "MotionEstimate", "MotionEstimateBatch",
+    "STATUS_OK", "STATUS_TWO_POINT", "STATUS_DEGENERATE", "STATUS_INSUFFICIENT", "STATUS_NAMES", "REASONS",
+    "REASON_FEW_POINTS", "REASON_AT_HORIZON", "REASON_VERTICAL_LINE", "REASON_VERTICAL_PLANE", "REASON_DESIRED_COLLAPSED",
+    "REASON_CURRENT_COLLAPSED", "REASON_NO_FIT", "REASON_NONFINITE", "MAX_COORD",
+    "MODEL_PLANAR", "MODEL_ROTATION", "MODEL_NAMES", "EstimatorOptions", "MotionEstimate", "MotionEstimateBatch",
     "pair_coefficients", "two_point_roots", "predict_image", "closed_form_motion",
     "estimate_motion", "estimate_motion_batch", "pose_from_motion",
 ]
 
 
+def _array(name, x, kinds, shape_txt):
+    """``x`` as an array of one of the dtype kinds, else ValueError naming ``name``."""
+    try:
+        a = np.asarray(x)
+    except (ValueError, TypeError) as e:  # ragged nesting
+        raise ValueError(f"{name} must be an array of shape {shape_txt}, got {type(x).__name__}: {e}") from None
+    if a.dtype.kind not in kinds:
+        raise ValueError(f"{name} must be a real {'mask' if 'b' in kinds else 'array'} of shape {shape_txt}, got dtype {a.dtype}")
+    return a
+
+
+def _images(m, m_star, ndim):
+    """The two images as float64, ``m`` of shape ``(N, 2)`` (ndim 2) or ``(B, N, 2)`` (3), ``m_star`` alike."""
+    shape_txt = "(N, 2)" if ndim == 2 else "(B, N, 2)"
+    m = _array("m", m, "iuf", shape_txt)
+    if m.ndim != ndim or m.shape[-1] != 2:
+        raise ValueError(f"m must have shape {shape_txt}, got {m.shape}")
+    m_star = _array("m_star", m_star, "iuf", shape_txt)
+    if m_star.shape != m.shape:
+        raise ValueError(f"m_star must have the shape of m, {m.shape}, got {m_star.shape}")
+    return np.ascontiguousarray(m, dtype=np.float64), np.ascontiguousarray(m_star, dtype=np.float64)
+
+
+def _visible(visible, shape):
+    """The mask: bools, or numbers 0/1 (e.g. the env's int8), of exactly ``shape``."""
+    if visible is None:
+        return np.ones(shape, bool)
+    v = _array("visible", visible, "biuf", str(shape))
+    if v.shape != shape:
+        raise ValueError(f"visible must have shape {shape}, got {v.shape}")
+    if v.dtype.kind != "b" and not ((v == 0) | (v == 1)).all():
+        raise ValueError("visible must hold bools or 0/1, got other values")
+    return np.ascontiguousarray(v, dtype=bool)
+
+
+def _prev(prev_theta, B):
+    """``(B,)`` previous estimates, NaN meaning none; a scalar or a length-1 array broadcasts."""
+    if prev_theta is None:
+        return np.full(B, np.nan)
+    p = _array("prev_theta", prev_theta, "iuf", f"() or ({B},)")
+    if p.shape not in ((), (1,), (B,)):
+        raise ValueError(f"prev_theta must be None, a number or of shape ({B},), got shape {p.shape}")
+    return np.ascontiguousarray(np.broadcast_to(p.astype(np.float64), (B,)))
+
+
+def _flags(refine, options):
+    if not isinstance(refine, (bool, np.bool_)):
+        raise TypeError(f"refine must be a bool, got {refine!r}")
+    if not isinstance(options, EstimatorOptions):
+        raise TypeError(f"options must be an EstimatorOptions, got {type(options).__name__}")
+
+
 def _as_batch(m, m_star, visible, prev_theta):
-    m = np.ascontiguousarray(m, dtype=np.float64)
-    m_star = np.ascontiguousarray(m_star, dtype=np.float64)
-    if m.ndim != 3 or m.shape[-1] != 2 or m_star.shape != m.shape:
-        raise ValueError(f"m and m_star must both have shape (B, N, 2), got {m.shape}, {m_star.shape}")
+    m, m_star = _images(m, m_star, 3)
     B, N, _ = m.shape
-    vis = np.ones((B, N), bool) if visible is None else np.ascontiguousarray(visible, dtype=bool)
-    if vis.shape != (B, N):
-        raise ValueError(f"visible must have shape {(B, N)}, got {vis.shape}")
-    prev = np.full(B, np.nan) if prev_theta is None else np.ascontiguousarray(
-        np.broadcast_to(np.asarray(prev_theta, float), (B,)))
-    return m, m_star, vis, prev
+    return m, m_star, _visible(visible, (B, N)), _prev(prev_theta, B)
 
 
 def _options(o: EstimatorOptions) -> np.ndarray:
@@ -117,10 +171,12 @@ def estimate_motion_batch(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray
 
     Args:
         m, m_star: ``(B, N, 2)`` normalized ``(y, z)`` in the current / desired image.
-        visible: ``(B, N)`` bool (default all); non-finite rows are treated as invisible.
-        prev_theta: ``(B,)`` previous estimates, NaN meaning none (or None).
+        visible: ``(B, N)`` bool or 0/1 (default all); rows not finite or beyond ``MAX_COORD``
+            are treated as invisible.
+        prev_theta: ``(B,)`` previous estimates (or one number for all), NaN meaning none (or None).
         refine: False returns the closed form of Eqs. (22)-(28), (15)-(16) only.
     """
+    _flags(refine, options)
     return _run(*_as_batch(m, m_star, visible, prev_theta), refine, options)
 
 
@@ -130,19 +186,15 @@ def estimate_motion(m: np.ndarray, m_star: np.ndarray, visible: np.ndarray | Non
     """Estimate ``theta`` (Eq. (7), = -heading) and ``T / X_ref*`` from ``(N, 2)`` normalized
     ``(y, z)`` of the current (``m``) and desired (``m_star``) images: closed form
     (22)-(28), (15)-(16), then LM on (29) (``refine=True``).  See the module docstring."""
-    m = np.asarray(m, dtype=float)
-    m_star = np.asarray(m_star, dtype=float)
-    if m.ndim != 2 or m.shape[-1] != 2 or m_star.shape != m.shape:
-        raise ValueError(f"m and m_star must both have shape (N, 2), got {m.shape}, {m_star.shape}")
+    _flags(refine, options)
+    m, m_star = _images(m, m_star, 2)
     N = m.shape[0]
-    vis = None if visible is None else np.asarray(visible, bool)
-    if vis is not None and vis.shape != (N,):
-        raise ValueError(f"visible must have shape {(N,)}, got {vis.shape}")
-    vis = np.ones(N, bool) if vis is None else np.ascontiguousarray(vis)
+    vis = _visible(visible, (N,))
+    if prev_theta is not None and np.ndim(prev_theta) != 0:
+        raise ValueError(f"prev_theta must be None or a number, got shape {np.shape(prev_theta)}")
+    prev = _prev(prev_theta, 1)[0]
     rho = np.empty(N)
-    th, tx, ty, r0, res, st, rs, md = estimate_row(
-        np.ascontiguousarray(m), np.ascontiguousarray(m_star), vis, np.nan if prev_theta is None else float(prev_theta),
-        bool(refine), _options(options), rho)
+    th, tx, ty, r0, res, st, rs, md = estimate_row(m, m_star, vis, prev, bool(refine), _options(options), rho)
     return MotionEstimate(theta=th, t_scaled=np.array([tx, ty]), ref_index=int(r0), depth_ratios=rho, residual=res,
                           status=STATUS_NAMES[st], message=REASONS[rs], model=MODEL_NAMES[md])
 

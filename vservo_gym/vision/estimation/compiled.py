@@ -14,20 +14,23 @@ import numpy as np
 from numba import njit, prange
 
 from vservo_gym.vision.estimation.core import (
-    _FTOL, _NEAR, MODEL_PLANAR, MODEL_ROTATION, STATUS_DEGENERATE, STATUS_INSUFFICIENT, STATUS_OK, STATUS_TWO_POINT,
-    _select_z,
+    MAX_COORD, MODEL_PLANAR, MODEL_ROTATION, REASON_AT_HORIZON, REASON_CURRENT_COLLAPSED, REASON_DESIRED_COLLAPSED,
+    REASON_FEW_POINTS, REASON_NO_FIT, REASON_NONFINITE, REASON_VERTICAL_LINE, REASON_VERTICAL_PLANE, STATUS_DEGENERATE,
+    STATUS_INSUFFICIENT, STATUS_OK, STATUS_TWO_POINT, _select_z, spread_threshold,
 )
+from vservo_gym.vision.estimation.lm import _cost, _lm, _rot_lm
 
 __all__ = ["estimate_rows", "estimate_row", "pack_options"]
 
 (O_ZMIN, O_TOL_RANK, O_TOL_VERT, O_NOISE_TOL, O_MAX_ITER, O_N_REFS, O_DOUBT_DTHETA, O_DOUBT_RATIO, O_MODEL_SEL,
- O_NOISE_SIGMA, O_SELECT_Z) = range(11)
+ O_NOISE_SIGMA, O_SELECT_Z, O_MIN_SPREAD) = range(12)
 
 
 def pack_options(o) -> np.ndarray:
     """:class:`~vservo_gym.vision.estimation.core.EstimatorOptions` as the kernel's vector."""
     return np.array([o.z_min, o.tol_rank, o.tol_vert, o.noise_tol, o.max_iter, o.n_refs, o.doubt_dtheta,
-                     o.doubt_ratio, o.model_selection, -1.0 if o.noise_sigma is None else o.noise_sigma, _select_z(o)])
+                     o.doubt_ratio, o.model_selection, -1.0 if o.noise_sigma is None else o.noise_sigma, _select_z(o),
+                     spread_threshold(o)])
 
 
 @njit(cache=True)
@@ -106,177 +109,6 @@ def _init(theta, y, ys, q, use, r, rho):
                 rho[j] = 0.05 if v < 0.05 else (20.0 if v > 20.0 else v)
     rho[r] = 1.0
     return tx, ty
-
-
-@njit(cache=True)
-def _cost(theta, tx, ty, rho, y, z, ys, zs, vis):
-    """Sum of squares of (29) over the visible points."""
-    c, s = math.cos(theta), math.sin(theta)
-    tot = 0.0
-    for j in range(y.shape[0]):
-        if vis[j]:
-            D = c - ys[j] * s + rho[j] * tx
-            if D <= 1e-9:
-                return math.inf
-            ry = y[j] - (s + ys[j] * c + rho[j] * ty) / D
-            rz = z[j] - zs[j] / D
-            tot += ry * ry + rz * rz
-    return tot
-
-
-@njit(cache=True)
-def _lm_step(theta, tx, ty, rho, y, z, ys, zs, vis, r0, lam, work):
-    """One damped Gauss-Newton step of (29) in ``(theta, tx, ty)``, the depth-ratio block
-    eliminated by its Schur complement (its terms kept in ``work`` for the rho update)."""
-    W0a, W1a, W2a, gra, Vda = work[0], work[1], work[2], work[3], work[4]
-    c, s = math.cos(theta), math.sin(theta)
-    U00 = U01 = U02 = U11 = U12 = U22 = g0 = g1 = g2 = 0.0
-    T00 = T01 = T02 = T11 = T12 = T22 = h0 = h1 = h2 = 0.0
-    l1 = 1.0 + lam
-    l9 = lam * 1e-9
-    for j in range(y.shape[0]):
-        if not vis[j]:
-            continue
-        rj, ysj, zsj = rho[j], ys[j], zs[j]
-        P, Q = s + ysj * c, c - ysj * s
-        D = Q + rj * tx
-        iD = 1.0 / D if D > 1e-9 else 1.0
-        yh = (P + rj * ty) * iD
-        zh = zsj * iD
-        ry, rz = y[j] - yh, z[j] - zh
-        Jy2 = rj * iD  # Jacobian of (11)-(12) w.r.t. (theta, tx, ty) (dD/dtheta = -P)
-        Jy0 = (Q + yh * P) * iD
-        Jy1 = -(yh * Jy2)
-        Jz0 = zh * P * iD
-        Jz1 = -(zh * Jy2)
-        U00 += Jy0 * Jy0 + Jz0 * Jz0
-        U01 += Jy0 * Jy1 + Jz0 * Jz1
-        U02 += Jy0 * Jy2
-        U11 += Jy1 * Jy1 + Jz1 * Jz1
-        U12 += Jy1 * Jy2
-        U22 += Jy2 * Jy2
-        g0 += Jy0 * ry + Jz0 * rz
-        g1 += Jy1 * ry + Jz1 * rz
-        g2 += Jy2 * ry
-        if j != r0:  # w.r.t. rho_j, eliminated by the Schur complement
-            TI = tx * iD
-            Jry = ty * iD - yh * TI
-            Jrz = -(zh * TI)
-            W0, W1, W2 = Jy0 * Jry + Jz0 * Jrz, Jy1 * Jry + Jz1 * Jrz, Jy2 * Jry
-            gr = Jry * ry + Jrz * rz
-            Vd = (Jry * Jry + Jrz * Jrz) * l1 + l9
-            W0a[j], W1a[j], W2a[j], gra[j], Vda[j] = W0, W1, W2, gr, Vd
-            v0, v1, v2 = W0 / Vd, W1 / Vd, W2 / Vd
-            T00 += v0 * W0
-            T01 += v0 * W1
-            T02 += v0 * W2
-            T11 += v1 * W1
-            T12 += v1 * W2
-            T22 += v2 * W2
-            h0 += v0 * gr
-            h1 += v1 * gr
-            h2 += v2 * gr
-    S00 = U00 - T00 + lam * (U00 + 1e-9)
-    S01, S02 = U01 - T01, U02 - T02
-    S11 = U11 - T11 + lam * (U11 + 1e-9)
-    S12 = U12 - T12
-    S22 = U22 - T22 + lam * (U22 + 1e-9)
-    g0, g1, g2 = g0 - h0, g1 - h1, g2 - h2
-    C00 = S11 * S22 - S12 * S12  # symmetric 3x3 solve by the adjugate (Cramer's rule)
-    C01 = S02 * S12 - S01 * S22
-    C02 = S01 * S12 - S02 * S11
-    det = S00 * C00 + S01 * C01 + S02 * C02
-    if not (det != 0.0 and math.isfinite(det)):
-        return 0.0, 0.0, 0.0
-    C11 = S00 * S22 - S02 * S02
-    C12 = S01 * S02 - S00 * S12
-    C22 = S00 * S11 - S01 * S01
-    return ((C00 * g0 + C01 * g1 + C02 * g2) / det, (C01 * g0 + C11 * g1 + C12 * g2) / det,
-            (C02 * g0 + C12 * g1 + C22 * g2) / det)
-
-
-@njit(cache=True)
-def _lm(theta, tx, ty, rho, y, z, ys, zs, vis, r0, max_iter, has_near, nth, ntx, nty, work):
-    """Levenberg-Marquardt on (29) in ``(theta, t, rho_j)`` (steps by :func:`_lm_step`);
-    rho updated in place.  Returns (theta, tx, ty, cost, converged).  With ``has_near`` the
-    run stops with cost inf once it comes within ``_NEAR`` of the earlier solution
-    ``(nth, ntx, nty)`` (it can only repeat it)."""
-    W0a, W1a, W2a, gra, Vda, rho_n = work[0], work[1], work[2], work[3], work[4], work[5]
-    lam = 1e-4
-    cost = _cost(theta, tx, ty, rho, y, z, ys, zs, vis)
-    if not math.isfinite(cost):
-        return theta, tx, ty, cost, True
-    for _ in range(max_iter):
-        d0, d1, d2 = _lm_step(theta, tx, ty, rho, y, z, ys, zs, vis, r0, lam, work)
-        rho_n[:] = rho
-        for j in range(y.shape[0]):
-            if vis[j] and j != r0:
-                v = rho[j] + (gra[j] - (W0a[j] * d0 + W1a[j] * d1 + W2a[j] * d2)) / Vda[j]
-                rho_n[j] = 1e-3 if v < 1e-3 else (1e3 if v > 1e3 else v)
-        step = max(abs(d0), abs(d1), abs(d2))
-        th_n, tx_n, ty_n = theta + d0, tx + d1, ty + d2
-        c_n = _cost(th_n, tx_n, ty_n, rho_n, y, z, ys, zs, vis)
-        c_a = cost
-        if c_n < c_a:
-            theta, tx, ty, cost = th_n, tx_n, ty_n, c_n
-            rho[:] = rho_n
-            lam *= 0.2
-            done = (c_a - c_n) <= _FTOL * c_a + 1e-30 or (step < 1e-7 and c_n > 0.5 * c_a)
-        else:
-            lam *= 8.0
-            done = abs(c_n - c_a) <= 1e-9 * c_a
-        if has_near and abs(theta - nth) < _NEAR and abs(tx - ntx) < _NEAR and abs(ty - nty) < _NEAR:
-            return theta, tx, ty, math.inf, True
-        if done or lam > 1e10 or c_n < 1e-28:
-            return theta, tx, ty, cost, True
-    return theta, tx, ty, cost, False
-
-
-@njit(cache=True)
-def _rot_cost(theta, y, z, ys, zs, vis):
-    """Cost of the rotation-only model (t = 0) at ``theta``."""
-    c, s = math.cos(theta), math.sin(theta)
-    tot = 0.0
-    for j in range(y.shape[0]):
-        if vis[j]:
-            D = c - ys[j] * s
-            if D <= 1e-9:
-                return math.inf
-            ry = y[j] - (s + ys[j] * c) / D
-            rz = z[j] - zs[j] / D
-            tot += ry * ry + rz * rz
-    return tot
-
-
-@njit(cache=True)
-def _rot_lm(theta, y, z, ys, zs, vis, max_iter):
-    """Gauss-Newton on the rotation-only model (``dy/dtheta = 1 + y^2``, ``dz/dtheta = z y``);
-    a step is kept only if it lowers the cost.  Returns theta, cost."""
-    cost = _rot_cost(theta, y, z, ys, zs, vis)
-    if not math.isfinite(cost):
-        return theta, cost
-    for _ in range(max_iter):
-        c, s = math.cos(theta), math.sin(theta)
-        H = g = 0.0
-        for j in range(y.shape[0]):
-            if vis[j]:
-                iD = 1.0 / (c - ys[j] * s)
-                yh = (s + ys[j] * c) * iD
-                zh = zs[j] * iD
-                J0 = 1.0 + yh * yh
-                J1 = zh * yh
-                H += J0 * J0 + J1 * J1
-                g += J0 * (y[j] - yh) + J1 * (z[j] - zh)
-        d = g / H
-        th_n = theta + d
-        c_n = _rot_cost(th_n, y, z, ys, zs, vis)
-        if not c_n < cost:
-            break
-        c_a = cost
-        theta, cost = th_n, c_n
-        if abs(d) < 1e-12 or c_a - c_n <= _FTOL * c_a:
-            break
-    return theta, cost
 
 
 @njit(cache=True)
@@ -364,6 +196,61 @@ def _two_point(y, ys, use, a2, b2, c2, ref_ang, opt):
 
 
 @njit(cache=True)
+def _spread(a, b, vis):
+    """Extent of the visible points of one image: the larger of the ranges of ``a`` and ``b``."""
+    alo, ahi, blo, bhi = np.inf, -np.inf, np.inf, -np.inf
+    for j in range(a.shape[0]):
+        if vis[j]:
+            alo, ahi, blo, bhi = min(alo, a[j]), max(ahi, a[j]), min(blo, b[j]), max(bhi, b[j])
+    return max(ahi - alo, bhi - blo)
+
+
+@njit(cache=True)
+def _screen(y, z, ys, zs, vis, opt, use, q, score):
+    """Points usable by the closed form (``use``, ``q = z*/z``, reference ``score``) and the
+    failures found before any fit: (n_vis, n_use, status, reason), reason 0 if none."""
+    zmin = opt[O_ZMIN]
+    n_vis = n_use = 0
+    for j in range(y.shape[0]):
+        use[j] = vis[j] and abs(z[j]) >= zmin and abs(zs[j]) >= zmin
+        n_vis += vis[j]
+        n_use += use[j]
+        if use[j]:
+            q[j] = zs[j] / z[j]
+        score[j] = -min(abs(z[j]), abs(zs[j])) if use[j] else 1.0
+    if n_vis < 2:
+        return n_vis, n_use, STATUS_INSUFFICIENT, REASON_FEW_POINTS
+    if n_use < 2:
+        return n_vis, n_use, STATUS_INSUFFICIENT, REASON_AT_HORIZON
+    # an image collapsed to (nearly) one point fixes no geometry, yet LM would fit it "ok"
+    if _spread(ys, zs, vis) < opt[O_MIN_SPREAD]:
+        return n_vis, n_use, STATUS_DEGENERATE, REASON_DESIRED_COLLAPSED
+    if _spread(y, z, vis) < opt[O_MIN_SPREAD]:
+        return n_vis, n_use, STATUS_DEGENERATE, REASON_CURRENT_COLLAPSED
+    return n_vis, n_use, STATUS_OK, 0
+
+
+@njit(cache=True)
+def _finish(theta, tx, ty, r0, cost, status, model, n_vis, vis, rho, fallback):
+    """The answer as :func:`_estimate_one` returns it, or a ``degenerate`` one where any output
+    is not finite (overflow, or no fit keeps every point in front of the camera): status ok
+    promises finite outputs."""
+    residual = math.sqrt(cost / max(2 * n_vis, 1)) if math.isfinite(cost) else math.inf
+    reason = 0 if math.isfinite(theta) and math.isfinite(tx) and math.isfinite(ty) else REASON_NONFINITE
+    for j in range(rho.shape[0]):
+        if not vis[j]:
+            rho[j] = 0.0
+        elif not math.isfinite(rho[j]):
+            reason = REASON_NONFINITE
+    if reason == 0 and not math.isfinite(residual):
+        reason = REASON_NO_FIT
+    if reason != 0:
+        rho[:] = 0.0
+        return fallback, 0.0, 0.0, 0, math.inf, STATUS_DEGENERATE, reason, MODEL_PLANAR
+    return _wrap1(theta), tx, ty, r0, residual, status, 0, model
+
+
+@njit(cache=True)
 def _estimate_one(m, ms, visible, prev, refine, opt, rho, work):
     """One problem (row); returns (theta, tx, ty, ref_index, residual, status, reason, model),
     rho filled (0 where not visible)."""
@@ -372,32 +259,22 @@ def _estimate_one(m, ms, visible, prev, refine, opt, rho, work):
     vis = visible
     has_prev = math.isfinite(prev)
     fallback = prev if has_prev else 0.0
-    zmin = opt[O_ZMIN]
     use = np.empty(N, np.bool_)
     q, score = np.zeros(N), np.empty(N)
-    n_vis = n_use = 0
-    for j in range(N):
-        use[j] = vis[j] and abs(z[j]) >= zmin and abs(zs[j]) >= zmin
-        n_vis += vis[j]
-        n_use += use[j]
-        if use[j]:
-            q[j] = zs[j] / z[j]
-        score[j] = -min(abs(z[j]), abs(zs[j])) if use[j] else 1.0
     rho[:] = 0.0
-    if n_vis < 2:
-        return fallback, 0.0, 0.0, 0, math.inf, STATUS_INSUFFICIENT, 1, MODEL_PLANAR
-    if n_use < 2:
-        return fallback, 0.0, 0.0, 0, math.inf, STATUS_INSUFFICIENT, 2, MODEL_PLANAR
+    n_vis, n_use, status, reason = _screen(y, z, ys, zs, vis, opt, use, q, score)
+    if reason != 0:
+        return fallback, 0.0, 0.0, 0, math.inf, status, reason, MODEL_PLANAR
     order = np.argsort(score, kind="mergesort")  # stable: best reference first
     r0 = order[0]
     theta0, ratio, a2, b2, c2, theta_mn = _closed_form(r0, y, ys, q, use)
-    status, model = STATUS_OK, MODEL_PLANAR
+    model = MODEL_PLANAR
     two = n_use == 2
     pure_rot, has_rot, theta_rot, root_far = False, False, 0.0, 0.0
     if two:
         degenerate, theta_cf, root_far = _two_point(y, ys, use, a2, b2, c2, prev if has_prev else 0.0, opt)
         if degenerate:
-            return fallback, 0.0, 0.0, 0, math.inf, STATUS_DEGENERATE, 3, MODEL_PLANAR
+            return fallback, 0.0, 0.0, 0, math.inf, STATUS_DEGENERATE, REASON_VERTICAL_LINE, MODEL_PLANAR
         if n_vis == 2:
             status = STATUS_TWO_POINT
     else:
@@ -409,7 +286,7 @@ def _estimate_one(m, ms, visible, prev, refine, opt, rho, work):
             rot_cost = _cost(theta_rot, 0.0, 0.0, ones, y, z, ys, zs, vis)
             pure_rot = math.sqrt(rot_cost / max(2 * n_vis, 1)) < opt[O_NOISE_TOL]
             if not pure_rot:
-                return fallback, 0.0, 0.0, 0, math.inf, STATUS_DEGENERATE, 4, MODEL_PLANAR
+                return fallback, 0.0, 0.0, 0, math.inf, STATUS_DEGENERATE, REASON_VERTICAL_PLANE, MODEL_PLANAR
             theta_cf = theta_rot
     if refine:
         theta, tx, ty, cost = _refine(theta_cf, ratio, two, status, root_far, theta_rot, has_rot, theta_mn, prev,
@@ -430,13 +307,7 @@ def _estimate_one(m, ms, visible, prev, refine, opt, rho, work):
         if pure_rot:
             tx = ty = 0.0
         cost = _cost(theta, tx, ty, rho, y, z, ys, zs, vis)
-    residual = math.sqrt(cost / max(2 * n_vis, 1)) if math.isfinite(cost) else math.inf
-    if not math.isfinite(residual):
-        residual = math.inf
-    for j in range(N):
-        if not vis[j]:
-            rho[j] = 0.0
-    return _wrap1(theta), tx, ty, r0, residual, status, 0, model
+    return _finish(theta, tx, ty, r0, cost, status, model, n_vis, vis, rho, fallback)
 
 
 def _rows(m, ms, vis, prev, refine, opt, theta, t, ref, rho, residual, status, reason, model):
@@ -444,9 +315,9 @@ def _rows(m, ms, vis, prev, refine, opt, theta, t, ref, rho, residual, status, r
     for b in prange(B):
         work = np.empty((8, N))
         mb, msb, vb = np.empty((N, 2)), np.empty((N, 2)), np.empty(N, np.bool_)
-        for j in range(N):  # non-finite rows count as not visible; invisible rows enter as 0
-            ok = vis[b, j] and math.isfinite(m[b, j, 0]) and math.isfinite(m[b, j, 1]) and \
-                math.isfinite(ms[b, j, 0]) and math.isfinite(ms[b, j, 1])
+        for j in range(N):  # rows not finite or beyond MAX_COORD count as not visible; invisible rows enter as 0
+            ok = vis[b, j] and abs(m[b, j, 0]) <= MAX_COORD and abs(m[b, j, 1]) <= MAX_COORD and \
+                abs(ms[b, j, 0]) <= MAX_COORD and abs(ms[b, j, 1]) <= MAX_COORD
             vb[j] = ok
             for d in range(2):
                 mb[j, d] = m[b, j, d] if ok else 0.0

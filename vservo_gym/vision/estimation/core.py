@@ -2,7 +2,8 @@
 (Eqs. (11)-(12), (22)-(26)); see :mod:`vservo_gym.vision.estimation`."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
 from statistics import NormalDist
 
 import numpy as np
@@ -10,13 +11,23 @@ import numpy as np
 
 STATUS_OK, STATUS_TWO_POINT, STATUS_DEGENERATE, STATUS_INSUFFICIENT = 0, 1, 2, 3
 STATUS_NAMES: tuple[str, ...] = ("ok", "two_point", "degenerate", "insufficient")
+#: Normalized coordinates beyond this (a point within 1e-6 rad of the image plane, outside any
+#: camera's view) count as not visible, like non-finite ones: it keeps every product of the
+#: estimator (up to ~coordinate^4 / z_min) far from overflow.
+MAX_COORD = 1e6
+(REASON_FEW_POINTS, REASON_AT_HORIZON, REASON_VERTICAL_LINE, REASON_VERTICAL_PLANE, REASON_DESIRED_COLLAPSED,
+ REASON_CURRENT_COLLAPSED, REASON_NO_FIT, REASON_NONFINITE) = range(1, 9)
 #: Messages by reason code (``MotionEstimateBatch.reason``); 0 = nothing wrong.
 REASONS: tuple[str, ...] = (
     "",
-    "fewer than 2 finite visible points",
+    "fewer than 2 visible points with finite coordinates (|y|, |z| <= MAX_COORD = 1e6)",
     "fewer than 2 points with |z| and |z*| >= z_min (points at the camera height)",
     "two points on one vertical line (Property 1): a_12 = b_12 = c_12 = 0",
     "rank condition (28) fails: points on one vertical plane (Property 2)",
+    "desired image collapsed: the visible features span less than min_spread * noise_sigma",
+    "current image collapsed: the visible features span less than min_spread * noise_sigma",
+    "no fit keeps every visible point in front of the camera: the residual (29) is not finite",
+    "non-finite result (overflow) in theta, t or the depth ratios",
 )
 MODEL_PLANAR, MODEL_ROTATION = 0, 1
 #: Names by model code (``MotionEstimateBatch.model``): the full planar model (Eq. (29): theta,
@@ -64,6 +75,27 @@ class EstimatorOptions:
         heading bias of 0.7 deg, the planar model's own CRLB there.  The answer reports the
         model chosen; with the rotation model ``t_scaled = 0`` and the depth ratios
         (unobservable at t = 0) are 1.
+    min_spread: an image (desired or current) whose visible features span less than
+        ``min_spread * noise_sigma`` in both y and z is ``degenerate``: collapsed to (nearly)
+        one point, the features' relative positions are noise and any fit is arbitrary (yet
+        LM would report it ``ok``).  Default 3: 1.2e-3 (0.9 px at f = 750 px) with the default
+        noise_sigma, features within about a pixel; real images span ~100 times more, and
+        two points 8-10 sigma apart still give two-point answers within ~1 deg, so the
+        threshold is kept below that.  With ``noise_sigma=None`` it is ``tol_vert`` (two
+        points closer than it in y are on one vertical line); 0 turns the check off.
+
+    Every field is checked on construction (TypeError for a wrong type, ValueError out of
+    range; a bool is not a number): ``z_min`` in (0, 1] (``z*/z`` is divided by it);
+    ``tol_rank``, ``tol_vert``, ``noise_tol``, ``doubt_ratio`` in [0, 1]; ``doubt_dtheta`` in
+    [0, pi]; ``max_iter`` an int in [1, 300] (more LM iterations can underflow the damping);
+    ``n_refs`` an int in [1, 64]; ``model_selection`` a bool; ``noise_sigma`` None or in
+    (0, 1); ``select_alpha`` in [1e-15, 1) (``1 - select_alpha`` must stay below 1 in
+    float64 for the quantile); ``min_spread`` finite and >= 0.
+
+    >>> EstimatorOptions(select_alpha=0.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: select_alpha must be a float in [1e-15, 1), got 0.0
     """
 
     z_min: float = 0.01
@@ -77,6 +109,56 @@ class EstimatorOptions:
     model_selection: bool = True
     noise_sigma: float | None = 4e-4
     select_alpha: float = 1e-4
+    min_spread: float = 3.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in _INT_FIELDS:
+                v = _check_int(f.name, v, *_INT_FIELDS[f.name])
+            elif f.name == "model_selection":
+                if not isinstance(v, (bool, np.bool_)):
+                    raise TypeError(f"model_selection must be a bool, got {v!r}")
+                v = bool(v)
+            elif not (f.name == "noise_sigma" and v is None):
+                v = _check_real(f.name, v, *_REAL_FIELDS[f.name])
+            object.__setattr__(self, f.name, v)  # normalised (numpy scalars -> float/int/bool): one hash per value
+
+
+#: int fields: (lowest, highest)
+_INT_FIELDS = {"max_iter": (1, 300), "n_refs": (1, 64)}
+#: float fields: (low, high, low open, high open, the range in words)
+_REAL_FIELDS = {
+    "z_min": (0.0, 1.0, True, False, "a float in (0, 1]"),
+    "tol_rank": (0.0, 1.0, False, False, "a float in [0, 1]"),
+    "tol_vert": (0.0, 1.0, False, False, "a float in [0, 1]"),
+    "noise_tol": (0.0, 1.0, False, False, "a float in [0, 1]"),
+    "doubt_dtheta": (0.0, math.pi, False, False, "a float in [0, pi]"),
+    "doubt_ratio": (0.0, 1.0, False, False, "a float in [0, 1]"),
+    "noise_sigma": (0.0, 1.0, True, True, "None or a float in (0, 1)"),
+    "select_alpha": (1e-15, 1.0, False, True, "a float in [1e-15, 1)"),
+    "min_spread": (0.0, math.inf, False, True, "a finite float >= 0"),
+}
+
+
+def _check_int(name, v, lo, hi) -> int:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise TypeError(f"{name} must be an int in [{lo}, {hi}], got {v!r}")
+    if not lo <= v <= hi:
+        raise ValueError(f"{name} must be an int in [{lo}, {hi}], got {v!r}")
+    return int(v)
+
+
+def _check_real(name, v, lo, hi, lo_open, hi_open, words) -> float:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be {words}, got {v!r}")
+    try:
+        x = float(v)
+    except OverflowError:  # an int beyond float64
+        x = math.inf
+    if not (math.isfinite(x) and (lo < x if lo_open else lo <= x) and (x < hi if hi_open else x <= hi)):
+        raise ValueError(f"{name} must be {words}, got {v!r}")
+    return x
 
 
 DEFAULT_OPTIONS = EstimatorOptions()
@@ -188,3 +270,10 @@ _NEAR = 1e-2  # a further LM start within this of the first solution (theta, t) 
 # ----------------------------------------------------------------------------- model selection
 def _select_z(o):
     return NormalDist().inv_cdf(1.0 - o.select_alpha)
+
+
+def spread_threshold(o: EstimatorOptions) -> float:
+    """The span below which an image counts as collapsed (``min_spread`` of :class:`EstimatorOptions`)."""
+    if o.min_spread == 0.0:
+        return 0.0
+    return o.tol_vert if o.noise_sigma is None else o.min_spread * o.noise_sigma
