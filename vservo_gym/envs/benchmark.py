@@ -104,6 +104,8 @@ BENCHMARK = SETTINGS["benchmark"]  #: the benchmark itself
 
 
 def _setting(setting: str) -> Benchmark:
+    if not isinstance(setting, str):
+        raise TypeError(f"benchmark setting must be a name in {sorted(SETTINGS)}, got {type(setting).__name__}")
     if setting not in SETTINGS:
         raise ValueError(f"unknown benchmark setting {setting!r}; known: {sorted(SETTINGS)}")
     return SETTINGS[setting]

@@ -7,12 +7,33 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from vservo_gym.sim import kernel as K
 from vservo_gym.sim.reward import goal_reward
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
+from vservo_gym.vision import checks
 
-__all__ = ["ParkingEnv", "ParkingGoalEnv", "make_spaces"]
+__all__ = ["ParkingEnv", "ParkingGoalEnv", "make_spaces", "check_options", "RESET_OPTIONS"]
+
+#: the keys ``reset(options=...)`` understands: none yet (a typo must not be ignored silently)
+RESET_OPTIONS: frozenset[str] = frozenset()
+
+
+def check_options(options: Any) -> None:
+    """``reset``'s ``options``: None or a dict of the keys of :data:`RESET_OPTIONS`."""
+    if options is None:
+        return
+    if not isinstance(options, dict):
+        raise TypeError(f"options must be None or a dict, got {type(options).__name__}")
+    bad = sorted(map(repr, set(options) - RESET_OPTIONS))
+    if bad:
+        raise ValueError(f"options has unknown key(s) {', '.join(bad)}; supported: {sorted(RESET_OPTIONS) or 'none'}")
+
+
+def check_render_mode(render_mode: Any, modes: list[str]) -> str | None:
+    """``render_mode``: None or one of ``modes``."""
+    return None if render_mode is None else checks.choice(render_mode, "render_mode", modes)
 
 
 def make_spaces(sim: ParkingSim) -> tuple[spaces.Dict, spaces.Box]:
@@ -99,7 +120,14 @@ class ParkingEnv(gym.Env):
     ``camera_offset`` (camera ahead of the axle, m), ``min_depth``, ``position_tol``,
     ``heading_tol``, ``terminate_on_success``, ``min_visible``, ``lost_steps``,
     ``min_distance``, ``reward_mode`` and the reward weights; and ``render_mode``
-    (``"rgb_array"``: the camera image beside a top-down map).
+    (``"rgb_array"``: the camera image beside a top-down map).  Every value is checked
+    for type and range (``TypeError``/``ValueError`` naming it; the table of
+    :class:`~vservo_gym.sim.ParkingConfig` lists what each allows, e.g. ``dt`` in (0, 1] s,
+    ``n_features`` in [2, 64], ``camera_offset`` in [-1, 1] m; :class:`~vservo_gym.sim.kinematics.RobotLimits`,
+    :class:`~vservo_gym.vision.camera.CameraIntrinsics`, :class:`~vservo_gym.sim.scenes.Scene` and
+    :class:`~vservo_gym.sim.scenes.RandomSceneSpec` state theirs).  ``reset(seed=...)``
+    takes None or an int >= 0, ``options`` None or ``{}`` (no reset options are supported);
+    ``step`` before the first ``reset`` raises ``gymnasium.error.ResetNeeded``.
 
     ``info``: ``pose`` (x, y in m, wrapped h in rad), ``position_error`` (m),
     ``heading_error`` (rad, wrapped), ``n_visible``, ``is_success``, ``failure`` (name),
@@ -131,12 +159,11 @@ class ParkingEnv(gym.Env):
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         config = ParkingConfig.from_kwargs(**kwargs)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.sim = ParkingSim(config, 1, reuse_scalars=True)  # the vector env's kernel, B = 1
         self._zero = np.zeros(1, np.intp)
         self._seeded = False  # the episode stream is drawn from np_random at the first or a seeded reset
+        self._started = False  # before the first reset the state is zeros: a step would "collide" at the goal
         self.observation_space, self.action_space = make_spaces(self.sim)
         self._trail: list[np.ndarray] = []
 
@@ -175,11 +202,16 @@ class ParkingEnv(gym.Env):
                 "command": pose[3:]}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode; ``seed`` is None or an int >= 0, ``options`` None or ``{}`` (no
+        options are supported: unknown keys raise)."""
+        seed = checks.seed(seed)
+        check_options(options)
         super().reset(seed=seed)
         if seed is not None or not self._seeded:
             self.sim.seed_envs(self._zero, [self.np_random])
             self._seeded = True
         last = self.sim.reset_envs(self._zero)
+        self._started = True
         self._trail = [self.pose[:2]]
         f, (failure, n_visible) = last["of"][:, 0].tolist(), last["oi"][:, 0].tolist()
         info = self._info(last, bool(last["ob"][K.B_SUCC, 0]), failure, n_visible, f[K.F_TIME], f[K.F_EFF], f[K.F_POS],
@@ -187,6 +219,8 @@ class ParkingEnv(gym.Env):
         return self._obs(last), info
 
     def step(self, action):
+        if not self._started:
+            raise ResetNeeded("Cannot call ParkingEnv.step() before calling reset()")
         reward, terminated, *scalars = self.sim.step_one(action)
         if self.render_mode is not None:
             self._trail.append(self.pose[:2])
@@ -231,10 +265,9 @@ class ParkingGoalEnv(ParkingEnv):
     def __init__(self, render_mode: str | None = None, image_tol: float = 0.005, image_scale: float = 0.1, **kwargs: Any):
         kwargs.setdefault("reward_mode", "sparse")
         super().__init__(render_mode=render_mode, **kwargs)
-        for name, val in (("image_tol", image_tol), ("image_scale", image_scale)):
-            if not (np.isfinite(val) and val > 0):
-                raise ValueError(f"{name} must be > 0, got {val!r}")
-        self.image_tol, self.image_scale = float(image_tol), float(image_scale)
+        # normalized image units: 1 is 45 deg off axis, far beyond any sane tolerance or scale
+        self.image_tol = checks.real(image_tol, "image_tol", 0.0, 1.0, low_open=True, unit="normalized image units")
+        self.image_scale = checks.real(image_scale, "image_scale", 0.0, 10.0, low_open=True, unit="normalized image units")
         N = self.sim.N
         lo = np.concatenate([np.tile(self.sim.low, N), np.zeros(N)]).astype(np.float32)
         hi = np.concatenate([np.tile(self.sim.high, N), np.ones(N)]).astype(np.float32)

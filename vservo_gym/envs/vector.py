@@ -1,9 +1,11 @@
 """Native batched vector env of ``vservo/Parking-v0`` (Gymnasium 1.x ``VectorEnv``)."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -11,9 +13,12 @@ from gymnasium.vector.utils import batch_space
 from vservo_gym import MAX_EPISODE_STEPS
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 from vservo_gym.sim import kernel as K
-from vservo_gym.envs.parking import make_spaces
+from vservo_gym.envs.parking import check_options, check_render_mode, make_spaces
+from vservo_gym.vision import checks
 
-__all__ = ["ParkingVectorEnv"]
+__all__ = ["ParkingVectorEnv", "MAX_ENVS"]
+
+MAX_ENVS = 100_000  #: the most envs of one vector env (the state alone is 8 (14 + 12 N) bytes per env)
 
 _INFO_KEYS = ("pose", "position_error", "heading_error", "n_visible", "is_success", "failure", "time", "effort", "command")
 _FAILURE_STR = np.asarray(FAILURE_NAMES)  # fixed-width str: indexing is 5x cheaper than objects
@@ -35,6 +40,11 @@ class ParkingVectorEnv(VectorEnv):
       env draws its randomness from its own generator, so env ``i`` reproduces exactly the
       single env reset with seed ``s + i`` under the same actions.
     * Truncation after ``max_episode_steps`` (default 1000), counted per env.
+    * Checked inputs: ``num_envs`` an int in [1, 100000], ``max_episode_steps`` None or an
+      int in [1, 10**9], the single env's keywords (``TypeError``/``ValueError`` naming the
+      parameter); ``reset(seed=...)`` takes None, an int >= 0 or a list of ``num_envs``
+      ints >= 0 or None, ``options`` None or ``{}``; ``step`` before ``reset`` raises
+      ``gymnasium.error.ResetNeeded``.
 
     Example::
 
@@ -62,13 +72,10 @@ class ParkingVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
         mode = AutoresetMode(mode)
         self.metadata = {**self.metadata, "autoreset_mode": mode}
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
-        if max_episode_steps is not None and int(max_episode_steps) < 1:
-            raise ValueError(f"max_episode_steps must be >= 1 or None, got {max_episode_steps!r}")
-        self.num_envs = int(num_envs)
-        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        self.render_mode = render_mode
+        self.num_envs = checks.integer(num_envs, "num_envs", 1, MAX_ENVS)
+        self.max_episode_steps = None if max_episode_steps is None else checks.integer(
+            max_episode_steps, "max_episode_steps", 1, 10**9, unit="or None")
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.sim = ParkingSim(ParkingConfig.from_kwargs(**kwargs), self.num_envs, self.max_episode_steps)
         self.single_observation_space, self.single_action_space = make_spaces(self.sim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -79,6 +86,7 @@ class ParkingVectorEnv(VectorEnv):
         self._masks = {f"_{k}": self._all for k in _INFO_KEYS}
         self._no_failure = np.full(self.num_envs, FAILURE_NAMES[0], dtype=_FAILURE_STR.dtype)
         self._next_step = mode == AutoresetMode.NEXT_STEP
+        self._started = False  # before the first reset the state is zeros: a step would "collide" at the goal
 
     @property
     def config(self) -> ParkingConfig:
@@ -106,15 +114,21 @@ class ParkingVectorEnv(VectorEnv):
             "time": of[K.F_TIME], "effort": of[K.F_EFF], "command": pose[:, 3:], **self._masks,
         }
 
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+    def _seeds(self, seed: Any) -> list[int | None]:
+        """One seed per env from ``reset``'s ``seed``: None, an int (env ``i`` gets ``seed + i``)
+        or a sequence of ``num_envs`` ints or Nones."""
         if seed is None:
-            seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"reset(seed=list) needs {self.num_envs} seeds, got {len(seeds)}")
+            return [None] * self.num_envs
+        if isinstance(seed, (Sequence, np.ndarray)) and not isinstance(seed, (str, bytes)):
+            if np.ndim(seed) != 1 or len(seed) != self.num_envs:
+                raise ValueError(f"reset(seed=list) needs {self.num_envs} seeds, got shape {np.shape(seed)}")
+            return [checks.seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
+        seed = checks.seed(seed, what=f"None, an int >= 0 or a sequence of {self.num_envs} of them")
+        return [seed + i for i in range(self.num_envs)]
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        seeds = self._seeds(seed)
+        check_options(options)
         fresh = [i for i, s in enumerate(seeds) if s is not None or not self._seeded[i]]
         for i in fresh:
             if seeds[i] is not None:
@@ -123,13 +137,13 @@ class ParkingVectorEnv(VectorEnv):
         if fresh:
             self.sim.seed_envs(fresh, [self._rngs[i] for i in fresh])
         last = self.sim.reset_envs(np.arange(self.num_envs))
+        self._started = True
         return self._obs(last), self._info(last)
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=np.float64)
-        if actions.shape != (self.num_envs, 2):  # exact: (2, B) would swap v and w across envs
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2), one (v, w) row per env, got shape {actions.shape}")
-        last = self.sim.step(actions)  # envs done at the last step start their next episode here
+        if not self._started:
+            raise ResetNeeded("Cannot call ParkingVectorEnv.step() before calling reset()")
+        last = self.sim.step(actions)  # checks dtype and exact shape; envs done last step start their next episode
         reward, terminated, truncated = last["of"][K.F_REW], last["ob"][K.B_TERM], last["ob"][K.B_TRUNC]
         if self._next_step:
             np.logical_or(terminated, truncated, out=self.sim.needs_reset)

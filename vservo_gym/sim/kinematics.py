@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from vservo_gym.vision import checks
+
 __all__ = ["RobotLimits", "integrate_arc", "limit_command", "arc_step", "clip_command"]
 
 
@@ -32,7 +34,11 @@ class RobotLimits:
     300 deg/s; ARIA's default accelerations 0.3 m/s^2 and 100 deg/s^2): 1 m/s, 1 rad/s,
     0.5 m/s^2, 100 deg/s^2.  The unit speed limits make the action box exactly
     ``[-1, 1]^2`` in physical units, the range RL libraries expect.  An acceleration of
-    ``inf`` disables that limit."""
+    ``inf`` disables that limit.
+
+    Allowed (``TypeError`` for a non-number, ``ValueError`` outside): ``v_max`` in
+    (0, 10] m/s, ``w_max`` in (0, 20] rad/s, ``a_v_max`` in (0, 1000] m/s^2 or inf,
+    ``a_w_max`` in (0, 1000] rad/s^2 or inf."""
 
     v_max: float = 1.0
     w_max: float = 1.0
@@ -40,13 +46,13 @@ class RobotLimits:
     a_w_max: float = float(np.deg2rad(100.0))
 
     def __post_init__(self) -> None:
-        for name in ("v_max", "w_max", "a_v_max", "a_w_max"):
-            val = getattr(self, name)
-            if np.isnan(val) or val <= 0:
-                raise ValueError(f"{name} must be > 0 (inf allowed for accelerations), got {val!r}")
-        for name in ("v_max", "w_max"):
-            if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+        for name, high, unit, inf_ok in _LIMITS:
+            checks.put(self, name, checks.real(getattr(self, name), name, 0.0, high, low_open=True, unit=unit, inf_ok=inf_ok))
+
+
+# name, upper bound, unit, inf allowed (no acceleration limit)
+_LIMITS = (("v_max", 10.0, "m/s", False), ("w_max", 20.0, "rad/s", False),
+           ("a_v_max", 1e3, "m/s^2", True), ("a_w_max", 1e3, "rad/s^2", True))
 
 
 @njit(cache=True, inline="always")

@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from vservo_gym.vision import checks
 from vservo_gym.vision.camera import CameraIntrinsics, in_field_of_view, normalize, points_in_camera
 
 __all__ = [
@@ -46,12 +47,25 @@ EXPERIMENT_CAMERA = CameraIntrinsics(
 )
 
 
+#: scenes fit in a box of +-COORD_MAX metres around the goal: farther points are unseeable
+#: specks and a start pose of 1e200 m gives an infinite error and a NaN reward
+COORD_MAX = 1e3
+MAX_FEATURES = 64  #: the most feature points of a scene (the kernel's state row grows by 12 per point)
+
+
 @dataclass(frozen=True)
 class Scene:
     """Feature points ``points`` (N, 3) in ``F*``, the camera and the nominal start pose.
 
     ``start_jitter`` (dx, dy, dh) draws the start uniformly within +-jitter of
     ``start_pose`` at each reset (0 = the fixed start of the paper).
+
+    Checked on construction (``TypeError`` for a wrong type, ``ValueError`` outside):
+    ``name`` a str; ``points`` (N, 3) reals with N in [2, 64] and ``|coordinate| <= 1000`` m;
+    ``start_pose`` (x, y, h) with ``|x|, |y| <= 1000`` m, ``|h| <= pi``; ``camera`` a
+    :class:`CameraIntrinsics`; ``start_jitter`` (dx, dy, dh) in [0, 1000] m x [0, 1000] m x
+    [0, pi].  Arrays are stored as float64 copies.  That the points are visible at the
+    goal is checked by :func:`validate_scene` (it depends on ``min_depth``).
     """
 
     name: str
@@ -60,9 +74,27 @@ class Scene:
     camera: CameraIntrinsics = PAPER_CAMERA
     start_jitter: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise TypeError(f"scene name must be a str, got {type(self.name).__name__}")
+        pts = checks.real_array(self.points, "scene points", (None, 3), -COORD_MAX, COORD_MAX, "metres")
+        if not 2 <= pts.shape[0] <= MAX_FEATURES:
+            raise ValueError(f"scene needs at least 2 features and at most {MAX_FEATURES}, got {pts.shape[0]}")
+        checks.put(self, "points", pts)
+        start = checks.real_array(self.start_pose, "scene start_pose (x, y, h)", (3,), -COORD_MAX, COORD_MAX, "metres, radians")
+        checks.real(start[2], "scene start_pose heading h", -np.pi, np.pi, unit="radians")
+        checks.put(self, "start_pose", start)
+        checks.instance(self.camera, "scene camera", CameraIntrinsics)
+        jit = checks.real_array(self.start_jitter, "scene start_jitter (dx, dy, dh)", (3,), 0.0, COORD_MAX, "metres, radians")
+        checks.real(jit[2], "scene start_jitter dh", 0.0, np.pi, unit="radians")
+        checks.put(self, "start_jitter", tuple(jit.tolist()))
+
     @property
     def n_features(self) -> int:
         return int(self.points.shape[0])
+
+
+_SPEC_RANGES = ("x_range", "y_range", "z_range", "start_x", "start_y", "start_h")
 
 
 @dataclass(frozen=True)
@@ -70,7 +102,13 @@ class RandomSceneSpec:
     """Region of the ``random`` scene: points uniform in the box ``x_range x y_range x
     z_range`` of ``F*`` with ``|Z| >= min_abs_height`` (points at the camera's height
     make ``z_i`` vanish, see the conventions note); start uniform in ``start_x x start_y
-    x start_h``, redrawn until every point is visible from it (and at the goal)."""
+    x start_h``, redrawn until every point is visible from it (and at the goal).
+
+    Checked on construction (``TypeError`` for a wrong type, ``ValueError`` outside): each
+    range a pair ``(low, high)`` of reals with ``low <= high``, within [-1000, 1000] m
+    (``start_h`` within [-pi, pi] rad); ``x_range`` in front of the goal (low > 0);
+    ``min_abs_height`` in [0, max|z_range|); ``max_tries`` an int in [1, 1000000].
+    Ranges are stored as tuples of floats."""
 
     x_range: tuple[float, float] = (2.0, 3.0)
     y_range: tuple[float, float] = (-0.6, 0.6)
@@ -82,14 +120,15 @@ class RandomSceneSpec:
     max_tries: int = 1000
 
     def __post_init__(self) -> None:
-        for name in ("x_range", "y_range", "z_range", "start_x", "start_y", "start_h"):
-            lo, hi = getattr(self, name)
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
-                raise ValueError(f"random scene {name} must be a finite (low, high) with low <= high, got {(lo, hi)!r}")
+        for name in _SPEC_RANGES:
+            bound, unit = (np.pi, "radians") if name == "start_h" else (COORD_MAX, "metres")
+            checks.put(self, name, checks.real_pair(getattr(self, name), f"random scene {name}", -bound, bound, unit))
         if self.x_range[0] <= 0:
             raise ValueError(f"random scene x_range must be in front of the goal (> 0), got {self.x_range!r}")
-        if self.min_abs_height < 0 or self.min_abs_height >= max(abs(self.z_range[0]), abs(self.z_range[1])):
-            raise ValueError(f"random scene min_abs_height must lie in [0, max|z_range|), got {self.min_abs_height!r}")
+        top = max(abs(self.z_range[0]), abs(self.z_range[1]))
+        low = checks.real(self.min_abs_height, "random scene min_abs_height", 0.0, top, high_open=True, unit="metres, < max|z_range|")
+        checks.put(self, "min_abs_height", low)
+        checks.put(self, "max_tries", checks.integer(self.max_tries, "random scene max_tries", 1, 1_000_000))
 
 
 SCENE_NAMES = ("paper", "experiment", "floor", "random", "vertical_wall", "vertical_line")
@@ -130,35 +169,25 @@ def _visible_from(points: np.ndarray, pose: np.ndarray, cam: CameraIntrinsics, m
 
 
 def validate_scene(scene: Scene, min_depth: float = 0.2) -> Scene:
-    """Check shapes and that every feature is in front of the camera and in the image at
-    the goal (the desired image must show them all); raise ``ValueError`` naming the issue."""
-    pts = np.asarray(scene.points, dtype=float)
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise ValueError(f"scene points must have shape (N, 3), got {pts.shape}")
-    if pts.shape[0] < 2:
-        raise ValueError(f"scene needs at least 2 features, got {pts.shape[0]}")
-    if not np.isfinite(pts).all():
-        raise ValueError("scene points must be finite")
-    start = np.asarray(scene.start_pose, dtype=float)
-    if start.shape != (3,) or not np.isfinite(start).all():
-        raise ValueError(f"scene start_pose must be 3 finite numbers (x, y, h), got {scene.start_pose!r}")
-    jit = np.asarray(scene.start_jitter, dtype=float)
-    if jit.shape != (3,) or not np.isfinite(jit).all() or (jit < 0).any():
-        raise ValueError(f"scene start_jitter must be 3 non-negative numbers, got {scene.start_jitter!r}")
+    """Check that every feature is in front of the camera (``X* > min_depth``) and in the
+    image at the goal (the desired image must show them all); raise ``ValueError`` naming
+    the issue.  Types, shapes and ranges are checked by :class:`Scene` itself."""
+    pts = scene.points
     behind = pts[:, 0] <= min_depth
     if behind.any():
         raise ValueError(
-            f"features {np.flatnonzero(behind).tolist()} are behind the camera at the goal (X* <= {min_depth} m)"
+            f"features {np.flatnonzero(behind).tolist()} are behind the camera at the goal (X* <= min_depth = {min_depth} m)"
         )
     outside = ~_visible_from(pts, np.zeros(3), scene.camera, min_depth)
     if outside.any():
         raise ValueError(f"features {np.flatnonzero(outside).tolist()} are outside the image at the goal")
-    return replace(scene, points=pts, start_pose=start)
+    return scene
 
 
-def make_scene(scene: str | Scene, **overrides) -> Scene:
+def make_scene(scene: str | Scene, min_depth: float = 0.2, **overrides) -> Scene:
     """A named scene (see the module docstring) or a :class:`Scene` passed through, with
-    dataclass fields overridden by keyword (e.g. ``start_jitter=(0.2, 0.2, 0.1)``)."""
+    dataclass fields overridden by keyword (e.g. ``start_jitter=(0.2, 0.2, 0.1)``),
+    checked by :func:`validate_scene` with ``min_depth``."""
     if isinstance(scene, Scene):
         base = scene
     elif isinstance(scene, str):
@@ -166,5 +195,5 @@ def make_scene(scene: str | Scene, **overrides) -> Scene:
             raise ValueError("the 'random' scene is drawn per episode: ParkingConfig(scene='random') draws it")
         base = _fixed(scene)
     else:
-        raise ValueError(f"scene must be a name in {SCENE_NAMES} or a Scene, got {type(scene).__name__}")
-    return validate_scene(replace(base, **overrides) if overrides else base)
+        raise TypeError(f"scene must be a name in {SCENE_NAMES} or a Scene, got {type(scene).__name__}")
+    return validate_scene(replace(base, **overrides) if overrides else base, min_depth)

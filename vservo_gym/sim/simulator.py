@@ -16,11 +16,30 @@ from vservo_gym.sim import kernel as K
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.sim.kinematics import RobotLimits
 from vservo_gym.sim.noise import draw_key
-from vservo_gym.sim.scenes import PAPER_CAMERA, RandomSceneSpec, Scene, make_scene
+from vservo_gym.sim.scenes import MAX_FEATURES, PAPER_CAMERA, SCENE_NAMES, RandomSceneSpec, Scene, make_scene
+from vservo_gym.vision import checks
 
-__all__ = ["ParkingConfig", "ParkingSim", "wrap_angle", "FAILURE_NAMES"]
+__all__ = ["ParkingConfig", "ParkingSim", "wrap_angle", "as_actions", "FAILURE_NAMES"]
 
 FAILURE_NAMES = ("none", "features_lost", "collision")
+
+
+def as_actions(action, shape: tuple[int, ...], layout: str) -> np.ndarray:
+    """``action`` as a float64 array of exactly ``shape`` (a (2, B) stack would silently swap
+    v and w across envs); real numbers only: strings, bools, complex numbers and objects
+    raise ``TypeError`` instead of being cast (``'1'`` would become 1.0)."""
+    try:
+        a = np.asarray(action)
+    except ValueError:  # ragged nested lists
+        raise ValueError(f"action must have shape {shape}{layout}, got a ragged {type(action).__name__}") from None
+    if a.dtype.kind not in "iuf":
+        raise TypeError(f"action must be real numbers (v, w), got dtype {a.dtype} ({type(action).__name__})")
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}{layout}, got shape {a.shape}")
+    if a.dtype == np.longdouble:
+        with np.errstate(over="ignore"):  # beyond float64 it becomes inf: the kernel rejects it as not finite
+            return a.astype(np.float64)
+    return a.astype(np.float64, copy=False)
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
@@ -28,10 +47,53 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
+# Allowed ranges of the real-valued fields: name -> (low, high, low open, unit).
+_REAL = {
+    "noise_px": (0.0, 100.0, False, "pixels"),
+    "dropout": (0.0, 1.0, False, ""),
+    "dt": (0.0, 1.0, True, "seconds"),
+    "camera_offset": (-1.0, 1.0, False, "metres"),
+    "min_depth": (0.0, 10.0, True, "metres"),
+    "position_tol": (0.0, 10.0, True, "metres"),
+    "heading_tol": (0.0, float(np.pi), True, "radians"),
+    "min_distance": (0.0, 10.0, False, "metres"),
+    **{w: (0.0, 1e6, False, "") for w in ("heading_weight", "effort_weight", "visibility_weight", "success_bonus",
+                                            "failure_penalty")},
+}
+_INT = {"n_features": (2, MAX_FEATURES), "latency_steps": (0, 1), "lost_steps": (1, 1_000_000)}
+
+
 @dataclass(frozen=True)
 class ParkingConfig:
-    """Every parameter of the simulation, checked on construction (``ValueError`` names
-    the parameter and its allowed range).  See the env docstring for their meaning."""
+    """Every parameter of the simulation, checked on construction: ``TypeError`` for a
+    value of the wrong type, ``ValueError`` outside its range, both naming the parameter
+    and what it allows.  See the env docstring for their meaning.
+
+    ======================================================  ============================================
+    ``scene``                                               a name of ``SCENE_NAMES`` or a Scene
+    ``n_features``                                          int in [2, 64]
+    ``random_spec``, ``limits``                             a RandomSceneSpec, a RobotLimits
+    ``camera``                                              a CameraIntrinsics or None
+    ``noise_px``, ``desired_noise_px``                      [0, 100] px (``desired_noise_px`` also None)
+    ``dropout``                                             [0, 1]
+    ``latency_steps``                                       int, 0 or 1
+    ``dt``                                                  (0, 1] s
+    ``camera_offset``                                       [-1, 1] m
+    ``min_depth``                                           (0, 10] m, and below the random scene's
+                                                            ``x_range`` high end / the fixed scene's X*
+    ``position_tol``                                        (0, 10] m
+    ``heading_tol``                                         (0, pi] rad
+    ``terminate_on_success``                                bool (numpy bool too; not 0/1, not a string)
+    ``min_visible``                                         int in [0, number of features]
+    ``lost_steps``                                          int in [1, 1000000]
+    ``min_distance``                                        [0, 10] m
+    ``reward_mode``                                         ``"dense"`` or ``"sparse"``
+    ``*_weight``, ``success_bonus``, ``failure_penalty``    [0, 1e6]
+    ======================================================  ============================================
+
+    Reals are ints, floats or numpy scalars (not bools, strings or arrays), ints are ints
+    or numpy ints (not bools, not ``2.0``); they are stored as Python floats and ints.
+    """
 
     scene: str | Scene = "paper"
     n_features: int = 4
@@ -59,43 +121,36 @@ class ParkingConfig:
     failure_penalty: float = 10.0
 
     def __post_init__(self) -> None:
-        def need(ok: bool, name: str, rng: str) -> None:
-            if not ok:
-                raise ValueError(f"{name} must be {rng}, got {getattr(self, name)!r}")
-
-        finite = lambda name: np.isfinite(getattr(self, name))  # noqa: E731
-        need(finite("noise_px") and self.noise_px >= 0, "noise_px", ">= 0 (pixels)")
+        if not isinstance(self.scene, (str, Scene)):
+            raise TypeError(f"scene must be a name in {SCENE_NAMES} or a Scene, got {type(self.scene).__name__}")
+        for name, (low, high, low_open, unit) in _REAL.items():
+            checks.put(self, name, checks.real(getattr(self, name), name, low, high, low_open=low_open, unit=unit))
         if self.desired_noise_px is not None:
-            need(finite("desired_noise_px") and self.desired_noise_px >= 0, "desired_noise_px", ">= 0 (pixels) or None")
-        need(finite("dropout") and 0 <= self.dropout <= 1, "dropout", "in [0, 1]")
-        need(self.latency_steps in (0, 1), "latency_steps", "0 or 1")
-        need(finite("dt") and self.dt > 0, "dt", "> 0 (seconds)")
-        need(finite("camera_offset"), "camera_offset", "finite (metres)")
-        need(finite("min_depth") and self.min_depth > 0, "min_depth", "> 0 (metres)")
-        need(finite("position_tol") and self.position_tol > 0, "position_tol", "> 0 (metres)")
-        need(finite("heading_tol") and self.heading_tol > 0, "heading_tol", "> 0 (radians)")
-        need(self.min_visible >= 0, "min_visible", ">= 0")
-        need(self.lost_steps >= 1, "lost_steps", ">= 1")
-        need(finite("min_distance") and self.min_distance >= 0, "min_distance", ">= 0 (metres)")
-        need(self.reward_mode in ("dense", "sparse"), "reward_mode", "'dense' or 'sparse'")
-        need(self.n_features >= 2, "n_features", ">= 2")
-        for name in ("heading_weight", "effort_weight", "visibility_weight", "success_bonus", "failure_penalty"):
-            need(finite(name) and getattr(self, name) >= 0, name, ">= 0")
-        if not isinstance(self.limits, RobotLimits):
-            raise ValueError(f"limits must be a RobotLimits, got {type(self.limits).__name__}")
-        if self.camera is not None and not isinstance(self.camera, CameraIntrinsics):
-            raise ValueError(f"camera must be a CameraIntrinsics or None, got {type(self.camera).__name__}")
-        if not isinstance(self.random_spec, RandomSceneSpec):
-            raise ValueError(f"random_spec must be a RandomSceneSpec, got {type(self.random_spec).__name__}")
-        self.fixed_scene()  # raises on an unknown name or a bad scene
+            low, high, _, unit = _REAL["noise_px"]
+            checks.put(self, "desired_noise_px", checks.real(self.desired_noise_px, "desired_noise_px", low, high, unit=unit + ", or None"))
+        for name, (low, high) in _INT.items():
+            checks.put(self, name, checks.integer(getattr(self, name), name, low, high))
+        checks.put(self, "terminate_on_success", checks.boolean(self.terminate_on_success, "terminate_on_success"))
+        checks.put(self, "reward_mode", checks.choice(self.reward_mode, "reward_mode", ("dense", "sparse")))
+        checks.instance(self.limits, "limits", RobotLimits)
+        checks.instance(self.camera, "camera", CameraIntrinsics, none_ok=True)
+        checks.instance(self.random_spec, "random_spec", RandomSceneSpec)
+        scene = self.fixed_scene()  # raises on an unknown name or a bad scene
+        if self.scene == "random" and self.random_spec.x_range[1] <= self.min_depth:  # no draw could ever be seen
+            raise ValueError(f"min_depth must be below random_spec.x_range's high end {self.random_spec.x_range[1]} m, "
+                             f"got {self.min_depth!r}")
+        # more than the scene's features would count every frame as lost
+        n = self.n_features if scene is None else scene.n_features
+        checks.put(self, "min_visible", checks.integer(self.min_visible, "min_visible", 0, n, unit="features in view"))
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> "ParkingConfig":
         """Build from env keyword arguments; ``v_max``, ``w_max``, ``a_v_max``, ``a_w_max``
         go to :class:`RobotLimits`; unknown names raise ``TypeError`` listing the valid ones."""
         lim = {k: kwargs.pop(k) for k in ("v_max", "w_max", "a_v_max", "a_w_max") if k in kwargs}
-        if lim:
-            kwargs["limits"] = RobotLimits(**{**RobotLimits().__dict__, **lim})
+        if lim:  # on top of the limits passed, if any
+            base = kwargs.get("limits")
+            kwargs["limits"] = RobotLimits(**{**(base if isinstance(base, RobotLimits) else RobotLimits()).__dict__, **lim})
         valid = {f.name for f in fields(cls)}
         bad = set(kwargs) - valid
         if bad:
@@ -111,7 +166,7 @@ class ParkingConfig:
         """The scene with ``camera`` applied, or ``None`` for ``random`` (drawn per episode)."""
         if self.scene == "random":
             return None
-        return make_scene(self.scene, **({"camera": self.camera} if self.camera is not None else {}))
+        return make_scene(self.scene, self.min_depth, **({"camera": self.camera} if self.camera is not None else {}))
 
     @property
     def effective_camera(self) -> CameraIntrinsics:
@@ -168,6 +223,7 @@ class ParkingSim:
 
     @cfg.setter
     def cfg(self, config: ParkingConfig) -> None:
+        checks.instance(config, "config", ParkingConfig)
         if self._cfg is not None and (config.num_features != self.N or config.effective_camera != self.camera or (
                 (config.scene == "random") != (self._cfg.scene == "random"))):
             raise ValueError("a new cfg must keep the scene kind, the camera and the number of features")
@@ -280,13 +336,10 @@ class ParkingSim:
         :func:`vservo_gym.sim.kernel.step_one`: returns ``(reward, terminated, is_success,
         failure, n_visible, time, effort, position_error, heading_error)`` as Python
         scalars; the observation and ``pose`` arrays are in :attr:`last`, fresh."""
-        if type(action) is np.ndarray and action.shape == (2,):
-            v, w = action.tolist()
-        else:
-            a = np.asarray(action, dtype=np.float64)
-            if a.shape != (2,):  # exact: a (2, 1) or (1, 2) array is refused, not reinterpreted
-                raise ValueError(f"action must have shape (2,) = (v, w), got shape {a.shape}")
-            v, w = a.tolist()
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.char in "fd":
+            v, w = action.tolist()  # the fast path: float32/64 give Python floats (one numba signature)
+        else:  # exact: a (2, 1) or (1, 2) array is refused, not reinterpreted
+            v, w = as_actions(action, (2,), " = (v, w)").tolist()
         of, ob, oi = self._scalars or self._outputs()[:3]
         pose, feat, vis, des = np.empty((1, 5)), np.empty(self._obs_shape, np.float32), np.empty((1, self.N), np.int8), \
             np.empty(self._obs_shape, np.float32)
@@ -307,9 +360,7 @@ class ParkingSim:
         ``pose`` (B, 5: x, y, wrapped h, v, w) and the observation's ``features``,
         ``visible``, ``desired``.
         """
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (self.B, 2):  # exact: (2, B) would silently swap v and w across envs
-            raise ValueError(f"action must have shape ({self.B}, 2), one (v, w) row per env, got shape {action.shape}")
+        action = as_actions(action, (self.B, 2), ", one (v, w) row per env")
         out = self._outputs()
         code = K.step_batch(action, self.needs_reset, self.params, self.S, *out)
         if code == K.BAD_ACTION:

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vservo_gym.vision import checks
+
 __all__ = [
     "CameraIntrinsics",
     "rot_z",
@@ -48,6 +50,11 @@ class CameraIntrinsics:
     ``margin_px`` shrinks the usable image on each side: the paper's experiment
     (Sec. VI-B) counts a feature as lost when ``u > 750`` or ``u < 30`` on a 780 px wide
     image, i.e. ``margin_px = (30, 0)``.
+
+    Allowed (``TypeError`` for a wrong type, ``ValueError`` outside): ``fu``, ``fv`` real
+    in [1, 1e5] px; ``width``, ``height`` int in [1, 100000] px; ``u0`` in [0, width],
+    ``v0`` in [0, height]; ``margin_px`` two reals in [0, width/2) x [0, height/2).
+    Numbers are stored as Python floats and ints.
     """
 
     fu: float
@@ -59,19 +66,18 @@ class CameraIntrinsics:
     margin_px: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        for name in ("fu", "fv", "width", "height"):
-            val = getattr(self, name)
-            if not np.isfinite(val) or val <= 0:
-                raise ValueError(f"camera {name} must be finite and > 0, got {val!r}")
-        for name, upper in (("u0", self.width), ("v0", self.height)):
-            val = getattr(self, name)
-            if not (np.isfinite(val) and 0 <= val <= upper):
-                raise ValueError(f"camera {name} must lie in [0, {upper}], got {val!r}")
-        mu, mv = self.margin_px
-        if not (0 <= mu < self.width / 2 and 0 <= mv < self.height / 2):
+        for name in ("fu", "fv"):  # below 1 px the features blow up to inf (observation_space.contains still passes)
+            checks.put(self, name, checks.real(getattr(self, name), f"camera {name}", 1.0, 1e5, unit="pixels"))
+        for name in ("width", "height"):
+            checks.put(self, name, checks.integer(getattr(self, name), f"camera {name}", 1, 100_000, unit="pixels"))
+        checks.put(self, "u0", checks.real(self.u0, "camera u0", 0.0, self.width, unit="pixels"))
+        checks.put(self, "v0", checks.real(self.v0, "camera v0", 0.0, self.height, unit="pixels"))
+        mu, mv = checks.real_pair(self.margin_px, "camera margin_px", 0.0, max(self.width, self.height), "pixels", ordered=False)
+        if not (mu < self.width / 2 and mv < self.height / 2):
             raise ValueError(
                 f"camera margin_px must lie in [0, width/2) x [0, height/2), got {self.margin_px!r}"
             )
+        checks.put(self, "margin_px", (mu, mv))
 
     @property
     def A(self) -> np.ndarray:
