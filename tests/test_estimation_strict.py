@@ -119,7 +119,7 @@ def test_two_points_huge_coordinate_single_equals_batch(v):
 @pytest.mark.parametrize("alpha", [0, 0.0, 1, 1.0, 2, -0.1, 1e-20, math.nan, math.inf])
 def test_select_alpha_outside_its_range_is_refused(alpha):
     """Was: accepted, then StatisticsError from NormalDist().inv_cdf at the first estimate."""
-    with pytest.raises(ValueError, match=r"^select_alpha must be a float in \[1e-15, 1\), got "):
+    with pytest.raises(ValueError, match=r"^select_alpha must be (finite and )?in \[1e-15, 1\), got "):
         EstimatorOptions(select_alpha=alpha)
 
 
@@ -142,7 +142,7 @@ def test_select_alpha_edges_work():
 ], ids=lambda v: repr(v)[:12] if not isinstance(v, type) else v.__name__)
 def test_options_validate_every_field(name, value, exc):
     """Was: nothing validated."""
-    with pytest.raises(exc, match=rf"^{name} must be .*, got {re.escape(repr(value))}$"):
+    with pytest.raises(exc, match=rf"^{name} must be .*, got (\w+ )?{re.escape(repr(value)[:60])}"):
         EstimatorOptions(**{name: value})
 
 

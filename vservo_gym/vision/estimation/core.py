@@ -8,6 +8,8 @@ from statistics import NormalDist
 
 import numpy as np
 
+from vservo_gym.vision import checks
+
 
 STATUS_OK, STATUS_TWO_POINT, STATUS_DEGENERATE, STATUS_INSUFFICIENT = 0, 1, 2, 3
 STATUS_NAMES: tuple[str, ...] = ("ok", "two_point", "degenerate", "insufficient")
@@ -95,7 +97,7 @@ class EstimatorOptions:
     >>> EstimatorOptions(select_alpha=0.0)
     Traceback (most recent call last):
     ...
-    ValueError: select_alpha must be a float in [1e-15, 1), got 0.0
+    ValueError: select_alpha must be in [1e-15, 1), got 0.0
     """
 
     z_min: float = 0.01
@@ -115,50 +117,29 @@ class EstimatorOptions:
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in _INT_FIELDS:
-                v = _check_int(f.name, v, *_INT_FIELDS[f.name])
+                v = checks.integer(v, f.name, *_INT_FIELDS[f.name])
             elif f.name == "model_selection":
-                if not isinstance(v, (bool, np.bool_)):
-                    raise TypeError(f"model_selection must be a bool, got {v!r}")
-                v = bool(v)
+                v = checks.boolean(v, f.name)
             elif not (f.name == "noise_sigma" and v is None):
-                v = _check_real(f.name, v, *_REAL_FIELDS[f.name])
-            object.__setattr__(self, f.name, v)  # normalised (numpy scalars -> float/int/bool): one hash per value
+                low, high, low_open, high_open = _REAL_FIELDS[f.name]
+                v = checks.real(v, f.name, low, high, low_open=low_open, high_open=high_open)
+            checks.put(self, f.name, v)  # normalised (numpy scalars -> float/int/bool): one hash per value
 
 
 #: int fields: (lowest, highest)
 _INT_FIELDS = {"max_iter": (1, 300), "n_refs": (1, 64)}
-#: float fields: (low, high, low open, high open, the range in words)
+#: float fields: (low, high, low open, high open)
 _REAL_FIELDS = {
-    "z_min": (0.0, 1.0, True, False, "a float in (0, 1]"),
-    "tol_rank": (0.0, 1.0, False, False, "a float in [0, 1]"),
-    "tol_vert": (0.0, 1.0, False, False, "a float in [0, 1]"),
-    "noise_tol": (0.0, 1.0, False, False, "a float in [0, 1]"),
-    "doubt_dtheta": (0.0, math.pi, False, False, "a float in [0, pi]"),
-    "doubt_ratio": (0.0, 1.0, False, False, "a float in [0, 1]"),
-    "noise_sigma": (0.0, 1.0, True, True, "None or a float in (0, 1)"),
-    "select_alpha": (1e-15, 1.0, False, True, "a float in [1e-15, 1)"),
-    "min_spread": (0.0, math.inf, False, True, "a finite float >= 0"),
+    "z_min": (0.0, 1.0, True, False),
+    "tol_rank": (0.0, 1.0, False, False),
+    "tol_vert": (0.0, 1.0, False, False),
+    "noise_tol": (0.0, 1.0, False, False),
+    "doubt_dtheta": (0.0, math.pi, False, False),
+    "doubt_ratio": (0.0, 1.0, False, False),
+    "noise_sigma": (0.0, 1.0, True, True),  # or None
+    "select_alpha": (1e-15, 1.0, False, True),
+    "min_spread": (0.0, math.inf, False, False),
 }
-
-
-def _check_int(name, v, lo, hi) -> int:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
-        raise TypeError(f"{name} must be an int in [{lo}, {hi}], got {v!r}")
-    if not lo <= v <= hi:
-        raise ValueError(f"{name} must be an int in [{lo}, {hi}], got {v!r}")
-    return int(v)
-
-
-def _check_real(name, v, lo, hi, lo_open, hi_open, words) -> float:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be {words}, got {v!r}")
-    try:
-        x = float(v)
-    except OverflowError:  # an int beyond float64
-        x = math.inf
-    if not (math.isfinite(x) and (lo < x if lo_open else lo <= x) and (x < hi if hi_open else x <= hi)):
-        raise ValueError(f"{name} must be {words}, got {v!r}")
-    return x
 
 
 DEFAULT_OPTIONS = EstimatorOptions()
