@@ -99,17 +99,32 @@ def test_resume_continues_as_if_never_stopped(tmp_path, cfg):
     assert {p.name: p.read_bytes() for p in (out / "evaluations.npz", out / "progress.csv")} == before
 
 
-def test_a_worse_evaluation_after_resume_does_not_replace_the_best(tmp_path, cfg):
-    out = tmp_path / "run"
+def test_a_worse_evaluation_after_resume_does_not_replace_the_best(tmp_path, cfg, monkeypatch):
+    """The reported case: best -4.71 before the kill, -6.75 at the first evaluation after the
+    resume.  Scripted returns per step; the evaluation at 768 (after the last complete
+    checkpoint) is dropped with the steps that are trained again."""
+    script = {256: -5.0, 512: -4.71, 768: -1.0, 1024: -6.0}
+    after = {768: -6.75, 1024: -6.0}
+
+    def fake_evaluator(eval_env, n):
+        def evaluate(model):
+            r = (after if resumed else script)[model.num_timesteps]
+            return [r, r], [40, 40], [False, False]
+        return evaluate
+
+    monkeypatch.setattr(train, "_evaluator", fake_evaluator)
+    out, resumed = tmp_path / "run", False
     train.train(_args(cfg, out, 1024))
+    assert json.loads((out / "best" / "best_model.json").read_text())["eval_timestep"] == 768
+    (out / "checkpoints" / "checkpoint_1024.json").unlink()  # killed while saving at 1024
+    resumed = True
+    train.train(_args(cfg, out, 1024, resume=True))
     best = json.loads((out / "best" / "best_model.json").read_text())
-    model = train.train(_args(cfg, out, 1024 + 256, resume=True))
-    assert model.num_timesteps == 1280
-    after = json.loads((out / "best" / "best_model.json").read_text())
-    means = _evaluations(out)["results"].mean(axis=1)
-    if means[-1] <= best["best_mean_reward"]:
-        assert after == best  # the old rule (-inf after a resume) replaced it here
-    check_run(out, 1280, 256)
+    assert (best["best_mean_reward"], best["eval_timestep"]) == (-4.71, 512)
+    assert (out / "best" / "best_model.zip").read_bytes() == (out / "checkpoints" / "best_model_at_512.zip").read_bytes()
+    ev = _evaluations(out)
+    assert ev["timesteps"].tolist() == [256, 512, 768, 1024] and ev["results"][:, 0].tolist() == [-5.0, -4.71, -6.75, -6.0]
+    check_run(out, 1024, 256)
 
 
 def test_interrupted_checkpoint_is_skipped_and_the_run_rewound(tmp_path, cfg, capsys):
