@@ -37,6 +37,7 @@ from gymnasium import spaces
 import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.sim.kinematics import RobotLimits, limit_command
 from vservo_gym.sim import ParkingConfig
+from vservo_gym.vision import checks
 
 from vservo_gym.envs.benchmark import TEST_SEED, TRAIN_SEED as BENCH_TRAIN_SEED, VALIDATION_SEED
 
@@ -74,6 +75,17 @@ class ObsSpec:
     log_diff: float = 0.0  #: > 0: append sign(e) * log1p(|e| / log_diff) of e = features - desired
     motion: bool = False  #: append the 4 motion-estimate entries (:class:`MotionTracker`)
 
+    def __post_init__(self) -> None:  # a sidecar is user input: every field checked, stored canonical
+        checks.put(self, "n_features", checks.integer(self.n_features, "n_features", 2, 64))
+        for name in ("command", "motion"):
+            checks.put(self, name, checks.boolean(getattr(self, name), name))
+        checks.put(self, "v_max", checks.real(self.v_max, "v_max", 0, 10, low_open=True, unit="m/s"))
+        checks.put(self, "w_max", checks.real(self.w_max, "w_max", 0, 20, low_open=True, unit="rad/s"))
+        for name in ("a_v_max", "a_w_max"):
+            checks.put(self, name, checks.real(getattr(self, name), name, 0, 1000, low_open=True, inf_ok=True))
+        checks.put(self, "dt", checks.real(self.dt, "dt", 0, 1, low_open=True, unit="seconds"))
+        checks.put(self, "log_diff", checks.real(self.log_diff, "log_diff", 0, 10))
+
     @classmethod
     def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True, log_diff: float = 0.0,
                         motion: bool = False) -> "ObsSpec":
@@ -86,8 +98,9 @@ class ObsSpec:
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> "ObsSpec":
         """Spec of a training config block (keys ``env_kwargs``, ``command_obs``, ``obs_log_diff``, ``motion_obs``)."""
-        return cls.from_env_kwargs(config.get("env_kwargs"), bool(config.get("command_obs", True)),
-                                   float(config.get("obs_log_diff", 0.0)), bool(config.get("motion_obs", False)))
+        return cls.from_env_kwargs(config.get("env_kwargs"), checks.boolean(config.get("command_obs", True), "command_obs"),
+                                   checks.real(config.get("obs_log_diff", 0.0), "obs_log_diff", 0, 10),
+                                   checks.boolean(config.get("motion_obs", False), "motion_obs"))
 
     @property
     def dim(self) -> int:

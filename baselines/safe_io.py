@@ -18,6 +18,7 @@ import ast
 import hashlib
 import io
 import json
+import pickle
 import re
 import zipfile
 from pathlib import Path
@@ -196,7 +197,10 @@ def load_model(cls: type, path: str | Path, *, env: Any = None, observation_spac
                 space = gym.spaces.Box(*lim, shape=shape, dtype=np.float32)
             custom[key] = space
         elif key == "policy_class":
-            custom[key] = _policy_class(cls, entry, obs_space if obs_space is not None else custom.get("observation_space"))
+            try:
+                custom[key] = _policy_class(cls, entry, obs_space if obs_space is not None else custom.get("observation_space"))
+            except UnsafeFileError as exc:
+                raise UnsafeFileError(f"{path}: {exc}") from None
         elif key in ("clip_range", "learning_rate") and _constant(entry) is not None:
             custom[key] = _constant(entry)
         elif key in ("rollout_buffer_class", "replay_buffer_class", "action_noise"):
@@ -208,7 +212,8 @@ def load_model(cls: type, path: str | Path, *, env: Any = None, observation_spac
                                   "load with trust=True only if you trust the file")
     try:
         return cls.load(str(path), env=env, device=device, custom_objects=custom)
-    except (RuntimeError, KeyError, AssertionError, AttributeError, TypeError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (RuntimeError, KeyError, AssertionError, AttributeError, TypeError, ValueError, zipfile.BadZipFile, EOFError,
+            pickle.UnpicklingError) as exc:  # weights_only=True refuses a pickle in a .pth entry
         if isinstance(exc, UnsafeFileError):
             raise
         raise ValueError(f"{path} does not load as a {cls.__name__} model ({type(exc).__name__}: {str(exc)[:300]})") from None

@@ -123,8 +123,11 @@ def _read_sidecar(meta_path: Path) -> dict[str, Any]:
     missing = [k for k in ("algo", "obs_spec") if k not in meta]
     if missing:
         raise ValueError(f"{meta_path}: missing {missing}; an agent sidecar holds algo, env_id, env_kwargs, obs_spec")
-    if str(meta["algo"]).lower() not in _ALGOS:
+    if not isinstance(meta["algo"], str) or meta["algo"].lower() not in _ALGOS:
         raise ValueError(f"unknown algorithm {meta['algo']!r} in {meta_path}; known: {_ALGOS}")
+    for key, kind in (("env_id", str), ("env_kwargs", dict), ("policy_kwargs", dict), ("name", str)):
+        if key in meta and not isinstance(meta[key], kind):
+            raise ValueError(f"{meta_path}: {key} must be a {kind.__name__}, got {type(meta[key]).__name__}")
     return meta
 
 
@@ -147,7 +150,13 @@ def _obs_rms(meta: dict[str, Any], dim: int, meta_path: Path) -> dict[str, Any] 
         raise ValueError(f"{meta_path}: bad obs_rms ({type(exc).__name__}: {exc})") from None
     if mean.shape != (dim,) or var.shape != (dim,) or not (np.isfinite(mean).all() and np.isfinite(var).all() and (var >= 0).all()):
         raise ValueError(f"{meta_path}: obs_rms must hold {dim} finite means and variances >= 0 (the obs_spec's size)")
-    return rms
+    from vservo_gym.vision import checks
+
+    try:
+        return {"mean": mean, "var": var, "epsilon": checks.real(rms.get("epsilon", 1e-8), "obs_rms.epsilon", 0, 1, low_open=True),
+                "clip_obs": checks.real(rms.get("clip_obs", 10.0), "obs_rms.clip_obs", 0, 1e6, low_open=True)}
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{meta_path}: {exc}") from None
 
 
 def load(name: str = "ppo", path: str | Path | None = None, device: str = "cpu", trust: bool = False) -> Agent:
@@ -186,7 +195,10 @@ def load(name: str = "ppo", path: str | Path | None = None, device: str = "cpu",
 
     rebuild: dict[str, Any] = {}
     if isinstance(meta.get("policy_kwargs"), dict):
-        rebuild["policy_kwargs"] = policy_kwargs_from_json(meta["policy_kwargs"])
+        try:
+            rebuild["policy_kwargs"] = policy_kwargs_from_json(meta["policy_kwargs"])
+        except ValueError as exc:
+            raise ValueError(f"{meta_path}: {exc}") from None
     obs_space = gym.spaces.Box(-np.inf, np.inf, (spec.dim,), np.float32)
     act_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
     model = load_model(getattr(sb3, algo.upper()), zip_path, observation_space=obs_space, action_space=act_space,

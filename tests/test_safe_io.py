@@ -178,3 +178,50 @@ def test_vecnormalize_state_roundtrip_and_shape_check():
     state["obs_rms"]["mean"] = state["obs_rms"]["mean"][:-1]
     with pytest.raises(ValueError, match="obs_rms: shape"):
         safe_io.vecnormalize_from_state(vn.venv, state)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("dt", "x", "dt must be a real number"),
+    ("v_max", float("nan"), "v_max must be finite"),
+    ("command", "no", "command must be a bool"),
+    ("n_features", 4.0, "n_features must be an int"),
+])
+def test_sidecar_obs_spec_fields_are_checked(tmp_path, field, value, message):
+    z = _copy_agent("ppo", tmp_path)
+    meta = json.loads(z.with_suffix(".json").read_text())
+    meta["obs_spec"][field] = value
+    z.with_suffix(".json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=message):
+        zoo.load("ppo", z)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda m: m["obs_rms"].update(epsilon=-1.0), "obs_rms.epsilon must be in"),
+    (lambda m: m["obs_rms"].update(clip_obs=0), "obs_rms.clip_obs must be in"),
+    (lambda m: m["obs_rms"].update(clip_obs="x"), "obs_rms.clip_obs must be a real number"),
+    (lambda m: m.update(env_kwargs="scene=random"), "env_kwargs must be a dict"),
+    (lambda m: m.update(policy_kwargs={"activation_fn": "nn.Evil"}), "not a known activation"),
+])
+def test_sidecar_values_are_checked_naming_the_file(tmp_path, edit, message):
+    z = _copy_agent("ppo", tmp_path)
+    meta = json.loads(z.with_suffix(".json").read_text())
+    edit(meta)
+    z.with_suffix(".json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=message) as exc:
+        zoo.load("ppo", z)
+    assert str(z.with_suffix(".json")) in str(exc.value)
+
+
+@pytest.mark.filterwarnings("ignore:Detected pickle protocol")
+def test_pickle_in_a_weights_entry_is_refused_naming_the_file(tmp_path):
+    marker = tmp_path / "ran.txt"
+    src = _copy_agent("ppo", tmp_path)
+    bad = tmp_path / "bad" / "ppo.zip"
+    bad.parent.mkdir()
+    shutil.copy(src.with_suffix(".json"), bad.with_suffix(".json"))
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for name in zin.namelist():
+            zout.writestr(name, _payload(marker) if name == "policy.pth" else zin.read(name))
+    with pytest.raises(ValueError, match=str(bad)):
+        zoo.load("ppo", bad)
+    assert not marker.exists()

@@ -245,3 +245,15 @@ def test_checks_helpers():
     with pytest.raises(TypeError, match="got ndarray"):
         checks.real(np.zeros(10**5), "x")  # the message stays short
     assert len(str(pytest.raises(TypeError, checks.real, np.zeros(10**5), "x").value)) < 200
+
+
+@pytest.mark.parametrize("spec_kw", [dict(z_range=(1.0, 2.0)), dict(start_h=(1.0, 2.0))])
+def test_infeasible_random_scene_spec_is_refused_when_the_env_is_made(spec_kw):
+    """Was: accepted, then "no draw in 1000 tries" at the first reset."""
+    from vservo_gym.sim.scenes import RandomSceneSpec
+
+    with pytest.raises(ValueError, match="^random_spec: no draw in 1000 tries"):
+        gym.make("vservo/Parking-v0", scene="random", random_spec=RandomSceneSpec(**spec_kw))
+    with pytest.raises(ValueError, match="^random_spec: no draw"):
+        gym.make_vec("vservo/Parking-v0", num_envs=2, vectorization_mode="vector_entry_point", scene="random",
+                     random_spec=RandomSceneSpec(**spec_kw))

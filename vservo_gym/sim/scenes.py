@@ -176,11 +176,15 @@ def validate_scene(scene: Scene, min_depth: float = 0.2) -> Scene:
     behind = pts[:, 0] <= min_depth
     if behind.any():
         raise ValueError(
-            f"features {np.flatnonzero(behind).tolist()} are behind the camera at the goal (X* <= min_depth = {min_depth} m)"
+            f"scene points: features {np.flatnonzero(behind).tolist()} are behind the camera at the goal "
+            f"(X* <= min_depth = {min_depth} m); move them forward or lower min_depth"
         )
     outside = ~_visible_from(pts, np.zeros(3), scene.camera, min_depth)
     if outside.any():
-        raise ValueError(f"features {np.flatnonzero(outside).tolist()} are outside the image at the goal")
+        c = scene.camera
+        raise ValueError(f"scene points / camera: features {np.flatnonzero(outside).tolist()} are outside the image at the goal "
+                         f"(camera fu={c.fu:g}, fv={c.fv:g}, u0={c.u0:g}, v0={c.v0:g}, {c.width}x{c.height} px); "
+                         "the desired image must show every feature")
     return scene
 
 

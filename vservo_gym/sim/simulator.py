@@ -232,6 +232,22 @@ class ParkingSim:
         if self._fixed_scene is not None:
             self._block("pts", 3)[:] = self._fixed_scene.points
         self.params = K.pack_params(config, self.camera, self._fixed_scene, self._max_steps)
+        if config.scene == "random":
+            self._probe_random_scene()
+
+    def _probe_random_scene(self) -> None:
+        """Draw one scene with a fixed key, so that a ``RandomSceneSpec`` with no feasible
+        draw (all points in view at the goal and at the start) is refused when the env is
+        made, naming the spec, instead of at the first reset."""
+        key = (self._cfg.random_spec, self._cfg.min_depth, self._cfg.n_features)
+        if getattr(self, "_probed", None) == key:
+            return
+        S = np.zeros((1, self.S.shape[1]))
+        S[0, K.S0], S[0, K.S1] = 12345.0, 67890.0
+        if K.reset_batch(np.zeros(1, dtype=np.intp), self.params, S, *self._outputs(1)) == K.NO_SCENE:
+            raise ValueError(f"random_spec: no draw in {self._cfg.random_spec.max_tries} tries had all {self.N} points "
+                             f"visible at the goal and at the start with this camera; widen the ranges or the image ({self._cfg.random_spec})")
+        self._probed = key
 
     # ----------------------------------------------------------------- views
     def _block(self, name: str, width: int) -> np.ndarray:
@@ -292,9 +308,9 @@ class ParkingSim:
     # ----------------------------------------------------------------- reset / step
     _OUTPUTS = ("of", "ob", "oi", "pose", "features", "visible", "desired")
 
-    def _outputs(self) -> tuple[np.ndarray, ...]:
-        B, N = self.B, self.N
-        scalars = getattr(self, "_scalars", None) or (
+    def _outputs(self, B: int | None = None) -> tuple[np.ndarray, ...]:
+        B, N = (self.B if B is None else B), self.N
+        scalars = (getattr(self, "_scalars", None) if B == self.B else None) or (
             np.empty((len(K.OUT_F), B)), np.empty((len(K.OUT_B), B), dtype=bool), np.empty((len(K.OUT_I), B), dtype=np.int64))
         return (*scalars, np.empty((B, 5)),
                 np.empty((B, N, 2), dtype=np.float32), np.empty((B, N), dtype=np.int8),
