@@ -14,16 +14,29 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+def _usage() -> str:
+    lines = ["usage: vservo-gym [--version] <command> [options]", "", "commands:"]
+    lines += [f"  {name:<10} {doc}" for name, (_, doc) in COMMANDS.items()]
+    lines += ["", "vservo-gym <command> --help shows a command's options."]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help"):
-        print("usage: vservo-gym <command> [options]\n\ncommands:")
-        for name, (_, doc) in COMMANDS.items():
-            print(f"  {name:<10} {doc}")
+    if argv and argv[0] in ("-h", "--help"):
+        print(_usage())
         return 0
+    if argv and argv[0] in ("-V", "--version"):
+        from vservo_gym import __version__
+
+        print(f"vservo-gym {__version__}")
+        return 0
+    if not argv:  # a command is required: like argparse, usage on stderr and exit 2
+        print(_usage() + "\nvservo-gym: error: a command is required", file=sys.stderr)
+        return 2
     name = argv.pop(0)
     if name not in COMMANDS:
-        print(f"vservo-gym: unknown command {name!r}; choose from {sorted(COMMANDS)}", file=sys.stderr)
+        print(f"vservo-gym: error: unknown command {name!r}; choose from {sorted(COMMANDS)}", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
     return int(module.main(argv) or 0)

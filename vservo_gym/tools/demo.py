@@ -94,16 +94,17 @@ def build_parser() -> argparse.ArgumentParser:
         from vservo_gym.sim.scenes import SCENE_NAMES
     except ImportError:  # pragma: no cover
         SCENE_NAMES = None
-    p = argparse.ArgumentParser(prog="vservo-gym demo", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="vservo-gym demo", description="Roll out one policy in vservo/Parking-v0 and write what it saw: "
+                                "PNG frames of the camera image and the map (or an mp4 with --video), final.png and summary.json.")
     p.add_argument("--scene", default="paper", choices=SCENE_NAMES, help="scene name (default: paper)")
     p.add_argument("--policy", default="analytic", choices=POLICIES, help="policy (default: analytic)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=1000, help="maximum number of steps (default 1000)")
-    p.add_argument("--out", default=os.path.join("outputs", "demo"), help="output folder")
+    p.add_argument("--seed", type=int, default=0, help="episode seed, >= 0 (default: 0)")
+    p.add_argument("--steps", type=int, default=1000, help="maximum number of steps, 10 per second (default: 1000)")
+    p.add_argument("--out", default=os.path.join("outputs", "demo"), help="output folder (default: outputs/demo)")
     p.add_argument("--video", action="store_true", help="write an mp4 instead of PNG frames")
-    p.add_argument("--every", type=int, default=10, help="PNG frame every k-th step (default 10)")
+    p.add_argument("--every", type=int, default=10, help="PNG frame every k-th step (default: 10)")
     p.add_argument("--noise-px", type=float, default=None, help="pixel noise std (env default if unset)")
-    p.add_argument("--dropout", type=float, default=None, help="feature dropout probability")
+    p.add_argument("--dropout", type=float, default=None, help="per-feature, per-frame dropout probability (env default if unset)")
     return p
 
 
