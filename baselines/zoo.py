@@ -258,9 +258,10 @@ def evaluate(
     succ = [r["success"] for r in records]
     pos = [r["final_position_error"] for r in records]
     head = [float(np.rad2deg(abs(r["final_heading_error"]))) for r in records]
-    fail = ["timeout" if r["truncated"] and r["failure"] == "none" and not r["success"] else r["failure"] for r in records]
+    # failure kinds of the unsuccessful episodes only; an episode cut by the time limit is a "timeout"
+    fail = [("timeout" if r["failure"] == "none" else r["failure"]) for r in records if not r["success"]]
     lengths = [r["steps"] for r in records]
-    names, counts = np.unique(fail, return_counts=True)
+    names, counts = np.unique(np.asarray(fail, dtype=str), return_counts=True)
     return {
         "n_episodes": n_episodes,
         "seeds": [seed, seed + n_episodes - 1],
@@ -276,10 +277,10 @@ def evaluate(
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description="Evaluate an agent on held-out seeds of vservo/Parking-v0")
-    p.add_argument("name", nargs="?", default="ppo")
+    p = argparse.ArgumentParser(prog="python -m baselines.zoo", description="Evaluate an agent on held-out seeds of vservo/Parking-v0")
+    p.add_argument("name", nargs="?", default="ppo", help="a shipped agent (baselines/agents/<name>.zip; default: ppo)")
     p.add_argument("--path", default=None, help="a .zip (with its .json) instead of baselines/agents/<name>.zip")
-    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--episodes", type=int, default=200, help="episodes, one per seed (default: 200)")
     p.add_argument("--seed", type=int, default=TEST_SEED, help="seed of episode 0 (default: the benchmark's test seeds)")
     p.add_argument("--env-kwargs", default=None, help="JSON dict overriding the agent's env kwargs")
     p.add_argument("--trust", action="store_true", help="load with SB3's unpickling loader (only for files you trust)")
@@ -287,9 +288,19 @@ def main(argv: list[str] | None = None) -> None:
     import torch
 
     torch.set_num_threads(1)
-    agent = load(a.name, a.path, trust=a.trust)
-    res = evaluate(agent, a.episodes, a.seed, json.loads(a.env_kwargs) if a.env_kwargs else None)
-    print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list) or k == "seeds"}, indent=1))
+    if a.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {a.episodes}")
+    try:
+        env_kwargs = json.loads(a.env_kwargs) if a.env_kwargs else None
+        if env_kwargs is not None and not isinstance(env_kwargs, dict):
+            raise ValueError("--env-kwargs must be a JSON object")
+        agent = load(a.name, a.path, trust=a.trust)
+    except (FileNotFoundError, ValueError) as exc:
+        p.error(str(exc))
+    res = evaluate(agent, a.episodes, a.seed, env_kwargs)
+    summary = {"agent": agent.name, "path": str(_resolve(a.name, a.path)[0]), "algo": agent.algo}
+    summary.update({k: v for k, v in res.items() if not isinstance(v, list) or k == "seeds"})
+    print(json.dumps(summary, indent=1))
 
 
 if __name__ == "__main__":

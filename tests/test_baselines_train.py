@@ -247,3 +247,14 @@ def test_mirror_policy_is_equivariant_and_roundtrips(tmp_path):
     back = PPO.load(str(tmp_path / "m.zip"), device="cpu")
     assert isinstance(back.policy, MirrorPolicy)
     np.testing.assert_allclose(back.predict(o.numpy(), deterministic=True)[0], model.predict(o.numpy(), deterministic=True)[0], atol=1e-6)
+
+
+def test_zoo_evaluate_counts_timeouts_as_a_failure_kind_and_successes_as_none():
+    from baselines.zoo import evaluate
+
+    class Zero:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros((np.asarray(obs["features"]).shape[0], 2), np.float32), state
+
+    res = evaluate(Zero(), n_episodes=3, n_envs=3, env_kwargs={"scene": "random", "max_episode_steps": 5})
+    assert res["failures"] == {"timeout": 3} and res["success_rate"] == 0.0
