@@ -146,6 +146,11 @@ class ParkingEnv(gym.Env):
     ``s + i``, so that env ``i`` follows exactly the single env seeded ``s + i``.
 
     ## Version History
+    * v0 (0.4.0): stricter inputs, same dynamics and the same trajectories for every valid
+      input: every argument is checked for type, finiteness and range (a ``TypeError`` /
+      ``ValueError`` naming it); ``step`` before ``reset`` raises ``ResetNeeded``; ``reset``
+      checks ``seed`` and ``options``; a ``RandomSceneSpec`` with no feasible draw is refused
+      when the env is made.
     * v0 (0.2.0): one compiled kernel (:mod:`vservo_gym.sim.kernel`) steps the single and
       the vector env.  The noise bits were re-baselined once: episode keys now derive from a
       per-env stream key drawn at seeding (:mod:`vservo_gym.sim.noise`), the
