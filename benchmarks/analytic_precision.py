@@ -39,8 +39,8 @@ def main(argv: list[str] | None = None) -> dict:
     kw: dict = {"paper_plain": True} if a.plain else {}
     for s in a.set:
         k, v = s.split("=", 1)
-        kw[k] = {"true": True, "false": False, "none": None}.get(v.lower(), None) if v.lower() in (
-            "true", "false", "none") else float(v)
+        kw[k] = {"true": True, "false": False, "none": None}[v.lower()] if v.lower() in ("true", "false", "none") else (
+            int(v) if v.lstrip("+-").isdigit() else float(v))  # window fields are ints, gains floats
     t0 = time.perf_counter()
     env_kw = {} if a.desired_noise is None else {"desired_noise_px": a.desired_noise}
     r = run_precision_batch(n=a.n, seed=a.seed, noise_px=a.noise, scene=a.scene, steps=a.steps,

@@ -37,6 +37,7 @@ Example (the paper's scene; `README.md` has the full loop)::
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -45,6 +46,8 @@ from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_imag
     servo_errors
 from vservo_gym.policies.base import (BatchEstimate, _default_estimator, _ServoBase, refine_known_structure,  # noqa: F401
                                    select_point)
+from vservo_gym.policies._checks import _check_fields, _checked, _int, _real, _reals, _unknown
+from vservo_gym.vision.checks import boolean, instance
 
 __all__ = ["AnalyticPolicy", "AnalyticOptions"]
 
@@ -53,8 +56,7 @@ __all__ = ["AnalyticPolicy", "AnalyticOptions"]
 class AnalyticOptions:
     """Settings of :class:`AnalyticPolicy`'s mechanisms 1-10 (its class docstring); ``None``
     switches a mechanism off.  The defaults are the shipped policy; :meth:`paper` is the
-    paper's plain law with every addition off.  Checked on construction (``ValueError``
-    names the field).
+    paper's plain law with every addition off.
 
     :param error_from_motion: the error ``e`` from the motion estimate (1).
     :param structure_refine: refine with the known structure once the scale is known (2).
@@ -67,6 +69,13 @@ class AnalyticOptions:
     :param clock_cap: cap of the clock ``t`` of (49)/(52) (10).
     :param scale_min: ``sum (v dt)^2`` (m^2) before the online ``1/X_i*`` is used.
     :param depth_weight_min: weight ``sum |T/X*|^2`` before the averaged depth ratios are used.
+
+    Every field is checked on construction (``TypeError`` for a wrong type, ``ValueError`` out of range, naming
+    the field; numpy values are stored as float, int, bool, tuple): the five switches bools; the gains in (0, 1];
+    the windows ints in [1, 10000] frames; ``pos_hold``, ``dock_lateral`` None or in (0, 1] m; ``stop_heading``
+    None or in (0, pi] rad, ``dock_heading`` in (0, pi] rad; ``release_factor`` in (1, 1000], ``dock_restart``
+    None or in (1, 1000]; ``accel_limits`` None or two in (0, 1000] (m/s^2, rad/s^2); ``freeze_band`` None or in
+    (0, 1000]; ``clock_cap`` None or in (0, 1e6] s; ``scale_min`` (m^2), ``depth_weight_min`` in [0, 1000].
     """
 
     error_from_motion: bool = True
@@ -94,14 +103,7 @@ class AnalyticOptions:
     depth_weight_min: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("theta_gain", "t_gain", "rho_gain"):
-            if not 0 < getattr(self, name) <= 1:
-                raise ValueError(f"{name} must lie in (0, 1], got {getattr(self, name)}")
-        for name in ("hold_window", "stop_window", "release_window", "dock_window"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1 frame, got {getattr(self, name)}")
-        if not self.release_factor > 1:
-            raise ValueError(f"release_factor must be > 1, got {self.release_factor}")
+        _check_fields(self, _OPTION_CHECKS)
 
     @classmethod
     def paper(cls) -> "AnalyticOptions":
@@ -109,6 +111,17 @@ class AnalyticOptions:
         return cls(error_from_motion=False, structure_refine=False, latch_stop=False, hold_excitation=False,
                    theta_gain=1.0, t_gain=1.0, rho_gain=1.0, pos_hold=None, stop_heading=None, accel_limits=None,
                    freeze_band=None, dock_lateral=None, clock_cap=None)
+
+
+#: the check of each :class:`AnalyticOptions` field (its docstring); flags: ``(`` low end open, ``N`` None allowed
+_OPTION_CHECKS = {
+    **dict.fromkeys(("error_from_motion", "structure_refine", "latch_stop", "hold_excitation", "dock_lever"), boolean),
+    **dict.fromkeys(("theta_gain", "t_gain", "rho_gain"), _real(0.0, 1.0, "(")), "release_factor": _real(1.0, 1e3, "("),
+    **dict.fromkeys(("hold_window", "stop_window", "release_window", "dock_window"), _int(1, 10_000, "frames")),
+    "pos_hold": _real(0.0, 1.0, "(N", "m"), "dock_lateral": _real(0.0, 1.0, "(N", "m"), "dock_restart": _real(1.0, 1e3, "(N"),
+    "stop_heading": _real(0.0, math.pi, "(N", "rad"), "dock_heading": _real(0.0, math.pi, "(", "rad"), "freeze_band": _real(0.0, 1e3, "(N"),
+    "accel_limits": _reals(0.0, 1e3, (2, 2), "(N", "m/s^2, rad/s^2"), "clock_cap": _real(0.0, 1e6, "(N", "s"),
+    "scale_min": _real(0.0, 1e3, "", "m^2"), "depth_weight_min": _real(0.0, 1e3)}
 
 
 class AnalyticPolicy(_ServoBase):
@@ -237,11 +250,12 @@ class AnalyticPolicy(_ServoBase):
     Measured precision and the effect of each mechanism: ``docs/analytic_policy.md``.
 
     Args:
-        dt: control period (s); the clock ``t`` of (49)/(52) advances by ``dt`` per call.
+        dt: control period in (0, 1] s (the env's range); the clock ``t`` of (49)/(52) advances by ``dt`` per call.
         gains: fixed gains, or ``None`` to derive them per episode from ``sign(z_i)`` with the
-            magnitudes ``magnitudes`` (default (67)).
-        eps: stop threshold of Remark 3 on ``||(e0, e1, e2)||``.
-        v_max, w_max: symmetric action limits; or ``action_space`` (a Box with low/high).
+            magnitudes ``magnitudes`` (default (67)); :class:`Gains` or None.
+        eps: stop threshold of Remark 3 on ``||(e0, e1, e2)||``, in [0, 1] (0: never).
+        v_max, w_max: symmetric action limits, None (unbounded), inf or in (0, 10] m/s, (0, 20] rad/s;
+            or ``action_space`` (a ``(v, w)`` Box with ``low <= 0 <= high``, ``low < high``).
         estimator: ``f(m (B,N,2), m_star (B,N,2), visible (B,N), prev_theta (B,))`` returning
             an object with batched fields (or a list) like ``estimation.estimate_motion_batch``.
         options: the mechanisms 1-10 above, an :class:`AnalyticOptions` (default: the shipped
@@ -250,16 +264,22 @@ class AnalyticPolicy(_ServoBase):
         paper_plain: ``options = AnalyticOptions.paper()``, the paper's plain law.
         **overrides: fields of :class:`AnalyticOptions` replaced on ``options``
             (``AnalyticPolicy(pos_hold=None)``).
+        Each is checked (``TypeError``/``ValueError`` naming the argument or field).
     """
 
     def __init__(self, dt: float = 0.1, gains: Gains | None = None, eps: float = 0.01,
                  v_max: float | None = None, w_max: float | None = None, action_space: Any = None,
                  estimator: Callable[..., Any] | None = None, magnitudes: Gains | None = None,
                  options: "AnalyticOptions | None" = None, paper_plain: bool = False, **overrides: Any) -> None:
+        dt, v_max, w_max, action_space, gains, magnitudes, eps, estimator, paper_plain = _checked(
+            dt=dt, v_max=v_max, w_max=w_max, action_space=action_space, gains=gains, magnitudes=magnitudes, eps=eps,
+            estimator=estimator, paper_plain=paper_plain)
         super().__init__(dt, v_max, w_max, action_space)
+        instance(options, "options", AnalyticOptions, none_ok=True)
+        _unknown(list(overrides), [f.name for f in dataclasses.fields(AnalyticOptions)], "an AnalyticPolicy argument or AnalyticOptions field")
         opts = AnalyticOptions.paper() if paper_plain else (options or AnalyticOptions())
         opts = dataclasses.replace(opts, **overrides) if overrides else opts
-        self.options, self.gains, self.eps, self.paper_plain = opts, gains, float(eps), bool(paper_plain)
+        self.options, self.gains, self.eps, self.paper_plain = opts, gains, eps, paper_plain
         for f in dataclasses.fields(opts):  # the mechanisms read their settings as attributes
             setattr(self, f.name, getattr(opts, f.name))
         self.accel_limits = None if opts.accel_limits is None else np.asarray(opts.accel_limits, dtype=float).reshape(2)

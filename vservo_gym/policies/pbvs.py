@@ -11,13 +11,17 @@ Same ``predict`` signature and episode-start rules as
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from vservo_gym.vision.camera import normalize, points_in_camera
+from vservo_gym.vision.checks import real, real_array
 from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_image, servo_command, servo_errors
+from vservo_gym.policies._checks import _checked, _got, _real
 from vservo_gym.policies.base import BatchEstimate, _default_estimator, _ServoBase, select_point
+from vservo_gym.sim.scenes import COORD_MAX
 
 __all__ = ["OraclePolicy", "PolarPBVSPolicy", "polar_command"]
 
@@ -36,15 +40,27 @@ class OraclePolicy(_ServoBase):
             callable returning them (re-read at every episode start).
         pose_fn: returns ``(3,)`` or ``(B, 3)`` poses.  :meth:`from_env` detects the native
             vector env and reads ``env.unwrapped.sim.points`` / ``sim.pose`` live.
-        dt, gains, eps, v_max, w_max, action_space: as in :class:`AnalyticPolicy`.
+        dt, gains, eps, v_max, w_max, action_space: as in :class:`AnalyticPolicy` (checked alike).
     """
 
     def __init__(self, points_star: np.ndarray | Callable[[], np.ndarray], pose_fn: Callable[[], np.ndarray],
                  dt: float = 0.1, gains: Gains | None = None, eps: float = 0.01, v_max: float | None = None,
                  w_max: float | None = None, action_space: Any = None) -> None:
+        dt, v_max, w_max, action_space, gains, eps = _checked(dt=dt, v_max=v_max, w_max=w_max, action_space=action_space,
+                                                              gains=gains, eps=eps)
+        if not callable(pose_fn):
+            raise TypeError(f"pose_fn must be a callable returning the true pose(s), got {_got(pose_fn)}")
         super().__init__(dt, v_max, w_max, action_space)
-        self._points = points_star if callable(points_star) else (lambda P=np.asarray(points_star, float): P)
-        self.pose_fn, self.gains, self.eps = pose_fn, gains, float(eps)
+        if not callable(points_star):
+            try:
+                nd = 3 if np.ndim(points_star) == 3 else 2
+            except ValueError:  # ragged
+                nd = 2
+            P = real_array(points_star, "points_star", (None,) * (nd - 1) + (3,), -COORD_MAX, COORD_MAX, "metres")
+            self._points = lambda: P
+        else:
+            self._points = points_star
+        self.pose_fn, self.gains, self.eps = pose_fn, gains, eps
         self.points_star = np.asarray(self._points(), dtype=float)
 
     @property
@@ -113,17 +129,23 @@ class PolarPBVSPolicy(_ServoBase):
     ``w = k a + gamma cos(a) sin(a)/a (a + h_gain phi)``.  Within ``eps_pos`` of the goal it
     only turns to ``h = 0`` (``w = -k h``, zero once ``|h| < eps_h``): the bearing is noise there.
     On estimator failure the safe action is zero.
+
+    Checked on construction (``TypeError``/``ValueError`` naming the argument): ``gamma``,
+    ``k``, ``h_gain`` in (0, 100] (> 0: the Lyapunov conditions), ``depth_scale`` in (0, 1000] m,
+    ``eps_pos`` in [0, 10] m, ``eps_h`` in [0, pi] rad; the others as in :class:`AnalyticPolicy`.
     """
 
     def __init__(self, dt: float = 0.1, gamma: float = 0.3, k: float = 0.8, h_gain: float = 1.5,
                  depth_scale: float = 1.0, eps_pos: float = 0.02, eps_h: float = 0.005,
                  v_max: float | None = None, w_max: float | None = None, action_space: Any = None,
                  estimator: Callable[..., Any] | None = None) -> None:
+        dt, v_max, w_max, action_space, estimator = _checked(dt=dt, v_max=v_max, w_max=w_max, action_space=action_space,
+                                                             estimator=estimator)
         super().__init__(dt, v_max, w_max, action_space)
-        if not (gamma > 0 and k > 0 and h_gain > 0 and depth_scale > 0):
-            raise ValueError("gamma, k, h_gain and depth_scale must be > 0 (Lyapunov conditions)")
-        self.gamma, self.k, self.h_gain, self.depth_scale = gamma, k, h_gain, depth_scale
-        self.eps_pos, self.eps_h = eps_pos, eps_h
+        gain = _real(0.0, 100.0, "(")
+        self.gamma, self.k, self.h_gain = gain(gamma, "gamma"), gain(k, "k"), gain(h_gain, "h_gain")
+        self.depth_scale = real(depth_scale, "depth_scale", 0.0, 1e3, low_open=True, unit="m")
+        self.eps_pos, self.eps_h = real(eps_pos, "eps_pos", 0.0, 10.0, unit="m"), real(eps_h, "eps_h", 0.0, math.pi, unit="rad")
         self.estimator = estimator or _default_estimator
 
     def _alloc(self, B: int, N: int) -> None:

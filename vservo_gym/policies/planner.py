@@ -69,14 +69,29 @@ from numba import njit, prange
 
 from vservo_gym.policies.analytic import AnalyticPolicy
 from vservo_gym.policies.base import _ServoBase
-from vservo_gym.sim.kinematics import arc_step, clip_command
+from vservo_gym.policies._checks import _check_fields, _checked, _got, _int, _real, _reals
+from vservo_gym.sim.kinematics import RobotLimits, arc_step, clip_command
+from vservo_gym.vision.camera import CameraIntrinsics
+from vservo_gym.vision.checks import instance
 
 __all__ = ["PlannerOptions", "VisibilityPlanner", "PlannerOracle", "plan_batch", "image_box"]
 
 
 @dataclasses.dataclass(frozen=True)
 class PlannerOptions:
-    """Settings of the planner (module docstring, steps 2-4).  Times in s, lengths in m."""
+    """Settings of the planner (module docstring, steps 2-4).  Times in s, lengths in m.
+
+    Every field is checked on construction (``TypeError`` for a wrong type, ``ValueError`` out
+    of range, naming the field; stored as float, int, tuples of floats): ``horizon_s`` in
+    (0, 600]; ``step_s`` in [horizon_s / 10000, horizon_s] (at most 10000 rollout steps);
+    ``segments_s`` 1-8 durations in (0, horizon_s]; ``v_levels``, ``w_levels`` 1-21 fractions in
+    [-1, 1]; ``gamma``, ``k``, ``h_gain`` in (0, 100] (the tail law's conditions); the weights
+    and ``switch_cost`` in [0, 1e6] (the rollout's early exit needs every cost term >= 0);
+    ``need_visible`` an int in [0, 64]; ``lost_grace_s`` in [0, 600]; ``fov_shrink``,
+    ``band_rate`` in (0, 1]; ``collision_distance``, ``near_radius`` in [0, 10]; ``goal_radius``
+    in (0, 1] and ``band_max`` in [goal_radius, 1]; ``band_gain`` in [0, 100]; ``goal_heading``
+    in (0, pi] rad; ``depth_prior`` in (0, 1000] m; ``prior_weight`` in (0, 1000] m^2.
+    """
 
     horizon_s: float = 12.0
     segments_s: tuple[float, ...] = (1.0, 3.0)  #: durations of the constant first segment
@@ -106,16 +121,14 @@ class PlannerOptions:
     prior_weight: float = 0.02  #: weight of the prior, in m^2 of commanded motion
 
     def __post_init__(self) -> None:
-        for name in ("horizon_s", "step_s", "gamma", "k", "depth_prior"):
-            val = getattr(self, name)
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-                raise ValueError(f"PlannerOptions.{name} must be a finite number > 0, got {val!r}")
-        if not self.segments_s or not all(isinstance(d, (int, float)) and 0 < d <= self.horizon_s for d in self.segments_s):
-            raise ValueError(f"PlannerOptions.segments_s must be durations in (0, horizon_s = {self.horizon_s}], got {self.segments_s!r}")
-        if not 0 < self.fov_shrink <= 1:
-            raise ValueError(f"PlannerOptions.fov_shrink must lie in (0, 1], got {self.fov_shrink!r}")
-        if not self.v_levels or not self.w_levels or any(abs(x) > 1 for x in self.v_levels + self.w_levels):
-            raise ValueError("PlannerOptions.v_levels and w_levels must be non-empty, in [-1, 1] (fractions of the limits)")
+        _check_fields(self, _OPTION_CHECKS)
+        if not self.horizon_s / 10_000 <= self.step_s <= self.horizon_s:
+            raise ValueError(f"step_s must be in [horizon_s / 10000, horizon_s] = [{self.horizon_s / 10_000:g}, {self.horizon_s:g}] s, "
+                             f"got {self.step_s!r}")
+        if max(self.segments_s) > self.horizon_s:
+            raise ValueError(f"segments_s must be durations in (0, horizon_s = {self.horizon_s:g}] s, got {self.segments_s!r}")
+        if self.band_max < self.goal_radius:
+            raise ValueError(f"band_max must be in [goal_radius, 1] = [{self.goal_radius:g}, 1] m, got {self.band_max!r}")
 
     def pack(self) -> np.ndarray:
         """The scalar settings as the kernel's float64 vector."""
@@ -127,6 +140,20 @@ class PlannerOptions:
     def grid(self) -> np.ndarray:
         """``(K, 3)`` first segments: commands as fractions of ``(v_max, w_max)`` and durations (s)."""
         return np.array([(v, w, d) for d in self.segments_s for v in self.v_levels for w in self.w_levels], dtype=np.float64)
+
+
+#: the check of each :class:`PlannerOptions` field (its docstring); flags: ``(`` low end open
+_OPTION_CHECKS = {
+    "horizon_s": _real(0.0, 600.0, "(", "s"), "segments_s": _reals(0.0, 600.0, (1, 8), "(", "s"), "step_s": _real(0.0, 10.0, "(", "s"),
+    **dict.fromkeys(("v_levels", "w_levels"), _reals(-1.0, 1.0, (1, 21), "", "fractions of the limits")),
+    **dict.fromkeys(("gamma", "k", "h_gain"), _real(0.0, 100.0, "(")),
+    **dict.fromkeys(("heading_weight", "final_weight", "visibility_weight", "lost_weight", "collision_weight", "switch_cost"),
+                    _real(0.0, 1e6)),
+    "need_visible": _int(0, 64, "points"), "lost_grace_s": _real(0.0, 600.0, "", "s"), "fov_shrink": _real(0.0, 1.0, "("),
+    "collision_distance": _real(0.0, 10.0, "", "m"), "goal_radius": _real(0.0, 1.0, "(", "m"), "near_radius": _real(0.0, 10.0, "", "m"),
+    "band_gain": _real(0.0, 100.0), "band_rate": _real(0.0, 1.0, "("), "band_max": _real(0.0, 1.0, "(", "m"),
+    "goal_heading": _real(0.0, math.pi, "(", "rad"), "depth_prior": _real(0.0, 1e3, "(", "m"), "prior_weight": _real(0.0, 1e3, "(", "m^2"),
+}
 
 
 def image_box(camera: Any, shrink: float = 1.0) -> np.ndarray:
@@ -286,10 +313,13 @@ class _PlannerMixin:
 
     def _setup_planner(self, camera: Any, min_depth: float, limits: Any, options: PlannerOptions | None) -> None:
         if camera is None:
-            raise ValueError("the planner needs the camera (CameraIntrinsics) to predict visibility; use from_env(env)")
-        self.planner_options = options or PlannerOptions()
-        self.camera, self.min_depth = camera, float(min_depth)
-        cams = camera if isinstance(camera, (list, tuple)) else [camera]  # one camera, or one per env
+            raise ValueError("camera must be given (a CameraIntrinsics, or one per env) to predict visibility; use from_env(env)")
+        cams = list(camera) if isinstance(camera, (list, tuple)) else [camera]  # one camera, or one per env
+        if not cams or not all(isinstance(c, CameraIntrinsics) for c in cams):
+            raise TypeError(f"camera must be a CameraIntrinsics or a non-empty list of them (one per env), got {_got(camera)}")
+        self.planner_options = instance(options, "options", PlannerOptions, none_ok=True) or PlannerOptions()
+        limits = instance(limits, "limits", RobotLimits, none_ok=True) or RobotLimits()
+        self.camera, self.min_depth = camera, _real(0.0, 10.0, "(", "metres")(min_depth, "min_depth")
         self.box = np.array([image_box(c, self.planner_options.fov_shrink) for c in cams])
         lim = limits
         self.lim = np.array([min(lim.v_max, self.high[0]), min(lim.w_max, self.high[1]), lim.a_v_max, lim.a_w_max], float)
@@ -329,9 +359,9 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
     :param dt: control period (s).
     :param camera: the camera's :class:`~vservo_gym.vision.camera.CameraIntrinsics` (the usable
         image, for the predicted visibility), or a list of one per env.
-    :param min_depth: a point nearer than this along the optical axis is not seen (m).
-    :param limits: the robot's :class:`~vservo_gym.sim.kinematics.RobotLimits` (what the rollouts apply).
-    :param options: :class:`PlannerOptions`.
+    :param min_depth: a point nearer than this along the optical axis is not seen, in (0, 10] m.
+    :param limits: the robot's :class:`~vservo_gym.sim.kinematics.RobotLimits` (what the rollouts apply), or None (defaults).
+    :param options: :class:`PlannerOptions` or None (defaults).  All checked (``TypeError``/``ValueError`` naming the argument).
     :param action_space, v_max, w_max: the action box, as in :class:`AnalyticPolicy`.
     :param analytic: fields of :class:`~vservo_gym.policies.AnalyticOptions` for the estimate's
         filters (mechanisms 2-4).
@@ -340,10 +370,8 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
     def __init__(self, dt: float = 0.1, camera: Any = None, min_depth: float = 0.2, limits: Any = None,
                  options: PlannerOptions | None = None, action_space: Any = None, v_max: float | None = None,
                  w_max: float | None = None, **analytic: Any) -> None:
-        from vservo_gym.sim.kinematics import RobotLimits
-
         super().__init__(dt=dt, action_space=action_space, v_max=v_max, w_max=w_max, **analytic)
-        self._setup_planner(camera, min_depth, limits or RobotLimits(), options)
+        self._setup_planner(camera, min_depth, limits, options)
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> "VisibilityPlanner":
@@ -416,11 +444,12 @@ class PlannerOracle(_PlannerMixin, _ServoBase):
     def __init__(self, points_fn: Callable[[], np.ndarray], pose_fn: Callable[[], np.ndarray], dt: float = 0.1,
                  camera: Any = None, min_depth: float = 0.2, limits: Any = None, options: PlannerOptions | None = None,
                  action_space: Any = None, v_max: float | None = None, w_max: float | None = None) -> None:
-        from vservo_gym.sim.kinematics import RobotLimits
-
-        super().__init__(dt, v_max, w_max, action_space)
+        for name, fn in (("points_fn", points_fn), ("pose_fn", pose_fn)):
+            if not callable(fn):
+                raise TypeError(f"{name} must be a callable returning the true state, got {_got(fn)}")
+        super().__init__(*_checked(dt=dt, v_max=v_max, w_max=w_max, action_space=action_space))
         self.points_fn, self.pose_fn = points_fn, pose_fn
-        self._setup_planner(camera, min_depth, limits or RobotLimits(), options)
+        self._setup_planner(camera, min_depth, limits, options)
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> "PlannerOracle":

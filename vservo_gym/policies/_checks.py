@@ -1,0 +1,110 @@
+"""The checks of the policies' settings, shared by every policy and options class.
+
+Each check is ``check(value, name) -> canonical value`` and raises ``TypeError`` /
+``ValueError`` starting with ``name``, in the wording of :mod:`vservo_gym.vision.checks`.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from vservo_gym.control import Gains
+from vservo_gym.vision.checks import boolean, instance, integer, interval, put, real
+
+Check = Callable[[Any, str], Any]  #: ``check(value, name)``: the canonical value, or TypeError / ValueError naming ``name``
+
+
+def _got(value: Any) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 80 else text[:77] + '...'}"
+
+
+def _real(low: float, high: float, flags: str = "", unit: str = "") -> Check:
+    """A check of a real number in ``[low, high]`` (a float); ``flags``: ``(`` the low end
+    open, ``N`` None allowed, ``i`` inf allowed."""
+    def check(value: Any, name: str) -> float | None:
+        if value is None and "N" in flags:
+            return None
+        try:
+            return real(value, name, low, high, low_open="(" in flags, unit=unit, inf_ok="i" in flags)
+        except (TypeError, ValueError) as err:
+            if "N" not in flags:
+                raise
+            raise type(err)(str(err).replace(" must be ", " must be None or ", 1)) from None
+    return check
+
+
+def _int(low: int, high: int, unit: str = "") -> Check:
+    """A check of an int in ``[low, high]``."""
+    return lambda value, name: integer(value, name, low, high, unit)
+
+
+def _reals(low: float, high: float, sizes: tuple[int, int], flags: str = "", unit: str = "") -> Check:
+    """A check of a tuple, list or 1-d array of ``sizes[0]`` to ``sizes[1]`` real numbers in
+    ``[low, high]`` (each as :func:`_real`; ``flags`` as there), stored as a tuple of floats."""
+    n = f"{sizes[0]}" if sizes[0] == sizes[1] else f"{sizes[0]} to {sizes[1]}"
+    what = f"{'None or ' if 'N' in flags else ''}a sequence of {n} reals {interval(low, high, '(' in flags)}{f' ({unit})' if unit else ''}"
+    each = _real(low, high, flags.replace("N", ""), unit)
+
+    def check(value: Any, name: str) -> tuple[float, ...] | None:
+        if value is None and "N" in flags:
+            return None
+        if isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype.kind in "iuf":
+            value = tuple(value.tolist())
+        if not isinstance(value, (tuple, list)):
+            raise TypeError(f"{name} must be {what}, got {_got(value)}")
+        if not sizes[0] <= len(value) <= sizes[1]:
+            raise ValueError(f"{name} must be {what}, got {_got(value)} ({len(value)} entries)")
+        try:
+            return tuple(each(x, name) for x in value)
+        except (TypeError, ValueError) as err:
+            raise type(err)(f"{name} must be {what}, got {_got(value)}") from None
+    return check
+
+
+def _callable(value: Any, name: str) -> Any:
+    """``value`` if it is callable (or None)."""
+    if value is None or callable(value):
+        return value
+    raise TypeError(f"{name} must be a callable or None, got {_got(value)}")
+
+
+def _box(space: Any, name: str) -> Any:
+    """``space`` (None, or a Box with ``low``/``high`` of shape ``(2,)`` and ``low <= 0 <= high``, ``low < high``)."""
+    if space is None:
+        return None
+    try:
+        low, high = np.asarray(space.low, dtype=float), np.asarray(space.high, dtype=float)
+    except (AttributeError, TypeError, ValueError):
+        raise TypeError(f"{name} must be None or a Box with low and high, got {_got(space)}") from None
+    if low.shape != (2,) or high.shape != (2,) or not ((low <= 0) & (0 <= high) & (low < high)).all():
+        raise ValueError(f"{name} must be a (v, w) Box of shape (2,) with low <= 0 <= high and low < high, "
+                         f"got low {low.tolist()} and high {high.tolist()}")
+    return space
+
+
+#: the checks of the policies' shared arguments: dt and the limits as the env's (ParkingConfig, RobotLimits)
+_ARGS: dict[str, Check] = {"dt": _real(0.0, 1.0, "(", "seconds"), "v_max": _real(0.0, 10.0, "(Ni", "m/s"),
+                           "w_max": _real(0.0, 20.0, "(Ni", "rad/s"), "action_space": _box, "eps": _real(0.0, 1.0),
+                           "gains": lambda v, n: instance(v, n, Gains, none_ok=True), "estimator": _callable,
+                           "magnitudes": lambda v, n: instance(v, n, Gains, none_ok=True), "paper_plain": boolean}
+
+
+def _checked(**args: Any) -> list[Any]:
+    """The arguments of a policy (names of ``_ARGS``), checked, in their canonical types, in order."""
+    return [_ARGS[name](value, name) for name, value in args.items()]
+
+
+def _check_fields(obj: Any, table: Mapping[str, Check]) -> None:
+    """Check every field of the frozen dataclass ``obj`` with ``table[name]`` and store the canonical value."""
+    for f in dataclasses.fields(obj):
+        put(obj, f.name, table[f.name](getattr(obj, f.name), f.name))
+
+
+def _unknown(names: Sequence[str], known: Sequence[str], what: str) -> None:
+    """TypeError naming the first of ``names`` not in ``known``."""
+    bad = [n for n in names if n not in known]
+    if bad:
+        raise TypeError(f"{bad[0]} is not {what}; valid: {', '.join(sorted(known))}")
