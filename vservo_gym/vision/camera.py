@@ -70,8 +70,8 @@ class CameraIntrinsics:
             checks.put(self, name, checks.real(getattr(self, name), f"camera {name}", 1.0, 1e5, unit="pixels"))
         for name in ("width", "height"):
             checks.put(self, name, checks.integer(getattr(self, name), f"camera {name}", 1, 100_000, unit="pixels"))
-        checks.put(self, "u0", checks.real(self.u0, "camera u0", 0.0, self.width, unit="pixels"))
-        checks.put(self, "v0", checks.real(self.v0, "camera v0", 0.0, self.height, unit="pixels"))
+        checks.put(self, "u0", checks.real(self.u0, "camera u0", 0.0, self.width, unit="pixels, from 0 to the width"))
+        checks.put(self, "v0", checks.real(self.v0, "camera v0", 0.0, self.height, unit="pixels, from 0 to the height"))
         mu, mv = checks.real_pair(self.margin_px, "camera margin_px", 0.0, max(self.width, self.height), "pixels", ordered=False)
         if not (mu < self.width / 2 and mv < self.height / 2):
             raise ValueError(
