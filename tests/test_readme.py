@@ -46,3 +46,29 @@ def test_quick_start_snippet_runs(capsys):
     exec(compile(snippet, "README quick start", "exec"), {})
     success, pos_err, head_err = capsys.readouterr().out.split()
     assert success == "True" and float(pos_err) <= 0.05
+
+
+def test_parameter_table_lists_every_config_field_with_its_default():
+    import dataclasses
+    import re
+
+    from vservo_gym.sim import ParkingConfig
+    from vservo_gym.sim.kinematics import RobotLimits
+
+    rows = {}
+    for line in (ROOT / "README.md").read_text().splitlines():
+        m = re.match(r"\| (`[^|]+`) \| ([^|]+) \|", line)
+        if m:
+            names = re.findall(r"`([a-z_]+)`", m.group(1))
+            values = re.findall(r"`([^`]+)`", m.group(2))
+            rows.update({n: values[i] if i < len(values) else None for i, n in enumerate(names)})
+    cfg, lim = ParkingConfig(), RobotLimits()
+    defaults = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if f.name != "limits"}
+    defaults.update({f.name: getattr(lim, f.name) for f in dataclasses.fields(lim)})
+    for name, value in defaults.items():
+        assert name in rows, f"README parameter table lacks {name}"
+        shown = rows[name]
+        if isinstance(value, float):
+            assert abs(float(shown) - value) <= 1e-3 * max(1.0, abs(value)), (name, shown, value)
+        elif isinstance(value, (bool, int, str)) or value is None:
+            assert shown in (repr(value), f'"{value}"', str(value)), (name, shown, value)
