@@ -1,6 +1,7 @@
-"""RL baselines for vservo-gym (Stable-Baselines3): env adapters (:mod:`baselines.common`),
-training (:mod:`baselines.train`) and the agent loader (:mod:`baselines.zoo`).
+"""RL baselines for vservo-gym (Stable-Baselines3): training envs (:mod:`baselines.common`),
+training (:mod:`baselines.train`), comparison and reports.  The reusable pieces (observation,
+SB3 adapter, agent loader, shipped agents) are in the installed package, :mod:`vservo_gym.rl`.
 
-``from baselines.zoo import load; agent = load("ppo")`` gives a policy on raw observations.
+``from vservo_gym.rl.zoo import load; agent = load("ppo")`` gives a policy on raw observations.
 """
 __all__ = ["common", "zoo", "train"]

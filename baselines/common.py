@@ -1,47 +1,37 @@
-"""Shared pieces of the RL baselines: observation flattening, action scaling, the SB3
-``VecEnv`` adapter over the native vector env, domain randomization and env factories.
+"""Training pieces of the RL baselines: domain randomization, the training-only reward
+shaping, the env factories of a training config (:func:`make_train_env`, :func:`make_eval_env`)
+and the seeds.
 
-What the agent sees (nothing privileged: exactly what :class:`vservo_gym.policies.AnalyticPolicy`
-gets, plus the robot's own last command):
-
-====================  =======  ==============================================================
-block                 size     meaning
-====================  =======  ==============================================================
-features              2N       current normalized image coordinates (0 where not visible)
-visible               N        1 where measured this frame
-desired               2N       the desired image
-features - desired    2N       masked by ``visible`` (0 where not visible)
-log-scaled error      2N       optional (``obs_log_diff: s``): sign(e) log(1 + |e| / s), e the row above
-command (optional)    2        the last command ``(v / v_max, w / w_max)`` as the robot applied
-                               it: the agent's own action passed through the known speed and
-                               acceleration limits (:func:`vservo_gym.sim.kinematics.limit_command`)
-motion (optional)     4        ``motion_obs: true``: the paper's motion estimate computed from the
-                               rows above (:class:`MotionTracker`): heading ``h = -theta``, the
-                               direction ``c / |c|`` of the camera's position in ``F*`` (scale-free;
-                               :func:`~vservo_gym.vision.estimation.pose_from_motion`) and 1 where
-                               the estimate is fresh (0: held from the last good frame)
-====================  =======  ==============================================================
+The reusable pieces moved to the installed package :mod:`vservo_gym.rl` and are re-exported
+here for old imports: :class:`ObsSpec`, :class:`CommandTracker`, :class:`ParkingRLWrapper`
+(:mod:`vservo_gym.rl.obs`, which documents the agents' observation), :class:`MotionTracker`
+(:mod:`vservo_gym.rl.motion`) and :class:`MirrorPolicy` (:mod:`vservo_gym.rl.sb3`).
+:class:`SB3VecEnv` here is :class:`vservo_gym.rl.sb3.SB3VecEnv` plus ``reward_shaping``.
 
 Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
 """
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 import vservo_gym  # noqa: F401  (registers the envs)
-from vservo_gym.sim.kinematics import RobotLimits, limit_command
-from vservo_gym.sim import ParkingConfig
-from vservo_gym.vision import checks
-
 from vservo_gym.envs.benchmark import TEST_SEED, TRAIN_SEED as BENCH_TRAIN_SEED, VALIDATION_SEED
+from vservo_gym.rl.motion import MotionTracker
+from vservo_gym.rl.obs import CommandTracker, ObsSpec, ParkingRLWrapper
+from vservo_gym.sim import ParkingConfig
 
-from .motion import MotionTracker
+try:  # the SB3 pieces need the rl extra; the rest of this module does not
+    from vservo_gym.rl import sb3 as _sb3
+    from vservo_gym.rl.sb3 import MirrorPolicy
+
+    _AdapterBase = _sb3.SB3VecEnv
+except ImportError:  # pragma: no cover
+    _sb3 = None
+    MirrorPolicy = _AdapterBase = object  # type: ignore[assignment,misc]
 
 __all__ = [
     "ObsSpec",
@@ -49,7 +39,11 @@ __all__ = [
     "MotionTracker",
     "ParkingRLWrapper",
     "DomainRandomization",
+    "MirrorPolicy",
     "SB3VecEnv",
+    "parking_potential",
+    "single_env_fn",
+    "make_vec_env",
     "make_train_env",
     "make_eval_env",
     "TRAIN_SEED",
@@ -59,150 +53,6 @@ __all__ = [
 
 TRAIN_SEED = BENCH_TRAIN_SEED  #: training envs are seeded ``seed + i``
 EVAL_SEED = VALIDATION_SEED  #: validation during training (checkpoint selection); reports use TEST_SEED
-
-
-@dataclass(frozen=True)
-class ObsSpec:
-    """How a raw dict observation becomes the agent's 1-D vector (JSON-serializable)."""
-
-    n_features: int
-    command: bool = True
-    v_max: float = 1.0
-    w_max: float = 1.0
-    a_v_max: float = 0.5
-    a_w_max: float = float(np.deg2rad(100.0))
-    dt: float = 0.1
-    log_diff: float = 0.0  #: > 0: append sign(e) * log1p(|e| / log_diff) of e = features - desired
-    motion: bool = False  #: append the 4 motion-estimate entries (:class:`MotionTracker`)
-
-    def __post_init__(self) -> None:  # a sidecar is user input: every field checked, stored canonical
-        checks.put(self, "n_features", checks.integer(self.n_features, "n_features", 2, 64))
-        for name in ("command", "motion"):
-            checks.put(self, name, checks.boolean(getattr(self, name), name))
-        checks.put(self, "v_max", checks.real(self.v_max, "v_max", 0, 10, low_open=True, unit="m/s"))
-        checks.put(self, "w_max", checks.real(self.w_max, "w_max", 0, 20, low_open=True, unit="rad/s"))
-        for name in ("a_v_max", "a_w_max"):
-            checks.put(self, name, checks.real(getattr(self, name), name, 0, 1000, low_open=True, inf_ok=True))
-        checks.put(self, "dt", checks.real(self.dt, "dt", 0, 1, low_open=True, unit="seconds"))
-        checks.put(self, "log_diff", checks.real(self.log_diff, "log_diff", 0, 10))
-
-    @classmethod
-    def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True, log_diff: float = 0.0,
-                        motion: bool = False) -> "ObsSpec":
-        """Spec for ``gym.make("vservo/Parking-v0", **env_kwargs)`` (limits and dt from its config)."""
-        kw = {k: v for k, v in dict(env_kwargs or {}).items() if k not in ("max_episode_steps", "render_mode")}
-        cfg = ParkingConfig.from_kwargs(**kw)
-        lim = cfg.limits
-        return cls(cfg.num_features, command, lim.v_max, lim.w_max, lim.a_v_max, lim.a_w_max, cfg.dt, float(log_diff), bool(motion))
-
-    @classmethod
-    def from_config(cls, config: dict[str, Any]) -> "ObsSpec":
-        """Spec of a training config block (keys ``env_kwargs``, ``command_obs``, ``obs_log_diff``, ``motion_obs``)."""
-        return cls.from_env_kwargs(config.get("env_kwargs"), checks.boolean(config.get("command_obs", True), "command_obs"),
-                                   checks.real(config.get("obs_log_diff", 0.0), "obs_log_diff", 0, 10),
-                                   checks.boolean(config.get("motion_obs", False), "motion_obs"))
-
-    @property
-    def dim(self) -> int:
-        return (9 if self.log_diff > 0 else 7) * self.n_features + (2 if self.command else 0) + (4 if self.motion else 0)
-
-    @property
-    def scale(self) -> np.ndarray:
-        """Multiply a ``[-1, 1]`` action by this to get ``(v, w)`` in m/s, rad/s."""
-        return np.array([self.v_max, self.w_max], dtype=np.float32)
-
-    @property
-    def limits(self) -> RobotLimits:
-        return RobotLimits(self.v_max, self.w_max, self.a_v_max, self.a_w_max)
-
-    def mirror_sign(self) -> np.ndarray:
-        """``(dim,)`` +-1: the flat observation of the scene mirrored about the goal's x-axis
-        (``y -> -y``, heading and ``w`` negated) is ``flat * mirror_sign``: the horizontal
-        image coordinate of features, desired features and errors and the last ``w`` flip."""
-        N, sign = self.n_features, np.ones(self.dim, np.float32)
-        sign[0 : 2 * N : 2] = -1.0  # features
-        o = 3 * N  # visibility unchanged
-        for _ in range(3 if self.log_diff > 0 else 2):  # desired, error (, log error)
-            sign[o : o + 2 * N : 2] = -1.0
-            o += 2 * N
-        if self.command:
-            sign[o + 1] = -1.0
-            o += 2
-        if self.motion:  # heading and the lateral direction flip
-            sign[o] = sign[o + 2] = -1.0
-        return sign
-
-    def space(self) -> spaces.Box:
-        return spaces.Box(-np.inf, np.inf, (self.dim,), dtype=np.float32)
-
-    def flatten(self, obs: dict[str, np.ndarray], command: np.ndarray | None = None, motion: np.ndarray | None = None) -> np.ndarray:
-        """``(B, dim)`` float32 from a batched raw observation (``features`` ``(B, N, 2)``),
-        the applied commands ``(B, 2)`` in env units (ignored unless ``self.command``) and the
-        motion entries ``(B, 4)`` of a :class:`MotionTracker` (ignored unless ``self.motion``)."""
-        f = np.asarray(obs["features"], dtype=np.float32)
-        B = f.shape[0]
-        vis = np.asarray(obs["visible"], dtype=np.float32).reshape(B, -1)
-        d = np.asarray(obs["desired"], dtype=np.float32).reshape(B, -1, 2)
-        f = f.reshape(B, -1, 2) * vis[..., None]
-        e = ((f - d) * vis[..., None]).reshape(B, -1)
-        parts = [f.reshape(B, -1), vis, d.reshape(B, -1), e]
-        if self.log_diff > 0:  # magnifies small image errors (precision near the goal)
-            parts.append(np.sign(e) * np.log1p(np.abs(e) / self.log_diff))
-        if self.command:
-            c = np.zeros((B, 2), np.float32) if command is None else np.asarray(command, np.float32).reshape(B, 2)
-            parts.append(c / self.scale)
-        if self.motion:
-            if motion is None:
-                raise ValueError("this ObsSpec has motion=True: pass the (B, 4) entries of a MotionTracker")
-            parts.append(np.asarray(motion, np.float32).reshape(B, 4))
-        return np.concatenate(parts, axis=1).astype(np.float32)
-
-
-class CommandTracker:
-    """The robot's applied command per env: actions (env units) through the known limits."""
-
-    def __init__(self, spec: ObsSpec, num_envs: int) -> None:
-        self.spec, self.limits = spec, spec.limits
-        self.command = np.zeros((num_envs, 2))
-
-    def reset(self, mask: np.ndarray | None = None) -> None:
-        if mask is None:
-            self.command[:] = 0.0
-        else:
-            self.command[np.asarray(mask, dtype=bool)] = 0.0
-
-    def update(self, action_env: np.ndarray) -> np.ndarray:
-        self.command = limit_command(np.asarray(action_env, np.float64).reshape(-1, 2), self.command, self.limits, self.spec.dt)
-        return self.command
-
-
-class ParkingRLWrapper(gym.Wrapper):
-    """Single-env wrapper: flat observation (:class:`ObsSpec`) and ``[-1, 1]^2`` actions."""
-
-    def __init__(self, env: gym.Env, spec: ObsSpec) -> None:
-        super().__init__(env)
-        self.obs_spec = spec
-        self.observation_space = spec.space()
-        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self._cmd = CommandTracker(spec, 1)
-        self._motion = MotionTracker(1)
-
-    def _flat(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        batch = {k: np.asarray(v)[None] for k, v in obs.items()}
-        motion = self._motion.update(batch) if self.obs_spec.motion else None
-        return self.obs_spec.flatten(batch, self._cmd.command, motion)[0]
-
-    def reset(self, **kwargs: Any):
-        obs, info = self.env.reset(**kwargs)
-        self._cmd.reset()
-        self._motion.reset()
-        return self._flat(obs), info
-
-    def step(self, action):
-        a = np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0) * self.obs_spec.scale
-        self._cmd.update(a)
-        obs, r, term, trunc, info = self.env.step(a)
-        return self._flat(obs), r, term, trunc, info
 
 
 class DomainRandomization(gym.Wrapper):
@@ -243,12 +93,6 @@ class DomainRandomization(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-try:  # the adapter needs SB3; the rest of this module does not
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnvBase
-except ImportError:  # pragma: no cover
-    _SB3VecEnvBase = object  # type: ignore[assignment,misc]
-
-
 def _tri(a: np.ndarray) -> np.ndarray:
     """|a| folded to [0, pi/2] (angle of a line, forward or backward): continuous."""
     return np.abs(np.mod(a + np.pi / 2, np.pi) - np.pi / 2)
@@ -269,82 +113,25 @@ def parking_potential(pose: np.ndarray, k: float = 0.5, r0: float = 0.1) -> np.n
     return rho + k * (w * (_tri(tp - h) + _tri(tp)) + (1.0 - w) * np.abs(h))
 
 
-class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
-    """Stable-Baselines3 ``VecEnv`` over :class:`vservo_gym.envs.vector.ParkingVectorEnv`.
+class SB3VecEnv(_AdapterBase):  # type: ignore[misc,valid-type]
+    """:class:`vservo_gym.rl.sb3.SB3VecEnv` (``venv``: a number of envs or a native vector env)
+    with training-only reward shaping: ``reward_shaping={"k": 0.5, "r0": 0.1, "step_cost": 0.0}``
+    swaps the env's dense potential for :func:`parking_potential` (from the true pose in info)."""
 
-    The native env runs in ``same_step`` autoreset mode; a done env's last observation is
-    ``infos[i]["terminal_observation"]`` (flattened) and its last info's scalars
-    (``is_success``, ``position_error``, ``heading_error``, ``failure``) are in ``infos[i]``;
-    ``infos[i]["TimeLimit.truncated"]`` marks truncation.  ``seed(s)`` makes the next
-    ``reset()`` seed env ``i`` with ``s + i``, exactly like ``DummyVecEnv`` of single envs.
-    """
-
-    INFO_KEYS = ("is_success", "position_error", "heading_error", "failure")
-
-    def __init__(self, num_envs: int, spec: ObsSpec | None = None, env_id: str = "vservo/Parking-v0",
+    def __init__(self, venv: Any, spec: ObsSpec | None = None, env_id: str = "vservo/Parking-v0",
                  reward_shaping: dict[str, float] | None = None, **env_kwargs: Any) -> None:
-        #: training only: ``{"k": 0.5, "r0": 0.1, "step_cost": 0.0}`` swaps the env's dense
-        #: potential for :func:`parking_potential` (computed from the true pose in info)
         self.reward_shaping = dict(reward_shaping) if reward_shaping else None
         self._pose = None
-        self.venv = gym.make_vec(
-            env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", autoreset_mode="same_step", **env_kwargs
-        )
-        self.obs_spec = spec or ObsSpec.from_env_kwargs(env_kwargs)
-        self.render_mode = None
-        super().__init__(num_envs, self.obs_spec.space(), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32))
-        self._cmd = CommandTracker(self.obs_spec, num_envs)
-        self._motion = MotionTracker(num_envs)
-        self._actions = np.zeros((num_envs, 2), np.float32)
-        self.env_step_time = 0.0  #: seconds spent in the native env's step (for benchmarks)
+        super().__init__(venv, spec, env_id, **env_kwargs)
 
-    def reset(self) -> np.ndarray:
-        seeds = self._seeds if any(s is not None for s in self._seeds) else None
-        obs, info = self.venv.reset(seed=seeds)
+    def _on_reset(self, info: dict[str, Any]) -> None:
         self._pose = np.array(info["pose"], dtype=np.float64)
-        self._reset_seeds()
-        self._reset_options()
-        self._cmd.reset()
-        self._motion.reset()
-        return self.obs_spec.flatten(obs, self._cmd.command, self._motion_entries(obs))
 
-    def _motion_entries(self, obs: dict[str, np.ndarray]) -> np.ndarray | None:
-        return self._motion.update(obs) if self.obs_spec.motion else None
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.clip(np.asarray(actions, np.float32).reshape(self.num_envs, 2), -1.0, 1.0) * self.obs_spec.scale
-
-    def step_wait(self):
-        import time
-
-        self._cmd.update(self._actions)
-        t0 = time.perf_counter()
-        obs, reward, term, trunc, info = self.venv.step(self._actions)
-        self.env_step_time += time.perf_counter() - t0
-        done = term | trunc
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        if done.any():
-            final_obs, final_info = info["final_obs"], info["final_info"]
-            idx = np.flatnonzero(done)
-            last = {k: np.stack([final_obs[i][k] for i in idx]) for k in final_obs[idx[0]]}
-            term_motion = self._motion.peek(last, idx) if self.obs_spec.motion else None
-            term_flat = self.obs_spec.flatten(last, self._cmd.command[idx], term_motion)
-            for j, i in enumerate(idx):
-                fi = final_info[i]
-                infos[i] = {k: fi[k] for k in self.INFO_KEYS}
-                infos[i]["is_success"] = bool(fi["is_success"])
-                infos[i]["terminal_observation"] = term_flat[j]
-                infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-            self._cmd.reset(done)
-            self._motion.reset(done)
-        if self.reward_shaping is not None:
-            reward = self._shape(reward, info, done)
-        flat = self.obs_spec.flatten(obs, self._cmd.command, self._motion_entries(obs))
-        return flat, reward.astype(np.float32), done, infos
-
-    def _shape(self, reward: np.ndarray, info: dict[str, Any], done: np.ndarray) -> np.ndarray:
+    def _reward(self, reward: np.ndarray, info: dict[str, Any], done: np.ndarray) -> np.ndarray:
         """``r - (phi_env' - phi_env) ... `` : remove the env's potential difference, add the
         parking potential's, minus ``step_cost``; the success bonus and penalties stay."""
+        if self.reward_shaping is None:
+            return reward
         sh, cfg = self.reward_shaping, self.venv.unwrapped.config
         new_pose = np.array(info["pose"], dtype=np.float64)
         end_pose = new_pose.copy()
@@ -363,41 +150,13 @@ class SB3VecEnv(_SB3VecEnvBase):  # type: ignore[misc,valid-type]
         self._pose = new_pose
         return reward
 
-    def close(self) -> None:
-        self.venv.close()
-
-    # attribute access: one native env stands for all of them
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        target = self if attr_name in ("render_mode", "obs_spec") else self.venv.unwrapped
-        return [getattr(target, attr_name) for _ in self._get_indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self.venv.unwrapped, attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        out = getattr(self.venv.unwrapped, method_name)(*method_args, **method_kwargs)
-        return [out for _ in self._get_indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices=None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def get_images(self):  # pragma: no cover - rendering is done by the single env
-        return [None for _ in range(self.num_envs)]
-
 
 # --------------------------------------------------------------------------- factories
 def single_env_fn(
     env_id: str, env_kwargs: dict[str, Any], spec: ObsSpec, dr: dict[str, Sequence[float]] | None = None
 ) -> Callable[[], gym.Env]:
     """A thunk for ``DummyVecEnv``: ``gym.make`` + optional DR + :class:`ParkingRLWrapper`."""
-
-    def make() -> gym.Env:
-        env = gym.make(env_id, **env_kwargs)
-        if dr:
-            env = DomainRandomization(env, dr)
-        return ParkingRLWrapper(env, spec)
-
-    return make
+    return _sb3.single_env_fn(env_id, env_kwargs, spec, (lambda env: DomainRandomization(env, dr)) if dr else None)
 
 
 def make_vec_env(
@@ -476,61 +235,3 @@ def make_eval_env(config: dict[str, Any], n_envs: int = 10, seed: int = EVAL_SEE
         kw.update(norm_reward=False, training=False)
         venv = VecNormalize(venv, **kw)
     return venv
-
-
-# --------------------------------------------------------------------------- mirror-equivariant policy
-try:
-    import torch as _th
-    from stable_baselines3.common.policies import ActorCriticPolicy as _ACPolicy
-except ImportError:  # pragma: no cover
-    _ACPolicy = object  # type: ignore[assignment,misc]
-
-
-class MirrorPolicy(_ACPolicy):  # type: ignore[misc,valid-type]
-    """SB3 actor-critic that is equivariant under the mirror symmetry of the task (the scene
-    reflected about the goal's x-axis: ``y, heading, w -> -y, -heading, -w``): the action mean
-    is ``(f(o) + M_a f(M_o o)) / 2`` and the value ``(V(o) + V(M_o o)) / 2`` with ``M_o o = o *
-    mirror_sign`` (:meth:`ObsSpec.mirror_sign`, applied to the *normalized* observation: the
-    VecNormalize means of the flipped entries are ~0 under a symmetric policy) and ``M_a =
-    diag(1, -1)``.  An unconstrained policy tends to learn the parking manoeuvre for one side
-    of the goal only; this one shares it between both sides."""
-
-    def __init__(self, *args: Any, mirror_sign: Sequence[float] | None = None, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        if mirror_sign is None:
-            raise ValueError("MirrorPolicy needs mirror_sign (ObsSpec.mirror_sign())")
-        self.register_buffer("obs_sign", _th.as_tensor(np.asarray(mirror_sign, np.float32)))
-        self.register_buffer("act_sign", _th.as_tensor(np.array([1.0, -1.0], np.float32)))
-
-    def _mean_value(self, obs: Any):
-        B = obs.shape[0]
-        both = _th.cat([obs, obs * self.obs_sign], 0)
-        features = self.extract_features(both)
-        if self.share_features_extractor:
-            latent_pi, latent_vf = self.mlp_extractor(features)
-        else:
-            pi_f, vf_f = features
-            latent_pi, latent_vf = self.mlp_extractor.forward_actor(pi_f), self.mlp_extractor.forward_critic(vf_f)
-        mean, value = self.action_net(latent_pi), self.value_net(latent_vf)
-        return 0.5 * (mean[:B] + mean[B:] * self.act_sign), 0.5 * (value[:B] + value[B:])
-
-    def _dist(self, mean: Any):
-        return self.action_dist.proba_distribution(mean, self.log_std)
-
-    def forward(self, obs: Any, deterministic: bool = False):
-        mean, value = self._mean_value(obs)
-        dist = self._dist(mean)
-        actions = dist.get_actions(deterministic=deterministic)
-        log_prob = dist.log_prob(actions)
-        return actions.reshape((-1, *self.action_space.shape)), value, log_prob
-
-    def evaluate_actions(self, obs: Any, actions: Any):
-        mean, value = self._mean_value(obs)
-        dist = self._dist(mean)
-        return value, dist.log_prob(actions), dist.entropy()
-
-    def get_distribution(self, obs: Any):
-        return self._dist(self._mean_value(obs)[0])
-
-    def predict_values(self, obs: Any):
-        return self._mean_value(obs)[1]

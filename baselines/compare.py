@@ -53,8 +53,8 @@ have run (checked in ``tests/test_compare.py``).  Metrics (per cell and policy, 
 Policies: ``analytic`` (:class:`vservo_gym.policies.AnalyticPolicy`), ``oracle`` (the same
 controller on the true state, :class:`vservo_gym.policies.OraclePolicy`), ``pbvs``
 (:class:`~vservo_gym.policies.PolarPBVSPolicy`), every agent shipped in
-``baselines/agents`` (``<name>.zip`` + ``.json``, loaded by :func:`baselines.zoo.load`) and the
-behaviour-cloned ``bc`` (``baselines/agents/bc.pt``, :mod:`baselines.imitation`).
+``vservo_gym/rl/agents`` (``<name>.zip`` + ``.json``, loaded by :func:`vservo_gym.rl.zoo.load`) and the
+behaviour-cloned ``bc`` (``vservo_gym/rl/agents/bc.pt``, :mod:`baselines.imitation`).
 """
 from __future__ import annotations
 
@@ -71,6 +71,7 @@ import numpy as np
 import gymnasium as gym
 import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.envs.benchmark import NARROW_MARGIN_PX, TEST_SEED, camera_with_margin
+from vservo_gym.rl.zoo import AGENTS_DIR
 from vservo_gym.tools.rollout import Recorder, run
 
 from baselines.stats import METRICS, bootstrap_ci, cell_metrics
@@ -89,7 +90,6 @@ GRIDS: dict[str, dict[str, tuple]] = {
     "benchmark": {"cells": ((0.3, 0.0, "default"), (2.0, 0.0, "default"), (0.3, 0.3, "default"), (0.3, 0.0, "narrow"))},
 }
 BUILTIN_POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle")
-AGENTS_DIR = Path(__file__).resolve().parent / "agents"
 
 # ----------------------------------------------------------------------------- grid
 @dataclass(frozen=True)
@@ -209,7 +209,7 @@ class CellBatch:
 # ----------------------------------------------------------------------------- policies
 def available_agents(agents_dir: str | Path = AGENTS_DIR) -> list[str]:
     """Learned agents shipped in ``agents_dir``: SB3 ``<name>.zip`` with a ``<name>.json``
-    sidecar (loaded by :func:`baselines.zoo.load`) and ``bc*.pt`` (:mod:`baselines.imitation`)."""
+    sidecar (loaded by :func:`vservo_gym.rl.zoo.load`) and ``bc*.pt`` (:mod:`baselines.imitation`)."""
     d = Path(agents_dir)
     if not d.is_dir():
         return []
@@ -244,7 +244,7 @@ def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR
         from baselines.imitation import load_bc
 
         return load_bc(d / f"{name}.pt")
-    from baselines.zoo import load
+    from vservo_gym.rl.zoo import load
 
     return load(name, d if (d / f"{name}.zip").is_file() else None)
 

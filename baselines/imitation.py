@@ -1,6 +1,6 @@
 """Behaviour cloning (and DAgger) of the analytic policy into a small MLP agent.
 
-The student sees exactly what the RL agents see (:class:`baselines.common.ObsSpec`: the
+The student sees exactly what the RL agents see (:class:`vservo_gym.rl.obs.ObsSpec`: the
 current and desired image, visibility, their masked difference and the robot's own last
 command; no clock, no estimator state) and outputs ``(v/v_max, w/w_max)`` through a tanh.
 The teacher is :class:`vservo_gym.policies.AnalyticPolicy` (estimator + time-varying
@@ -17,10 +17,10 @@ controller of the paper), run on the native vector env of ``vservo/Parking-v0``.
 Training seeds: the data envs are reset with seeds from :data:`BC_SEED` (1,000,000 + ...),
 disjoint from the comparison's 20,000,000 + k and the RL evaluation's 10,000,000 + k.
 
-``python -m baselines.imitation --out baselines/agents/bc.pt`` (defaults: 64 envs x 1000
+``python -m baselines.imitation --out vservo_gym/rl/agents/bc.pt`` (defaults: 64 envs x 1000
 steps, 2 DAgger rounds, 40 epochs; about 2 minutes on one core) writes a ``.pt`` of ~85 kB
 that :func:`load_bc` (and ``python -m baselines.compare``, which picks up
-``baselines/agents/bc*.pt``) loads as an agent with SB3's ``predict`` on raw observations.
+``vservo_gym/rl/agents/bc*.pt``) loads as an agent with SB3's ``predict`` on raw observations.
 
 ``--clock`` (``bc_clock.pt``) also feeds the student the episode clock ``t / 100 s``: the
 teacher's law (49)/(52) is time-varying (``e^{alpha t}``, a clock reset at each episode),
@@ -45,7 +45,7 @@ import vservo_gym  # noqa: F401
 from vservo_gym.tools.atomic import write_bytes
 from vservo_gym.tools.rollout import Recorder, run
 
-from baselines.common import CommandTracker, ObsSpec
+from vservo_gym.rl.obs import CommandTracker, ObsSpec
 
 __all__ = ["BC_SEED", "DEFAULT_ENV_KWARGS", "BCAgent", "make_net", "collect", "fit", "train_bc", "load_bc", "main"]
 
@@ -132,17 +132,17 @@ def load_bc(path: str | Path, trust: bool = False) -> BCAgent:
 
     Read with ``torch.load(weights_only=True)``: tensors and plain containers, no code
     runs.  A file holding other pickled objects raises ``ValueError`` unless ``trust``.
-    Shipped files are checked against ``baselines/agents/SHA256SUMS``.
+    Shipped files are checked against ``vservo_gym/rl/agents/SHA256SUMS``.
     """
     import pickle
 
     import torch
 
-    from .safe_io import verify_checksum
-    from .zoo import AGENTS_DIR
+    from vservo_gym.rl import zoo
+    from vservo_gym.rl.safe_io import verify_checksum
 
     path = Path(path)
-    verify_checksum(path, required=path.resolve().parent == AGENTS_DIR.resolve())
+    verify_checksum(path, required=path.resolve().parent == zoo.AGENTS_DIR.resolve())
     try:
         d = torch.load(str(path), map_location="cpu", weights_only=not trust)
     except pickle.UnpicklingError as exc:
@@ -300,7 +300,7 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
 
 def main(argv: list[str] | None = None) -> BCAgent:
     p = argparse.ArgumentParser(description="Behaviour cloning / DAgger of the analytic policy into an MLP agent")
-    p.add_argument("--out", default="baselines/agents/bc.pt")
+    p.add_argument("--out", default="vservo_gym/rl/agents/bc.pt")
     p.add_argument("--envs", type=int, default=64)
     p.add_argument("--steps", type=int, default=1000, help="steps per data round (per env)")
     p.add_argument("--dagger", type=int, default=2, help="DAgger rounds after BC (0 = plain BC)")

@@ -18,7 +18,7 @@ the paper's motion-estimation-based controller (**analytic**: Zhang, Fang, Liu, 
 the same controller on the true state (**oracle**, an upper reference that cheats), a
 classical polar position-based controller on the estimated pose (**pbvs**), the
 visibility-aware receding-horizon planner on the paper's motion estimate (**planner**) and
-on the true state (**planner_oracle**), and the learned agents shipped in `baselines/agents`
+on the true state (**planner_oracle**), and the learned agents shipped in `vservo_gym/rl/agents`
 (PPO on the image, `ppo`; PPO with the paper's motion estimate as four more inputs,
 `ppo_motion`; a domain-randomized PPO `ppo_dr`; SAC; behaviour cloning `bc`, `bc_clock`).
 

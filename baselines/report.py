@@ -106,7 +106,7 @@ def findings(rows: Sequence[dict[str, Any]], reference: str = "analytic") -> lis
     out = []
     learned = [p for p in pols if p not in BUILTIN_POLICIES]
     if not learned:
-        out.append("No learned agent was evaluated (none shipped in `baselines/agents`).")
+        out.append("No learned agent was evaluated (none shipped in `vservo_gym/rl/agents`).")
     for p in [q for q in pols if q != reference]:
         better, worse, same = [], [], []
         s_p, s_r, prec_b, prec_w = [], [], [], []

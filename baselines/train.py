@@ -11,8 +11,8 @@ dict or ``"dict(...)"`` string), ``env_kwargs``, the algorithm's hyperparameters
 may be ``"dict(...)"`` strings), plus our keys ``native_vec_env`` (default true: the
 :class:`~baselines.common.SB3VecEnv` adapter), ``command_obs`` (default true: the last
 applied command is an input), ``obs_log_diff`` (> 0: also log-scaled image errors), ``motion_obs`` (the paper's
-motion estimate as 4 inputs, :class:`~baselines.common.MotionTracker`),
-``policy: MirrorPolicy`` (mirror-equivariant actor-critic, :class:`~baselines.common.MirrorPolicy`),
+motion estimate as 4 inputs, :class:`~vservo_gym.rl.motion.MotionTracker`),
+``policy: MirrorPolicy`` (mirror-equivariant actor-critic, :class:`~vservo_gym.rl.sb3.MirrorPolicy`),
 ``reward_shaping`` (training env only: ``{k, r0, step_cost}``, see
 :func:`~baselines.common.parking_potential`), ``log_std_min`` (floor on the policy's log std),
 ``domain_randomization`` (``{field: [low, high]}`` drawn per
@@ -30,8 +30,8 @@ and why it skipped newer ones) as if the run had never stopped: model, replay bu
 normalization statistics, step counter, evaluation history, best model and
 ``progress.csv`` are rewound to that step and carried on; evaluations and checkpoints stay
 on the same grid of env steps.  Loading a checkpoint runs no code from it
-(:mod:`baselines.safe_io`).  ``--ship NAME`` copies the final agent to
-``baselines/agents/NAME.zip`` + ``NAME.json`` and updates ``SHA256SUMS``.  Training seeds
+(:mod:`vservo_gym.rl.safe_io`).  ``--ship NAME`` copies the final agent to
+``vservo_gym/rl/agents/NAME.zip`` + ``NAME.json`` and updates ``SHA256SUMS``.  Training seeds
 are ``seed + i``; evaluation uses held-out seeds from 10,000,000 (re-seeded at each
 evaluation, so every evaluation sees the same episodes).
 """
@@ -52,8 +52,8 @@ import yaml
 from vservo_gym.tools.atomic import write_bytes, write_text
 
 from .common import EVAL_SEED, ObsSpec, make_eval_env, make_train_env
-from .safe_io import parse_literal
-from .zoo import AGENTS_DIR, save_sidecar
+from vservo_gym.rl.safe_io import parse_literal
+from vservo_gym.rl.zoo import AGENTS_DIR, save_sidecar
 
 __all__ = ["load_config", "build_model", "train", "main"]
 
@@ -147,8 +147,8 @@ def make_envs(env_id: str, block: dict[str, Any], seed: int):
 def build_model(algo: str, block: dict[str, Any], env: Any, seed: int, tb_log: str | None):
     cls = _algo_class(algo)
     policy, hp = block.get("policy", "MlpPolicy"), _hyperparams(block)
-    if policy == "MirrorPolicy":  # mirror-equivariant actor-critic (baselines.common.MirrorPolicy)
-        from .common import MirrorPolicy
+    if policy == "MirrorPolicy":  # mirror-equivariant actor-critic (vservo_gym.rl.sb3.MirrorPolicy)
+        from vservo_gym.rl.sb3 import MirrorPolicy
 
         policy = MirrorPolicy
         hp["policy_kwargs"] = {**dict(hp.get("policy_kwargs") or {}), "mirror_sign": ObsSpec.from_config(block).mirror_sign().tolist()}
@@ -193,7 +193,7 @@ def _callbacks(block: dict[str, Any], total: int, recorder: Any):
         def _apply(self, kw: dict[str, Any]) -> None:
             from stable_baselines3.common.vec_env import VecEnvWrapper
 
-            from .common import SB3VecEnv
+            from vservo_gym.rl.sb3 import SB3VecEnv
 
             venv = self.training_env
             while isinstance(venv, VecEnvWrapper):
@@ -285,10 +285,10 @@ def _evaluator(eval_env: Any, n_episodes: int):
 
 
 def _rebuild(algo: str, block: dict[str, Any]) -> dict[str, Any]:
-    """What :func:`baselines.safe_io.load_model` needs to rebuild a checkpoint of this config."""
+    """What :func:`vservo_gym.rl.safe_io.load_model` needs to rebuild a checkpoint of this config."""
     hp = _hyperparams(block)
     if block.get("policy") == "MirrorPolicy":
-        from .common import MirrorPolicy
+        from vservo_gym.rl.sb3 import MirrorPolicy
 
         hp["policy_class"] = MirrorPolicy
         hp["policy_kwargs"] = {**dict(hp.get("policy_kwargs") or {}), "mirror_sign": ObsSpec.from_config(block).mirror_sign().tolist()}
@@ -422,14 +422,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-episodes", type=_int_at_least(1), default=100, help="held-out episodes per evaluation (default: 100)")
     p.add_argument("--save-freq", type=_int_at_least(1), default=200_000, help="checkpoint every this many env steps (default: 200000)")
     p.add_argument("--threads", type=_int_at_least(1), default=1, help="torch threads (default: 1)")
-    p.add_argument("--ship", default=None, help="copy the final agent to baselines/agents/<NAME>.zip")
+    p.add_argument("--ship", default=None, help="copy the final agent to vservo_gym/rl/agents/<NAME>.zip")
     a = p.parse_args(argv)
     if a.config is None:
         a.config = str(Path(__file__).resolve().parent / "configs" / f"{a.algo}.yml")
     if not Path(a.config).is_file():
         p.error(f"--config {a.config!r}: no such file")
     if a.ship is not None and not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", a.ship):
-        p.error(f"--ship {a.ship!r}: use letters, digits, '_', '-', '.' (a file name in baselines/agents/)")
+        p.error(f"--ship {a.ship!r}: use letters, digits, '_', '-', '.' (a file name in vservo_gym/rl/agents/)")
     if a.out is not None and Path(a.out).exists() and not Path(a.out).is_dir():
         p.error(f"--out {a.out!r} exists and is not a folder")
     try:

@@ -5,9 +5,11 @@ import pathlib
 import pytest
 
 PKG = pathlib.Path(__file__).resolve().parents[1] / "vservo_gym"
-# each layer may import the layers listed after it (and itself)
-ORDER = ["tools", "envs", "policies", "control", "sim", "vision"]
+# each layer may import the layers listed after it (and itself); rl (the RL glue and the
+# shipped agents, optional extra) sits on top and is imported by no other layer
+ORDER = ["rl", "tools", "envs", "policies", "control", "sim", "vision"]
 ALLOWED = {
+    "rl": {"rl", "tools", "envs", "policies", "control", "sim", "vision", "root"},
     "tools": {"tools", "envs", "policies", "control", "sim", "vision", "root"},
     "envs": {"envs", "sim", "vision", "root"},
     "policies": {"policies", "control", "vision", "sim"},
@@ -39,3 +41,12 @@ def test_imports_point_down(path):
         assert not mod.startswith("baselines"), f"{rel} imports {mod}: the package must not depend on baselines/"
         if mod.startswith("vservo_gym") and layer != "root":
             assert _layer(mod) in ALLOWED[layer], f"{rel} ({layer}) imports {mod} ({_layer(mod)}): imports point down only"
+
+
+def test_importing_the_package_and_rl_loads_neither_torch_nor_sb3():
+    import subprocess
+    import sys
+
+    code = ("import sys, vservo_gym, vservo_gym.rl, vservo_gym.rl.zoo, vservo_gym.rl.safe_io; "
+            "assert not {'torch', 'stable_baselines3'} & set(sys.modules), sorted({'torch', 'stable_baselines3'} & set(sys.modules))")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=PKG.parent)

@@ -1,4 +1,4 @@
-"""The motion-estimate inputs of the RL agents (baselines.common.MotionTracker, ObsSpec.motion)."""
+"""The motion-estimate inputs of the RL agents (vservo_gym.rl.motion.MotionTracker, ObsSpec.motion)."""
 import numpy as np
 
 from baselines.common import MotionTracker, ObsSpec

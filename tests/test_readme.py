@@ -72,3 +72,20 @@ def test_parameter_table_lists_every_config_field_with_its_default():
             assert abs(float(shown) - value) <= 1e-3 * max(1.0, abs(value)), (name, shown, value)
         elif isinstance(value, (bool, int, str)) or value is None:
             assert shown in (repr(value), f'"{value}"', str(value)), (name, shown, value)
+
+
+def test_sb3_snippet_runs_with_a_tiny_budget(capsys):
+    """The README's SB3 example, as written except for its budgets."""
+    import pytest
+
+    pytest.importorskip("stable_baselines3")
+    text = (ROOT / "README.md").read_text()
+    snippet = text.split("## Quick start", 1)[1].split("```python", 2)[2].split("```", 1)[0]
+    assert "SB3VecEnv" in snippet and "evaluate_policy" in snippet
+    for big, small in (("200_000", "128"), ("n_eval_episodes=100", "n_eval_episodes=2"), ("num_envs=64", "num_envs=4"),
+                       ("batch_size=2048", "batch_size=64"), ("n_steps=256", "n_steps=16")):
+        assert big in snippet
+        snippet = snippet.replace(big, small)
+    exec(compile(snippet, "README SB3 example", "exec"), {})
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 2 and all(line.startswith("(") for line in lines)

@@ -108,7 +108,9 @@ def test_corrupted_and_inconsistent_agent_files_are_named(tmp_path):
 def test_shipped_agents_are_checked_against_their_checksums(tmp_path, monkeypatch):
     shipped = tmp_path / "agents"
     shutil.copytree(zoo.AGENTS_DIR, shipped)
-    monkeypatch.setattr(zoo, "AGENTS_DIR", shipped)
+    from vservo_gym.rl import zoo as rl_zoo
+
+    monkeypatch.setattr(rl_zoo, "AGENTS_DIR", shipped)  # where load looks (baselines.zoo re-exports it)
     assert zoo.load("ppo").spec.dim == 38
     data = bytearray((shipped / "ppo.zip").read_bytes())
     data[-100] ^= 1

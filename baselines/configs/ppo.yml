@@ -2,7 +2,7 @@
 # RL Zoo format: env id -> hyperparameters.  See baselines/train.py for our extra keys.
 vservo/Parking-v0:
   n_timesteps: 15000000
-  policy: MirrorPolicy  # mirror-equivariant actor-critic (baselines.common.MirrorPolicy)
+  policy: MirrorPolicy  # mirror-equivariant actor-critic (vservo_gym.rl.sb3.MirrorPolicy)
   n_envs: 64
   normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.995)"
   n_steps: 256

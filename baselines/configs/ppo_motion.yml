@@ -1,8 +1,8 @@
-# PPO with the paper's motion estimate as 4 extra inputs (baselines.common.MotionTracker), on the benchmark.
+# PPO with the paper's motion estimate as 4 extra inputs (vservo_gym.rl.motion.MotionTracker), on the benchmark.
 # RL Zoo format: env id -> hyperparameters.  See baselines/train.py for our extra keys.
 vservo/Parking-v0:
   n_timesteps: 3000000
-  policy: MirrorPolicy  # mirror-equivariant actor-critic (baselines.common.MirrorPolicy)
+  policy: MirrorPolicy  # mirror-equivariant actor-critic (vservo_gym.rl.sb3.MirrorPolicy)
   n_envs: 64
   normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.995)"
   n_steps: 256

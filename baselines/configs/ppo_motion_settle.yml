@@ -5,7 +5,7 @@
 #   python -m baselines.train --algo ppo --config baselines/configs/ppo_motion_settle.yml --out runs/ppo_motion_settle --resume
 vservo/Parking-v0:
   n_timesteps: 4000000
-  policy: MirrorPolicy  # mirror-equivariant actor-critic (baselines.common.MirrorPolicy)
+  policy: MirrorPolicy  # mirror-equivariant actor-critic (vservo_gym.rl.sb3.MirrorPolicy)
   n_envs: 64
   normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.995)"
   n_steps: 256

@@ -1,4 +1,4 @@
-# SAC with the paper's motion estimate as 4 extra inputs (baselines.common.MotionTracker), on the benchmark.
+# SAC with the paper's motion estimate as 4 extra inputs (vservo_gym.rl.motion.MotionTracker), on the benchmark.
 # Off-policy updates dominate the cost on CPU: 4 gradient steps per 64 env steps (8 envs x 8).
 vservo/Parking-v0:
   n_timesteps: 600000

@@ -28,8 +28,8 @@ Targets: ``config`` (one env keyword / ParkingConfig, RobotLimits, CameraIntrins
 to an adversarial value), ``step`` and ``vector`` (actions, seeds, reset options, step before reset; ``num_envs``,
 ``max_episode_steps``, ``autoreset_mode``), ``estimator`` (estimate_motion / estimate_motion_batch on random, extreme,
 collapsed, duplicated, partly visible and malformed point sets with random EstimatorOptions), ``options``
-(EstimatorOptions, AnalyticOptions, PlannerOptions fields), ``agent`` (damaged copies of baselines/agents/ppo.zip +
-ppo.json given to :func:`baselines.zoo.load`; "code ran" counts pickle payloads that executed and must be 0) and ``kill``
+(EstimatorOptions, AnalyticOptions, PlannerOptions fields), ``agent`` (damaged copies of vservo_gym/rl/agents/ppo.zip +
+ppo.json given to :func:`vservo_gym.rl.zoo.load`; "code ran" counts pickle payloads that executed and must be 0) and ``kill``
 (SIGKILLs of ``vservo-gym evaluate --json`` and of a tiny ``baselines.train`` run resumed until it finishes).  The inputs
 are a function of ``--seed`` (numpy Generator); kill moments depend on the machine's speed.  ``--scale`` multiplies the
 counts (default: ~2000 config, ~250 step, ~250 vector, 20000 estimator, 1200 options, ~50 agent, 10 + 4 kills).

@@ -1,4 +1,4 @@
-"""Target ``agent``: damaged copies of baselines/agents/ppo.zip + ppo.json given to :func:`baselines.zoo.load`."""
+"""Target ``agent``: damaged copies of vservo_gym/rl/agents/ppo.zip + ppo.json given to :func:`vservo_gym.rl.zoo.load`."""
 from __future__ import annotations
 
 import base64
@@ -82,7 +82,7 @@ def gen_agent(rng, scale):
 def setup_agent() -> dict:
     import torch
 
-    from baselines.zoo import AGENTS_DIR, load
+    from vservo_gym.rl.zoo import AGENTS_DIR, load
 
     torch.set_num_threads(1)
     tmp = Path(tempfile.mkdtemp(prefix="vservo-fuzz-agent-"))
@@ -114,7 +114,7 @@ def _corrupt(case, d: Path, marker: str) -> str:
     """Damage the copy in ``d`` as ``case`` says; returns the file damaged."""
     import zipfile
 
-    from baselines.safe_io import write_checksums
+    from vservo_gym.rl.safe_io import write_checksums
 
     z, j = d / "ppo.zip", d / "ppo.json"
     kind, arg = case[0], case[1]

@@ -24,6 +24,14 @@ _INFO_KEYS = ("pose", "position_error", "heading_error", "n_visible", "is_succes
 _FAILURE_STR = np.asarray(FAILURE_NAMES)  # fixed-width str: indexing is 5x cheaper than objects
 
 
+def _autoreset_mode(value: Any) -> AutoresetMode:
+    names = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+    mode = names.get(value, value) if isinstance(value, str) else value
+    if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, "NextStep", "SameStep"):
+        raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {value!r}")
+    return AutoresetMode(mode)
+
+
 class ParkingVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~vservo_gym.envs.parking.ParkingEnv` in one
     :class:`~vservo_gym.sim.ParkingSim`.
@@ -66,11 +74,7 @@ class ParkingVectorEnv(VectorEnv):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **kwargs: Any,
     ) -> None:
-        names = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
-        mode = names.get(autoreset_mode, autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, "NextStep", "SameStep"):
-            raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
-        mode = AutoresetMode(mode)
+        mode = _autoreset_mode(autoreset_mode)
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.num_envs = checks.integer(num_envs, "num_envs", 1, MAX_ENVS)
         self.max_episode_steps = None if max_episode_steps is None else checks.integer(
@@ -87,6 +91,19 @@ class ParkingVectorEnv(VectorEnv):
         self._no_failure = np.full(self.num_envs, FAILURE_NAMES[0], dtype=_FAILURE_STR.dtype)
         self._next_step = mode == AutoresetMode.NEXT_STEP
         self._started = False  # before the first reset the state is zeros: a step would "collide" at the goal
+
+    @property
+    def autoreset_mode(self) -> AutoresetMode:
+        """``NEXT_STEP`` or ``SAME_STEP``; assigning one (e.g. an SB3 adapter over an env made
+        by ``gym.make_vec``) takes effect at the next ``reset``, which is required first."""
+        return self.metadata["autoreset_mode"]
+
+    @autoreset_mode.setter
+    def autoreset_mode(self, value: AutoresetMode | str) -> None:
+        mode = _autoreset_mode(value)
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self._next_step = mode == AutoresetMode.NEXT_STEP
+        self._started = False
 
     @property
     def config(self) -> ParkingConfig:

@@ -1,0 +1,191 @@
+"""How a raw ``vservo/Parking-v0`` observation becomes an agent's flat input: :class:`ObsSpec`
+(the layout, JSON-serializable: it is stored in an agent's sidecar), :class:`CommandTracker`
+(the robot's applied command, one of the inputs) and :class:`ParkingRLWrapper` (a single env
+with flat observations and ``[-1, 1]^2`` actions).  No torch, no Stable-Baselines3.
+
+What the agent sees (nothing privileged: exactly what :class:`vservo_gym.policies.AnalyticPolicy`
+gets, plus the robot's own last command):
+
+====================  =======  ==============================================================
+block                 size     meaning
+====================  =======  ==============================================================
+features              2N       current normalized image coordinates (0 where not visible)
+visible               N        1 where measured this frame
+desired               2N       the desired image
+features - desired    2N       masked by ``visible`` (0 where not visible)
+log-scaled error      2N       optional (``obs_log_diff: s``): sign(e) log(1 + |e| / s), e the row above
+command (optional)    2        the last command ``(v / v_max, w / w_max)`` as the robot applied
+                               it: the agent's own action passed through the known speed and
+                               acceleration limits (:func:`vservo_gym.sim.kinematics.limit_command`)
+motion (optional)     4        ``motion_obs: true``: the paper's motion estimate computed from the
+                               rows above (:class:`MotionTracker`): heading ``h = -theta``, the
+                               direction ``c / |c|`` of the camera's position in ``F*`` (scale-free;
+                               :func:`~vservo_gym.vision.estimation.pose_from_motion`) and 1 where
+                               the estimate is fresh (0: held from the last good frame)
+====================  =======  ==============================================================
+
+Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from vservo_gym.rl.motion import MotionTracker
+from vservo_gym.sim import ParkingConfig
+from vservo_gym.sim.kinematics import RobotLimits, limit_command
+from vservo_gym.vision import checks
+
+__all__ = ["ObsSpec", "CommandTracker", "ParkingRLWrapper"]
+
+
+@dataclass(frozen=True)
+class ObsSpec:
+    """How a raw dict observation becomes the agent's 1-D vector (JSON-serializable)."""
+
+    n_features: int
+    command: bool = True
+    v_max: float = 1.0
+    w_max: float = 1.0
+    a_v_max: float = 0.5
+    a_w_max: float = float(np.deg2rad(100.0))
+    dt: float = 0.1
+    log_diff: float = 0.0  #: > 0: append sign(e) * log1p(|e| / log_diff) of e = features - desired
+    motion: bool = False  #: append the 4 motion-estimate entries (:class:`MotionTracker`)
+
+    def __post_init__(self) -> None:  # a sidecar is user input: every field checked, stored canonical
+        checks.put(self, "n_features", checks.integer(self.n_features, "n_features", 2, 64))
+        for name in ("command", "motion"):
+            checks.put(self, name, checks.boolean(getattr(self, name), name))
+        checks.put(self, "v_max", checks.real(self.v_max, "v_max", 0, 10, low_open=True, unit="m/s"))
+        checks.put(self, "w_max", checks.real(self.w_max, "w_max", 0, 20, low_open=True, unit="rad/s"))
+        for name in ("a_v_max", "a_w_max"):
+            checks.put(self, name, checks.real(getattr(self, name), name, 0, 1000, low_open=True, inf_ok=True))
+        checks.put(self, "dt", checks.real(self.dt, "dt", 0, 1, low_open=True, unit="seconds"))
+        checks.put(self, "log_diff", checks.real(self.log_diff, "log_diff", 0, 10))
+
+    @classmethod
+    def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True, log_diff: float = 0.0,
+                        motion: bool = False) -> "ObsSpec":
+        """Spec for ``gym.make("vservo/Parking-v0", **env_kwargs)`` (limits and dt from its config)."""
+        kw = {k: v for k, v in dict(env_kwargs or {}).items() if k not in ("max_episode_steps", "render_mode")}
+        return cls.from_parking_config(ParkingConfig.from_kwargs(**kw), command, log_diff, motion)
+
+    @classmethod
+    def from_parking_config(cls, cfg: ParkingConfig, command: bool = True, log_diff: float = 0.0, motion: bool = False) -> "ObsSpec":
+        """Spec for an env built on ``cfg`` (e.g. ``envs.unwrapped.config`` of a native vector env)."""
+        lim = cfg.limits
+        return cls(cfg.num_features, command, lim.v_max, lim.w_max, lim.a_v_max, lim.a_w_max, cfg.dt, float(log_diff), bool(motion))
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> "ObsSpec":
+        """Spec of a training config block (keys ``env_kwargs``, ``command_obs``, ``obs_log_diff``, ``motion_obs``)."""
+        return cls.from_env_kwargs(config.get("env_kwargs"), checks.boolean(config.get("command_obs", True), "command_obs"),
+                                   checks.real(config.get("obs_log_diff", 0.0), "obs_log_diff", 0, 10),
+                                   checks.boolean(config.get("motion_obs", False), "motion_obs"))
+
+    @property
+    def dim(self) -> int:
+        return (9 if self.log_diff > 0 else 7) * self.n_features + (2 if self.command else 0) + (4 if self.motion else 0)
+
+    @property
+    def scale(self) -> np.ndarray:
+        """Multiply a ``[-1, 1]`` action by this to get ``(v, w)`` in m/s, rad/s."""
+        return np.array([self.v_max, self.w_max], dtype=np.float32)
+
+    @property
+    def limits(self) -> RobotLimits:
+        return RobotLimits(self.v_max, self.w_max, self.a_v_max, self.a_w_max)
+
+    def mirror_sign(self) -> np.ndarray:
+        """``(dim,)`` +-1: the flat observation of the scene mirrored about the goal's x-axis
+        (``y -> -y``, heading and ``w`` negated) is ``flat * mirror_sign``: the horizontal
+        image coordinate of features, desired features and errors and the last ``w`` flip."""
+        N, sign = self.n_features, np.ones(self.dim, np.float32)
+        sign[0 : 2 * N : 2] = -1.0  # features
+        o = 3 * N  # visibility unchanged
+        for _ in range(3 if self.log_diff > 0 else 2):  # desired, error (, log error)
+            sign[o : o + 2 * N : 2] = -1.0
+            o += 2 * N
+        if self.command:
+            sign[o + 1] = -1.0
+            o += 2
+        if self.motion:  # heading and the lateral direction flip
+            sign[o] = sign[o + 2] = -1.0
+        return sign
+
+    def space(self) -> spaces.Box:
+        return spaces.Box(-np.inf, np.inf, (self.dim,), dtype=np.float32)
+
+    def flatten(self, obs: dict[str, np.ndarray], command: np.ndarray | None = None, motion: np.ndarray | None = None) -> np.ndarray:
+        """``(B, dim)`` float32 from a batched raw observation (``features`` ``(B, N, 2)``),
+        the applied commands ``(B, 2)`` in env units (ignored unless ``self.command``) and the
+        motion entries ``(B, 4)`` of a :class:`MotionTracker` (ignored unless ``self.motion``)."""
+        f = np.asarray(obs["features"], dtype=np.float32)
+        B = f.shape[0]
+        vis = np.asarray(obs["visible"], dtype=np.float32).reshape(B, -1)
+        d = np.asarray(obs["desired"], dtype=np.float32).reshape(B, -1, 2)
+        f = f.reshape(B, -1, 2) * vis[..., None]
+        e = ((f - d) * vis[..., None]).reshape(B, -1)
+        parts = [f.reshape(B, -1), vis, d.reshape(B, -1), e]
+        if self.log_diff > 0:  # magnifies small image errors (precision near the goal)
+            parts.append(np.sign(e) * np.log1p(np.abs(e) / self.log_diff))
+        if self.command:
+            c = np.zeros((B, 2), np.float32) if command is None else np.asarray(command, np.float32).reshape(B, 2)
+            parts.append(c / self.scale)
+        if self.motion:
+            if motion is None:
+                raise ValueError("this ObsSpec has motion=True: pass the (B, 4) entries of a MotionTracker")
+            parts.append(np.asarray(motion, np.float32).reshape(B, 4))
+        return np.concatenate(parts, axis=1).astype(np.float32)
+
+
+class CommandTracker:
+    """The robot's applied command per env: actions (env units) through the known limits."""
+
+    def __init__(self, spec: ObsSpec, num_envs: int) -> None:
+        self.spec, self.limits = spec, spec.limits
+        self.command = np.zeros((num_envs, 2))
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        if mask is None:
+            self.command[:] = 0.0
+        else:
+            self.command[np.asarray(mask, dtype=bool)] = 0.0
+
+    def update(self, action_env: np.ndarray) -> np.ndarray:
+        self.command = limit_command(np.asarray(action_env, np.float64).reshape(-1, 2), self.command, self.limits, self.spec.dt)
+        return self.command
+
+
+class ParkingRLWrapper(gym.Wrapper):
+    """Single-env wrapper: flat observation (:class:`ObsSpec`) and ``[-1, 1]^2`` actions."""
+
+    def __init__(self, env: gym.Env, spec: ObsSpec) -> None:
+        super().__init__(env)
+        self.obs_spec = spec
+        self.observation_space = spec.space()
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self._cmd = CommandTracker(spec, 1)
+        self._motion = MotionTracker(1)
+
+    def _flat(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        batch = {k: np.asarray(v)[None] for k, v in obs.items()}
+        motion = self._motion.update(batch) if self.obs_spec.motion else None
+        return self.obs_spec.flatten(batch, self._cmd.command, motion)[0]
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        self._cmd.reset()
+        self._motion.reset()
+        return self._flat(obs), info
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0) * self.obs_spec.scale
+        self._cmd.update(a)
+        obs, r, term, trunc, info = self.env.step(a)
+        return self._flat(obs), r, term, trunc, info
