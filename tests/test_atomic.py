@@ -79,5 +79,5 @@ def test_evaluate_refuses_a_bad_json_destination_before_any_work(dest, monkeypat
 
     monkeypatch.setattr(evaluation, "evaluate", must_not_run)
     with pytest.raises(SystemExit) as exc:
-        evaluation.main(["--policy", "zero", "--episodes", "1", "--json", dest, "--no-progress"])
-    assert exc.value.code == 2 and "--json" in capsys.readouterr().err
+        evaluation.main(["--policy", "analytic", "--episodes", "1", "--json", dest, "--no-progress"])
+    assert exc.value.code == 2 and "error: --json: " in capsys.readouterr().err

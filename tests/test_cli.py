@@ -34,3 +34,40 @@ def test_every_option_has_help_text(command):
     parser = importlib.import_module(cli.COMMANDS[command][0]).build_parser()
     missing = [a.option_strings or a.dest for a in parser._actions if not a.help and a.dest != "help"]
     assert not missing, f"{command}: options without help: {missing}"
+
+
+def test_evaluate_takes_a_shipped_agent_on_its_own_env_and_the_test_seeds(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    from vservo_gym import cli as root_cli
+
+    out = tmp_path / "ppo.json"
+    assert root_cli.main(["evaluate", "--policy", "ppo_motion", "--episodes", "4", "--no-progress", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["policy"] == "ppo_motion" and res["env_kwargs"]["scene"] == "random" and res["seed"] == 20_000_000
+    assert "policy ppo_motion on vservo/Parking-v0 (scene=random" in capsys.readouterr().out
+
+
+def test_evaluate_agent_by_path_and_unknown_names(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    import shutil
+
+    from vservo_gym import cli as root_cli
+    from vservo_gym.rl.zoo import AGENTS_DIR
+
+    for ext in (".zip", ".json"):
+        shutil.copy(AGENTS_DIR / f"ppo{ext}", tmp_path / f"mine{ext}")
+    assert root_cli.main(["evaluate", "--policy", str(tmp_path / "mine.zip"), "--episodes", "2", "--no-progress"]) == 0
+    with pytest.raises(SystemExit) as exc:
+        root_cli.main(["evaluate", "--policy", "nope"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "choose one of analytic" in err and "ppo_motion" in err
+
+
+def test_one_set_of_policy_names_and_timeouts_are_a_failure_kind(capsys):
+    from vservo_gym.tools import demo, evaluation
+
+    assert demo.POLICIES == evaluation.POLICIES
+    res = evaluation.evaluate("zero", {"scene": "paper"}, episodes=2, progress=False, max_episode_steps=5)
+    assert res.summary()["failures"] == {"timeout": 2}

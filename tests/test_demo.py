@@ -59,7 +59,7 @@ def test_demo_zero_policy_does_not_move(tmp_path, capsys):
 @pytest.mark.parametrize("extra, message", [
     (["--steps", "0"], "--steps and --every must be >= 1"),
     (["--seed", "-1"], "--seed must be >= 0"),
-    (["--policy", "nonsense"], "invalid choice"),
+    (["--policy", "nonsense"], "--policy 'nonsense': choose one of analytic"),
 ])
 def test_demo_bad_arguments_exit_2_with_a_message(tmp_path, capsys, extra, message):
     with pytest.raises(SystemExit) as exc:

@@ -88,7 +88,7 @@ def test_cli_json(tmp_path, capsys):
 @pytest.mark.parametrize("argv, msg", [
     (["--episodes", "0"], "positive integer"),
     (["--dropout", "1.5"], "in [0.0, 1.0]"),
-    (["--policy", "magic"], "invalid choice"),
+    (["--policy", "magic"], "--policy 'magic': choose one of analytic"),
     (["--noise-px", "abc"], "expected a number"),
 ])
 def test_cli_bad_args(argv, msg, capsys):

@@ -282,3 +282,24 @@ def evaluate(
         "position_error": pos,
         "heading_error_deg": head,
     }
+
+
+class AgentPolicies:
+    """The hook through which ``vservo-gym evaluate`` / ``demo`` take trained agents
+    (``--policy ppo`` or ``--policy path/to/agent.zip``): the tools layer cannot import this
+    one, so :mod:`vservo_gym.cli` passes it in."""
+
+    @staticmethod
+    def names() -> list[str]:
+        return shipped_agents()
+
+    @staticmethod
+    def known(name: str) -> bool:
+        return name in shipped_agents() or (name.endswith(".zip") and Path(name).is_file())
+
+    @staticmethod
+    def load(name: str) -> Agent:
+        """The agent named ``name`` (shipped) or stored at ``name`` (a ``.zip`` with its ``.json``)."""
+        if name in shipped_agents():
+            return load(name)
+        return load(Path(name).stem, name)

@@ -1,11 +1,14 @@
 """``vservo-gym`` command line: one subcommand per module, imported only when used.
 
-Each subcommand module exposes ``main(argv: list[str] | None = None) -> int``.
+Each subcommand module exposes ``main(argv: list[str] | None = None, agents=None) -> int``;
+``agents`` (the hook of :class:`vservo_gym.rl.zoo.AgentPolicies`, passed in by
+:mod:`vservo_gym.cli`) adds trained agents to the ``--policy`` choices where a command takes a policy.
 """
 from __future__ import annotations
 
 import importlib
 import sys
+from typing import Any
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("vservo_gym.tools.demo", "roll out a policy and write camera/map frames (PNG) or a video"),
@@ -21,7 +24,7 @@ def _usage() -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, agents: Any = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in ("-h", "--help"):
         print(_usage())
@@ -39,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vservo-gym: error: unknown command {name!r}; choose from {sorted(COMMANDS)}", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
+    if name in ("evaluate", "demo"):
+        return int(module.main(argv, agents=agents) or 0)
     return int(module.main(argv) or 0)
 
 

@@ -35,7 +35,7 @@ import numpy as np
 
 from vservo_gym.tools.atomic import write_bytes
 
-POLICIES = ("analytic", "oracle", "random", "zero")
+POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle", "random", "zero")  #: as vservo_gym.tools.evaluation.POLICIES
 
 
 class PolicyUnavailable(RuntimeError):
@@ -63,24 +63,25 @@ def _policies_module(flag: str):
         ) from exc
 
 
-def make_policy(name: str, env, seed: int | None = None):
-    """``(reset, act)`` for the policy ``name``: ``reset()`` at episode start, ``act(obs) -> action``.
-
-    ``analytic`` and ``oracle`` use the SB3-style ``predict`` of :mod:`vservo_gym.policies`.
-    """
+def make_policy(name: str, env, seed: int | None = None, agent: Any = None):
+    """``(reset, act)`` for the policy ``name`` (one of :data:`POLICIES`, or ``agent``, a loaded
+    :class:`vservo_gym.rl.zoo.Agent`): ``reset()`` at episode start, ``act(obs) -> action``."""
     space = env.action_space
-    if name == "zero":
+    if agent is not None:
+        policy = agent
+    elif name == "zero":
         zero = np.zeros(space.shape, dtype=space.dtype)
         return (lambda: None), (lambda obs: zero)
-    if name == "random":
+    elif name == "random":
         space.seed(seed)
         return (lambda: None), (lambda obs: space.sample())
-    if name not in ("analytic", "oracle"):
+    elif name not in POLICIES:
         raise PolicyUnavailable(f"unknown policy {name!r}; choose from {POLICIES}")
-    _policies_module(name)  # a clear error where the policies cannot be imported
-    from vservo_gym.tools.evaluation import make_policy as make_reference
+    else:
+        _policies_module(name)  # a clear error where the policies cannot be imported
+        from vservo_gym.tools.evaluation import make_policy as make_reference
 
-    policy = make_reference(name, env)
+        policy = make_reference(name, env)
 
     def act(obs):
         return np.asarray(policy.predict(obs, deterministic=True)[0])
@@ -96,8 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
         SCENE_NAMES = None
     p = argparse.ArgumentParser(prog="vservo-gym demo", description="Roll out one policy in vservo/Parking-v0 and write what it saw: "
                                 "PNG frames of the camera image and the map (or an mp4 with --video), final.png and summary.json.")
-    p.add_argument("--scene", default="paper", choices=SCENE_NAMES, help="scene name (default: paper)")
-    p.add_argument("--policy", default="analytic", choices=POLICIES, help="policy (default: analytic)")
+    p.add_argument("--scene", default=None, choices=SCENE_NAMES, help="scene name (default: paper; an agent's own scene for an agent)")
+    p.add_argument("--policy", default="analytic", metavar="POLICY",
+                   help=f"one of {', '.join(POLICIES)}, a shipped agent (needs the rl extra) or an agent .zip path (default: analytic)")
     p.add_argument("--seed", type=int, default=0, help="episode seed, >= 0 (default: 0)")
     p.add_argument("--steps", type=int, default=1000, help="maximum number of steps, 10 per second (default: 1000)")
     p.add_argument("--out", default=os.path.join("outputs", "demo"), help="output folder (default: outputs/demo)")
@@ -108,9 +110,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, agents: Any = None) -> int:
+    """``vservo-gym demo``; ``agents``: the hook of :class:`vservo_gym.rl.zoo.AgentPolicies`."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    agent = None
+    if args.policy not in POLICIES:
+        if agents is None or not agents.known(args.policy):
+            names = list(POLICIES) + (agents.names() if agents is not None else [])
+            parser.error(f"--policy {args.policy!r}: choose one of {', '.join(names)}, or give an agent's .zip path")
+        try:
+            agent = agents.load(args.policy)
+        except (ImportError, FileNotFoundError, ValueError) as exc:
+            parser.error(f"--policy {args.policy!r}: {exc}")
     if args.steps < 1 or args.every < 1:
         parser.error("--steps and --every must be >= 1")
     if args.seed < 0:
@@ -122,7 +134,9 @@ def main(argv: list[str] | None = None) -> int:
 
     import vservo_gym  # noqa: F401  (registers the envs)
 
-    kwargs: dict[str, Any] = {"scene": args.scene}
+    kwargs: dict[str, Any] = {k: v for k, v in (agent.env_kwargs if agent is not None else {}).items() if k != "max_episode_steps"}
+    kwargs["scene"] = args.scene or kwargs.get("scene", "paper")
+    args.scene = kwargs["scene"]
     if args.noise_px is not None:
         kwargs["noise_px"] = args.noise_px
     if args.dropout is not None:
@@ -134,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     os.makedirs(args.out, exist_ok=True)
-    stem = f"{args.scene}_{args.policy}_seed{args.seed}"
+    stem = f"{args.scene}_{os.path.basename(args.policy).removesuffix('.zip')}_seed{args.seed}"
     video_tmp = None
     if args.video:
         # a fresh name (RecordVideo creates the folder and warns if it already exists)
@@ -143,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
                                        name_prefix=stem, disable_logger=True)
     try:
         try:
-            reset_policy, act = make_policy(args.policy, env, args.seed)
+            reset_policy, act = make_policy(args.policy, env, args.seed, agent)
         except PolicyUnavailable as exc:
             print(f"vservo-gym demo: {exc}", file=sys.stderr)
             return 2

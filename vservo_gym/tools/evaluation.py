@@ -60,7 +60,7 @@ __all__ = [
     "main",
 ]
 
-POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle")
+POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle", "random", "zero")  #: the built-in names of every command
 LOW_VISIBILITY = rollout.LOW_VISIBILITY  #: a step counts as "low visibility" with fewer measured features than this
 
 
@@ -112,13 +112,15 @@ class EvaluationResult:
 
     def summary(self) -> dict[str, Any]:
         """Success rate, final errors (median/p95; heading in degrees), time to success over
-        the episodes that reached the tolerance, failures by name, and means of the rest."""
+        the episodes that reached the tolerance, failures by kind (``timeout``: unsuccessful
+        at the time limit), and means of the rest."""
         recs = self.records
         n = len(recs)
         failures: dict[str, int] = {}
-        for r in recs:
-            if r.failure != "none":
-                failures[r.failure] = failures.get(r.failure, 0) + 1
+        for r in recs:  # every unsuccessful episode has a kind: features_lost, collision, or timeout
+            kind = r.failure if r.failure != "none" else ("timeout" if not r.success else None)
+            if kind is not None:
+                failures[kind] = failures.get(kind, 0) + 1
         return {
             "episodes": n,
             "successes": int(sum(r.success for r in recs)),
@@ -200,6 +202,8 @@ def make_policy(name: str, envs: Any = None, *, dt: float | None = None, action_
         action_space = getattr(envs, "single_action_space", envs.action_space) if action_space is None else action_space
     if dt is None or action_space is None:
         raise ValueError("make_policy needs envs, or dt and action_space")
+    if name in ("random", "zero"):
+        return _Baseline(action_space, name == "random")
     if name == "analytic":
         return policies.AnalyticPolicy(dt=dt, action_space=action_space)
     if name == "pbvs":
@@ -212,6 +216,24 @@ def make_policy(name: str, envs: Any = None, *, dt: float | None = None, action_
         return policies.PlannerOracle.from_env(envs, dt=dt, action_space=action_space)
     needs = name in ("oracle", "planner", "planner_oracle")
     raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}" + (f" ({name} needs envs)" if needs else ""))
+
+
+class _Baseline:
+    """``zero``: ``(0, 0)``; ``random``: uniform samples of the action space (seeded, per env)."""
+
+    def __init__(self, action_space: Any, random: bool, seed: int = 0) -> None:
+        self.low, self.high = np.asarray(action_space.low, np.float32), np.asarray(action_space.high, np.float32)
+        self.rng = np.random.default_rng(seed) if random else None
+
+    def reset(self) -> None:
+        pass
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        feats = np.asarray(obs["features"])
+        shape = (2,) if feats.ndim == 2 else (feats.shape[0], 2)
+        if self.rng is None:
+            return np.zeros(shape, np.float32), state
+        return self.rng.uniform(self.low, self.high, shape).astype(np.float32), state
 
 
 PolicyLike = Any  # a name in POLICIES, an object with SB3 predict, or a callable(envs) -> policy
@@ -281,9 +303,9 @@ def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, ep
     records: list[EpisodeRecord] = []
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=episodes, desc="evaluate", unit="ep", disable=not progress, file=sys.stderr)
     envs = _make_envs(env_kwargs, B, max_episode_steps)
     pol, name = _resolve_policy(policy, envs)
+    bar = tqdm(total=episodes, desc=f"{name} episodes", unit="ep", disable=not progress, file=sys.stderr)
     try:
         for first in range(0, episodes, B):
             n = min(B, episodes - first)
@@ -339,30 +361,57 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(prog="vservo-gym evaluate",
                                 description="Evaluate a policy on vservo/Parking-v0 over seeded episodes.")
-    p.add_argument("--policy", default="analytic", choices=POLICIES, help="policy (default: analytic)")
+    p.add_argument("--policy", default="analytic", metavar="POLICY",
+                   help=f"one of {', '.join(POLICIES)}, a shipped agent (ppo, ppo_motion, ...; needs the rl extra) "
+                        "or the path of an agent .zip with its .json (default: analytic)")
     from vservo_gym.envs.benchmark import SETTINGS
 
     p.add_argument("--benchmark", default=None, choices=sorted(SETTINGS),
                    help="a named benchmark setting (vservo_gym.envs.benchmark): its env kwargs replace --scene, "
                         "--noise-px and --dropout, and the default --seed becomes its test seed 20,000,000")
-    p.add_argument("--scene", default="paper", choices=SCENE_NAMES, help="scene (default: paper)")
+    p.add_argument("--scene", default=None, choices=SCENE_NAMES, help="scene (default: paper; an agent's own scene for an agent)")
     p.add_argument("--episodes", type=_positive_int, default=100, help="number of episodes (default: 100)")
-    p.add_argument("--noise-px", type=_float_in(0.0, None), default=0.3, help="pixel noise std (default: 0.3)")
-    p.add_argument("--dropout", type=_float_in(0.0, 1.0), default=0.0,
-                   help="per-feature, per-frame dropout probability (default: 0)")
+    p.add_argument("--noise-px", type=_float_in(0.0, None), default=None, help="pixel noise std (default: 0.3; an agent's own)")
+    p.add_argument("--dropout", type=_float_in(0.0, 1.0), default=None,
+                   help="per-feature, per-frame dropout probability (default: 0; an agent's own)")
     p.add_argument("--no-terminate-on-success", action="store_true",
                    help="run every episode to the time limit instead of ending it on success")
     p.add_argument("--max-steps", type=_positive_int, default=None,
                    help="truncate episodes after this many steps (default: the env's 1000 = 100 s)")
     p.add_argument("--seed", type=_nonneg_int, default=None,
-                   help="seed of episode 0; episode k uses seed+k (default: 0, or the test seed with --benchmark)")
+                   help="seed of episode 0; episode k uses seed+k (default: 0, or the test seed 20,000,000 with --benchmark or an agent)")
     p.add_argument("--num-envs", type=_positive_int, default=32, help="robots simulated at once (default: 32)")
     p.add_argument("--json", metavar="PATH", default=None, help="also write the summary and per-episode records here")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
+def _policy_and_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, agents: Any) -> tuple[PolicyLike, dict[str, Any], int]:
+    """The policy, env kwargs and first seed of the command line (an agent brings its own env kwargs)."""
+    from vservo_gym.envs.benchmark import SETTINGS, TEST_SEED
+
+    agent = None
+    if args.policy not in POLICIES:
+        if agents is None or not agents.known(args.policy):
+            names = list(POLICIES) + (agents.names() if agents is not None else [])
+            p.error(f"--policy {args.policy!r}: choose one of {', '.join(names)}, or give an agent's .zip path")
+        try:
+            agent = agents.load(args.policy)
+        except (ImportError, FileNotFoundError, ValueError) as exc:
+            p.error(f"--policy {args.policy!r}: {exc}")
+    env_kwargs: dict[str, Any] = dict(agent.env_kwargs) if agent is not None else {"scene": "paper", "noise_px": 0.3, "dropout": 0.0}
+    env_kwargs.pop("max_episode_steps", None)
+    if args.benchmark is not None:
+        env_kwargs = SETTINGS[args.benchmark].kwargs()
+    for key, value in (("scene", args.scene), ("noise_px", args.noise_px), ("dropout", args.dropout)):
+        if value is not None:
+            env_kwargs[key] = value
+    seed = args.seed if args.seed is not None else (TEST_SEED if args.benchmark is not None or agent is not None else 0)
+    return (args.policy if agent is None else (lambda envs: agent)), env_kwargs, seed
+
+
+def main(argv: list[str] | None = None, agents: Any = None) -> int:
+    """``vservo-gym evaluate``; ``agents``: the hook of :class:`vservo_gym.rl.zoo.AgentPolicies`."""
     p = build_parser()
     args = p.parse_args(argv)
     if args.json is not None:
@@ -370,20 +419,16 @@ def main(argv: list[str] | None = None) -> int:
             check_destination(args.json)
         except ValueError as exc:
             p.error(f"--json: {exc}")
-    env_kwargs = {"scene": args.scene, "noise_px": args.noise_px, "dropout": args.dropout}
-    seed = 0 if args.seed is None else args.seed
-    if args.benchmark is not None:
-        from vservo_gym.envs.benchmark import SETTINGS, TEST_SEED
-
-        env_kwargs = SETTINGS[args.benchmark].kwargs()
-        seed = TEST_SEED if args.seed is None else args.seed
+    policy, env_kwargs, seed = _policy_and_kwargs(p, args, agents)
     env_kwargs["terminate_on_success"] = not args.no_terminate_on_success
     try:
-        res = evaluate(args.policy, env_kwargs, args.episodes, seed=seed, num_envs=args.num_envs,
+        res = evaluate(policy, env_kwargs, args.episodes, seed=seed, num_envs=args.num_envs,
                        progress=not args.no_progress, max_episode_steps=args.max_steps)
     except (ValueError, TypeError) as exc:
         print(f"vservo-gym evaluate: error: {exc}", file=sys.stderr)
         return 2
+    if not isinstance(policy, str):
+        res.policy = args.policy
     print(res.format())
     if args.json is not None:
         try:

@@ -1,0 +1,21 @@
+"""``vservo-gym``: the command line, composed here at the top of the package.
+
+The subcommands live in :mod:`vservo_gym.tools` (see :mod:`vservo_gym.tools.cli`); this
+module adds what the tools layer cannot import: trained agents from :mod:`vservo_gym.rl`
+as ``--policy`` choices of ``evaluate`` and ``demo`` (shipped names or a path to a ``.zip``).
+"""
+from __future__ import annotations
+
+import sys
+
+from vservo_gym.tools import cli as _tools_cli
+
+
+def main(argv: list[str] | None = None) -> int:
+    from vservo_gym.rl.zoo import AgentPolicies  # no torch or SB3 until an agent is loaded
+
+    return _tools_cli.main(argv, agents=AgentPolicies)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
