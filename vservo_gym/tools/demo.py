@@ -114,15 +114,9 @@ def main(argv: list[str] | None = None, agents: Any = None) -> int:
     """``vservo-gym demo``; ``agents``: the hook of :class:`vservo_gym.rl.zoo.AgentPolicies`."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    agent = None
-    if args.policy not in POLICIES:
-        if agents is None or not agents.known(args.policy):
-            names = list(POLICIES) + (agents.names() if agents is not None else [])
-            parser.error(f"--policy {args.policy!r}: choose one of {', '.join(names)}, or give an agent's .zip path")
-        try:
-            agent = agents.load(args.policy)
-        except (ImportError, FileNotFoundError, ValueError) as exc:
-            parser.error(f"--policy {args.policy!r}: {exc}")
+    from vservo_gym.tools.evaluation import agent_for
+
+    agent = agent_for(parser, args.policy, agents)
     if args.steps < 1 or args.every < 1:
         parser.error("--steps and --every must be >= 1")
     if args.seed < 0:

@@ -386,19 +386,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def agent_for(p: argparse.ArgumentParser, policy: str, agents: Any) -> Any:
+    """``None`` for a built-in ``--policy`` name, else the agent it names (shipped, or a
+    ``.zip`` path) loaded by the ``agents`` hook; anything else is a parser error (exit 2)."""
+    if policy in POLICIES:
+        return None
+    if agents is None or not agents.known(policy):
+        names = list(POLICIES) + (agents.names() if agents is not None else [])
+        p.error(f"--policy {policy!r}: choose one of {', '.join(names)}, or give an agent's .zip path")
+    try:
+        return agents.load(policy)
+    except (ImportError, FileNotFoundError, ValueError) as exc:
+        p.error(f"--policy {policy!r}: {exc}")
+
+
 def _policy_and_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, agents: Any) -> tuple[PolicyLike, dict[str, Any], int]:
     """The policy, env kwargs and first seed of the command line (an agent brings its own env kwargs)."""
     from vservo_gym.envs.benchmark import SETTINGS, TEST_SEED
 
-    agent = None
-    if args.policy not in POLICIES:
-        if agents is None or not agents.known(args.policy):
-            names = list(POLICIES) + (agents.names() if agents is not None else [])
-            p.error(f"--policy {args.policy!r}: choose one of {', '.join(names)}, or give an agent's .zip path")
-        try:
-            agent = agents.load(args.policy)
-        except (ImportError, FileNotFoundError, ValueError) as exc:
-            p.error(f"--policy {args.policy!r}: {exc}")
+    agent = agent_for(p, args.policy, agents)
     env_kwargs: dict[str, Any] = dict(agent.env_kwargs) if agent is not None else {"scene": "paper", "noise_px": 0.3, "dropout": 0.0}
     env_kwargs.pop("max_episode_steps", None)
     if args.benchmark is not None:
