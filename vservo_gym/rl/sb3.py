@@ -207,12 +207,18 @@ class MirrorPolicy(ActorCriticPolicy):
     mirror_sign`` (:meth:`ObsSpec.mirror_sign`, applied to the *normalized* observation: the
     VecNormalize means of the flipped entries are ~0 under a symmetric policy) and ``M_a =
     diag(1, -1)``.  An unconstrained policy tends to learn the parking manoeuvre for one side
-    of the goal only; this one shares it between both sides."""
+    of the goal only; this one shares it between both sides.
+
+    ``mirror_sign`` defaults to the observation space's ``obs_spec.mirror_sign()`` when the
+    space carries its :class:`ObsSpec` (:class:`vservo_gym.rl.zoo_compat.ObsSpecBox`, the RL
+    Zoo wrapper's space): RL Zoo builds it as ``policy: vservo_gym.rl.sb3.MirrorPolicy``."""
 
     def __init__(self, *args: Any, mirror_sign: Sequence[float] | None = None, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        if mirror_sign is None and getattr(self.observation_space, "obs_spec", None) is not None:
+            mirror_sign = self.observation_space.obs_spec.mirror_sign()
         if mirror_sign is None:
-            raise ValueError("MirrorPolicy needs mirror_sign (ObsSpec.mirror_sign())")
+            raise ValueError("MirrorPolicy needs mirror_sign (ObsSpec.mirror_sign()) or an observation space with an obs_spec")
         self.register_buffer("obs_sign", th.as_tensor(np.asarray(mirror_sign, np.float32)))
         self.register_buffer("act_sign", th.as_tensor(np.array([1.0, -1.0], np.float32)))
 
