@@ -1,7 +1,7 @@
 """Comparison study: the paper's analytic policy vs its oracle, PBVS and learned agents.
 
 ``python -m baselines.compare [--grid default|small] [--episodes 100] [--policies all]
-[--out results/compare] [--scene random]`` evaluates every policy on every cell of a grid
+[--out results/compare] [--scene random] [--ray ADDRESS|local [--workers N]]`` evaluates every policy on every cell of a grid
 
 * pixel noise ``noise_px`` in {0, 0.3, 1, 2} px  x  ``dropout`` in {0, 0.1, 0.3}
 * x field of view: ``default`` (the scene's 680x420 image, f = 700 px, 52 deg) or
@@ -24,7 +24,11 @@ Episode ``k`` of **every** cell and policy is ``reset(seed=20_000_000 + k)``
 so that all policies face the same scenes, starts and noise draws (counter-based noise;
 paired comparisons).  All cells of one policy run as **one batch** (one native vector env
 per cell, their observations concatenated: the batched estimator costs ~linear in the
-batch only beyond a few hundred envs), one episode per env.
+batch only beyond a few hundred envs), one episode per env.  With ``--ray`` (a cluster
+address, or ``local`` for a Ray on this machine with ``--workers`` CPUs; :mod:`baselines.distributed`)
+the grid runs as Ray tasks instead: one per cell for the built-in policies, one per learned agent
+(the same batch as here); the per-episode numbers and the output files are the same as the
+local run's, timings aside.
 
 One pass gives both the task metrics and the final precision: each env runs with
 ``terminate_on_success=False`` up to ``max_episode_steps`` (1000 = 100 s) or a failure.
@@ -74,6 +78,7 @@ from vservo_gym.envs.benchmark import NARROW_MARGIN_PX, TEST_SEED, camera_with_m
 from vservo_gym.rl.zoo import AGENTS_DIR
 from vservo_gym.tools.rollout import Recorder, run
 
+from baselines.distributed import DistributedError, add_ray_arguments, cli_check
 from baselines.stats import METRICS, bootstrap_ci, cell_metrics
 
 __all__ = [
@@ -349,9 +354,15 @@ def run_comparison(
     progress: bool = True,
     trace_episodes: int = 2,
     agents_dir: str | Path = AGENTS_DIR,
+    ray_address: str | None = None,
+    num_cpus: int | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``policies`` (default: built-ins + every shipped agent) over the grid;
-    write the outputs to ``out`` (unless ``None``); return rows, per-episode data and timing."""
+    write the outputs to ``out`` (unless ``None``); return rows, per-episode data and timing.
+
+    ``ray_address`` (``"local"`` with ``num_cpus`` workers, or a cluster address; see
+    :mod:`baselines.distributed`) runs the grid as Ray tasks (:func:`baselines.compare_ray.distributed_units`) with
+    the same per-episode numbers and output files as the local run (timings aside)."""
     import torch
     from tqdm.auto import tqdm
 
@@ -366,22 +377,29 @@ def run_comparison(
     # trace the first episodes of a representative cell (noise 0.3 px, dropout 0.1, default FOV if present)
     ref = next((j for j, c in enumerate(cells) if (c.noise_px, c.dropout, c.fov) == (0.3, 0.1, "default")), 0)
     slots = [ref * episodes + k for k in range(min(trace_episodes, episodes))]
-    bar = tqdm(total=len(policies) * max_steps, desc="compare", unit="step", disable=not progress, file=sys.stderr)
+    if ray_address is None:
+        bar = tqdm(total=len(policies) * max_steps, desc="compare", unit="step", disable=not progress, file=sys.stderr)
+        for name in policies:
+            tp = time.perf_counter()
+            batch = CellBatch(cells, episodes, scene, n_features, max_steps, seed)
+            pol = make_policy(name, batch, agents_dir)
+            bar.set_postfix_str(f"{name} ({batch.num_envs} envs)")
+            before = bar.n
+            ep = run_policy(pol, batch, slots, bar)
+            batch.close()
+            bar.update(before + max_steps - bar.n)
+            episodes_by_policy[name] = ep
+            timing[name] = time.perf_counter() - tp
+        bar.close()
+    else:
+        from baselines.compare_ray import run_distributed
+
+        episodes_by_policy, timing = run_distributed(policies, cells, (episodes, scene, n_features, max_steps, seed), slots,
+                                                     agents_dir, ray_address, num_cpus, progress)
     for name in policies:
-        tp = time.perf_counter()
-        batch = CellBatch(cells, episodes, scene, n_features, max_steps, seed)
-        pol = make_policy(name, batch, agents_dir)
-        bar.set_postfix_str(f"{name} ({batch.num_envs} envs)")
-        before = bar.n
-        ep = run_policy(pol, batch, slots, bar)
-        batch.close()
-        bar.update(before + max_steps - bar.n)
-        episodes_by_policy[name] = ep
-        for j, m in enumerate(cell_metrics(ep, n_boot)):
+        for j, m in enumerate(cell_metrics(episodes_by_policy[name], n_boot)):
             c = cells[j]
             rows.append({"policy": name, "noise_px": c.noise_px, "dropout": c.dropout, "fov": c.fov, **m})
-        timing[name] = time.perf_counter() - tp
-    bar.close()
     runtime = time.perf_counter() - t0
     result = {"rows": rows, "episodes": episodes_by_policy, "cells": cells, "policies": list(policies),
               "timing": timing, "runtime_s": runtime, "trace_cell": cells[ref], "settings": {
@@ -420,12 +438,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--boot", type=int, default=1000, help="bootstrap resamples")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--no-progress", action="store_true")
+    add_ray_arguments(p)
     a = p.parse_args(argv)
     if a.episodes < 1:
         p.error("--episodes must be >= 1")
+    cli_check(a, p.prog)
     pols = None if a.policies == "all" else [s.strip() for s in a.policies.split(",") if s.strip()]
-    res = run_comparison(pols, a.grid, a.episodes, a.scene, a.n_features, a.max_steps, a.out, a.boot,
-                         plots=not a.no_plots, progress=not a.no_progress)
+    try:
+        res = run_comparison(pols, a.grid, a.episodes, a.scene, a.n_features, a.max_steps, a.out, a.boot,
+                             plots=not a.no_plots, progress=not a.no_progress, ray_address=a.ray, num_cpus=a.workers)
+    except DistributedError as exc:
+        print(f"{p.prog}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     print(f"policies: {', '.join(res['policies'])}; {len(res['cells'])} cells x {a.episodes} episodes")
     for k, v in res["timing"].items():
         print(f"  {k:10s} {v:7.1f} s")
