@@ -3,6 +3,7 @@
 plus in-process checks of the wrapper, the curriculum callback and the mirror policy they use."""
 from __future__ import annotations
 
+import importlib.util
 import re
 import subprocess
 import sys
@@ -13,7 +14,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
-pytest.importorskip("rl_zoo3")
+if importlib.util.find_spec("rl_zoo3") is None:  # not imported here: rl_zoo3 patches gymnasium's TimeLimit process-wide
+    pytest.skip("rl_zoo3 is not installed", allow_module_level=True)
 
 import gymnasium as gym  # noqa: E402
 import yaml  # noqa: E402
