@@ -164,14 +164,15 @@ def _callbacks(block: dict[str, Any], total: int, recorder: Any):
         """Progress bar over env steps (SB3's ``progress_bar=True`` needs ``rich``)."""
 
         def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, initial=self.model.num_timesteps, unit="step", dynamic_ncols=True, mininterval=5.0)
+            self.bar = tqdm(total=total, initial=min(self.model.num_timesteps, total), desc="env steps", unit="step",
+                            dynamic_ncols=True, mininterval=5.0)
 
-        def _on_step(self) -> bool:
-            self.bar.update(self.model.num_timesteps - self.bar.n)  # redraws at most every mininterval
+        def _on_step(self) -> bool:  # the last rollout may run past the budget: the bar stops at it
+            self.bar.update(min(self.model.num_timesteps, total) - self.bar.n)  # redraws at most every mininterval
             return True
 
         def _on_training_end(self) -> None:
-            self.bar.n = self.model.num_timesteps
+            self.bar.n = min(self.model.num_timesteps, total)
             self.bar.close()
 
     class CurriculumCallback(BaseCallback):
@@ -379,7 +380,8 @@ def train(args: argparse.Namespace) -> Any:
         from .safe_io import vecnormalize_state
 
         write_text(out / "final_vecnormalize.json", json.dumps(vecnormalize_state(vn)))
-    print(f"trained {model.num_timesteps} steps in {wall:.0f} s -> {out / 'final.zip'}")
+    extra = f" ({total} asked; the algorithm collects whole rollouts)" if model.num_timesteps > total else ""
+    print(f"trained to {model.num_timesteps} steps{extra} in {wall:.0f} s -> {out / 'final.zip'}")
     if args.ship:
         for ext in (".zip", ".json"):
             write_bytes(AGENTS_DIR / f"{args.ship}{ext}", (out / f"final{ext}").read_bytes())
