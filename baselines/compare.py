@@ -427,21 +427,25 @@ def _code_rev() -> str:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    p = argparse.ArgumentParser(description="Compare the analytic policy, its oracle, PBVS and learned agents over a noise x dropout x FOV grid")
-    p.add_argument("--grid", default="default", choices=sorted(GRIDS))
-    p.add_argument("--episodes", type=int, default=100, help="episodes per cell (seeds 20_000_000 + k)")
-    p.add_argument("--policies", default="all", help="comma list, or 'all' = analytic,oracle,pbvs + shipped agents")
-    p.add_argument("--out", default="results/compare")
-    p.add_argument("--scene", default="random")
-    p.add_argument("--n-features", type=int, default=4)
-    p.add_argument("--max-steps", type=int, default=1000, help="episode length limit (1000 = 100 s)")
-    p.add_argument("--boot", type=int, default=1000, help="bootstrap resamples")
-    p.add_argument("--no-plots", action="store_true")
-    p.add_argument("--no-progress", action="store_true")
+    p = argparse.ArgumentParser(prog="python -m baselines.compare",
+                                description="Compare the analytic policy, its oracle, PBVS and learned agents over a noise x dropout x FOV grid")
+    p.add_argument("--grid", default="default", choices=sorted(GRIDS),
+                   help="the cells: default (noise x dropout x FOV), small (a quick subset), benchmark (the four benchmark settings)")
+    p.add_argument("--episodes", type=int, default=100, help="episodes per cell (seeds 20_000_000 + k; default: 100)")
+    p.add_argument("--policies", default="all", help="comma list, or 'all' = analytic,oracle,pbvs + shipped agents (default: all)")
+    p.add_argument("--out", default="results/compare", help="output folder for summary.csv/md, meta.json and plots (default: results/compare)")
+    p.add_argument("--scene", default="random", help="scene of every cell (default: random)")
+    p.add_argument("--n-features", type=int, default=4, help="features of random scenes (default: 4)")
+    p.add_argument("--max-steps", type=int, default=1000, help="episode length limit (1000 = 100 s; default: 1000)")
+    p.add_argument("--boot", type=int, default=1000, help="bootstrap resamples of the confidence intervals (default: 1000)")
+    p.add_argument("--no-plots", action="store_true", help="write the tables only")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     add_ray_arguments(p)
     a = p.parse_args(argv)
-    if a.episodes < 1:
-        p.error("--episodes must be >= 1")
+    if a.episodes < 1 or a.boot < 1 or a.max_steps < 1 or a.n_features < 2:
+        p.error("--episodes, --boot and --max-steps must be >= 1, --n-features >= 2")
+    if Path(a.out).exists() and not Path(a.out).is_dir():
+        p.error(f"--out {a.out!r} exists and is not a folder")
     cli_check(a, p.prog)
     pols = None if a.policies == "all" else [s.strip() for s in a.policies.split(",") if s.strip()]
     try:

@@ -94,9 +94,9 @@ def write_curves(folder: str | Path = "results/training", out: str | Path | None
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--dir", default="results/training")
-    p.add_argument("--out", default=None)
-    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--dir", default="results/training", help="folder of NAME_progress.csv / NAME_evaluations.npz (default: results/training)")
+    p.add_argument("--out", default=None, help="output folder for curves.md/png (default: --dir)")
+    p.add_argument("--no-plots", action="store_true", help="write curves.md only")
     a = p.parse_args(argv)
     res = write_curves(a.dir, a.out, plots=not a.no_plots)
     print("wrote " + ", ".join(str(f) for f in res["files"]))

@@ -299,16 +299,17 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
 
 
 def main(argv: list[str] | None = None) -> BCAgent:
-    p = argparse.ArgumentParser(description="Behaviour cloning / DAgger of the analytic policy into an MLP agent")
-    p.add_argument("--out", default="vservo_gym/rl/agents/bc.pt")
-    p.add_argument("--envs", type=int, default=64)
+    p = argparse.ArgumentParser(prog="python -m baselines.imitation",
+                                description="Behaviour cloning / DAgger of the analytic policy into an MLP agent")
+    p.add_argument("--out", default="vservo_gym/rl/agents/bc.pt", help="the agent file (default: vservo_gym/rl/agents/bc.pt)")
+    p.add_argument("--envs", type=int, default=64, help="envs collecting data at once (default: 64)")
     p.add_argument("--steps", type=int, default=1000, help="steps per data round (per env)")
     p.add_argument("--dagger", type=int, default=2, help="DAgger rounds after BC (0 = plain BC)")
-    p.add_argument("--epochs", type=int, default=40)
-    p.add_argument("--hidden", default="128,128")
-    p.add_argument("--noise-px", type=float, default=DEFAULT_ENV_KWARGS["noise_px"])
-    p.add_argument("--dropout", type=float, default=DEFAULT_ENV_KWARGS["dropout"])
-    p.add_argument("--seed", type=int, default=BC_SEED)
+    p.add_argument("--epochs", type=int, default=40, help="training epochs per round (default: 40)")
+    p.add_argument("--hidden", default="128,128", help="hidden layer sizes, comma separated (default: 128,128)")
+    p.add_argument("--noise-px", type=float, default=DEFAULT_ENV_KWARGS["noise_px"], help="pixel noise of the data (default: the benchmark's)")
+    p.add_argument("--dropout", type=float, default=DEFAULT_ENV_KWARGS["dropout"], help="feature dropout of the data (default: the benchmark's)")
+    p.add_argument("--seed", type=int, default=BC_SEED, help="seed of the data envs and the network (default: %(default)s)")
     p.add_argument("--clock", action="store_true", help="also feed the episode clock t/100 s (not in the env observation)")
     a = p.parse_args(argv)
     kw = {**DEFAULT_ENV_KWARGS, "noise_px": a.noise_px, "dropout": a.dropout}

@@ -71,3 +71,28 @@ def test_one_set_of_policy_names_and_timeouts_are_a_failure_kind(capsys):
     assert demo.POLICIES == evaluation.POLICIES
     res = evaluation.evaluate("zero", {"scene": "paper"}, episodes=2, progress=False, max_episode_steps=5)
     assert res.summary()["failures"] == {"timeout": 2}
+
+
+def test_baselines_command_lines_have_help_for_every_option():
+    pytest.importorskip("stable_baselines3")
+    import argparse
+
+    from baselines import compare, curves, imitation, sweep, train, zoo
+
+    parsers = []
+    real_parse = argparse.ArgumentParser.parse_args
+
+    def capture(self, args=None, namespace=None):
+        parsers.append(self)
+        raise SystemExit(0)
+
+    argparse.ArgumentParser.parse_args = capture
+    try:
+        for main in (compare.main, train.parse_args, zoo.main, sweep.main, imitation.main, curves.main):
+            with pytest.raises(SystemExit):
+                main([])
+    finally:
+        argparse.ArgumentParser.parse_args = real_parse
+    for parser in parsers:
+        missing = [a.option_strings or a.dest for a in parser._actions if not a.help and a.dest != "help"]
+        assert not missing, f"{parser.prog}: options without help: {missing}"
