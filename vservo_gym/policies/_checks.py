@@ -11,14 +11,9 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from vservo_gym.control import Gains
-from vservo_gym.vision.checks import boolean, instance, integer, interval, put, real
+from vservo_gym.vision.checks import _got, boolean, instance, integer, interval, put, real
 
 Check = Callable[[Any, str], Any]  #: ``check(value, name)``: the canonical value, or TypeError / ValueError naming ``name``
-
-
-def _got(value: Any) -> str:
-    text = repr(value)
-    return f"{type(value).__name__} {text if len(text) <= 80 else text[:77] + '...'}"
 
 
 def _real(low: float, high: float, flags: str = "", unit: str = "") -> Check:
