@@ -33,7 +33,7 @@ from vservo_gym.tools.atomic import write_bytes, write_text
 
 from .safe_io import sha256
 
-__all__ = ["EvalHistory", "RunRecorder", "latest_complete", "restore_run", "resumable_csv"]
+__all__ = ["EvalHistory", "RunRecorder", "model_bytes", "latest_complete", "restore_run", "resumable_csv"]
 
 _MANIFEST = re.compile(r"checkpoint_(\d+)\.json")
 
@@ -79,6 +79,13 @@ class EvalHistory:
         if not len(h.timesteps) == len(h.results) == len(h.ep_lengths) == len(h.successes):
             raise ValueError("evaluation history: its fields have different lengths")
         return h
+
+
+def model_bytes(model: Any) -> bytes:
+    """An SB3 model's zip in memory (written by the caller atomically, never in place)."""
+    buf = io.BytesIO()
+    model.save(buf)
+    return buf.getvalue()
 
 
 class RunRecorder:
@@ -155,9 +162,7 @@ class RunRecorder:
         from .safe_io import save_replay_buffer, vecnormalize_state
 
         N, ck = model.num_timesteps, self.out / "checkpoints"
-        buf = io.BytesIO()
-        model.save(buf)
-        files = {f"model_{N}_steps.zip": buf.getvalue()}
+        files = {f"model_{N}_steps.zip": model_bytes(model)}
         vn = model.get_vec_normalize_env()
         if isinstance(vn, VecNormalize):
             files[f"model_vecnormalize_{N}_steps.json"] = json.dumps(vecnormalize_state(vn)).encode()

@@ -249,14 +249,10 @@ def _write_sidecar(zip_path: Path, algo: str, env_id: str, block: dict[str, Any]
 
 def _save_model(algo: str, env_id: str, block: dict[str, Any]):
     """``save(model, zip_path, extra)``: the model zip and its sidecar, both atomically."""
-    import io
-
-    from vservo_gym.tools.atomic import write_bytes
+    from .checkpoints import model_bytes
 
     def save(model: Any, zip_path: Path, extra: dict[str, Any] | None = None) -> None:
-        buf = io.BytesIO()
-        model.save(buf)
-        write_bytes(zip_path, buf.getvalue())
+        write_bytes(zip_path, model_bytes(model))
         _write_sidecar(zip_path, algo, env_id, block, model, **(extra or {}))
 
     return save
