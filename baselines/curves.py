@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .stats import wilson_ci
+from vservo_gym.rl.compare.stats import wilson_ci
 
 __all__ = ["load_run", "write_curves", "main"]
 

@@ -19,7 +19,7 @@ disjoint from the comparison's 20,000,000 + k and the RL evaluation's 10,000,000
 
 ``python -m baselines.imitation --out vservo_gym/rl/agents/bc.pt`` (defaults: 64 envs x 1000
 steps, 2 DAgger rounds, 40 epochs; about 2 minutes on one core) writes a ``.pt`` of ~85 kB
-that :func:`load_bc` (and ``python -m baselines.compare``, which picks up
+that :func:`load_bc` (and ``vservo-gym compare``, which picks up
 ``vservo_gym/rl/agents/bc*.pt``) loads as an agent with SB3's ``predict`` on raw observations.
 
 ``--clock`` (``bc_clock.pt``) also feeds the student the episode clock ``t / 100 s``: the
@@ -31,143 +31,22 @@ of BC's gap that explains.  The clock is the agent's own counter (reset by
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import io
-import json
 import time
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
 import gymnasium as gym
 import vservo_gym  # noqa: F401
-from vservo_gym.tools.atomic import write_bytes
 from vservo_gym.tools.rollout import Recorder, run
 
+from vservo_gym.rl.bc import BCAgent, load_bc, make_net, with_clock
 from vservo_gym.rl.obs import CommandTracker, ObsSpec
 
 __all__ = ["BC_SEED", "DEFAULT_ENV_KWARGS", "BCAgent", "make_net", "collect", "fit", "train_bc", "load_bc", "main"]
 
 BC_SEED = 1_000_000
 DEFAULT_ENV_KWARGS: dict[str, Any] = {"scene": "random", "n_features": 4, "noise_px": 0.3, "dropout": 0.1}
-
-
-def make_net(dim: int, hidden: Sequence[int] = (128, 128)):
-    import torch.nn as nn
-
-    layers: list[Any] = []
-    last = dim
-    for h in hidden:
-        layers += [nn.Linear(last, h), nn.Tanh()]
-        last = h
-    layers += [nn.Linear(last, 2), nn.Tanh()]
-    return nn.Sequential(*layers)
-
-
-class BCAgent:
-    """An MLP on the flattened observation, with the zoo agents' ``predict`` on **raw**
-    env observations (single or batched) returning ``(v, w)`` in env units."""
-
-    def __init__(self, net: Any, spec: ObsSpec, mean: np.ndarray, std: np.ndarray, meta: dict[str, Any] | None = None,
-                 clock: bool = False) -> None:
-        self.net, self.spec, self.clock = net.eval(), spec, bool(clock)
-        self.mean, self.std = np.asarray(mean, np.float32), np.asarray(std, np.float32)
-        self.meta = dict(meta or {})
-        self.name = self.meta.get("name", "bc")
-        self.env_kwargs = dict(self.meta.get("env_kwargs", {}))
-        self._tracker: CommandTracker | None = None
-        self._t = np.zeros(0)
-
-    def reset(self) -> None:
-        self._tracker = None
-
-    def act_flat(self, flat: np.ndarray) -> np.ndarray:
-        """Normalized actions in ``[-1, 1]^2`` for flattened observations ``(B, dim)``."""
-        import torch
-
-        with torch.no_grad():
-            x = torch.as_tensor((np.asarray(flat, np.float32) - self.mean) / self.std)
-            return self.net(x).numpy().astype(np.float32)
-
-    def predict(self, obs: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        feats = np.asarray(obs["features"])
-        single = feats.ndim == 2
-        batch = {k: (np.asarray(obs[k])[None] if single else np.asarray(obs[k])) for k in ("features", "visible", "desired")}
-        B = batch["features"].shape[0]
-        if self._tracker is None or self._tracker.command.shape[0] != B:
-            self._tracker = CommandTracker(self.spec, B)
-            self._t = np.zeros(B)
-        elif episode_start is not None:
-            es = np.broadcast_to(np.asarray(episode_start, bool).reshape(-1), (B,))
-            self._tracker.reset(es)
-            self._t[es] = 0.0
-        flat = self.spec.flatten(batch, self._tracker.command)
-        if self.clock:
-            flat = with_clock(flat, self._t)
-        act = self.act_flat(flat) * self.spec.scale
-        self._tracker.update(act)
-        self._t = self._t + self.spec.dt
-        return (act[0] if single else act), state
-
-    def save(self, path: str | Path) -> Path:
-        """Atomically write the weights, normalization and spec (``torch.save``)."""
-        import torch
-
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        buf = io.BytesIO()
-        # tensors and plain containers only, so that load_bc can use weights_only=True
-        torch.save({"state_dict": self.net.state_dict(), "hidden": [int(h) for h in self.meta.get("hidden", [128, 128])],
-                    "clock": bool(self.clock), "spec": dataclasses.asdict(self.spec),
-                    "mean": torch.as_tensor(np.asarray(self.mean, np.float32)), "std": torch.as_tensor(np.asarray(self.std, np.float32)),
-                    "meta": json.loads(json.dumps(self.meta, default=str))}, buf)
-        write_bytes(path, buf.getvalue())
-        return path
-
-
-def load_bc(path: str | Path, trust: bool = False) -> BCAgent:
-    """Load a :class:`BCAgent` written by :meth:`BCAgent.save`.
-
-    Read with ``torch.load(weights_only=True)``: tensors and plain containers, no code
-    runs.  A file holding other pickled objects raises ``ValueError`` unless ``trust``.
-    Shipped files are checked against ``vservo_gym/rl/agents/SHA256SUMS``.
-    """
-    import pickle
-
-    import torch
-
-    from vservo_gym.rl import zoo
-    from vservo_gym.rl.safe_io import verify_checksum
-
-    path = Path(path)
-    verify_checksum(path, required=path.resolve().parent == zoo.AGENTS_DIR.resolve())
-    try:
-        d = torch.load(str(path), map_location="cpu", weights_only=not trust)
-    except pickle.UnpicklingError as exc:
-        raise ValueError(f"{path}: holds pickled objects beyond tensors, refused without trust=True ({str(exc)[:200]})") from None
-    except (RuntimeError, EOFError, OSError) as exc:
-        raise ValueError(f"{path}: not a readable BC agent ({type(exc).__name__}: {str(exc)[:200]})") from None
-    try:
-        spec = ObsSpec(**d["spec"])
-        clock = bool(d.get("clock", False))
-        net = make_net(spec.dim + clock, d["hidden"])
-        net.load_state_dict(d["state_dict"])
-        mean, std = (np.asarray(d[k], np.float32).reshape(-1) for k in ("mean", "std"))
-    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
-        raise ValueError(f"{path}: not a BC agent of this project ({type(exc).__name__}: {str(exc)[:200]})") from None
-    if mean.shape != (spec.dim + clock,) or std.shape != mean.shape or not (np.isfinite(mean).all() and (std > 0).all()):
-        raise ValueError(f"{path}: normalization must hold {spec.dim + clock} finite means and positive stds")
-    meta = dict(d.get("meta", {}))
-    meta.setdefault("name", path.stem)
-    return BCAgent(net, spec, mean, std, meta, clock)
-
-
-def with_clock(flat: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Append the episode clock ``min(t, 100 s) / 100 s`` (the ``--clock`` variant: the
-    teacher's control law is time-varying, Eqs. (49)/(52), which the image alone cannot tell)."""
-    return np.concatenate([flat, (np.minimum(t, 100.0) / 100.0).astype(np.float32)[:, None]], axis=1)
 
 
 def collect(n_envs: int, steps: int, env_kwargs: dict[str, Any], seed: int, student: BCAgent | None = None,

@@ -13,7 +13,7 @@ __all__ = ["build_notebook"]
 # ----------------------------------------------------------------------------- notebook
 _NB_INTRO = """# RL vs the analytic controller: where does learning help?
 
-This notebook tells the story of the comparison of `baselines/compare.py`:
+This notebook tells the story of the comparison of `vservo-gym compare` (`vservo_gym.rl.compare`):
 the paper's motion-estimation-based controller (**analytic**: Zhang, Fang, Liu, T-RO 2011),
 the same controller on the true state (**oracle**, an upper reference that cheats), a
 classical polar position-based controller on the estimated pose (**pbvs**), the
@@ -24,11 +24,11 @@ on the true state (**planner_oracle**), and the learned agents shipped in `vserv
 
 Two studies, each committed under `results/`:
 
-* **the benchmark** (`results/benchmark`, `python -m baselines.compare --grid benchmark
+* **the benchmark** (`results/benchmark`, `vservo-gym compare --grid benchmark
   --episodes 200 --out results/benchmark`): the four named settings of
   `vservo_gym.envs.benchmark` (random 4-point scenes at 0.3 px; at 2 px; at dropout 0.3; in
   the narrow FOV), 200 held-out episodes each;
-* **the grid** (`results/compare`, `python -m baselines.compare`): pixel noise sigma in
+* **the grid** (`results/compare`, `vservo-gym compare`): pixel noise sigma in
   {0, 0.3, 1, 2} px x feature dropout in {0, 0.1, 0.3} x field of view (default 680x420 at
   f = 700 px, or *narrow*: a 140/60 px margin, i.e. 400x300 px usable), 100 episodes per cell.
 
@@ -48,7 +48,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from IPython.display import Image, Markdown, display
-from baselines import compare, report
+from vservo_gym.rl.compare import grid as compare, report
 
 SMALL = os.environ.get("VSERVO_NOTEBOOK_SMALL", "0") not in ("", "0")
 RESULTS = ROOT / "results" / "compare"

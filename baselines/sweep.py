@@ -7,7 +7,7 @@ Seed ``s`` trains in ``OUT/seed_<s>`` by ``baselines.train.train(parse_args([...
 one torch thread; options after ``--`` go to every run (e.g. ``--eval-episodes 20
 --n-envs 8``; not ``--seed``/``--out``).  Without ``--eval-freq`` there, each run evaluates
 every ``min(100000, timesteps)`` steps, so it has at least its final evaluation.  The runs
-are the tasks of :func:`baselines.distributed.map_tasks`: a plain loop by default, Ray tasks
+are the tasks of :func:`vservo_gym.rl.distributed.map_tasks`: a plain loop by default, Ray tasks
 with ``--ray`` (each run is the same given its seed either way).  Then ``OUT/summary.csv``,
 ``OUT/summary.md`` and ``OUT/summary.json`` (written atomically): per seed the final and the
 best evaluation of ``evaluations.npz`` (mean return, success rate, the step), and the mean
@@ -25,7 +25,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from baselines.distributed import DistributedError, add_ray_arguments, cli_check, map_tasks
+from vservo_gym.rl.distributed import DistributedError, add_ray_arguments, cli_check, map_tasks
 from vservo_gym.tools.atomic import write_text
 
 __all__ = ["seed_argv", "train_seed", "mean_ci", "summarize", "run_sweep", "main"]
@@ -126,7 +126,7 @@ def summarize(rows: Sequence[dict[str, Any]], out: str | Path, settings: dict[st
 
 def run_sweep(config: str, seeds: Sequence[int], timesteps: int | None, out: str | Path, algo: str = "ppo",
               extra: Sequence[str] = (), ray_address: str | None = None, num_cpus: int | None = None) -> dict[str, Any]:
-    """Train every seed (:func:`train_seed`, by :func:`~baselines.distributed.map_tasks`) and write
+    """Train every seed (:func:`train_seed`, by :func:`~vservo_gym.rl.distributed.map_tasks`) and write
     the summary; returns ``{"rows", "files", "runtime_s"}``."""
     from baselines import train
 

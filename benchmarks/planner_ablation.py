@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from baselines.stats import wilson_ci  # noqa: E402
+from vservo_gym.rl.compare.stats import wilson_ci  # noqa: E402
 from vservo_gym.envs.benchmark import SETTINGS, TEST_SEED  # noqa: E402
 from vservo_gym.policies import PlannerOptions, PlannerOracle, VisibilityPlanner  # noqa: E402
 from vservo_gym.tools.evaluation import evaluate  # noqa: E402

@@ -2,7 +2,10 @@
 import pytest
 
 import vservo_gym
+from vservo_gym import cli as root_cli
 from vservo_gym.tools import cli
+
+ALL_COMMANDS = {**cli.COMMANDS, **root_cli.RL_COMMANDS}
 
 
 def test_version(capsys):
@@ -17,9 +20,9 @@ def test_bare_command_is_an_error_with_usage(capsys):
 
 
 def test_help_lists_every_command(capsys):
-    assert cli.main(["--help"]) == 0
+    assert root_cli.main(["--help"]) == 0
     out = capsys.readouterr().out
-    assert all(name in out for name in cli.COMMANDS)
+    assert all(f"  {name} " in out for name in ALL_COMMANDS) and "compare" in ALL_COMMANDS
 
 
 def test_unknown_command(capsys):
@@ -27,11 +30,11 @@ def test_unknown_command(capsys):
     assert "unknown command 'nope'" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("command", sorted(cli.COMMANDS))
+@pytest.mark.parametrize("command", sorted(ALL_COMMANDS))
 def test_every_option_has_help_text(command):
     import importlib
 
-    parser = importlib.import_module(cli.COMMANDS[command][0]).build_parser()
+    parser = importlib.import_module(ALL_COMMANDS[command][0]).build_parser()
     missing = [a.option_strings or a.dest for a in parser._actions if not a.help and a.dest != "help"]
     assert not missing, f"{command}: options without help: {missing}"
 

@@ -1,4 +1,4 @@
-"""The comparison study (baselines/compare.py, baselines/report.py) on a tiny grid."""
+"""The comparison study (vservo_gym.rl.compare; the notebook from baselines/report.py) on a tiny grid."""
 from __future__ import annotations
 
 import csv
@@ -14,7 +14,8 @@ pytest.importorskip("matplotlib")
 torch = pytest.importorskip("torch")
 torch.set_num_threads(1)
 
-from baselines import compare, report  # noqa: E402
+from baselines import report as notebook_report  # noqa: E402
+from vservo_gym.rl.compare import grid as compare, report  # noqa: E402
 
 
 class DummyAgent:
@@ -138,7 +139,7 @@ def test_notebook_executes_small(tmp_path, monkeypatch):
 
     root = Path(__file__).resolve().parents[1]
     committed = root / "notebooks" / "02_rl_vs_analytic.ipynb"
-    built = report.build_notebook(tmp_path / "nb.ipynb")
+    built = notebook_report.build_notebook(tmp_path / "nb.ipynb")
     assert committed.read_text() == built.read_text(), "rebuild with: python -m baselines.report --notebook notebooks/02_rl_vs_analytic.ipynb"
     try:
         from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel

@@ -115,7 +115,7 @@ def test_benchmark_ids_build_their_settings():
 def test_training_configs_and_comparison_use_the_benchmark():
     """One definition: the PPO configs train on the benchmark's env kwargs and the
     comparison's narrow FOV is the benchmark's."""
-    from baselines.compare import Cell
+    from vservo_gym.rl.compare.grid import Cell
 
     for name in ("ppo.yml", "ppo_motion.yml"):
         block = next(iter(yaml.safe_load(open(f"baselines/configs/{name}")).values()))
@@ -126,7 +126,7 @@ def test_training_configs_and_comparison_use_the_benchmark():
 
 def test_comparison_benchmark_grid_is_the_named_settings():
     """``--grid benchmark`` runs exactly the four named settings."""
-    from baselines.compare import grid_cells
+    from vservo_gym.rl.compare.grid import grid_cells
 
     cells = grid_cells("benchmark")
     assert len(cells) == len(SETTINGS)

@@ -1,4 +1,4 @@
-"""Sweeps on Ray (baselines/distributed.py): the comparison grid and the multi-seed training
+"""Sweeps on Ray (vservo_gym.rl.distributed): the comparison grid and the multi-seed training
 give the same numbers and files on a local 2-worker Ray as the plain local run."""
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 torch.set_num_threads(1)
 
-from baselines import compare, compare_ray, distributed, sweep  # noqa: E402
+from baselines import sweep  # noqa: E402
+from vservo_gym.rl import distributed  # noqa: E402
+from vservo_gym.rl.compare import grid as compare, ray_tasks as compare_ray  # noqa: E402
 
 TINY_PPO = """vservo/Parking-v0:
   n_timesteps: 1024

@@ -30,7 +30,10 @@ def test_readme_has_exactly_two_setup_commands_and_ci_runs_the_test_one():
 
 
 def test_main_job_commands_exist():
+    from vservo_gym.cli import RL_COMMANDS
     from vservo_gym.tools.cli import COMMANDS
+
+    COMMANDS = {**COMMANDS, **RL_COMMANDS}
 
     text = (ROOT / "README.md").read_text()
     main_job = _bash_blocks(text.split("## Set-up: two commands", 1)[1])[0]

@@ -6,7 +6,7 @@ native vector env), ``vservo/ParkingGoal-v0`` and the named benchmark settings o
 """
 from gymnasium.envs.registration import register, registry
 
-__version__ = "0.4.0"
+__version__ = "0.4.1"
 
 MAX_EPISODE_STEPS = 1000  # 100 s at 10 Hz: the paper's controller converges in about 60-80 s
 

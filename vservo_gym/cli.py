@@ -2,7 +2,8 @@
 
 The subcommands live in :mod:`vservo_gym.tools` (see :mod:`vservo_gym.tools.cli`); this
 module adds what the tools layer cannot import: trained agents from :mod:`vservo_gym.rl`
-as ``--policy`` choices of ``evaluate`` and ``demo`` (shipped names or a path to a ``.zip``).
+as ``--policy`` choices of ``evaluate`` and ``demo`` (shipped names or a path to a ``.zip``), and
+the ``compare`` command (:mod:`vservo_gym.rl.compare`).
 """
 from __future__ import annotations
 
@@ -10,11 +11,14 @@ import sys
 
 from vservo_gym.tools import cli as _tools_cli
 
+RL_COMMANDS = {"compare": ("vservo_gym.rl.compare.grid",
+                           "compare policies and agents over a noise x dropout x FOV grid (tables, plots; --ray)")}
+
 
 def main(argv: list[str] | None = None) -> int:
     from vservo_gym.rl.zoo import AgentPolicies  # no torch or SB3 until an agent is loaded
 
-    return _tools_cli.main(argv, agents=AgentPolicies)
+    return _tools_cli.main(argv, agents=AgentPolicies, commands=RL_COMMANDS)
 
 
 if __name__ == "__main__":
