@@ -62,8 +62,17 @@ def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float = 600) -
 
 
 def build_wheel(out: Path) -> Path:
-    """``pip wheel`` of the repository (no build isolation: setuptools from this environment)."""
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out), str(ROOT)], out, os.environ.copy())
+    """``pip wheel`` of a copy of the repository's files (tracked or not ignored), so that the
+    build leaves nothing in the checkout (no build isolation: setuptools from this environment)."""
+    import shutil
+
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    src = out / "src"
+    for rel in files.splitlines():
+        if (ROOT / rel).is_file() and not rel.startswith(("results/", "notebooks/", "runs/")):
+            (src / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / rel, src / rel)
+    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out), str(src)], out, os.environ.copy())
     (wheel,) = out.glob("vservo_gym-*.whl")
     return wheel
 
