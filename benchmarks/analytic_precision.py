@@ -34,6 +34,10 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--plain", action="store_true", help="AnalyticPolicy(paper_plain=True)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="AnalyticPolicy keyword (repeatable), e.g. --set pos_hold=0.002")
+    ap.add_argument("--observation", default="features", choices=("features", "frontend"),
+                    help="features: exact projections + --noise; frontend: measured on rendered images (--image-noise, --blur)")
+    ap.add_argument("--image-noise", type=float, default=0.0, help="frontend: camera pixel noise std (grey levels)")
+    ap.add_argument("--blur", type=float, default=0.0, help="frontend: Gaussian blur sigma (px)")
     ap.add_argument("--json", help="write the summary here")
     a = ap.parse_args(argv)
     kw: dict = {"paper_plain": True} if a.plain else {}
@@ -42,13 +46,18 @@ def main(argv: list[str] | None = None) -> dict:
         kw[k] = {"true": True, "false": False, "none": None}[v.lower()] if v.lower() in ("true", "false", "none") else (
             int(v) if v.lstrip("+-").isdigit() else float(v))  # window fields are ints, gains floats
     t0 = time.perf_counter()
-    env_kw = {} if a.desired_noise is None else {"desired_noise_px": a.desired_noise}
+    env_kw: dict = {} if a.desired_noise is None else {"desired_noise_px": a.desired_noise}
+    if a.observation == "frontend":
+        from vservo_gym.vision.pixels import ImageOptions
+
+        env_kw.update(observation="frontend", image_options=ImageOptions(noise_std=a.image_noise, blur_sigma=a.blur))
     r = run_precision_batch(n=a.n, seed=a.seed, noise_px=a.noise, scene=a.scene, steps=a.steps,
                             pos_tol=a.pos_tol, head_tol_deg=a.head_tol, policy_kwargs=kw, **env_kw)
     wall = time.perf_counter() - t0
     pos, head, conv = r["position_error"], np.rad2deg(np.abs(r["heading_error"])), r["converged_time"]
     summary = {
-        "n": a.n, "noise_px": a.noise, "desired_noise_px": a.desired_noise, "policy_kwargs": kw, "success": int(r["success"].sum()),
+        "n": a.n, "noise_px": a.noise, "desired_noise_px": a.desired_noise, "observation": a.observation,
+        "image_noise": a.image_noise, "blur": a.blur, "policy_kwargs": kw, "success": int(r["success"].sum()),
         "pos_median_mm": 1e3 * float(np.median(pos)), "pos_p95_mm": 1e3 * float(np.percentile(pos, 95)),
         "pos_max_mm": 1e3 * float(pos.max()),
         "head_median_deg": float(np.median(head)), "head_p95_deg": float(np.percentile(head, 95)),
@@ -62,8 +71,9 @@ def main(argv: list[str] | None = None) -> dict:
     }
     print(json.dumps(summary, indent=1))
     if a.json:
-        with open(a.json, "w") as fh:
-            json.dump(summary, fh, indent=1)
+        from vservo_gym.tools.atomic import write_text
+
+        write_text(a.json, json.dumps(summary, indent=1) + "\n")
     return summary
 
 

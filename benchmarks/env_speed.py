@@ -1,11 +1,17 @@
 """Environment throughput against Gymnasium's CartPole, measured in one process.
 
-    python benchmarks/env_speed.py [--seconds 1] [--rounds 3] [--quick]
+    python benchmarks/env_speed.py [--seconds 1] [--rounds 3] [--quick] [--pixels]
 
 Prints steps/s of ``vservo/Parking-v0`` (single env via ``gym.make``, 4 features) and of
 the native vector env at 256 and 4096 envs, beside ``CartPole-v1`` (single, via
 ``gym.make``) and CartPole's native vector env at 256, with the ratios the targets are
 stated in.  Actions are random and pre-drawn; episodes reset as they end.
+
+``--pixels`` measures the image observation instead (``observation="image"``, 84x84, the
+default sensor; :mod:`vservo_gym.envs.observation`): the single env and the vector env at
+256 envs (frames/s = env steps/s, one frame per env and step), each paired with CartPole
+(single, vector 256) measured back to back, and the front-end env (``"frontend"``, full
+resolution) single.
 """
 from __future__ import annotations
 
@@ -57,13 +63,33 @@ def _paired(ref, ours, rounds: int) -> tuple[float, float, float]:
     return float(np.median(r)), float(np.median(o)), float(np.median(o / r))
 
 
+IMAGE = dict(PARKING, observation="image")
+
+
+def pixel_rows(sec: float, rounds: int) -> list[tuple[str, float, str, str]]:
+    cart, img, r1 = _paired(lambda: single_rate("CartPole-v1", sec), lambda: single_rate("vservo/Parking-v0", sec, **IMAGE), rounds)
+    cart_vec, vec, r2 = _paired(lambda: vector_rate("CartPole-v1", 256, sec),
+                                lambda: vector_rate("vservo/Parking-v0", 256, sec, **IMAGE), rounds)
+    front = float(np.median([single_rate("vservo/Parking-v0", sec, **dict(PARKING, observation="frontend")) for _ in range(rounds)]))
+    return [
+        ("CartPole-v1, single", cart, "", ""),
+        ("Parking-v0 image 84x84, single", img, f"{r1:.3f}x CartPole", ">= 5,000/s"),
+        ("CartPole-v1, vector 256", cart_vec, "", ""),
+        ("Parking-v0 image 84x84, vector 256", vec, f"{r2:.3f}x CartPole vector", ">= 50,000 frames/s"),
+        ("Parking-v0 frontend 680x420, single", front, f"{front / cart:.4f}x CartPole", ""),
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=0.5, help="time per measurement")
     ap.add_argument("--rounds", type=int, default=5, help="pairs of measurements (medians are reported)")
     ap.add_argument("--quick", action="store_true", help="0.3 s per measurement, one round")
+    ap.add_argument("--pixels", action="store_true", help="the image and front-end observations instead")
     args = ap.parse_args(argv)
     sec, rounds = (0.3, 1) if args.quick else (args.seconds, args.rounds)
+    if args.pixels:
+        return _print(pixel_rows(sec, rounds))
     cart, ours, r1 = _paired(lambda: single_rate("CartPole-v1", sec), lambda: single_rate("vservo/Parking-v0", sec, **PARKING), rounds)
     cart_vec, vec256, r2 = _paired(lambda: vector_rate("CartPole-v1", 256, sec),
                                    lambda: vector_rate("vservo/Parking-v0", 256, sec, **PARKING), rounds)
@@ -75,10 +101,14 @@ def main(argv: list[str] | None = None) -> int:
         ("Parking-v0, vector 256", vec256, f"{r2:.2f}x CartPole vector", ">= 1.5x"),
         ("Parking-v0, vector 4096", vec4096, f"{vec4096 / 1e7:.2f}x 10M", ">= 10M steps/s"),
     ]
-    print(f"| {'env':<34} | {'env-steps/s':>12} | {'ratio':<24} | {'target':<14} |")
-    print(f"|{'-' * 36}|{'-' * 14}|{'-' * 26}|{'-' * 16}|")
+    return _print(rows)
+
+
+def _print(rows: list[tuple[str, float, str, str]]) -> int:
+    print(f"| {'env':<36} | {'env-steps/s':>12} | {'ratio':<26} | {'target':<18} |")
+    print(f"|{'-' * 38}|{'-' * 14}|{'-' * 28}|{'-' * 20}|")
     for name, rate, ratio, target in rows:
-        print(f"| {name:<34} | {rate:>12,.0f} | {ratio:<24} | {target:<14} |")
+        print(f"| {name:<36} | {rate:>12,.0f} | {ratio:<26} | {target:<18} |")
     return 0
 
 

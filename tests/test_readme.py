@@ -65,15 +65,18 @@ def test_parameter_table_lists_every_config_field_with_its_default():
             names = re.findall(r"`([a-z_]+)`", m.group(1))
             values = re.findall(r"`([^`]+)`", m.group(2))
             rows.update({n: values[i] if i < len(values) else None for i, n in enumerate(names)})
-    cfg, lim = ParkingConfig(), RobotLimits()
+    from vservo_gym.envs.observation import ObservationConfig
+
+    cfg, lim, obs = ParkingConfig(), RobotLimits(), ObservationConfig()
     defaults = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if f.name != "limits"}
+    defaults.update({f.name: getattr(obs, f.name) for f in dataclasses.fields(obs)})
     defaults.update({f.name: getattr(lim, f.name) for f in dataclasses.fields(lim)})
     for name, value in defaults.items():
         assert name in rows, f"README parameter table lacks {name}"
         shown = rows[name]
         if isinstance(value, float):
             assert abs(float(shown) - value) <= 1e-3 * max(1.0, abs(value)), (name, shown, value)
-        elif isinstance(value, (bool, int, str)) or value is None:
+        elif isinstance(value, (bool, int, str, tuple)) or value is None:
             assert shown in (repr(value), f'"{value}"', str(value)), (name, shown, value)
 
 

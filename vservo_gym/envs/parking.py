@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from vservo_gym.envs.observation import ObservationConfig, Observer
 from vservo_gym.sim import kernel as K
 from vservo_gym.sim.reward import goal_reward
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
@@ -85,6 +86,14 @@ class ParkingEnv(gym.Env):
     measured pixels carry Gaussian noise of ``noise_px``; with ``latency_steps=1`` the
     observation is the previous frame's.
 
+    ``observation=`` (:mod:`vservo_gym.envs.observation`) chooses what the env hands out:
+    ``"features"`` (the table above, default), ``"frontend"`` (the same keys measured on a
+    rendered camera image by the paper's colour-threshold front-end: a drop-in for every
+    policy), ``"image"`` (``image`` and ``desired_image``, ``Box(h, w, 3)`` uint8 RGB at
+    ``image_size``, default 84x84) or ``"image+frontend"`` (both); ``image_options`` and
+    ``frontend_options`` set the discs, the sensor (noise, blur, exposure, motion blur) and
+    the front-end's thresholds.  Registered: :data:`vservo_gym.PIXEL_IDS`.
+
     ## Rewards
     ``dense`` (default), with ``d`` the position error (m), ``a = |heading error|`` (rad),
     ``phi = d + heading_weight * a``, ``n_fov`` the features in the field of view::
@@ -119,8 +128,12 @@ class ParkingEnv(gym.Env):
     ``latency_steps``, ``dt`` (0.1 s), ``v_max``/``w_max``/``a_v_max``/``a_w_max``,
     ``camera_offset`` (camera ahead of the axle, m), ``min_depth``, ``position_tol``,
     ``heading_tol``, ``terminate_on_success``, ``min_visible``, ``lost_steps``,
-    ``min_distance``, ``reward_mode`` and the reward weights; and ``render_mode``
-    (``"rgb_array"``: the camera image beside a top-down map).  Every value is checked
+    ``min_distance``, ``reward_mode`` and the reward weights; ``observation``,
+    ``image_size``, ``image_options``, ``frontend_options``
+    (:class:`~vservo_gym.envs.observation.ObservationConfig`); and ``render_mode``
+    (``"rgb_array"``: the camera image beside a top-down map; in the pixel modes what the
+    policy sees: the full-resolution frame with the detected centroids over the true
+    projections, or the small image enlarged).  Every value is checked
     for type and range (``TypeError``/``ValueError`` naming it; the table of
     :class:`~vservo_gym.sim.ParkingConfig` lists what each allows, e.g. ``dt`` in (0, 1] s,
     ``n_features`` in [2, 64], ``camera_offset`` in [-1, 1] m; :class:`~vservo_gym.sim.kinematics.RobotLimits`,
@@ -146,6 +159,9 @@ class ParkingEnv(gym.Env):
     ``s + i``, so that env ``i`` follows exactly the single env seeded ``s + i``.
 
     ## Version History
+    * v0 (0.5.0): ``observation=`` adds camera images and the front-end's features
+      (:mod:`vservo_gym.envs.observation`); the default ``"features"`` is unchanged, the same
+      trajectories for the same seeds.
     * v0 (0.4.0): stricter inputs, same dynamics and the same trajectories for every valid
       input: every argument is checked for type, finiteness and range (a ``TypeError`` /
       ``ValueError`` naming it); ``step`` before ``reset`` raises ``ResetNeeded``; ``reset``
@@ -163,13 +179,16 @@ class ParkingEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        observation = ObservationConfig.pop_from(kwargs)
         config = ParkingConfig.from_kwargs(**kwargs)
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.sim = ParkingSim(config, 1, reuse_scalars=True)  # the vector env's kernel, B = 1
+        self.observer = Observer(observation, self.sim)
         self._zero = np.zeros(1, np.intp)
         self._seeded = False  # the episode stream is drawn from np_random at the first or a seeded reset
         self._started = False  # before the first reset the state is zeros: a step would "collide" at the goal
-        self.observation_space, self.action_space = make_spaces(self.sim)
+        features, self.action_space = make_spaces(self.sim)
+        self.observation_space = self.observer.space(features)
         self._trail: list[np.ndarray] = []
 
     # Public read-only views of the simulator for policies that cheat (oracle) and plots.
@@ -193,8 +212,13 @@ class ParkingEnv(gym.Env):
     def config(self, config: ParkingConfig) -> None:
         self.sim.cfg = config
 
-    def _obs(self, last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {"features": last["features"][0], "visible": last["visible"][0], "desired": last["desired"][0]}
+    @property
+    def observation_config(self) -> ObservationConfig:
+        """What the env observes (:mod:`vservo_gym.envs.observation`)."""
+        return self.observer.config
+
+    def _obs(self, last: dict[str, np.ndarray], reset: bool = False) -> dict[str, np.ndarray]:
+        return self.observer.observe(last, self._zero, self._zero if reset else None, batched=False)
 
     @staticmethod
     def _info(last: dict[str, np.ndarray], success: bool, failure: int, n_visible: int, time: float, effort: float,
@@ -221,7 +245,7 @@ class ParkingEnv(gym.Env):
         f, (failure, n_visible) = last["of"][:, 0].tolist(), last["oi"][:, 0].tolist()
         info = self._info(last, bool(last["ob"][K.B_SUCC, 0]), failure, n_visible, f[K.F_TIME], f[K.F_EFF], f[K.F_POS],
                           f[K.F_HEAD])
-        return self._obs(last), info
+        return self._obs(last, reset=True), info
 
     def step(self, action):
         if not self._started:
@@ -236,6 +260,8 @@ class ParkingEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array' to gym.make")
             return None
+        if self.observer.config.pixels:
+            return self.observer.frame()
         from vservo_gym.envs.rendering import render_frame
 
         s = self.sim
@@ -269,6 +295,8 @@ class ParkingGoalEnv(ParkingEnv):
 
     def __init__(self, render_mode: str | None = None, image_tol: float = 0.005, image_scale: float = 0.1, **kwargs: Any):
         kwargs.setdefault("reward_mode", "sparse")
+        if kwargs.get("observation", "features") not in ("features", "frontend"):
+            raise ValueError(f"ParkingGoalEnv: observation must be 'features' or 'frontend', got {kwargs['observation']!r}")
         super().__init__(render_mode=render_mode, **kwargs)
         # normalized image units: 1 is 45 deg off axis, far beyond any sane tolerance or scale
         self.image_tol = checks.real(image_tol, "image_tol", 0.0, 1.0, low_open=True, unit="normalized image units")
@@ -279,9 +307,10 @@ class ParkingGoalEnv(ParkingEnv):
         box = lambda: spaces.Box(lo, hi, dtype=np.float32)  # noqa: E731
         self.observation_space = spaces.Dict({"observation": box(), "achieved_goal": box(), "desired_goal": box()})
 
-    def _obs(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        cur = np.concatenate([out["features"][0].ravel(), out["visible"][0]]).astype(np.float32)
-        goal = np.concatenate([out["desired"][0].ravel(), np.ones(self.sim.N, np.float32)])
+    def _obs(self, out: dict[str, np.ndarray], reset: bool = False) -> dict[str, np.ndarray]:
+        o = super()._obs(out, reset)
+        cur = np.concatenate([o["features"].ravel(), o["visible"]]).astype(np.float32)
+        goal = np.concatenate([o["desired"].ravel(), np.ones(self.sim.N, np.float32)])
         return {"observation": cur, "achieved_goal": cur.copy(), "desired_goal": goal}
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray | float:

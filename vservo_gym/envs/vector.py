@@ -13,6 +13,7 @@ from gymnasium.vector.utils import batch_space
 from vservo_gym import MAX_EPISODE_STEPS
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 from vservo_gym.sim import kernel as K
+from vservo_gym.envs.observation import ObservationConfig, Observer
 from vservo_gym.envs.parking import check_options, check_render_mode, make_spaces
 from vservo_gym.vision import checks
 
@@ -80,8 +81,13 @@ class ParkingVectorEnv(VectorEnv):
         self.max_episode_steps = None if max_episode_steps is None else checks.integer(
             max_episode_steps, "max_episode_steps", 1, 10**9, unit="or None")
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        observation = ObservationConfig.pop_from(kwargs)
         self.sim = ParkingSim(ParkingConfig.from_kwargs(**kwargs), self.num_envs, self.max_episode_steps)
-        self.single_observation_space, self.single_action_space = make_spaces(self.sim)
+        self.observer = Observer(observation, self.sim)
+        self._pixels = observation.pixels
+        self._idx = np.arange(self.num_envs)
+        features, self.single_action_space = make_spaces(self.sim)
+        self.single_observation_space = self.observer.space(features)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
@@ -115,9 +121,14 @@ class ParkingVectorEnv(VectorEnv):
     def config(self, config: ParkingConfig) -> None:
         self.sim.cfg = config
 
-    @staticmethod
-    def _obs(last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {"features": last["features"], "visible": last["visible"], "desired": last["desired"]}
+    @property
+    def observation_config(self) -> ObservationConfig:
+        """What the envs observe (:mod:`vservo_gym.envs.observation`)."""
+        return self.observer.config
+
+    def _obs(self, last: dict[str, np.ndarray], reset: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Every env's observation; ``reset``: the envs whose episode started in this call."""
+        return self.observer.observe(last, self._idx, reset)
 
     def _info(self, last: dict[str, np.ndarray]) -> dict[str, Any]:
         """The single env's ``info`` keys as per-env arrays (views of the kernel's fresh
@@ -153,32 +164,42 @@ class ParkingVectorEnv(VectorEnv):
             self._seeded[i] = True
         if fresh:
             self.sim.seed_envs(fresh, [self._rngs[i] for i in fresh])
-        last = self.sim.reset_envs(np.arange(self.num_envs))
+        last = self.sim.reset_envs(self._idx)
         self._started = True
-        return self._obs(last), self._info(last)
+        return self._obs(last, self._idx), self._info(last)
 
     def step(self, actions):
         if not self._started:
             raise ResetNeeded("Cannot call ParkingVectorEnv.step() before calling reset()")
+        restarted = np.flatnonzero(self.sim.needs_reset) if self._pixels else None
         last = self.sim.step(actions)  # checks dtype and exact shape; envs done last step start their next episode
         reward, terminated, truncated = last["of"][K.F_REW], last["ob"][K.B_TERM], last["ob"][K.B_TRUNC]
         if self._next_step:
             np.logical_or(terminated, truncated, out=self.sim.needs_reset)
-            return self._obs(last), reward, terminated, truncated, self._info(last)
+            return self._obs(last, restarted), reward, terminated, truncated, self._info(last)
         done = np.flatnonzero(terminated | truncated)
         info = self._info(last)
+        if not self._pixels:
+            if done.size:
+                info = self._reset_same_step(done, last, info, self._obs(last))
+            return self._obs(self.sim.last), reward, terminated, truncated, info
+        obs = self._obs(last)
         if done.size:
-            info = self._reset_same_step(done, last, info)
-        return self._obs(self.sim.last), reward, terminated, truncated, info
+            info = self._reset_same_step(done, last, info, obs)
+            fresh = self.observer.observe(self.sim.last, done, done)
+            obs = {k: v.copy() for k, v in obs.items()}
+            for k, v in fresh.items():
+                obs[k][done] = v
+        return obs, reward, terminated, truncated, info
 
-    def _reset_same_step(self, idx: np.ndarray, last: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
+    def _reset_same_step(self, idx: np.ndarray, last: dict[str, np.ndarray], info: dict[str, Any],
+                         obs: dict[str, np.ndarray]) -> dict[str, Any]:
         """SAME_STEP autoreset: keep the last obs/info of the envs ``idx``, then reset them."""
         final_obs = np.full(self.num_envs, None, dtype=object)
         final_info = np.full(self.num_envs, None, dtype=object)
         keys = [k for k in info if not k.startswith("_")]
-        obs = self._obs(last)
         for i in idx:
-            final_obs[i] = {k: v[i] for k, v in obs.items()}
+            final_obs[i] = {k: v[i].copy() for k, v in obs.items()}
             final_info[i] = {k: info[k][i] for k in keys}
         info = self._info(self.sim.reset_envs(idx))
         mask = np.zeros(self.num_envs, dtype=bool)

@@ -259,6 +259,11 @@ class ParkingSim:
         """``(B, N, 3)`` feature points of each env's episode in ``F*``."""
         return self._block("pts", 3).copy()
 
+    def points_of(self, idx) -> np.ndarray:
+        """``(len(idx), N, 3)`` feature points of the envs ``idx`` (a copy of those rows only)."""
+        o = self._cols["pts"]
+        return self.S[idx, o : o + 3 * self.N].reshape(-1, self.N, 3)
+
     @property
     def pose(self) -> np.ndarray:
         """``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``, h not wrapped."""

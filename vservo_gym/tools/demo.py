@@ -52,6 +52,19 @@ def write_png(path: str, rgb: np.ndarray) -> None:
     write_bytes(path, buf.tobytes())
 
 
+def write_gif(path: str, frames: list[np.ndarray], fps: float = 10.0) -> str:
+    """Write RGB ``frames`` as a looping animated GIF (Pillow), atomically."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / max(fps, 0.1)), loop=0)
+    write_bytes(path, buf.getvalue())
+    return path
+
+
 # --------------------------------------------------------------------------- policies
 def _policies_module(flag: str):
     try:
@@ -107,6 +120,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--every", type=int, default=10, help="PNG frame every k-th step (default: 10)")
     p.add_argument("--noise-px", type=float, default=None, help="pixel noise std (env default if unset)")
     p.add_argument("--dropout", type=float, default=None, help="per-feature, per-frame dropout probability (env default if unset)")
+    p.add_argument("--observation", default=None, choices=("features", "frontend", "image", "image+frontend"),
+                   help="what the policy sees (default: features); the pixel modes write the camera view the policy sees "
+                        "(frontend: detected centroids as white crosses over the true projections as black circles)")
+    p.add_argument("--gif", action="store_true", help="also write <stem>.gif: every --every-th frame at half size (needs Pillow)")
     return p
 
 
@@ -135,6 +152,8 @@ def main(argv: list[str] | None = None, agents: Any = None) -> int:
         kwargs["noise_px"] = args.noise_px
     if args.dropout is not None:
         kwargs["dropout"] = args.dropout
+    if args.observation is not None:
+        kwargs["observation"] = args.observation
     try:
         env = gym.make("vservo/Parking-v0", render_mode="rgb_array", max_episode_steps=args.steps, **kwargs)
     except ValueError as exc:
@@ -160,13 +179,19 @@ def main(argv: list[str] | None = None, agents: Any = None) -> int:
         reset_policy()
         written: list[str] = []
 
+        gif_frames: list[np.ndarray] = []
+
         def save(step: int) -> None:
+            frame = env.unwrapped.render()
+            if args.gif:
+                gif_frames.append(frame[::2, ::2].copy())
+            if args.video:
+                return
             path = os.path.join(args.out, f"frame_{step:05d}.png")
-            write_png(path, env.unwrapped.render())
+            write_png(path, frame)
             written.append(path)
 
-        if not args.video:
-            save(0)
+        save(0)
         steps, total_reward = 0, 0.0
         terminated = truncated = False
         while not (terminated or truncated):
@@ -174,11 +199,13 @@ def main(argv: list[str] | None = None, agents: Any = None) -> int:
             obs, reward, terminated, truncated, info = env.step(action)
             steps += 1
             total_reward += float(reward)
-            if not args.video and steps % args.every == 0:
+            if steps % args.every == 0 and (args.gif or not args.video):
                 save(steps)
         final = os.path.join(args.out, "final.png")
         write_png(final, env.unwrapped.render())
         written.append(final)
+        if args.gif:
+            written.append(write_gif(os.path.join(args.out, f"{stem}.gif"), gif_frames, fps=10 / args.every * 4))
     finally:
         env.close()  # RecordVideo flushes the mp4 here
 

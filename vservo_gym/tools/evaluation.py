@@ -372,6 +372,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", default=None, choices=SCENE_NAMES, help="scene (default: paper; an agent's own scene for an agent)")
     p.add_argument("--episodes", type=_positive_int, default=100, help="number of episodes (default: 100)")
     p.add_argument("--noise-px", type=_float_in(0.0, None), default=None, help="pixel noise std (default: 0.3; an agent's own)")
+    p.add_argument("--observation", default=None, choices=("features", "frontend"),
+                   help="what the policy sees: 'features' (exact projections + noise, the default) or 'frontend' "
+                        "(measured on rendered camera images by the colour-threshold front-end)")
+    p.add_argument("--image-noise", type=_float_in(0.0, 64.0), default=None,
+                   help="with --observation frontend: the camera's pixel noise std in grey levels (default: 0)")
+    p.add_argument("--blur", type=_float_in(0.0, 20.0), default=None,
+                   help="with --observation frontend: Gaussian blur sigma of the camera image in px (default: 0)")
     p.add_argument("--dropout", type=_float_in(0.0, 1.0), default=None,
                    help="per-feature, per-frame dropout probability (default: 0; an agent's own)")
     p.add_argument("--no-terminate-on-success", action="store_true",
@@ -409,9 +416,19 @@ def _policy_and_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, age
     env_kwargs.pop("max_episode_steps", None)
     if args.benchmark is not None:
         env_kwargs = SETTINGS[args.benchmark].kwargs()
-    for key, value in (("scene", args.scene), ("noise_px", args.noise_px), ("dropout", args.dropout)):
+    for key, value in (("scene", args.scene), ("noise_px", args.noise_px), ("dropout", args.dropout), ("observation", args.observation)):
         if value is not None:
             env_kwargs[key] = value
+    if args.image_noise is not None or args.blur is not None:
+        if env_kwargs.get("observation") != "frontend":
+            p.error("--image-noise and --blur need --observation frontend")
+        import dataclasses
+
+        from vservo_gym.vision.pixels import ImageOptions
+
+        base = env_kwargs.get("image_options", ImageOptions())
+        env_kwargs["image_options"] = dataclasses.replace(base, noise_std=args.image_noise if args.image_noise is not None else base.noise_std,
+                                                          blur_sigma=args.blur if args.blur is not None else base.blur_sigma)
     seed = args.seed if args.seed is not None else (TEST_SEED if args.benchmark is not None or agent is not None else 0)
     return (args.policy if agent is None else (lambda envs: agent)), env_kwargs, seed
 

@@ -1,0 +1,162 @@
+"""The env's observation modes (vservo_gym.envs.observation): the camera image, features from
+the front-end, both; spaces, determinism (vector env i == single env seeded s + i), the desired
+image, dropout, autoreset and bad keywords."""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import vservo_gym  # noqa: F401
+from vservo_gym.envs.observation import OBSERVATION_MODES, ObservationConfig
+from vservo_gym.vision.pixels import ImageOptions
+
+PIXEL_MODES = [m for m in OBSERVATION_MODES if m != "features"]
+BENCH = "vservo/ParkingBenchmark-v0"
+
+
+def _actions(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-0.6, 0.6, (n, 2)).astype(np.float32)
+
+
+@pytest.mark.parametrize("mode", OBSERVATION_MODES)
+def test_observation_is_in_its_space_single_and_vector(mode):
+    env = gym.make(BENCH, observation=mode)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs), {k: (v.shape, v.dtype) for k, v in obs.items()}
+    obs, *_ = env.step(np.array([0.2, 0.1], np.float32))
+    assert env.observation_space.contains(obs)
+    envs = gym.make_vec(BENCH, num_envs=3, vectorization_mode="vector_entry_point", observation=mode)
+    obs, _ = envs.reset(seed=1)
+    assert envs.observation_space.contains(obs)
+    expected = {"features", "visible", "desired"} if mode in ("features", "frontend", "image+frontend") else set()
+    expected |= {"image", "desired_image"} if mode.startswith("image") else set()
+    assert set(obs) == expected
+
+
+@pytest.mark.parametrize("mode", ["image", "frontend"])
+def test_vector_env_i_equals_single_env_seeded_s_plus_i(mode):
+    kw = dict(observation=mode, image_options=ImageOptions(noise_std=4.0, blur_sigma=0.7), dropout=0.2)
+    envs = gym.make_vec(BENCH, num_envs=3, vectorization_mode="vector_entry_point", **kw)
+    vobs, _ = envs.reset(seed=40)
+    acts = _actions(12)
+    singles = []
+    for i in range(3):
+        env = gym.make(BENCH, **kw)
+        o, _ = env.reset(seed=40 + i)
+        seq = [o]
+        for a in acts:
+            o, *_ = env.step(a)
+            seq.append(o)
+        singles.append(seq)
+    vseq = [vobs]
+    for a in acts:
+        vobs, *_ = envs.step(np.repeat(a[None], 3, 0))
+        vseq.append(vobs)
+    for t in range(len(acts) + 1):
+        for i in range(3):
+            for k in vseq[t]:
+                np.testing.assert_array_equal(vseq[t][k][i], singles[i][t][k], err_msg=f"{mode} {k} step {t} env {i}")
+    # and the noise does change from frame to frame
+    key = "image" if mode == "image" else "features"
+    assert not np.array_equal(vseq[1][key], vseq[2][key])
+
+
+def test_frontend_features_match_the_exact_projections():
+    """On the paper's scene without noise, the front-end's features are the exact image of
+    the points to a fraction of a pixel (normalized units x focal length)."""
+    exact = gym.make("vservo/Parking-v0", scene="paper", noise_px=0.0)
+    front = gym.make("vservo/Parking-v0", scene="paper", noise_px=0.0, observation="frontend")
+    (a, _), (b, _) = exact.reset(seed=0), front.reset(seed=0)
+    f = exact.unwrapped.sim.camera.fu
+    for _ in range(30):
+        assert (b["visible"] == a["visible"]).all()
+        err_px = np.abs(a["features"] - b["features"]).max() * f
+        assert err_px < 0.3, err_px
+        assert np.abs(a["desired"] - b["desired"]).max() * f < 0.3
+        act = np.array([-0.3, 0.05], np.float32)
+        a, *_ = exact.step(act)
+        b, *_ = front.step(act)
+
+
+def test_desired_image_is_the_goal_view_and_noise_free_with_desired_noise_zero():
+    from vservo_gym.vision.pixels import render_batch
+
+    noisy = ImageOptions(noise_std=5.0)
+    env = gym.make(BENCH, observation="image", image_options=noisy, desired_noise_px=0.0)
+    obs, _ = env.reset(seed=3)
+    sim = env.unwrapped.sim
+    P, n = env.unwrapped.observer._view(np.array([0]), np.zeros((1, 3)))
+    clean = render_batch(P, n, sim.camera, ImageOptions(noise_std=0.0))[0]
+    np.testing.assert_array_equal(obs["desired_image"], clean)
+    env2 = gym.make(BENCH, observation="image", image_options=noisy)  # desired noise = noise_px > 0: a noisy goal view
+    obs2, _ = env2.reset(seed=3)
+    assert not np.array_equal(obs2["desired_image"], clean) and np.abs(obs2["desired_image"].astype(int) - clean).mean() < 8
+
+
+def test_dropout_one_leaves_no_frontend_feature_visible():
+    env = gym.make(BENCH, observation="frontend", dropout=1.0)
+    env.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = env.step(np.zeros(2, np.float32))
+        assert obs["visible"].sum() == 0 and not obs["features"].any()
+
+
+def test_same_step_autoreset_keeps_the_last_image_and_restarts_like_a_single_env():
+    kw = dict(observation="image", max_episode_steps=3)
+    envs = gym.make_vec(BENCH, num_envs=2, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+    envs.reset(seed=5)
+    for _ in range(2):
+        before, *_ = envs.step(np.zeros((2, 2), np.float32))
+    obs, _, _, trunc, info = envs.step(np.zeros((2, 2), np.float32))
+    assert trunc.all() and info["_final_obs"].all()
+    last = info["final_obs"][0]["image"]
+    assert last.shape == (84, 84, 3) and not np.array_equal(last, obs["image"][0])
+    # the restarted env 0 shows the first frame of its next episode: the desired image is its goal view
+    single = gym.make(BENCH, observation="image")
+    single.unwrapped.reset(seed=5)
+    single.unwrapped.reset()  # the second episode of the same stream
+    s_obs = single.unwrapped._obs(single.unwrapped.sim.last)
+    np.testing.assert_array_equal(obs["desired_image"][0], s_obs["desired_image"])
+
+
+def test_render_shows_what_the_policy_sees():
+    env = gym.make("vservo/Parking-v0", scene="paper", observation="frontend", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))
+    frame = env.render()
+    cam = env.unwrapped.sim.camera
+    assert frame.shape == (cam.height, cam.width, 3) and frame.dtype == np.uint8
+    env = gym.make(BENCH, observation="image", render_mode="rgb_array")
+    obs, _ = env.reset(seed=0)
+    frame = env.render()
+    np.testing.assert_array_equal(frame[::4, ::4], obs["image"])
+
+
+@pytest.mark.parametrize("kwargs, error, match", [
+    ({"observation": "pixels"}, ValueError, "observation"),
+    ({"observation": 3}, TypeError, "observation"),
+    ({"observation": "image", "image_size": (84,)}, TypeError, "image_size"),
+    ({"observation": "image", "image_size": (4, 84)}, ValueError, "image_size"),
+    ({"observation": "image", "image_options": {"radius": 0.03}}, TypeError, "image_options"),
+    ({"observation": "frontend", "latency_steps": 1}, ValueError, "latency_steps"),
+])
+def test_bad_observation_keywords_are_named(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        gym.make(BENCH, **kwargs)
+
+
+def test_goal_env_takes_only_feature_observations():
+    with pytest.raises(ValueError, match="observation"):
+        gym.make("vservo/ParkingGoal-v0", observation="image")
+    env = gym.make("vservo/ParkingGoal-v0", scene="paper", observation="frontend")
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+
+
+def test_observation_config_defaults_and_pop():
+    kw = {"observation": "image", "noise_px": 1.0}
+    cfg = ObservationConfig.pop_from(kw)
+    assert cfg.observation == "image" and cfg.image_size == (84, 84) and kw == {"noise_px": 1.0}
+    assert ObservationConfig().pixels is False and ObservationConfig("image+frontend").frontend
