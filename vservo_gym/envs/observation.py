@@ -113,7 +113,10 @@ class Observer:
         self.colours = feature_colours(config.image_options, sim.N)
         B = sim.B
         w, h = config.image_size
-        self._image = np.zeros((B, h, w, 3), np.uint8) if config.image else None
+        self._shape = (h, w, 3)
+        self._image0: np.ndarray | None = None  # env 0's last image (render)
+        # copy on write: a new array whenever an env takes its desired image, so that an
+        # observation kept by the caller never changes (no copy on the other steps)
         self._desired_image = np.zeros((B, h, w, 3), np.uint8) if config.image else None
         self._desired = np.zeros((B, sim.N, 2), np.float32)
         self._options_desired = self._desired_options()
@@ -172,11 +175,13 @@ class Observer:
             feats, vis = self._frontend(idx, P, n, last)
             obs.update(features=feats, visible=vis, desired=self._desired[idx])
         if c.image:
-            out = np.empty((len(idx),) + self._image.shape[1:], np.uint8)  # fresh: an obs kept by the caller stays as it was
+            out = np.empty((len(idx),) + self._shape, np.uint8)  # fresh: an obs kept by the caller stays as it was
             render_batch(P, n, sim.camera, c.image_options, c.image_size, out, seed=self._keys(idx), counter=sim.S[idx, K.STEPS].astype(np.uint64),
                          command=sim.S[idx, K.V:K.W + 1] if c.image_options.exposure > 0 else None)
-            self._image[idx] = out
-            obs.update(image=out, desired_image=self._desired_image[idx])
+            if idx[0] == 0:
+                self._image0 = out[0]
+            whole = len(idx) == sim.B
+            obs.update(image=out, desired_image=self._desired_image if whole else self._desired_image[idx])
         return obs if batched else {k: v[0] for k, v in obs.items()}
 
     def _frontend(self, idx: np.ndarray, P: np.ndarray, n: np.ndarray, last: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -210,6 +215,7 @@ class Observer:
         P, n = self._view(idx, goal)
         keys = self._keys(idx)
         if c.image:
+            self._desired_image = self._desired_image.copy()
             self._desired_image[idx] = render_batch(P, n, sim.camera, self._options_desired, c.image_size, seed=keys,
                                                     counter=_DESIRED_COUNTER)
         if c.frontend:
@@ -227,7 +233,8 @@ class Observer:
 
         sim = self.sim
         if not (self.config.frontend and self.last_frame is not None):
-            return np.repeat(np.repeat(self._image[0], scale, axis=0), scale, axis=1)
+            img = self._image0 if self._image0 is not None else np.zeros(self._shape, np.uint8)
+            return np.repeat(np.repeat(img, scale, axis=0), scale, axis=1)
         img = self.last_frame.copy()
         P = points_in_camera(sim.points[0], sim.S[0, :3])
         front = P[:, 0] > sim.cfg.min_depth

@@ -259,3 +259,20 @@ def prepare(P, Nrm, out):
         for c in range(3):
             out[i, c] = Nrm[i, c] * s
     return 0
+
+
+@njit(cache=True, error_model="numpy")
+def image_motion(P, cmd, fu, fv, exposure, offset, out):
+    """``out[b, j]``: the image displacement (px) of point ``P[b, j]`` during ``exposure``
+    under ``cmd[b] = (v, w)`` (:func:`vservo_gym.vision.pixels.render.image_motion`)."""
+    for b in range(P.shape[0]):
+        v, w = cmd[b, 0], cmd[b, 1]
+        for j in range(P.shape[1]):
+            X = P[b, j, 0]
+            if not X > 1e-3:
+                out[b, j, 0] = out[b, j, 1] = 0.0
+                continue
+            y, z = P[b, j, 1] / X, P[b, j, 2] / X
+            dy = -w * (1.0 + y * y) + (v * y - w * offset) / X
+            dz = -z * (w * y - v / X)
+            out[b, j, 0], out[b, j, 1] = -fu * dy * exposure, -fv * dz * exposure

@@ -246,6 +246,8 @@ def _cam4(cam: CameraIntrinsics) -> np.ndarray:
 
 def _counter_array(value, name: str, B: int, step: int) -> np.ndarray:
     """A seed or counter per frame: an int (frame ``i`` gets ``value + step * i``) or B ints."""
+    if isinstance(value, np.ndarray) and value.dtype == np.uint64 and value.shape == (B,):  # an env's keys: as they are
+        return value
     if type(value) is int and 0 <= value and value + step * B < 2**64:  # the common case, fast
         return np.arange(value, value + step * B, step, dtype=np.uint64) if step else np.full(B, value, np.uint64)
     if np.ndim(value) == 0:
@@ -277,15 +279,12 @@ def image_motion(P_cam: np.ndarray, cam: CameraIntrinsics, command, exposure: fl
     [[8.0, 0.0]]
     """
     P = np.asarray(P_cam, float)
-    c = np.asarray(command, float)[..., None, :]
-    v, w = c[..., 0], c[..., 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        X = np.where(P[..., 0] > 1e-3, P[..., 0], np.inf)
-        y, z = P[..., 1] / X, P[..., 2] / X
-        dy = -w * (1.0 + y * y) + (v * y - w * camera_offset) / X
-        dz = -z * (w * y - v / X)
-    out = np.stack([-cam.fu * dy * exposure, -cam.fv * dz * exposure], -1)
-    out[~(P[..., 0] > 1e-3)] = 0.0
+    lead, c = P.shape[:-2], np.asarray(command, float)
+    if c.shape != lead + (2,):
+        c = np.broadcast_to(c, lead + (2,))
+    out = np.empty(P.shape[:-1] + (2,))
+    K.image_motion(np.ascontiguousarray(P.reshape(-1, P.shape[-2], 3)), np.ascontiguousarray(c.reshape(-1, 2)), float(cam.fu),
+                   float(cam.fv), float(exposure), float(camera_offset), out.reshape(-1, P.shape[-2], 2))
     return out
 
 
@@ -311,8 +310,11 @@ def _motion(P: np.ndarray, cam: CameraIntrinsics, options: ImageOptions, command
     B = P.shape[0]
     if command is None or options.exposure == 0.0:
         return np.zeros(P.shape[:2] + (2,))
-    c = checks.real_array(command, "command (v, w)", (2,) if np.ndim(command) == 1 else (B, 2), -1e3, 1e3, "m/s, rad/s")
-    return np.ascontiguousarray(image_motion(P, cam, np.broadcast_to(c, (B, 2)), options.exposure, options.camera_offset))
+    c = command if isinstance(command, np.ndarray) and command.dtype == np.float64 else np.asarray(command, np.float64) \
+        if _numeric(command) else None
+    if c is None or c.shape not in ((2,), (B, 2)) or not (np.abs(c) <= 1e3).all():  # the fast test, then the message
+        c = checks.real_array(command, "command (v, w)", (2,) if np.ndim(command) == 1 else (B, 2), -1e3, 1e3, "m/s, rad/s")
+    return image_motion(P, cam, c if c.shape == (B, 2) else np.broadcast_to(c, (B, 2)), options.exposure, options.camera_offset)
 
 
 def render(P_cam: np.ndarray, normals_cam: np.ndarray, cam: CameraIntrinsics, options: ImageOptions = ImageOptions(),
