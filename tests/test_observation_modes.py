@@ -160,3 +160,16 @@ def test_observation_config_defaults_and_pop():
     cfg = ObservationConfig.pop_from(kw)
     assert cfg.observation == "image" and cfg.image_size == (84, 84) and kw == {"noise_px": 1.0}
     assert ObservationConfig().pixels is False and ObservationConfig("image+frontend").frontend
+
+
+def test_an_observation_kept_by_the_caller_never_changes():
+    """Fresh image arrays every step, and a desired image copied on write when an env restarts."""
+    envs = gym.make_vec(BENCH, num_envs=2, vectorization_mode="vector_entry_point", observation="image", max_episode_steps=2)
+    kept, _ = envs.reset(seed=0)
+    snapshot = {k: v.copy() for k, v in kept.items()}
+    for _ in range(4):  # two autoresets of both envs
+        obs, *_ = envs.step(np.full((2, 2), 0.3, np.float32))
+        assert all(not np.shares_memory(obs[k], kept[k]) or np.array_equal(obs[k], kept[k]) for k in obs)
+    for k in kept:
+        np.testing.assert_array_equal(kept[k], snapshot[k])
+    assert not np.array_equal(obs["desired_image"], snapshot["desired_image"])  # new episodes, new goal views

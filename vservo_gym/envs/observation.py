@@ -182,7 +182,9 @@ class Observer:
                 self._image0 = out[0]
             whole = len(idx) == sim.B
             obs.update(image=out, desired_image=self._desired_image if whole else self._desired_image[idx])
-        return obs if batched else {k: v[0] for k, v in obs.items()}
+        if batched:
+            return obs
+        return {k: (v[0].copy() if k == "desired_image" else v[0]) for k, v in obs.items()}  # a single env: fresh arrays (Gymnasium's rule)
 
     def _frontend(self, idx: np.ndarray, P: np.ndarray, n: np.ndarray, last: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Features and visibility measured on full-resolution frames; the kernel's dropout kept."""
