@@ -173,3 +173,16 @@ def test_an_observation_kept_by_the_caller_never_changes():
     for k in kept:
         np.testing.assert_array_equal(kept[k], snapshot[k])
     assert not np.array_equal(obs["desired_image"], snapshot["desired_image"])  # new episodes, new goal views
+
+
+@pytest.mark.parametrize("policy", ["analytic", "oracle", "pbvs", "planner"])
+def test_every_reference_policy_runs_on_the_frontend_features(policy):
+    """The front-end mode is a drop-in: the same policy objects, the same keys and shapes."""
+    from vservo_gym.tools.evaluation import evaluate
+
+    res = evaluate(policy, {**dict(scene="random", n_features=4), "observation": "frontend"}, episodes=2, seed=7, num_envs=2,
+                   progress=False, max_episode_steps=30)
+    assert len(res.records) == 2 and all(np.isfinite(r.final_position_error) for r in res.records)
+    moved = evaluate(policy, {**dict(scene="random", n_features=4), "observation": "frontend"}, episodes=1, seed=7, num_envs=1,
+                     progress=False, max_episode_steps=30)
+    assert moved.records[0].path_length > 0.01  # it acted on what the front-end measured
