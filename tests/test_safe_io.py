@@ -53,7 +53,9 @@ def _copy_agent(name: str, folder: Path) -> Path:
 def test_safe_load_equals_sb3_load_for_every_shipped_agent(name):
     agent = zoo.load(name)
     trusted = zoo.load(name, trust=True)
-    x = np.random.default_rng(0).normal(size=(16, agent.spec.dim)).astype(np.float32)
+    shape = agent.spec.space().shape
+    x = np.random.default_rng(0).normal(size=(16, *shape)).astype(np.float32) if len(shape) == 1 else \
+        np.random.default_rng(0).integers(0, 256, (16, *shape), dtype=np.uint8)  # a pixel agent: images
     np.testing.assert_array_equal(agent.model.predict(x, deterministic=True)[0], trusted.model.predict(x, deterministic=True)[0])
 
 

@@ -103,9 +103,10 @@ class PixelAgent:
         return (act[0] if single else act), state
 
 
-def load_pixel_agent(path: str | Path, device: str = "cpu") -> PixelAgent:
-    """A :class:`PixelAgent` from ``<name>.zip`` and its ``<name>.json`` sidecar (no unpickling;
-    shipped files checked against ``SHA256SUMS``)."""
+def load_pixel_agent(path: str | Path, device: str = "cpu", trust: bool = False) -> PixelAgent:
+    """A :class:`PixelAgent` from ``<name>.zip`` and its ``<name>.json`` sidecar (no unpickling
+    unless ``trust``; shipped files checked against ``SHA256SUMS``).  :func:`vservo_gym.rl.zoo.load`
+    comes here for a sidecar of ``"kind": "pixels"``."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.policies import ActorCriticCnnPolicy
 
@@ -124,7 +125,7 @@ def load_pixel_agent(path: str | Path, device: str = "cpu") -> PixelAgent:
     except (ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{meta_path}: not a pixel agent's sidecar ({type(exc).__name__}: {exc})") from None
     model = load_model(PPO, zip_path, observation_space=spec.space(), action_space=spaces.Box(-1.0, 1.0, (2,), np.float32),
-                       rebuild={"policy_class": ActorCriticCnnPolicy}, device=device)
+                       rebuild={"policy_class": ActorCriticCnnPolicy}, trust=trust, device=device)
     meta.setdefault("name", zip_path.stem)
     return PixelAgent(model, spec, meta)
 

@@ -191,6 +191,10 @@ def load(name: str = "ppo", path: str | Path | None = None, device: str = "cpu",
     for p in (zip_path, meta_path):
         verify_checksum(p, required=shipped)
     meta = _read_sidecar(meta_path)
+    if meta.get("kind") == "pixels":  # a CNN agent on the camera images (vservo_gym.rl.pixels)
+        from vservo_gym.rl.pixels import load_pixel_agent
+
+        return load_pixel_agent(zip_path, device, trust=trust)
     spec = _obs_spec(meta, meta_path)
     data = read_zip_data(zip_path)
     shape = saved_shape(data, "observation_space")
