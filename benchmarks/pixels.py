@@ -77,6 +77,9 @@ def clear_view(P, normals, cam: CameraIntrinsics, radius: float) -> np.ndarray:
     return ok
 
 
+DISTANCE_BINS = ((0.5, 2.0), (2.0, 3.0), (3.0, 4.5), (4.5, 7.0))  #: metres, for the error against distance
+
+
 def accuracy_row(cam: CameraIntrinsics, blur: float, clean: bool, frames: int, seed: int) -> dict:
     """Centroid errors (px) over ``frames`` frames of each scene."""
     rng = np.random.default_rng(seed)
@@ -98,8 +101,11 @@ def accuracy_row(cam: CameraIntrinsics, blur: float, clean: bool, frames: int, s
             n_far += int((vis & ~ok & (err > 1.0)).sum())
             errors += err[ok & vis].tolist()
             depths += X[ok & vis].tolist()
-    e = np.array(errors)
-    return {"camera": f"{cam.width}x{cam.height} f={cam.fu:g}", "blur_sigma_px": blur,
+    e, d = np.array(errors), np.array(depths)
+    by_distance = [{"distance_m": [lo, hi], "features": int(((d >= lo) & (d < hi)).sum()),
+                    "median_px": float(np.median(e[(d >= lo) & (d < hi)])), "p95_px": float(np.percentile(e[(d >= lo) & (d < hi)], 95))}
+                   for lo, hi in DISTANCE_BINS if ((d >= lo) & (d < hi)).sum() >= 5]
+    return {"camera": f"{cam.width}x{cam.height} f={cam.fu:g}", "blur_sigma_px": blur, "by_distance": by_distance,
             "background": "plain, no noise" if clean else "texture, noise 2 grey levels", "features": len(e),
             "detected_fraction": n_found / max(n_true, 1),
             "cut_or_occluded_reported_visible": n_other, "of_those_off_by_over_1px": n_far,
@@ -206,6 +212,9 @@ def main(argv=None) -> dict:
         print(f"{r['camera']:>16} {r['background']:>28} {r['blur_sigma_px']:5.1f} {r['features']:5d} {r['detected_fraction']:6.3f} "
               f"{r['median_px']:7.3f} {r['p95_px']:6.3f} {r['max_px']:6.3f}  {r['depth_range_m'][0]:.1f}-{r['depth_range_m'][1]:.1f}"
               f"   {r['cut_or_occluded_reported_visible']} ({r['of_those_off_by_over_1px']})")
+    print("    median (p95) px by distance: " + "; ".join(
+        f"{r['camera']} blur {r['blur_sigma_px']:g}: " + ", ".join(f"{b['distance_m'][0]:g}-{b['distance_m'][1]:g} m {b['median_px']:.3f} "
+                                                              f"({b['p95_px']:.3f})" for b in r["by_distance"]) for r in acc[1:4]))
     bias = bias_table(EXPERIMENT_CAMERA, samples, args.seed)
     print("perspective bias |ellipse centre - projection of the centre| (780x582, f=800, 3 cm discs seen up to ~45 deg off-normal)")
     for r in bias:
