@@ -199,29 +199,35 @@ def render_frames(P, Nrm, cols, bg, cam, r, min_depth, aa, motion, out):
 
 
 @njit(cache=True, error_model="numpy")
-def sensor(img, lut, ntab, bases):
-    """In place on frames ``img`` (B, H, W, 3) uint8: ``x <- clip(lut[x] + ntab[byte])``:
-    ``lut`` (256,) float32 is the exposure ``gain * x + offset + 0.5``, ``ntab`` (256,)
-    float32 the noise ``std * Phi^-1((byte + 0.5) / 256)`` indexed by one byte of a hash:
-    one 32-bit hash of ``(bases[b], index // 4)`` gives the noise of 4 consecutive values
-    (a Gaussian quantised to 256 levels, truncated at +-2.9 sigma)."""
+def noise_bases(seeds, counters):
+    """:func:`noise_base` of each frame (uint64 arrays of the same length)."""
+    out = np.empty(seeds.shape[0], np.uint64)
+    for b in range(seeds.shape[0]):
+        out[b] = noise_base(seeds[b], counters[b])
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def sensor(img, table, bases):
+    """In place on frames ``img`` (B, H, W, 3) uint8: ``x <- table[x, byte]``, ``table``
+    (256, 256) uint8 the exposure and noise ``clip(gain * x + offset + 0.5 + n)`` with ``n =
+    std * Phi^-1((byte + 0.5) / 256)`` for one byte of a hash: one 32-bit hash of
+    ``(bases[b], index // 4)`` gives the noise of 4 consecutive values (a Gaussian quantised
+    to 256 levels, truncated at +-2.9 sigma)."""
     B = img.shape[0]
     flat = img.reshape(B, -1)
     n = flat.shape[1]
-    lo, hi = np.float32(0.0), np.float32(255.0)
     for b in range(B):
         base = bases[b]
         row = flat[b]
-        for j in range(n // 4):  # whole quads: a fixed inner loop that LLVM unrolls (2x faster)
+        for j in range(n // 4):  # whole quads: a fixed inner loop that LLVM unrolls
             h = _fmix32((base + np.uint64(j) * _GOLD) & _MASK)
             for t in range(4):
                 i = 4 * j + t
-                val = lut[row[i]] + ntab[(h >> np.uint64(8 * t)) & _B255]
-                row[i] = np.uint8(min(max(val, lo), hi))
+                row[i] = table[row[i], (h >> np.uint64(8 * t)) & _B255]
         h = _fmix32((base + np.uint64(n // 4) * _GOLD) & _MASK)
         for i in range(n - n % 4, n):
-            val = lut[row[i]] + ntab[(h >> np.uint64(8 * (i % 4))) & _B255]
-            row[i] = np.uint8(min(max(val, lo), hi))
+            row[i] = table[row[i], (h >> np.uint64(8 * (i % 4))) & _B255]
 
 
 @njit(cache=True, error_model="numpy")

@@ -263,10 +263,12 @@ def _counter_array(value, name: str, B: int, step: int) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _sensor_tables(gain: float, offset: float, std: float):
-    """The exposure table and the noise quantile table of :func:`_kernels.sensor`."""
+    """The (value, noise byte) -> value table of :func:`_kernels.sensor` and the noise-free exposure table."""
     lut = (gain * np.arange(256) + offset + 0.5).astype(np.float32)
     ntab = (std * ndtri((np.arange(256) + 0.5) / 256)).astype(np.float32)
-    return lut, ntab, np.clip(lut, 0, 255).astype(np.uint8)
+    # the sensor as one (value, noise byte) -> value table: a lookup per byte, no float work
+    table = np.clip(lut[:, None] + ntab[None, :], np.float32(0.0), np.float32(255.0)).astype(np.uint8)
+    return table, np.clip(lut, 0, 255).astype(np.uint8)
 
 
 def image_motion(P_cam: np.ndarray, cam: CameraIntrinsics, command, exposure: float, camera_offset: float = 0.0) -> np.ndarray:
@@ -297,10 +299,10 @@ def _finish(out, options: ImageOptions, seed, counter, scale: tuple[float, float
             cv2.GaussianBlur(out[b], (0, 0), options.blur_sigma * scale[0], dst=out[b], sigmaY=options.blur_sigma * scale[1],
                              borderType=cv2.BORDER_REPLICATE)
     if options.noise_std > 0:
-        lut, ntab, _ = _sensor_tables(options.gain, options.offset, options.noise_std)
-        K.sensor(out, lut, ntab, np.array([K.noise_base(s, c) for s, c in zip(seeds, counters)], np.uint64))
+        table = _sensor_tables(options.gain, options.offset, options.noise_std)[0]
+        K.sensor(out, table, K.noise_bases(seeds, counters))
     elif options.gain != 1.0 or options.offset != 0.0:
-        lut8 = _sensor_tables(options.gain, options.offset, 0.0)[2]
+        lut8 = _sensor_tables(options.gain, options.offset, 0.0)[1]
         for b in range(B):
             cv2.LUT(out[b], lut8, dst=out[b])
 
