@@ -33,8 +33,14 @@ Example::
     >>> SETTINGS["narrow_fov"].kwargs()["camera"].margin_px
     (140.0, 60.0)
 
+The benchmark seen through the camera is registered too (:data:`vservo_gym.PIXEL_IDS`:
+``vservo/ParkingBenchmark-Image-v0``, ``-Frontend-v0``, ``-ImageFrontend-v0``): the same
+scenes, seeds and task with ``observation="image"``, ``"frontend"`` or both
+(:mod:`vservo_gym.envs.observation`).
+
 Version History:
 
+* v0 (0.5.0): the pixel ids; the four settings unchanged.
 * v0 (0.3.0): first named definition (the settings the comparison used since 0.1.0).
 """
 from __future__ import annotations
