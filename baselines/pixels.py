@@ -34,13 +34,17 @@ def evaluate_success(agent: Any, env_kwargs: dict[str, Any], episodes: int, seed
 
 
 def train(timesteps: int, out: Path, n_envs: int = 16, size: int = 64, checkpoint: int = 100_000, eval_episodes: int = 50,
-          seed: int = 0, ship: bool = False) -> dict[str, Any]:
+          seed: int = 0, ship: bool = False, radius: float | None = None) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(1)
-    env_kwargs = {**PIXEL_ENV_KWARGS, "image_size": (size, size)}
+    env_kwargs: dict[str, Any] = {**PIXEL_ENV_KWARGS, "image_size": (size, size)}
+    if radius is not None:  # larger discs: a 3 cm disc 2.5 m away is under a pixel across at 64x64
+        from vservo_gym.vision.pixels import ImageOptions
+
+        env_kwargs["image_options"] = ImageOptions(radius=radius)
     venv = pixel_vec_env(n_envs, **env_kwargs)
     venv.seed(TRAIN_SEED)
     model = PPO("CnnPolicy", venv, n_steps=128, batch_size=256, n_epochs=4, learning_rate=2.5e-4, gamma=0.99, gae_lambda=0.95,
@@ -97,11 +101,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", type=int, default=100_000, help="steps between checkpoints and evaluations (default: 100000)")
     p.add_argument("--eval-episodes", type=int, default=50, help="validation episodes per evaluation (default: 50)")
     p.add_argument("--seed", type=int, default=0, help="PPO seed (default: 0)")
+    p.add_argument("--radius", type=float, default=None, help="disc radius in m (default: the renderer's 0.03)")
     p.add_argument("--ship", action="store_true", help="copy the best checkpoint into vservo_gym/rl/agents as ppo_pixels")
     a = p.parse_args(argv)
     if min(a.timesteps, a.n_envs, a.checkpoint, a.eval_episodes) < 1 or not 36 <= a.size <= 256:
         p.error("--timesteps, --n-envs, --checkpoint, --eval-episodes must be >= 1; --size in [36, 256]")
-    res = train(a.timesteps, Path(a.out), a.n_envs, a.size, a.checkpoint, a.eval_episodes, a.seed, a.ship)
+    res = train(a.timesteps, Path(a.out), a.n_envs, a.size, a.checkpoint, a.eval_episodes, a.seed, a.ship, a.radius)
     print(json.dumps(res["history"][-3:]), f"{res['wall_s']:.0f} s")
     return 0
 

@@ -17,6 +17,7 @@ time to success and final errors) to ``--out``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -49,7 +50,8 @@ def _policy(name: str) -> tuple[Any, dict[str, Any]]:
         agent = load(name)
     kw = dict(agent.env_kwargs)
     kw.pop("max_episode_steps", None)
-    return (lambda envs: agent), {k: (tuple(v) if isinstance(v, list) else v) for k, v in kw.items() if k in ("observation", "image_size")}
+    keep = ("observation", "image_size", "image_options")
+    return (lambda envs: agent), {k: (tuple(v) if isinstance(v, list) else v) for k, v in kw.items() if k in keep}
 
 
 def run(episodes: int, image_noise: float, rows=ROWS, progress: bool = True) -> list[dict[str, Any]]:
@@ -58,8 +60,9 @@ def run(episodes: int, image_noise: float, rows=ROWS, progress: bool = True) -> 
         t0 = time.perf_counter()
         policy, extra = _policy(name)
         kw = {**BENCHMARK.kwargs(), **extra}
-        if mode != "features":
-            kw.update(observation=extra.get("observation", mode), image_options=ImageOptions(noise_std=image_noise))
+        if mode != "features":  # the camera's noise on top of the agent's own image options (disc size)
+            base = extra.get("image_options", ImageOptions())
+            kw.update(observation=extra.get("observation", mode), image_options=dataclasses.replace(base, noise_std=image_noise))
         res = evaluate(policy, kw, episodes, seed=TEST_SEED, num_envs=min(episodes, 50), progress=progress)
         s = res.summary()
         lo, hi = wilson_ci(s["successes"], s["episodes"])

@@ -127,10 +127,19 @@ def load_pixel_agent(path: str | Path, device: str = "cpu", trust: bool = False)
     model = load_model(PPO, zip_path, observation_space=spec.space(), action_space=spaces.Box(-1.0, 1.0, (2,), np.float32),
                        rebuild={"policy_class": ActorCriticCnnPolicy}, trust=trust, device=device)
     meta.setdefault("name", zip_path.stem)
+    kw = dict(meta.get("env_kwargs", {}))
+    if isinstance(kw.get("image_options"), dict):  # stored as JSON: rebuilt (and validated) here
+        from vservo_gym.vision.pixels import ImageOptions
+
+        try:
+            kw["image_options"] = ImageOptions(**{k: (tuple(map(tuple, v)) if k == "colours" else v) for k, v in kw["image_options"].items()})
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{meta_path}: bad image_options ({exc})") from None
+    meta["env_kwargs"] = kw
     return PixelAgent(model, spec, meta)
 
 
 def sidecar(spec: PixelSpec, env_kwargs: dict[str, Any], **extra: Any) -> dict[str, Any]:
     """The JSON sidecar of a pixel agent (written by ``baselines/pixels.py``)."""
-    kw = {k: (list(v) if isinstance(v, tuple) else v) for k, v in env_kwargs.items()}
+    kw = {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else list(v) if isinstance(v, tuple) else v) for k, v in env_kwargs.items()}
     return {"kind": "pixels", "algo": "ppo", "obs_spec": asdict(spec), "env_kwargs": kw, **extra}
