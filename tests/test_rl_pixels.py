@@ -37,11 +37,15 @@ def test_cnn_ppo_trains_on_the_vector_env_and_round_trips_without_unpickling(tmp
                 policy_kwargs={"features_extractor_kwargs": {"features_dim": 32}}).learn(32)
     path = tmp_path / "mine.zip"
     model.save(path)
-    (tmp_path / "mine.json").write_text(json.dumps(sidecar(venv.obs_spec, {"observation": "image", "image_size": (48, 48)})))
+    from vservo_gym.vision.pixels import ImageOptions
+
+    (tmp_path / "mine.json").write_text(json.dumps(sidecar(venv.obs_spec, {"observation": "image", "image_size": (48, 48),
+                                                                           "image_options": ImageOptions(radius=0.08)})))
     import pickle
 
     monkeypatch.setattr(pickle, "loads", lambda *a, **k: pytest.fail("the loader unpickled"))
     agent = load_pixel_agent(path)
+    assert agent.env_kwargs["image_options"] == ImageOptions(radius=0.08)  # rebuilt from JSON, validated
     raw = venv.venv.reset(seed=3)[0]
     act, _ = agent.predict(raw)
     ref, _ = model.predict(venv.obs_spec.flatten(raw), deterministic=True)
