@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 
-from vservo_gym.envs.benchmark import TRAIN_SEED, VALIDATION_SEED
+from vservo_gym.envs.benchmark import BENCHMARK, TRAIN_SEED, VALIDATION_SEED
 from vservo_gym.rl.pixels import PIXEL_ENV_KWARGS, load_pixel_agent, pixel_vec_env, sidecar
 from vservo_gym.tools.atomic import write_text
 
@@ -28,7 +28,7 @@ def evaluate_success(agent: Any, env_kwargs: dict[str, Any], episodes: int, seed
     """Success rate of ``agent`` over ``episodes`` benchmark episodes seeded ``seed + k``."""
     from vservo_gym.tools.evaluation import evaluate
 
-    res = evaluate(lambda envs: agent, {"scene": "random", "n_features": 4, "noise_px": 0.3, **env_kwargs}, episodes, seed=seed,
+    res = evaluate(lambda envs: agent, BENCHMARK.kwargs(**env_kwargs), episodes, seed=seed,
                    num_envs=min(episodes, 32), progress=False)
     return float(res.summary()["success_rate"])
 

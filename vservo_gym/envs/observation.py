@@ -194,15 +194,22 @@ class Observer:
         keys, steps = self._keys(idx), sim.S[idx, K.STEPS]
         dropped = self._dropped(idx, last)
         for j in range(len(idx)):
-            frame = render(P[j], n[j], sim.camera, c.image_options, seed=int(keys[j]), counter=int(steps[j]),
-                           command=sim.S[idx[j], K.V:K.W + 1] if c.image_options.exposure > 0 else None)
-            uv, ok, _ = extract(frame, sim.camera, self.colours, c.frontend_options)
+            frame, uv, ok = self._measure(P[j], n[j], c.image_options, int(keys[j]), int(steps[j]),
+                                          sim.S[idx[j], K.V:K.W + 1] if c.image_options.exposure > 0 else None)
             ok &= ~dropped[j]
             feats[j] = np.where(ok[:, None], sim.camera.to_normalized(uv), 0.0)
             vis[j] = ok
             if idx[j] == 0:
                 self.last_frame, self.last_uv, self.last_visible = frame, uv, ok
         return feats, vis
+
+    def _measure(self, P: np.ndarray, n: np.ndarray, options: ImageOptions, seed: int, counter: int,
+                 command: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One full-resolution frame of the discs ``P``/``n`` and what the front-end measures on it:
+        ``(frame, uv in pixels, found)``."""
+        frame = render(P, n, self.sim.camera, options, seed=seed, counter=counter, command=command)
+        uv, ok, _ = extract(frame, self.sim.camera, self.colours, self.config.frontend_options)
+        return frame, uv, ok
 
     def _dropped(self, idx: np.ndarray, last: dict[str, np.ndarray]) -> np.ndarray:
         """Features the simulator dropped (``dropout``): in its field of view but not measured."""
@@ -222,8 +229,7 @@ class Observer:
                                                     counter=_DESIRED_COUNTER)
         if c.frontend:
             for j, i in enumerate(idx):
-                frame = render(P[j], n[j], sim.camera, self._options_desired, seed=int(keys[j]), counter=_DESIRED_COUNTER)
-                uv, ok, _ = extract(frame, sim.camera, self.colours, c.frontend_options)
+                _, uv, ok = self._measure(P[j], n[j], self._options_desired, int(keys[j]), _DESIRED_COUNTER)
                 self._desired[i] = np.where(ok[:, None], sim.camera.to_normalized(uv), 0.0)
 
     # ------------------------------------------------------------------ render
