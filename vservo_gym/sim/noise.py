@@ -26,6 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vservo_gym.vision.hashing import GOLD as _GOLD, MASK as _MASK, MC as _MC, fmix32 as _fmix32
+
 __all__ = ["draw_key", "episode_key", "hash_base", "bits", "uniform64", "uniform32", "DESIRED_COUNTER", "JITTER_COUNTER", "SCENE_COUNTER"]
 
 # Counters reserved for the episode's one-off draws (steps count from 0, far below them).
@@ -33,14 +35,8 @@ DESIRED_COUNTER = 0xFFFFFFFF  #: noise of the desired image
 JITTER_COUNTER = 0xFFFFFFFE  #: start jitter of a fixed scene
 SCENE_COUNTER = 0xFFFFFFF0  #: random-scene candidates use SCENE_COUNTER - k, k = 0, 1, ...
 
-# uint64 arithmetic on values below 2**32 (products stay below 2**64): numba keeps the
-# type and Python mode (NUMBA_DISABLE_JIT=1) never overflows.
-_MASK = np.uint64(0xFFFFFFFF)
-_M1 = np.uint64(0x85EBCA6B)
-_M2 = np.uint64(0xC2B2AE35)
-_MC = np.uint64(0x27D4EB2F)
-_GOLD = np.uint64(0x9E3779B9)
-_S8, _S13, _S16 = np.uint64(8), np.uint64(13), np.uint64(16)
+# uint64 arithmetic on values below 2**32 (vservo_gym.vision.hashing)
+_S8 = np.uint64(8)
 _INV24 = 1.0 / 16777216.0
 
 
@@ -49,16 +45,6 @@ def draw_key(rng: np.random.Generator) -> tuple[int, int]:
     (20x cheaper than ``rng.integers``, which matters when thousands of envs reset)."""
     raw = int(rng.bit_generator.random_raw())
     return raw & 0xFFFFFFFF, raw >> 32
-
-
-@njit(cache=True)
-def _fmix32(h):
-    h ^= h >> _S16
-    h = (h * _M1) & _MASK
-    h ^= h >> _S13
-    h = (h * _M2) & _MASK
-    h ^= h >> _S16
-    return h
 
 
 @njit(cache=True)

@@ -21,23 +21,10 @@ import math
 import numpy as np
 from numba import njit
 
-_MASK = np.uint64(0xFFFFFFFF)
-_M1 = np.uint64(0x85EBCA6B)
-_M2 = np.uint64(0xC2B2AE35)
-_MC = np.uint64(0x27D4EB2F)
-_GOLD = np.uint64(0x9E3779B9)
-_S13, _S16, _S32 = np.uint64(13), np.uint64(16), np.uint64(32)
+from vservo_gym.vision.hashing import GOLD as _GOLD, M1 as _M1, MASK as _MASK, MC as _MC, fmix32 as _fmix32
+
+_S32 = np.uint64(32)
 _B255 = np.uint64(255)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _fmix32(h):
-    h ^= h >> _S16
-    h = (h * _M1) & _MASK
-    h ^= h >> _S13
-    h = (h * _M2) & _MASK
-    h ^= h >> _S16
-    return h
 
 
 @njit(cache=True, error_model="numpy")
