@@ -178,19 +178,22 @@ class ParkingVectorEnv(VectorEnv):
             np.logical_or(terminated, truncated, out=self.sim.needs_reset)
             return self._obs(last, restarted), reward, terminated, truncated, self._info(last)
         done = np.flatnonzero(terminated | truncated)
-        info = self._info(last)
-        if not self._pixels:
-            if done.size:
-                info = self._reset_same_step(done, last, info, self._obs(last))
-            return self._obs(self.sim.last), reward, terminated, truncated, info
-        obs = self._obs(last)
+        info, obs = self._info(last), self._obs(last)
         if done.size:
             info = self._reset_same_step(done, last, info, obs)
-            fresh = self.observer.observe(self.sim.last, done, done)
-            obs = {k: v.copy() for k, v in obs.items()}
-            for k, v in fresh.items():
-                obs[k][done] = v
+            obs = self._restarted_obs(obs, done)
         return obs, reward, terminated, truncated, info
+
+    def _restarted_obs(self, obs: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, np.ndarray]:
+        """``obs`` with the envs ``idx``, reset in this step, showing their first observation:
+        the kernel's fresh outputs, or (pixel modes) only those envs observed again."""
+        if not self._pixels:
+            return self._obs(self.sim.last)
+        fresh = self.observer.observe(self.sim.last, idx, idx)
+        obs = {k: v.copy() for k, v in obs.items()}
+        for k, v in fresh.items():
+            obs[k][idx] = v
+        return obs
 
     def _reset_same_step(self, idx: np.ndarray, last: dict[str, np.ndarray], info: dict[str, Any],
                          obs: dict[str, np.ndarray]) -> dict[str, Any]:
