@@ -118,7 +118,7 @@ class SB3VecEnv(_AdapterBase):  # type: ignore[misc,valid-type]
     with training-only reward shaping: ``reward_shaping={"k": 0.5, "r0": 0.1, "step_cost": 0.0}``
     swaps the env's dense potential for :func:`parking_potential` (from the true pose in info)."""
 
-    def __init__(self, venv: Any, spec: ObsSpec | None = None, env_id: str = "vservo/Parking-v0",
+    def __init__(self, venv: Any, spec: ObsSpec | None = None, env_id: str = "vservo/Parking-v1",
                  reward_shaping: dict[str, float] | None = None, **env_kwargs: Any) -> None:
         self.reward_shaping = dict(reward_shaping) if reward_shaping else None
         self._pose = None
@@ -163,7 +163,7 @@ def make_vec_env(
     n_envs: int,
     env_kwargs: dict[str, Any] | None = None,
     seed: int = TRAIN_SEED,
-    env_id: str = "vservo/Parking-v0",
+    env_id: str = "vservo/Parking-v1",
     native: bool = True,
     command: bool = True,
     domain_randomization: dict[str, Sequence[float]] | None = None,
@@ -177,7 +177,7 @@ def make_vec_env(
 
     env_kwargs = dict(env_kwargs or {})
     spec = ObsSpec.from_env_kwargs(env_kwargs, command=command, log_diff=log_diff, motion=motion)
-    if native and not domain_randomization and env_id == "vservo/Parking-v0":
+    if native and not domain_randomization and env_id == "vservo/Parking-v1":
         venv = SB3VecEnv(n_envs, spec, env_id, reward_shaping=reward_shaping, **env_kwargs)
     else:
         if reward_shaping:
@@ -196,7 +196,7 @@ def _normalize_kwargs(normalize: bool | dict[str, Any]) -> dict[str, Any] | None
     return kw
 
 
-def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str = "vservo/Parking-v0"):
+def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str = "vservo/Parking-v1"):
     """Training VecEnv from one RL-Zoo-style hyperparameter block (keys ``n_envs``,
     ``normalize``, ``env_kwargs``, ``native_vec_env``, ``command_obs``,
     ``domain_randomization``); wrapped in ``VecNormalize`` when ``normalize`` is set."""
@@ -221,7 +221,7 @@ def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str =
     return venv
 
 
-def make_eval_env(config: dict[str, Any], n_envs: int = 10, seed: int = EVAL_SEED, env_id: str = "vservo/Parking-v0"):
+def make_eval_env(config: dict[str, Any], n_envs: int = 10, seed: int = EVAL_SEED, env_id: str = "vservo/Parking-v1"):
     """Evaluation VecEnv on held-out seeds (no DR, ``VecNormalize`` frozen: ``training=False``,
     rewards not normalized; its statistics are synced from the training env by SB3)."""
     from stable_baselines3.common.vec_env import VecNormalize

@@ -4,7 +4,7 @@ The student sees exactly what the RL agents see (:class:`vservo_gym.rl.obs.ObsSp
 current and desired image, visibility, their masked difference and the robot's own last
 command; no clock, no estimator state) and outputs ``(v/v_max, w/w_max)`` through a tanh.
 The teacher is :class:`vservo_gym.policies.AnalyticPolicy` (estimator + time-varying
-controller of the paper), run on the native vector env of ``vservo/Parking-v0``.
+controller of the paper), run on the native vector env of ``vservo/Parking-v1``.
 
 * **BC**: roll the teacher out (``--envs`` envs x ``--steps`` steps, autoreset), record
   ``(flattened obs, teacher action)``, fit by MSE.
@@ -57,7 +57,7 @@ def collect(n_envs: int, steps: int, env_kwargs: dict[str, Any], seed: int, stud
     in ``[-1, 1]^2`` ``(n, 2)`` and rollout statistics (success rate of finished episodes)."""
     from vservo_gym.policies import AnalyticPolicy
 
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
     spec = ObsSpec.from_env_kwargs(env_kwargs)
     teacher = AnalyticPolicy(dt=spec.dt, action_space=envs.single_action_space, **(teacher_kwargs or {}))
     dagger = _DAgger(teacher, student, beta, spec, n_envs, clock, np.random.default_rng([seed, 0xBC]))
@@ -171,7 +171,7 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
             print(f"DAgger round {r} (beta {beta:.2f}): student-driven success {st['success_rate']:.2f}; "
                   f"{len(X)} samples, loss {losses[-1]:.4f} ({time.perf_counter() - t0:.0f} s)")
     agent.meta = {"name": "bc", "algo": "bc+dagger" if dagger else "bc", "clock": clock, "teacher": "AnalyticPolicy()",
-                  "env_id": "vservo/Parking-v0", "env_kwargs": kw, "hidden": list(hidden), "n_envs": n_envs,
+                  "env_id": "vservo/Parking-v1", "env_kwargs": kw, "hidden": list(hidden), "n_envs": n_envs,
                   "steps": steps, "dagger": dagger, "epochs": epochs, "seed": seed, "history": history,
                   "train_time_s": time.perf_counter() - t0}
     return agent

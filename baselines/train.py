@@ -1,7 +1,7 @@
-"""Train an SB3 agent on ``vservo/Parking-v0`` (or ``ParkingGoal-v0`` with HER).
+"""Train an SB3 agent on ``vservo/Parking-v1`` (or ``ParkingGoal-v1`` with HER).
 
     python -m baselines.train --algo ppo --config baselines/configs/ppo.yml \\
-        [--env vservo/Parking-v0] [--timesteps N] [--seed S] [--out runs/ppo] [--resume] \\
+        [--env vservo/Parking-v1] [--timesteps N] [--seed S] [--out runs/ppo] [--resume] \\
         [--eval-freq STEPS] [--eval-episodes 100] [--save-freq STEPS] [--ship NAME]
 
 Config files follow the RL Zoo's format: the env id is the top key; under it
@@ -120,7 +120,7 @@ def _action_noise(spec: str):
 
 
 def _goal_envs(env_id: str, block: dict[str, Any], n_envs: int, seed: int):
-    """``DummyVecEnv`` of ``ParkingGoal-v0`` (HER needs dict obs and ``compute_reward``)."""
+    """``DummyVecEnv`` of ``ParkingGoal-v1`` (HER needs dict obs and ``compute_reward``)."""
     import gymnasium as gym
     from gymnasium.wrappers import RescaleAction
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
@@ -139,7 +139,7 @@ def _goal_envs(env_id: str, block: dict[str, Any], n_envs: int, seed: int):
 
 def make_envs(env_id: str, block: dict[str, Any], seed: int):
     """(train_env, eval_env) for a config block."""
-    if env_id == "vservo/Parking-v0":
+    if env_id == "vservo/Parking-v1":
         return make_train_env(block, seed, env_id), make_eval_env(block, int(block.get("eval_n_envs", 20)), EVAL_SEED, env_id)
     return _goal_envs(env_id, block, int(block.get("n_envs", 1)), seed), _goal_envs(env_id, block, int(block.get("eval_n_envs", 10)), EVAL_SEED)
 
@@ -237,7 +237,7 @@ def _write_sidecar(zip_path: Path, algo: str, env_id: str, block: dict[str, Any]
 
     from vservo_gym.tools.atomic import write_text
 
-    if env_id != "vservo/Parking-v0":  # goal-env agents take the flat goal obs directly; zoo.load is for Parking-v0
+    if env_id != "vservo/Parking-v1":  # goal-env agents take the flat goal obs directly; zoo.load is for Parking-v1
         meta = {"algo": algo, "env_id": env_id, "env_kwargs": dict(block.get("env_kwargs") or {}), "num_timesteps": int(model.num_timesteps), **extra}
         write_text(Path(zip_path).with_suffix(".json"), json.dumps(meta, indent=1, default=str))
         return

@@ -16,7 +16,7 @@ __all__ = ["Agent", "load", "save_sidecar", "evaluate", "AGENTS_DIR", "shipped_a
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m baselines.zoo", description="Evaluate an agent on held-out seeds of vservo/Parking-v0")
+    p = argparse.ArgumentParser(prog="python -m baselines.zoo", description="Evaluate an agent on held-out seeds of vservo/Parking-v1")
     p.add_argument("name", nargs="?", default="ppo", help="a shipped agent (vservo_gym/rl/agents/<name>.zip; default: ppo)")
     p.add_argument("--path", default=None, help="a .zip (with its .json) instead of a shipped agent")
     p.add_argument("--episodes", type=int, default=200, help="episodes, one per seed (default: 200)")

@@ -2,7 +2,7 @@
 
     python benchmarks/env_speed.py [--seconds 1] [--rounds 3] [--quick] [--pixels]
 
-Prints steps/s of ``vservo/Parking-v0`` (single env via ``gym.make``, 4 features) and of
+Prints steps/s of ``vservo/Parking-v1`` (single env via ``gym.make``, 4 features) and of
 the native vector env at 256 and 4096 envs, beside ``CartPole-v1`` (single, via
 ``gym.make``) and CartPole's native vector env at 256, with the ratios the targets are
 stated in.  Actions are random and pre-drawn; episodes reset as they end.
@@ -67,16 +67,16 @@ IMAGE = dict(PARKING, observation="image")
 
 
 def pixel_rows(sec: float, rounds: int) -> list[tuple[str, float, str, str]]:
-    cart, img, r1 = _paired(lambda: single_rate("CartPole-v1", sec), lambda: single_rate("vservo/Parking-v0", sec, **IMAGE), rounds)
+    cart, img, r1 = _paired(lambda: single_rate("CartPole-v1", sec), lambda: single_rate("vservo/Parking-v1", sec, **IMAGE), rounds)
     cart_vec, vec, r2 = _paired(lambda: vector_rate("CartPole-v1", 256, sec),
-                                lambda: vector_rate("vservo/Parking-v0", 256, sec, **IMAGE), rounds)
-    front = float(np.median([single_rate("vservo/Parking-v0", sec, **dict(PARKING, observation="frontend")) for _ in range(rounds)]))
+                                lambda: vector_rate("vservo/Parking-v1", 256, sec, **IMAGE), rounds)
+    front = float(np.median([single_rate("vservo/Parking-v1", sec, **dict(PARKING, observation="frontend")) for _ in range(rounds)]))
     return [
         ("CartPole-v1, single", cart, "", ""),
-        ("Parking-v0 image 84x84, single", img, f"{r1:.3f}x CartPole", ">= 5,000/s"),
+        ("Parking-v1 image 84x84, single", img, f"{r1:.3f}x CartPole", ">= 5,000/s"),
         ("CartPole-v1, vector 256", cart_vec, "", ""),
-        ("Parking-v0 image 84x84, vector 256", vec, f"{r2:.3f}x CartPole vector", ">= 50,000 frames/s"),
-        ("Parking-v0 frontend 680x420, single", front, f"{front / cart:.4f}x CartPole", ""),
+        ("Parking-v1 image 84x84, vector 256", vec, f"{r2:.3f}x CartPole vector", ">= 50,000 frames/s"),
+        ("Parking-v1 frontend 680x420, single", front, f"{front / cart:.4f}x CartPole", ""),
     ]
 
 
@@ -90,16 +90,16 @@ def main(argv: list[str] | None = None) -> int:
     sec, rounds = (0.3, 1) if args.quick else (args.seconds, args.rounds)
     if args.pixels:
         return _print(pixel_rows(sec, rounds))
-    cart, ours, r1 = _paired(lambda: single_rate("CartPole-v1", sec), lambda: single_rate("vservo/Parking-v0", sec, **PARKING), rounds)
+    cart, ours, r1 = _paired(lambda: single_rate("CartPole-v1", sec), lambda: single_rate("vservo/Parking-v1", sec, **PARKING), rounds)
     cart_vec, vec256, r2 = _paired(lambda: vector_rate("CartPole-v1", 256, sec),
-                                   lambda: vector_rate("vservo/Parking-v0", 256, sec, **PARKING), rounds)
-    vec4096 = float(np.median([vector_rate("vservo/Parking-v0", 4096, sec, **PARKING) for _ in range(rounds)]))
+                                   lambda: vector_rate("vservo/Parking-v1", 256, sec, **PARKING), rounds)
+    vec4096 = float(np.median([vector_rate("vservo/Parking-v1", 4096, sec, **PARKING) for _ in range(rounds)]))
     rows = [
         ("CartPole-v1, single", cart, "", ""),
-        ("Parking-v0, single (4 features)", ours, f"{r1:.2f}x CartPole", ">= 1.0x"),
+        ("Parking-v1, single (4 features)", ours, f"{r1:.2f}x CartPole", ">= 1.0x"),
         ("CartPole-v1, vector 256", cart_vec, "", ""),
-        ("Parking-v0, vector 256", vec256, f"{r2:.2f}x CartPole vector", ">= 1.5x"),
-        ("Parking-v0, vector 4096", vec4096, f"{vec4096 / 1e7:.2f}x 10M", ">= 10M steps/s"),
+        ("Parking-v1, vector 256", vec256, f"{r2:.2f}x CartPole vector", ">= 1.5x"),
+        ("Parking-v1, vector 4096", vec4096, f"{vec4096 / 1e7:.2f}x 10M", ">= 10M steps/s"),
     ]
     return _print(rows)
 

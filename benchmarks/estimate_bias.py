@@ -37,7 +37,7 @@ def main() -> None:
     p.add_argument("--scenes", type=int, default=200)
     a = p.parse_args()
     B = a.scenes
-    env = gym.make_vec("vservo/Parking-v0", num_envs=B, vectorization_mode="vector_entry_point", **SETTINGS["benchmark"].kwargs())
+    env = gym.make_vec("vservo/Parking-v1", num_envs=B, vectorization_mode="vector_entry_point", **SETTINGS["benchmark"].kwargs())
     env.reset(seed=[TEST_SEED + i for i in range(B)])
     P = env.unwrapped.sim.points
     f = env.unwrapped.sim.camera.fu

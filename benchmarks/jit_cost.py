@@ -22,11 +22,11 @@ t0 = time.perf_counter()
 import gymnasium as gym
 import numpy as np
 import vservo_gym
-env = gym.make("vservo/Parking-v0", scene="random")
+env = gym.make("vservo/Parking-v1", scene="random")
 env.reset(seed=0)
 env.step(np.zeros(2, np.float32))
 t1 = time.perf_counter()
-envs = gym.make_vec("vservo/Parking-v0", num_envs=64, scene="random")
+envs = gym.make_vec("vservo/Parking-v1", num_envs=64, scene="random")
 envs.reset(seed=0)
 envs.step(np.zeros((64, 2), np.float32))
 t2 = time.perf_counter()

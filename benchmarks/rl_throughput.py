@@ -5,7 +5,7 @@
 Trains PPO with the hyperparameters of ``--config`` (same ``n_envs``, same number of steps,
 same seed, 1 torch thread) twice in this process: on :class:`baselines.common.SB3VecEnv`
 (one compiled simulator) and on ``DummyVecEnv`` of ``n_envs`` single
-``vservo/Parking-v0`` envs (each wrapped in :class:`baselines.common.ParkingRLWrapper`).
+``vservo/Parking-v1`` envs (each wrapped in :class:`baselines.common.ParkingRLWrapper`).
 The env's share of training time is the time spent in the VecEnv's ``reset``/``step_wait``
 (measured by a wrapper directly around the raw VecEnv, i.e. the simulator plus observation
 flattening and the SB3 info dicts, but not VecMonitor/VecNormalize) over the wall time of
@@ -57,7 +57,7 @@ def run(mode: str, block: dict, n_envs: int, steps: int, seed: int = TRAIN_SEED)
     if mode == "native":
         raw = SB3VecEnv(n_envs, spec, **env_kwargs)
     else:
-        raw = DummyVecEnv([single_env_fn("vservo/Parking-v0", env_kwargs, spec) for _ in range(n_envs)])
+        raw = DummyVecEnv([single_env_fn("vservo/Parking-v1", env_kwargs, spec) for _ in range(n_envs)])
     raw.seed(seed)
     timed = TimedVecEnv(raw)
     env = VecMonitor(timed)
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> None:
     import torch
 
     torch.set_num_threads(1)
-    _, block = load_config(a.config, "vservo/Parking-v0")
+    _, block = load_config(a.config, "vservo/Parking-v1")
     res = {m: run(m, block, a.n_envs, a.steps) for m in ("native", "dummy")}
     print(f"PPO training throughput: n_envs={a.n_envs}, {a.steps} steps, 1 torch thread, config {Path(a.config).name}")
     hdr = f"{'vec env':<28}{'steps':>8}{'wall s':>9}{'steps/s':>10}{'env s':>8}{'env share':>11}{'env steps/s':>13}"

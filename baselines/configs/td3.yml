@@ -1,5 +1,5 @@
 # TD3 on the default benchmark setting (random scenes, 4 features, 0.3 px, no dropout).
-vservo/Parking-v0:
+vservo/Parking-v1:
   n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 8

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-ENV_ID, VEC = "vservo/Parking-v0", "vector_entry_point"
+ENV_ID, VEC = "vservo/Parking-v1", "vector_entry_point"
 ORDER = ("config", "step", "vector", "estimator", "options", "agent", "kill")
 CATS = ("clear", "unclear", "silent_bad", "crash", "ok")
 INF_OK = ("a_v_max", "a_w_max")  # documented: inf disables the acceleration limit

@@ -17,7 +17,7 @@ import numpy as np
 from .harness import ORDER, ROOT, exc_text, record
 
 
-_TRAIN_CFG = """vservo/Parking-v0:
+_TRAIN_CFG = """vservo/Parking-v1:
   n_timesteps: 2048
   policy: MirrorPolicy
   n_envs: 8

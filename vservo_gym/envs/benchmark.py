@@ -2,7 +2,7 @@
 comparison and the README mean by "the benchmark".
 
 ==================  =========================================================================
-setting             env kwargs on top of ``vservo/Parking-v0``
+setting             env kwargs on top of ``vservo/Parking-v1``
 ==================  =========================================================================
 ``benchmark``       ``scene="random", n_features=4, noise_px=0.3, dropout=0`` (default camera,
                     680x420 px, f = 700 px)
@@ -27,19 +27,33 @@ episodes.
 Example::
 
     >>> import gymnasium as gym, vservo_gym
-    >>> env = gym.make("vservo/ParkingBenchmark-v0")
-    >>> env.unwrapped.config.noise_px, env.unwrapped.config.num_features
-    (0.3, 4)
+    >>> env = gym.make("vservo/ParkingBenchmark-v1")
+    >>> env.unwrapped.config.noise_px, env.unwrapped.config.num_features, env.unwrapped.config.success_rule
+    (0.3, 4, 'parked')
+    >>> gym.make("vservo/ParkingBenchmark-v1").unwrapped.config.success_rule
+    'reached'
     >>> SETTINGS["narrow_fov"].kwargs()["camera"].margin_px
     (140.0, 60.0)
 
 The benchmark seen through the camera is registered too (:data:`vservo_gym.PIXEL_IDS`:
-``vservo/ParkingBenchmark-Image-v0``, ``-Frontend-v0``, ``-ImageFrontend-v0``): the same
+``vservo/ParkingBenchmark-Image-v1``, ``-Frontend-v1``, ``-ImageFrontend-v1``): the same
 scenes, seeds and task with ``observation="image"``, ``"frontend"`` or both
 (:mod:`vservo_gym.envs.observation`).
 
+Success (v1): the robot is *parked*: inside the tolerance with the applied command below
+``stop_speed = 2 cm/s`` and ``stop_yaw_rate = 2 deg/s`` for ``park_steps = 10`` steps (1 s) in a
+row; the episode ends when parked.  ``info`` reports ``reached`` (the tolerance entered at some
+step), ``parked`` and the times to each.  Why these values: over the 1 s dwell a robot at the
+stop thresholds moves at most 2 cm (less than half the 5 cm tolerance) and turns at most 2 deg
+(the heading tolerance), so a pass through the goal never counts; the thresholds are above
+what a stopped robot's last braking step leaves (the acceleration limits change ``v`` by
+5 cm/s and ``w`` by 10 deg/s per step, so a command of zero is reached exactly).
+
 Version History:
 
+* v1 (0.6.0): success is parked (above) instead of reached; everything else, scenes,
+  noise and dynamics, is the same for the same seed.  The v0 ids stay registered and unchanged
+  (:data:`vservo_gym.BENCHMARK_IDS_V0`; ``Benchmark.kwargs(version=0)``).
 * v0 (0.5.0): the pixel ids; the four settings unchanged.
 * v0 (0.3.0): first named definition (the settings the comparison used since 0.1.0).
 """
@@ -49,7 +63,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from vservo_gym import BENCHMARK_IDS, MAX_EPISODE_STEPS
+from vservo_gym import BENCHMARK_IDS, BENCHMARK_IDS_V0, MAX_EPISODE_STEPS, SUCCESS_RULE_OF_VERSION, VERSION
 
 __all__ = ["Benchmark", "SETTINGS", "BENCHMARK", "TRAIN_SEED", "VALIDATION_SEED", "TEST_SEED", "TEST_EPISODES",
            "NARROW_MARGIN_PX", "camera_with_margin", "make_env", "make_vector_env"]
@@ -77,12 +91,17 @@ class Benchmark:
 
     @property
     def id(self) -> str:
-        """The Gymnasium id (``gym.make(id)``)."""
+        """The Gymnasium id at the current version (``gym.make(id)``)."""
         return BENCHMARK_IDS[self.name]
 
-    def kwargs(self, **overrides: Any) -> dict[str, Any]:
-        """The ``vservo/Parking-v0`` kwargs of this setting (a fresh dict), with ``overrides``."""
-        kw = dict(self.env_kwargs)
+    def id_of(self, version: int) -> str:
+        """The Gymnasium id at ``version`` (0 or 1)."""
+        return {0: BENCHMARK_IDS_V0, 1: BENCHMARK_IDS}[_version(version)][self.name]
+
+    def kwargs(self, version: int = VERSION, **overrides: Any) -> dict[str, Any]:
+        """The ``vservo/Parking-v1`` kwargs of this setting at ``version`` (a fresh dict, with
+        its ``success_rule``), with ``overrides``."""
+        kw = {**self.env_kwargs, "success_rule": SUCCESS_RULE_OF_VERSION[_version(version)]}
         margin = kw.pop("camera_margin_px", None)
         kw.update(overrides)
         if margin is not None and "camera" not in overrides:
@@ -107,6 +126,12 @@ SETTINGS: dict[str, Benchmark] = {
     "narrow_fov": Benchmark("narrow_fov", {**_BASE, "camera_margin_px": NARROW_MARGIN_PX}),
 }
 BENCHMARK = SETTINGS["benchmark"]  #: the benchmark itself
+
+
+def _version(version: Any) -> int:
+    if type(version) is not int or version not in SUCCESS_RULE_OF_VERSION:
+        raise ValueError(f"benchmark version must be one of {sorted(SUCCESS_RULE_OF_VERSION)}, got {version!r}")
+    return version
 
 
 def _setting(setting: str) -> Benchmark:

@@ -1,4 +1,4 @@
-"""What the env observes: the one home of the observation of ``vservo/Parking-v0`` and its
+"""What the env observes: the one home of the observation of ``vservo/Parking-v1`` and its
 vector env, from the simulator's state.
 
 =====================  =======================================================================
@@ -29,7 +29,7 @@ not visible here either (its ``noise_px`` is not used for the features, the imag
 Example::
 
     >>> import gymnasium as gym, vservo_gym
-    >>> env = gym.make("vservo/Parking-v0", scene="paper", observation="image")
+    >>> env = gym.make("vservo/Parking-v1", scene="paper", observation="image")
     >>> obs, _ = env.reset(seed=0)
     >>> obs["image"].shape, obs["desired_image"].dtype
     ((84, 84, 3), dtype('uint8'))

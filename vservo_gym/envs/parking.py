@@ -1,4 +1,4 @@
-"""``vservo/Parking-v0`` and ``vservo/ParkingGoal-v0``: image-based parking of a
+"""``vservo/Parking-v1`` and ``vservo/ParkingGoal-v1``: image-based parking of a
 differential-drive robot (Zhang, Fang, Liu, T-RO 2011)."""
 from __future__ import annotations
 
@@ -110,8 +110,12 @@ class ParkingEnv(gym.Env):
     visible at every reset.
 
     ## Episode End
-    * success: position error <= ``position_tol`` (0.05 m) and heading error <=
-      ``heading_tol`` (2 deg); ends the episode unless ``terminate_on_success=False``.
+    * success (v1, ``success_rule="parked"``): the robot is *parked*: position error <=
+      ``position_tol`` (0.05 m), heading error <= ``heading_tol`` (2 deg) and the applied
+      command within ``stop_speed`` (0.02 m/s) and ``stop_yaw_rate`` (2 deg/s), for
+      ``park_steps`` (10 = 1 s) steps in a row; ends the episode unless
+      ``terminate_on_success=False`` (then ``is_success`` is whether it is parked now).
+      ``success_rule="reached"`` (the v0 ids) counts any one step inside the tolerance.
     * failure (``info["failure"]``): fewer than ``min_visible`` (2) features in the field of
       view for ``lost_steps`` (10) consecutive steps (``features_lost``); the camera within
       ``min_distance`` (0.2 m) of a feature in the plane, or beyond the nearest feature's
@@ -120,7 +124,7 @@ class ParkingEnv(gym.Env):
       controller).
 
     ## Arguments
-    ``gym.make("vservo/Parking-v0", scene="paper", noise_px=0.3, dropout=0.0, ...)``; every
+    ``gym.make("vservo/Parking-v1", scene="paper", noise_px=0.3, dropout=0.0, ...)``; every
     field of :class:`vservo_gym.sim.ParkingConfig` is a keyword: ``scene`` (name or
     :class:`~vservo_gym.sim.scenes.Scene`), ``n_features`` and ``random_spec`` (``random``
     scene), ``camera`` (override the scene's intrinsics), ``noise_px``,
@@ -144,21 +148,29 @@ class ParkingEnv(gym.Env):
 
     ``info``: ``pose`` (x, y in m, wrapped h in rad), ``position_error`` (m),
     ``heading_error`` (rad, wrapped), ``n_visible``, ``is_success``, ``failure`` (name),
-    ``time`` (s), ``effort`` (``(v/v_max)^2 + (w/w_max)^2`` of the applied command) and
-    ``command`` (the applied ``(v, w)`` after the limits).  The vector env's ``info``
+    ``time`` (s), ``effort`` (``(v/v_max)^2 + (w/w_max)^2`` of the applied command),
+    ``command`` (the applied ``(v, w)`` after the limits), ``reached`` (the tolerance was
+    entered at some step of the episode), ``parked`` (parked now, whatever ``success_rule``),
+    ``time_to_reach`` and ``time_to_park`` (s from the reset to the first entry / to parking;
+    NaN until it happens).  The vector env's ``info``
     holds the same keys as arrays.
 
     Debugging: the simulator is numba-compiled (cached on disk after the first run); with
     ``NUMBA_DISABLE_JIT=1`` in the environment the same code runs as plain Python.
 
     ## Vectorized environment
-    ``gym.make_vec("vservo/Parking-v0", num_envs=B)`` returns
+    ``gym.make_vec("vservo/Parking-v1", num_envs=B)`` returns
     :class:`~vservo_gym.envs.vector.ParkingVectorEnv`: the same compiled kernel looped over
     the envs (in parallel from 64 envs),
     Gymnasium 1.x next-step autoreset, and ``reset(seed=s)`` seeding env ``i`` with
     ``s + i``, so that env ``i`` follows exactly the single env seeded ``s + i``.
 
     ## Version History
+    * v1 (0.6.0): success means parked (inside the tolerance and stopped for 1 s, see
+      Episode End) instead of inside the tolerance at one step, so a pass through the goal no
+      longer counts; ``info`` gains ``reached``, ``parked``, ``time_to_reach``,
+      ``time_to_park``.  Scenes, noise and dynamics are those of v0 for the same seed.
+      ``vservo/Parking-v0`` (``success_rule="reached"``) stays registered, unchanged.
     * v0 (0.5.0): ``observation=`` adds camera images and the front-end's features
       (:mod:`vservo_gym.envs.observation`); the default ``"features"`` is unchanged, the same
       trajectories for the same seeds.
@@ -225,10 +237,11 @@ class ParkingEnv(gym.Env):
               pos: float, head: float) -> dict[str, Any]:
         """The ``info`` dict (the class docstring's keys): ``pose`` and ``command`` views of
         the kernel's fresh pose row, the rest the kernel's scalars."""
-        pose = last["pose"][0]
+        pose, of, ob = last["pose"][0], last["of"], last["ob"]
         return {"pose": pose[:3], "position_error": pos, "heading_error": head, "n_visible": n_visible,
                 "is_success": success, "failure": FAILURE_NAMES[failure], "time": time, "effort": effort,
-                "command": pose[3:]}
+                "command": pose[3:], "reached": bool(ob[K.B_REACHED, 0]), "parked": bool(ob[K.B_PARKED, 0]),
+                "time_to_reach": float(of[K.F_TREACH, 0]), "time_to_park": float(of[K.F_TPARK, 0])}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode; ``seed`` is None or an int >= 0, ``options`` None or ``{}`` (no
@@ -272,12 +285,12 @@ class ParkingEnv(gym.Env):
 
 
 class ParkingGoalEnv(ParkingEnv):
-    r"""``vservo/ParkingGoal-v0``: :class:`ParkingEnv` as a goal-conditioned env for HER.
+    r"""``vservo/ParkingGoal-v1``: :class:`ParkingEnv` as a goal-conditioned env for HER.
 
     ``observation``, ``achieved_goal`` and ``desired_goal`` are flat ``Box(3N)``:
     ``[y_1, z_1, ..., y_N, z_N, visible_1, ..., visible_N]`` of the current image (the
     first two) and of the desired image (the last, all visible).  Termination and
-    ``info["is_success"]`` are those of ``Parking-v0`` (true pose); the reward is computed in
+    ``info["is_success"]`` are those of ``Parking-v1`` (true pose); the reward is computed in
     image space so that relabelled goals make sense, by :meth:`compute_reward` (batched),
     which returns exactly what ``step`` returned::
 

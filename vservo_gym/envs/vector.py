@@ -1,4 +1,4 @@
-"""Native batched vector env of ``vservo/Parking-v0`` (Gymnasium 1.x ``VectorEnv``)."""
+"""Native batched vector env of ``vservo/Parking-v1`` (Gymnasium 1.x ``VectorEnv``)."""
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -21,7 +21,8 @@ __all__ = ["ParkingVectorEnv", "MAX_ENVS"]
 
 MAX_ENVS = 100_000  #: the most envs of one vector env (the state alone is 8 (14 + 12 N) bytes per env)
 
-_INFO_KEYS = ("pose", "position_error", "heading_error", "n_visible", "is_success", "failure", "time", "effort", "command")
+_INFO_KEYS = ("pose", "position_error", "heading_error", "n_visible", "is_success", "failure", "time", "effort", "command",
+              "reached", "parked", "time_to_reach", "time_to_park")
 _FAILURE_STR = np.asarray(FAILURE_NAMES)  # fixed-width str: indexing is 5x cheaper than objects
 
 
@@ -58,7 +59,7 @@ class ParkingVectorEnv(VectorEnv):
     Example::
 
         >>> import gymnasium as gym, numpy as np, vservo_gym
-        >>> envs = gym.make_vec("vservo/Parking-v0", num_envs=8)
+        >>> envs = gym.make_vec("vservo/Parking-v1", num_envs=8)
         >>> obs, info = envs.reset(seed=0)
         >>> obs["features"].shape
         (8, 3, 2)
@@ -139,7 +140,8 @@ class ParkingVectorEnv(VectorEnv):
             "pose": pose[:, :3], "position_error": of[K.F_POS], "heading_error": of[K.F_HEAD],
             "n_visible": oi[K.I_NVIS], "is_success": ob[K.B_SUCC],
             "failure": _FAILURE_STR[failure] if failure.any() else self._no_failure.copy(),
-            "time": of[K.F_TIME], "effort": of[K.F_EFF], "command": pose[:, 3:], **self._masks,
+            "time": of[K.F_TIME], "effort": of[K.F_EFF], "command": pose[:, 3:], "reached": ob[K.B_REACHED],
+            "parked": ob[K.B_PARKED], "time_to_reach": of[K.F_TREACH], "time_to_park": of[K.F_TPARK], **self._masks,
         }
 
     def _seeds(self, seed: Any) -> list[int | None]:

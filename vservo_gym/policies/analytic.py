@@ -25,7 +25,7 @@ episode (the first call after construction or :meth:`reset` starts one): call
 Example (the paper's scene; `README.md` has the full loop)::
 
     >>> import gymnasium as gym, vservo_gym
-    >>> env = gym.make("vservo/Parking-v0", scene="paper")
+    >>> env = gym.make("vservo/Parking-v1", scene="paper")
     >>> pol = AnalyticPolicy(action_space=env.action_space)
     >>> obs, _ = env.reset(seed=0)
     >>> for _ in range(50):

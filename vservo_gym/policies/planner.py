@@ -47,7 +47,7 @@ The method, each control period (:func:`plan_batch`, one compiled kernel for all
 Example::
 
     >>> import gymnasium as gym, vservo_gym
-    >>> env = gym.make("vservo/ParkingBenchmark-v0")
+    >>> env = gym.make("vservo/ParkingBenchmark-v1")
     >>> pol = VisibilityPlanner.from_env(env)
     >>> obs, info = env.reset(seed=3)
     >>> for _ in range(300):

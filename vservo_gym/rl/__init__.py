@@ -19,7 +19,7 @@ Training with SB3 on the native vector env (``PPO(..., SB3VecEnv(envs))``)::
     >>> import gymnasium as gym, vservo_gym
     >>> from stable_baselines3 import PPO
     >>> from vservo_gym.rl import SB3VecEnv
-    >>> envs = gym.make_vec("vservo/ParkingBenchmark-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    >>> envs = gym.make_vec("vservo/ParkingBenchmark-v1", num_envs=4, vectorization_mode="vector_entry_point")
     >>> model = PPO("MlpPolicy", SB3VecEnv(envs), n_steps=16, batch_size=64).learn(64)
 
 A shipped agent's ``model`` acts on *normalized* flat observations (its ``VecNormalize``
@@ -30,7 +30,7 @@ SB3 tools take the model with :func:`agent_vec_env`, which wraps the adapter in 
     >>> from stable_baselines3.common.evaluation import evaluate_policy
     >>> from vservo_gym.rl import agent_vec_env, load
     >>> agent = load("ppo")
-    >>> envs = gym.make_vec("vservo/ParkingBenchmark-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    >>> envs = gym.make_vec("vservo/ParkingBenchmark-v1", num_envs=2, vectorization_mode="vector_entry_point")
     >>> mean_return, std_return = evaluate_policy(agent.model, agent_vec_env(agent, envs), n_eval_episodes=2)
 """
 from __future__ import annotations

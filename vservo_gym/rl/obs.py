@@ -1,4 +1,4 @@
-"""How a raw ``vservo/Parking-v0`` observation becomes an agent's flat input: :class:`ObsSpec`
+"""How a raw ``vservo/Parking-v1`` observation becomes an agent's flat input: :class:`ObsSpec`
 (the layout, JSON-serializable: it is stored in an agent's sidecar), :class:`CommandTracker`
 (the robot's applied command, one of the inputs) and :class:`ParkingRLWrapper` (a single env
 with flat observations and ``[-1, 1]^2`` actions).  No torch, no Stable-Baselines3.
@@ -71,7 +71,7 @@ class ObsSpec:
     @classmethod
     def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True, log_diff: float = 0.0,
                         motion: bool = False) -> "ObsSpec":
-        """Spec for ``gym.make("vservo/Parking-v0", **env_kwargs)`` (limits and dt from its config)."""
+        """Spec for ``gym.make("vservo/Parking-v1", **env_kwargs)`` (limits and dt from its config)."""
         kw = {k: v for k, v in dict(env_kwargs or {}).items() if k not in ("max_episode_steps", "render_mode")}
         return cls.from_parking_config(ParkingConfig.from_kwargs(**kw), command, log_diff, motion)
 

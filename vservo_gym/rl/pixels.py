@@ -67,7 +67,7 @@ class PixelSpec(ObsSpec):
         raise NotImplementedError("PixelSpec has no mirror sign (use a horizontal flip)")
 
 
-def pixel_vec_env(num_envs: int, env_id: str = "vservo/ParkingBenchmark-v0", **env_kwargs: Any):
+def pixel_vec_env(num_envs: int, env_id: str = "vservo/ParkingBenchmark-v1", **env_kwargs: Any):
     """:class:`~vservo_gym.rl.sb3.SB3VecEnv` with a :class:`PixelSpec` over the native vector env
     of ``env_id`` in ``observation="image"`` (``env_kwargs`` on top of :data:`PIXEL_ENV_KWARGS`)."""
     import gymnasium as gym

@@ -34,7 +34,7 @@ class SB3VecEnv(VecEnv):
     """Stable-Baselines3 ``VecEnv`` over :class:`vservo_gym.envs.vector.ParkingVectorEnv`.
 
     ``venv``: a native vector env (``gym.make_vec(id, n, vectorization_mode="vector_entry_point")``
-    of ``vservo/Parking-v0`` or a benchmark id; the adapter owns it and switches it to
+    of ``vservo/Parking-v1`` or a benchmark id; the adapter owns it and switches it to
     ``same_step`` autoreset) or a number of envs of ``env_id`` made with ``env_kwargs``.
     ``spec``: the flat observation (default: the env's, with the last command); pass an
     agent's ``spec`` to feed its model.  Actions are ``[-1, 1]^2``, scaled by ``spec.scale``.
@@ -47,7 +47,7 @@ class SB3VecEnv(VecEnv):
 
     INFO_KEYS = ("is_success", "position_error", "heading_error", "failure")
 
-    def __init__(self, venv: Any, spec: ObsSpec | None = None, env_id: str = "vservo/Parking-v0", **env_kwargs: Any) -> None:
+    def __init__(self, venv: Any, spec: ObsSpec | None = None, env_id: str = "vservo/Parking-v1", **env_kwargs: Any) -> None:
         if isinstance(venv, (int, np.integer)) and not isinstance(venv, bool):
             venv = gym.make_vec(env_id, num_envs=int(venv), vectorization_mode="vector_entry_point", autoreset_mode="same_step",
                                 **env_kwargs)
@@ -157,7 +157,7 @@ def _has_native(env_id: str) -> bool:
     return gym.spec(env_id).vector_entry_point is not None
 
 
-def make_vec_env(n_envs: int, env_kwargs: dict[str, Any] | None = None, seed: int = TRAIN_SEED, env_id: str = "vservo/Parking-v0",
+def make_vec_env(n_envs: int, env_kwargs: dict[str, Any] | None = None, seed: int = TRAIN_SEED, env_id: str = "vservo/Parking-v1",
                  native: bool = True, command: bool = True, log_diff: float = 0.0, motion: bool = False,
                  spec: ObsSpec | None = None):
     """``VecMonitor(SB3VecEnv)`` (native, where ``env_id`` has a vector entry point) or

@@ -4,7 +4,7 @@
 the package) and its sidecar ``<name>.json`` (algorithm, env id and kwargs it was trained on,
 the :class:`~vservo_gym.rl.obs.ObsSpec`, the ``VecNormalize`` observation statistics), and
 returns an :class:`Agent` whose ``predict`` has Stable-Baselines3's signature but takes the
-**raw** ``vservo/Parking-v0`` dict observation (``features`` ``(N, 2)`` or ``(B, N, 2)``,
+**raw** ``vservo/Parking-v1`` dict observation (``features`` ``(N, 2)`` or ``(B, N, 2)``,
 ``visible``, ``desired``) and returns ``(v, w)`` in the env's units (m/s, rad/s), like
 :mod:`vservo_gym.policies`.  No network.  Needs the ``rl`` extra (torch, Stable-Baselines3),
 imported by :func:`load` only.
@@ -14,7 +14,7 @@ Example::
     >>> import gymnasium as gym, vservo_gym
     >>> from vservo_gym.rl.zoo import load
     >>> agent = load("ppo")                                   # doctest: +SKIP
-    >>> env = gym.make("vservo/Parking-v0", scene="random")   # doctest: +SKIP
+    >>> env = gym.make("vservo/Parking-v1", scene="random")   # doctest: +SKIP
     >>> obs, info = env.reset(seed=20_000_000)                # doctest: +SKIP
     >>> action, _ = agent.predict(obs, episode_start=True)   # doctest: +SKIP
 
@@ -62,7 +62,7 @@ class Agent:
         self.meta = dict(meta or {})
         self.name = self.meta.get("name", "agent")
         self.algo = self.meta.get("algo", type(model).__name__.lower())
-        self.env_id = self.meta.get("env_id", "vservo/Parking-v0")
+        self.env_id = self.meta.get("env_id", "vservo/Parking-v1")
         self.env_kwargs: dict[str, Any] = dict(self.meta.get("env_kwargs", {}))
         self.obs_rms = obs_rms  #: the VecNormalize observation statistics (mean, var, epsilon, clip_obs) or None
         if obs_rms is not None:
@@ -250,7 +250,7 @@ def evaluate(
     deterministic: bool = True,
 ) -> dict[str, Any]:
     """Run ``n_episodes`` held-out episodes (seeds ``seed .. seed + n_episodes - 1``, one
-    episode per seed) of ``vservo/Parking-v0`` on the native vector env and return
+    episode per seed) of ``vservo/Parking-v1`` on the native vector env and return
     ``success_rate``, median final ``position_error`` (m) / ``heading_error`` (deg), the
     failure counts and the per-episode arrays.  ``agent``: anything with the ``predict``
     signature on raw observations (an :class:`Agent`, a :mod:`vservo_gym.policies` policy)."""
@@ -262,7 +262,7 @@ def evaluate(
     records: list[dict[str, Any]] = []
     for start in range(0, n_episodes, n_envs):
         B = min(n_envs, n_episodes - start)
-        envs = gym.make_vec("vservo/Parking-v0", num_envs=B, vectorization_mode="vector_entry_point", **kw)
+        envs = gym.make_vec("vservo/Parking-v1", num_envs=B, vectorization_mode="vector_entry_point", **kw)
         metrics = EpisodeMetrics()
         run(agent, envs.unwrapped, [seed + start + i for i in range(B)], [metrics], deterministic=deterministic)
         envs.close()

@@ -13,7 +13,7 @@ only; the project's extras go through what RL Zoo supports:
 * ``callback: vservo_gym.rl.zoo_compat.ToleranceCurriculum`` (kwarg ``stages``): the tolerance
   curriculum of ``baselines/configs/*.yml`` on the training env only.
 
-    python -m rl_zoo3.train --algo ppo --env vservo/ParkingBenchmark-v0 --gym-packages vservo_gym \\
+    python -m rl_zoo3.train --algo ppo --env vservo/ParkingBenchmark-v1 --gym-packages vservo_gym \\
         --conf-file vservo_gym/rl/zoo_hyperparams/ppo.yml
 
 Imports Stable-Baselines3 (for the callback), not torch directly.

@@ -39,7 +39,7 @@ __all__ = ["pack_params", "reset_batch", "step_batch", "step_one", "state_width"
 (P_DT, P_OFFSET, P_MIN_DEPTH, P_POS_TOL, P_HEAD_TOL, P_TERM_SUCCESS, P_MIN_VISIBLE, P_LOST_STEPS, P_MIN_DIST2,
  P_DENSE, P_HEAD_W, P_EFFORT_W, P_VIS_W, P_BONUS, P_PENALTY, P_VMAX, P_WMAX, P_DV, P_DW, P_SIGMA, P_DSIGMA,
  P_DROPOUT, P_LATENCY, P_FU, P_FV, P_YHI, P_YLO, P_ZHI, P_ZLO, P_LOW_Y, P_LOW_Z, P_HIGH_Y, P_HIGH_Z, P_MAX_STEPS,
- P_RANDOM, P_START, P_JITTER, P_SPEC) = (*range(35), 35, 38, 41)
+ P_RANDOM, P_PARKED_RULE, P_PARK_STEPS, P_STOP_V, P_STOP_W, P_START, P_JITTER, P_SPEC) = (*range(39), 39, 42, 45)
 # random scene spec: lo (3), span (3), min |Z|, start lo (3), start span (3), rounds of 4 candidates
 P_SIZE = P_SPEC + 14
 SCENE_BATCH = 4  # candidates per scene counter
@@ -47,16 +47,20 @@ SCENE_BATCH = 4  # candidates per scene counter
 # ---- state: one float64 row per env (a few arrays keep the per-call dispatch cheap)
 #: scalar columns of the state row; then points (3N), features (2N), visible (N),
 #: desired image (2N), in field of view (N), and the latency buffer: features (2N), visible (N)
+#: ``settle``: consecutive steps inside the tolerance and stopped; ``reach_step``/``park_step``:
+#: the step of the first entry into the tolerance / of parking (-1: not yet)
 STATE_COLUMNS = ("x", "y", "h", "v", "w", "potential", "nearest_x", "steps", "lost", "key0", "key1",
-                 "stream0", "stream1", "episode")
-X, Y, H, V, W, POT, NEAR, STEPS, LOST, K0, K1, S0, S1, EPISODE = range(14)
+                 "stream0", "stream1", "episode", "settle", "reach_step", "park_step")
+X, Y, H, V, W, POT, NEAR, STEPS, LOST, K0, K1, S0, S1, EPISODE, SETTLE, REACH, PARK = range(17)
 #: rows of the per-call outputs: float64 (len(OUT_F), B), bool (len(OUT_B), B), int64
 #: (len(OUT_I), B); and ``pose`` (B, 5): x, y, wrapped h, then the applied v, w
-OUT_F = ("reward", "effort", "position_error", "heading_error", "time")
-OUT_B = ("terminated", "truncated", "is_success")
+#: ``time_to_reach``/``time_to_park``: s since the reset, NaN until it happened; ``reached``: the
+#: tolerance was entered at some step of the episode; ``parked``: inside and stopped for ``park_steps``
+OUT_F = ("reward", "effort", "position_error", "heading_error", "time", "time_to_reach", "time_to_park")
+OUT_B = ("terminated", "truncated", "is_success", "reached", "parked")
 OUT_I = ("failure", "n_visible")
-F_REW, F_EFF, F_POS, F_HEAD, F_TIME = range(5)
-B_TERM, B_TRUNC, B_SUCC = range(3)
+F_REW, F_EFF, F_POS, F_HEAD, F_TIME, F_TREACH, F_TPARK = range(7)
+B_TERM, B_TRUNC, B_SUCC, B_REACHED, B_PARKED = range(5)
 I_FAIL, I_NVIS = range(2)
 
 
@@ -68,7 +72,7 @@ def state_width(n_features: int) -> int:
 def layout(N):
     """Column offsets of points, features, visible, desired, in-FOV, pending features and
     pending visible in a state row of ``N`` features."""
-    pts = 14
+    pts = 17
     feat = pts + 3 * N
     vis = feat + 2 * N
     des = vis + N
@@ -95,7 +99,8 @@ def pack_params(cfg, camera, fixed_scene, max_episode_steps: int | None) -> np.n
         lim.a_v_max * cfg.dt, lim.a_w_max * cfg.dt, cfg.noise_px, cfg.desired_sigma, cfg.dropout, cfg.latency_steps,
         camera.fu, camera.fv, (camera.u0 - mu) / camera.fu, (camera.u0 - camera.width + mu) / camera.fu,
         (camera.v0 - mv) / camera.fv, (camera.v0 - camera.height + mv) / camera.fv, low[0], low[1], high[0], high[1],
-        0 if max_episode_steps is None else max_episode_steps, fixed_scene is None,
+        0 if max_episode_steps is None else max_episode_steps, fixed_scene is None, cfg.success_rule == "parked",
+        cfg.park_steps, cfg.stop_speed, cfg.stop_yaw_rate,
     )
     if fixed_scene is not None:
         p[P_START : P_START + 3] = fixed_scene.start_pose
@@ -227,7 +232,8 @@ def reset_env(S, i, N, p):
     for j in range(N):
         near = min(near, S[i, o_pts + 3 * j])
     S[i, NEAR] = near
-    S[i, STEPS] = S[i, LOST] = 0.0
+    S[i, STEPS] = S[i, LOST] = S[i, SETTLE] = 0.0
+    S[i, REACH] = S[i, PARK] = -1.0
     S[i, K0], S[i, K1] = k0, k1
     measure(S, i, N, 0.0, 0.0, 0.0, noise.hash_base(k0, k1, noise.DESIRED_COUNTER), p[P_DSIGMA], 0.0, p,
             o_des, o_vis, o_fov)
@@ -238,6 +244,28 @@ def reset_env(S, i, N, p):
             S[i, o_pfeat + c] = S[i, o_feat + c]
     S[i, POT] = potential(math.sqrt(x * x + y * y), wrap(h), p[P_HEAD_W])
     return True
+
+
+@njit(cache=True, inline="always")
+def _parking(S, i, t, pos, head, v, w, p, ob):
+    """Update env ``i``'s reach/park bookkeeping after step ``t``; returns ``is_success``.
+
+    Inside = within ``position_tol`` and ``heading_tol``; stopped = the applied ``|v|`` and
+    ``|w|`` at most ``stop_speed``, ``stop_yaw_rate``; parked = inside and stopped for the last
+    ``park_steps`` steps in a row.  ``success_rule`` "parked" (v1) succeeds when parked,
+    "reached" (v0) at any step inside."""
+    inside = pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
+    if inside and S[i, REACH] < 0.0:
+        S[i, REACH] = t
+    if inside and abs(v) <= p[P_STOP_V] and abs(w) <= p[P_STOP_W]:
+        S[i, SETTLE] += 1.0
+    else:
+        S[i, SETTLE] = 0.0
+    parked = S[i, SETTLE] >= p[P_PARK_STEPS]
+    if parked and S[i, PARK] < 0.0:
+        S[i, PARK] = t
+    ob[B_REACHED, i], ob[B_PARKED, i] = S[i, REACH] >= 0.0, parked
+    return parked if p[P_PARKED_RULE] != 0.0 else inside
 
 
 @njit(cache=True, inline="always")
@@ -259,7 +287,7 @@ def step_env(S, i, N, v, w, p, of, ob, oi):
     else:
         n_fov, d2min = measure(S, i, N, x, y, h, base, p[P_SIGMA], p[P_DROPOUT], p, o_feat, o_vis, o_fov)
     pos, head = math.sqrt(x * x + y * y), wrap(h)
-    success = pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
+    success = _parking(S, i, t, pos, head, v, w, p, ob)
     lost = S[i, LOST] + 1.0 if n_fov < p[P_MIN_VISIBLE] else 0.0
     S[i, LOST] = lost
     failure = 1 if lost >= p[P_LOST_STEPS] else (2 if (d2min < p[P_MIN_DIST2] or x >= S[i, NEAR]) else 0)
@@ -291,6 +319,8 @@ def _emit(S, i, N, p, of, oi, pose, feat, vis, des):
     pose[i, 0], pose[i, 1], pose[i, 2] = S[i, X], S[i, Y], wrap(S[i, H])
     pose[i, 3], pose[i, 4] = S[i, V], S[i, W]
     of[F_TIME, i] = S[i, STEPS] * p[P_DT]
+    of[F_TREACH, i] = S[i, REACH] * p[P_DT] if S[i, REACH] >= 0.0 else np.nan
+    of[F_TPARK, i] = S[i, PARK] * p[P_DT] if S[i, PARK] >= 0.0 else np.nan
 
 
 @njit(cache=True, inline="always")
@@ -301,7 +331,11 @@ def _started(S, i, p, of, ob, oi, at_start_success):
     ob[B_TERM, i] = ob[B_TRUNC, i] = False
     oi[I_FAIL, i] = 0
     of[F_POS, i], of[F_HEAD, i] = pos, head
-    ob[B_SUCC, i] = at_start_success and pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
+    inside = pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
+    if inside:  # a start inside the tolerance has reached it at t = 0 (parking needs the dwell)
+        S[i, REACH] = 0.0
+    ob[B_REACHED, i], ob[B_PARKED, i] = inside, False
+    ob[B_SUCC, i] = at_start_success and inside and p[P_PARKED_RULE] == 0.0
 
 
 def _reset_batch(idx, p, S, of, ob, oi, pose, feat, vis, des):

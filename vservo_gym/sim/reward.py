@@ -1,6 +1,6 @@
 """The rewards, each in one place.
 
-* :func:`potential` and :func:`step_reward`: the reward of ``vservo/Parking-v0``, called by
+* :func:`potential` and :func:`step_reward`: the reward of ``vservo/Parking-v1``, called by
   the compiled simulator kernel for every env step and by training-time shaping
   (``baselines``), so that the two cannot disagree::
 
@@ -11,7 +11,7 @@
       both:   r += success_bonus * is_success - failure_penalty * failed
 
   with ``effort = (v / v_max)^2 + (w / w_max)^2`` of the applied command.
-* :func:`goal_reward`: the image-space reward of ``vservo/ParkingGoal-v0``, batched, used
+* :func:`goal_reward`: the image-space reward of ``vservo/ParkingGoal-v1``, batched, used
   by its ``step`` and its ``compute_reward`` (HER relabelling) alike.
 
 Example::
@@ -49,7 +49,7 @@ def step_reward(phi_prev, phi, effort, fov_fraction, success, failed, dt, dense,
 
 def goal_reward(achieved: np.ndarray, desired: np.ndarray, penalty: np.ndarray, n_features: int,
                 dense: bool, image_tol: float, image_scale: float) -> np.ndarray:
-    """Image-space reward of ``ParkingGoal-v0`` for ``(B, 3N)`` flat goals
+    """Image-space reward of ``ParkingGoal-v1`` for ``(B, 3N)`` flat goals
     ``[y_1, z_1, ..., y_N, z_N, visible_1..N]`` (see :class:`~vservo_gym.envs.parking.ParkingGoalEnv`)::
 
         e = sqrt(mean over features visible in both of |f_achieved - f_desired|^2)

@@ -19,7 +19,7 @@ from vservo_gym.sim.noise import draw_key
 from vservo_gym.sim.scenes import MAX_FEATURES, PAPER_CAMERA, SCENE_NAMES, RandomSceneSpec, Scene, make_scene
 from vservo_gym.vision import checks
 
-__all__ = ["ParkingConfig", "ParkingSim", "wrap_angle", "as_actions", "FAILURE_NAMES"]
+__all__ = ["ParkingConfig", "ParkingSim", "wrap_angle", "as_actions", "FAILURE_NAMES", "SUCCESS_RULES"]
 
 FAILURE_NAMES = ("none", "features_lost", "collision")
 
@@ -57,10 +57,13 @@ _REAL = {
     "position_tol": (0.0, 10.0, True, "metres"),
     "heading_tol": (0.0, float(np.pi), True, "radians"),
     "min_distance": (0.0, 10.0, False, "metres"),
+    "stop_speed": (0.0, 10.0, False, "m/s"),
+    "stop_yaw_rate": (0.0, 20.0, False, "rad/s"),
     **{w: (0.0, 1e6, False, "") for w in ("heading_weight", "effort_weight", "visibility_weight", "success_bonus",
                                             "failure_penalty")},
 }
-_INT = {"n_features": (2, MAX_FEATURES), "latency_steps": (0, 1), "lost_steps": (1, 1_000_000)}
+_INT = {"n_features": (2, MAX_FEATURES), "latency_steps": (0, 1), "lost_steps": (1, 1_000_000), "park_steps": (1, 1_000_000)}
+SUCCESS_RULES = ("parked", "reached")  #: v1's and v0's meaning of ``is_success``
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,10 @@ class ParkingConfig:
     ``position_tol``                                        (0, 10] m
     ``heading_tol``                                         (0, pi] rad
     ``terminate_on_success``                                bool (numpy bool too; not 0/1, not a string)
+    ``success_rule``                                        ``"parked"`` (v1) or ``"reached"`` (v0)
+    ``park_steps``                                          int in [1, 1000000] steps
+    ``stop_speed``                                          [0, 10] m/s
+    ``stop_yaw_rate``                                       [0, 20] rad/s
     ``min_visible``                                         int in [0, number of features]
     ``lost_steps``                                          int in [1, 1000000]
     ``min_distance``                                        [0, 10] m
@@ -110,6 +117,10 @@ class ParkingConfig:
     position_tol: float = 0.05
     heading_tol: float = float(np.deg2rad(2.0))
     terminate_on_success: bool = True
+    success_rule: str = "parked"
+    park_steps: int = 10
+    stop_speed: float = 0.02
+    stop_yaw_rate: float = float(np.deg2rad(2.0))
     min_visible: int = 2
     lost_steps: int = 10
     min_distance: float = 0.2
@@ -132,6 +143,7 @@ class ParkingConfig:
             checks.put(self, name, checks.integer(getattr(self, name), name, low, high))
         checks.put(self, "terminate_on_success", checks.boolean(self.terminate_on_success, "terminate_on_success"))
         checks.put(self, "reward_mode", checks.choice(self.reward_mode, "reward_mode", ("dense", "sparse")))
+        checks.put(self, "success_rule", checks.choice(self.success_rule, "success_rule", SUCCESS_RULES))
         checks.instance(self.limits, "limits", RobotLimits)
         checks.instance(self.camera, "camera", CameraIntrinsics, none_ok=True)
         checks.instance(self.random_spec, "random_spec", RandomSceneSpec)

@@ -1,4 +1,4 @@
-"""``vservo-gym demo``: roll out one policy in ``vservo/Parking-v0`` and write what it saw.
+"""``vservo-gym demo``: roll out one policy in ``vservo/Parking-v1`` and write what it saw.
 
 Writes, under ``--out`` (default ``outputs/demo``):
 
@@ -108,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
         from vservo_gym.sim.scenes import SCENE_NAMES
     except ImportError:  # pragma: no cover
         SCENE_NAMES = None
-    p = argparse.ArgumentParser(prog="vservo-gym demo", description="Roll out one policy in vservo/Parking-v0 and write what it saw: "
+    p = argparse.ArgumentParser(prog="vservo-gym demo", description="Roll out one policy in vservo/Parking-v1 and write what it saw: "
                                 "PNG frames of the camera image and the map (or an mp4 with --video), final.png and summary.json.")
     p.add_argument("--scene", default=None, choices=SCENE_NAMES, help="scene name (default: paper; an agent's own scene for an agent)")
     p.add_argument("--policy", default="analytic", metavar="POLICY",
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None, agents: Any = None) -> int:
     if args.observation is not None:
         kwargs["observation"] = args.observation
     try:
-        env = gym.make("vservo/Parking-v0", render_mode="rgb_array", max_episode_steps=args.steps, **kwargs)
+        env = gym.make("vservo/Parking-v1", render_mode="rgb_array", max_episode_steps=args.steps, **kwargs)
     except ValueError as exc:
         print(f"vservo-gym demo: {exc}", file=sys.stderr)
         return 2

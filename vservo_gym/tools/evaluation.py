@@ -1,6 +1,6 @@
 """``vservo-gym evaluate``: batched evaluation of a policy over many seeded episodes.
 
-:func:`evaluate` runs ``episodes`` episodes of ``vservo/Parking-v0`` on the native vector
+:func:`evaluate` runs ``episodes`` episodes of ``vservo/Parking-v1`` on the native vector
 env (:class:`~vservo_gym.envs.vector.ParkingVectorEnv`) with ``num_envs`` robots at once.
 
 Episode bookkeeping ("waves")
@@ -154,7 +154,7 @@ class EvaluationResult:
         f = lambda v, scale=1.0, fmt="{:.4g}": "n/a" if v is None else fmt.format(v * scale)  # noqa: E731
         kw = ", ".join(f"{k}={v}" for k, v in self.env_kwargs.items())
         lines = [
-            f"policy {self.policy} on vservo/Parking-v0 ({kw}); {s['episodes']} episodes, seeds "
+            f"policy {self.policy} on vservo/Parking-v1 ({kw}); {s['episodes']} episodes, seeds "
             f"{self.seed}..{self.seed + s['episodes'] - 1}",
             f"success rate        {s['successes']}/{s['episodes']} = {f(s['success_rate'], 100, '{:.1f}')} %"
             f"  (tolerance reached at some step: {f(s['reached_rate'], 100, '{:.1f}')} %)",
@@ -261,7 +261,7 @@ def _make_envs(env_kwargs: Mapping[str, Any], n: int, max_episode_steps: int | N
     kw = dict(env_kwargs)
     if max_episode_steps is not None:
         kw["max_episode_steps"] = int(max_episode_steps)
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=n, vectorization_mode="vector_entry_point", **kw)
     return envs.unwrapped
 
 
@@ -282,7 +282,7 @@ def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, ep
         policy: ``"analytic"``, ``"oracle"``, ``"pbvs"``; an object with SB3's
             ``predict(obs, state, episode_start, deterministic)`` acting on batched dict
             observations; or a factory ``f(vector_env) -> policy``.
-        env_kwargs: keyword arguments of ``vservo/Parking-v0`` (``scene``, ``noise_px``, ...).
+        env_kwargs: keyword arguments of ``vservo/Parking-v1`` (``scene``, ``noise_px``, ...).
         episodes, seed: number of episodes and the first seed.
         num_envs: robots simulated at once (results do not depend on it).
         progress: show a tqdm progress bar (stderr).
@@ -360,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     from vservo_gym.sim.scenes import SCENE_NAMES
 
     p = argparse.ArgumentParser(prog="vservo-gym evaluate",
-                                description="Evaluate a policy on vservo/Parking-v0 over seeded episodes.")
+                                description="Evaluate a policy on vservo/Parking-v1 over seeded episodes.")
     p.add_argument("--policy", default="analytic", metavar="POLICY",
                    help=f"one of {', '.join(POLICIES)}, a shipped agent (ppo, ppo_motion, ...; needs the rl extra) "
                         "or the path of an agent .zip with its .json (default: analytic)")

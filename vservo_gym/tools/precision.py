@@ -32,7 +32,7 @@ def run_precision_batch(n: int = 100, seed: int = 0, noise_px: float = 0.3, scen
 
     from vservo_gym.tools import rollout
 
-    env = gym.make_vec("vservo/Parking-v0", num_envs=n, vectorization_mode="vector_entry_point",
+    env = gym.make_vec("vservo/Parking-v1", num_envs=n, vectorization_mode="vector_entry_point",
                        scene=scene, noise_px=noise_px, terminate_on_success=False,
                        max_episode_steps=steps, **env_kwargs).unwrapped
     from vservo_gym.policies import AnalyticPolicy

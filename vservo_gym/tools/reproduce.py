@@ -171,7 +171,7 @@ def simulate(scene: str = "paper", policy: str = "analytic", noise_px: float = 0
     from vservo_gym.tools import rollout
     from vservo_gym.vision.camera import normalize, points_in_camera
 
-    env = gym.make_vec("vservo/Parking-v0", num_envs=1, scene=scene, noise_px=noise_px, terminate_on_success=False,
+    env = gym.make_vec("vservo/Parking-v1", num_envs=1, scene=scene, noise_px=noise_px, terminate_on_success=False,
                        max_episode_steps=steps, **env_kwargs).unwrapped
     pol = make_policy(policy, env)
     rec = _FigureTrace(pol)

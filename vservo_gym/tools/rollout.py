@@ -24,7 +24,7 @@ Example::
     >>> import gymnasium as gym, vservo_gym
     >>> from vservo_gym.policies import AnalyticPolicy
     >>> from vservo_gym.tools.rollout import EpisodeMetrics, run
-    >>> envs = gym.make_vec("vservo/Parking-v0", num_envs=4, scene="paper").unwrapped
+    >>> envs = gym.make_vec("vservo/Parking-v1", num_envs=4, scene="paper").unwrapped
     >>> metrics = EpisodeMetrics()
     >>> run(AnalyticPolicy(dt=envs.config.dt, action_space=envs.single_action_space), envs, [0, 1, 2, 3], [metrics])
     >>> [r["success"] for r in metrics.records]

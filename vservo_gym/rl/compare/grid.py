@@ -142,7 +142,7 @@ class CellBatch:
     def __init__(self, cells: Sequence[Cell], episodes: int, scene: str = "random", n_features: int = 4,
                  max_steps: int = 1000, seed: int = SEED_BASE) -> None:
         self.cells, self.episodes, self.seed = list(cells), int(episodes), int(seed)
-        self.envs = [gym.make_vec("vservo/Parking-v0", num_envs=self.episodes, vectorization_mode="vector_entry_point",
+        self.envs = [gym.make_vec("vservo/Parking-v1", num_envs=self.episodes, vectorization_mode="vector_entry_point",
                                   **c.env_kwargs(scene, n_features, max_steps)) for c in self.cells]
         self.sims = [e.unwrapped.sim for e in self.envs]
         self.num_envs = self.episodes * len(self.cells)

@@ -1,6 +1,6 @@
 # RL Zoo hyperparameters for PPO on the vservo benchmark (rl_zoo3 runs this file unchanged):
 #
-#   python -m rl_zoo3.train --algo ppo --env vservo/ParkingBenchmark-v0 --gym-packages vservo_gym \
+#   python -m rl_zoo3.train --algo ppo --env vservo/ParkingBenchmark-v1 --gym-packages vservo_gym \
 #       --conf-file vservo_gym/rl/zoo_hyperparams/ppo.yml
 #
 # The hyperparameters of baselines/configs/ppo_motion.yml (the best project config) in standard
@@ -14,8 +14,8 @@
 # Not expressible: native_vec_env (RL Zoo always builds DummyVecEnv/SubprocVecEnv of single envs,
 # slower than baselines.train's native vector env), reward_shaping, domain_randomization,
 # log_std_min, and baselines.train's held-out validation seeds and checkpoint selection.
-# One block per benchmark id (YAML merge keys); vservo/Parking-v0 gets the benchmark's env kwargs.
-vservo/ParkingBenchmark-v0: &ppo
+# One block per benchmark id (YAML merge keys); vservo/Parking-v1 gets the benchmark's env kwargs.
+vservo/ParkingBenchmark-v1: &ppo
   n_timesteps: 3000000
   policy: vservo_gym.rl.sb3.MirrorPolicy  # mirror-equivariant actor-critic
   n_envs: 64
@@ -44,10 +44,10 @@ vservo/ParkingBenchmark-v0: &ppo
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-0.5)"
 
-vservo/ParkingBenchmark-Noise2px-v0: *ppo
-vservo/ParkingBenchmark-Dropout-v0: *ppo
-vservo/ParkingBenchmark-NarrowFOV-v0: *ppo
-vservo/Parking-v0:
+vservo/ParkingBenchmark-Noise2px-v1: *ppo
+vservo/ParkingBenchmark-Dropout-v1: *ppo
+vservo/ParkingBenchmark-NarrowFOV-v1: *ppo
+vservo/Parking-v1:
   <<: *ppo
   env_kwargs:
     scene: random

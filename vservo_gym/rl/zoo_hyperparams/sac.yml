@@ -1,6 +1,6 @@
 # RL Zoo hyperparameters for SAC on the vservo benchmark (rl_zoo3 runs this file unchanged):
 #
-#   python -m rl_zoo3.train --algo sac --env vservo/ParkingBenchmark-v0 --gym-packages vservo_gym \
+#   python -m rl_zoo3.train --algo sac --env vservo/ParkingBenchmark-v1 --gym-packages vservo_gym \
 #       --conf-file vservo_gym/rl/zoo_hyperparams/sac.yml
 #
 # The hyperparameters of baselines/configs/sac_motion.yml in standard RL Zoo keys only:
@@ -8,8 +8,8 @@
 #   curriculum -> callback vservo_gym.rl.zoo_compat.ToleranceCurriculum (training env only)
 #   env_kwargs -> the registered benchmark ids, which need none
 # policy: MlpPolicy (MirrorPolicy is an on-policy actor-critic: PPO/A2C only).
-# One block per benchmark id (YAML merge keys); vservo/Parking-v0 gets the benchmark's env kwargs.
-vservo/ParkingBenchmark-v0: &sac
+# One block per benchmark id (YAML merge keys); vservo/Parking-v1 gets the benchmark's env kwargs.
+vservo/ParkingBenchmark-v1: &sac
   n_timesteps: 600000
   policy: MlpPolicy
   n_envs: 8
@@ -38,10 +38,10 @@ vservo/ParkingBenchmark-v0: &sac
   ent_coef: auto
   policy_kwargs: "dict(net_arch=[128, 128])"
 
-vservo/ParkingBenchmark-Noise2px-v0: *sac
-vservo/ParkingBenchmark-Dropout-v0: *sac
-vservo/ParkingBenchmark-NarrowFOV-v0: *sac
-vservo/Parking-v0:
+vservo/ParkingBenchmark-Noise2px-v1: *sac
+vservo/ParkingBenchmark-Dropout-v1: *sac
+vservo/ParkingBenchmark-NarrowFOV-v1: *sac
+vservo/Parking-v1:
   <<: *sac
   env_kwargs:
     scene: random
