@@ -3,7 +3,7 @@
 The subcommands live in :mod:`vservo_gym.tools` (see :mod:`vservo_gym.tools.cli`); this
 module adds what the tools layer cannot import: trained agents from :mod:`vservo_gym.rl`
 as ``--policy`` choices of ``evaluate`` and ``demo`` (shipped names or a path to a ``.zip``), and
-the ``compare`` command (:mod:`vservo_gym.rl.compare`).
+the ``compare`` and ``leaderboard`` commands (:mod:`vservo_gym.rl.compare`).
 """
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ import sys
 from vservo_gym.tools import cli as _tools_cli
 
 RL_COMMANDS = {"compare": ("vservo_gym.rl.compare.grid",
-                           "compare policies and agents over a noise x dropout x FOV grid (tables, plots; --ray)")}
+                           "compare policies and agents over a noise x dropout x FOV grid (tables, plots; --ray)"),
+               "leaderboard": ("vservo_gym.rl.compare.leaderboard",
+                               "the benchmark-v1 leaderboard: parked rates with CIs, paired tests against the planner")}
 
 
 def main(argv: list[str] | None = None) -> int:

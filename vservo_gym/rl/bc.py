@@ -13,10 +13,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vservo_gym.rl.obs import CommandTracker, ObsSpec
+from vservo_gym.rl.obs import AgentInputs, ObsSpec
 from vservo_gym.tools.atomic import write_bytes
 
-__all__ = ["BCAgent", "make_net", "load_bc", "with_clock"]
+__all__ = ["BCAgent", "make_net", "load_bc"]
 
 
 def make_net(dim: int, hidden: Sequence[int] = (128, 128)):
@@ -42,11 +42,10 @@ class BCAgent:
         self.meta = dict(meta or {})
         self.name = self.meta.get("name", "bc")
         self.env_kwargs = dict(self.meta.get("env_kwargs", {}))
-        self._tracker: CommandTracker | None = None
-        self._t = np.zeros(0)
+        self._inputs: AgentInputs | None = None
 
     def reset(self) -> None:
-        self._tracker = None
+        self._inputs = None
 
     def act_flat(self, flat: np.ndarray) -> np.ndarray:
         """Normalized actions in ``[-1, 1]^2`` for flattened observations ``(B, dim)``."""
@@ -62,19 +61,10 @@ class BCAgent:
         single = feats.ndim == 2
         batch = {k: (np.asarray(obs[k])[None] if single else np.asarray(obs[k])) for k in ("features", "visible", "desired")}
         B = batch["features"].shape[0]
-        if self._tracker is None or self._tracker.command.shape[0] != B:
-            self._tracker = CommandTracker(self.spec, B)
-            self._t = np.zeros(B)
-        elif episode_start is not None:
-            es = np.broadcast_to(np.asarray(episode_start, bool).reshape(-1), (B,))
-            self._tracker.reset(es)
-            self._t[es] = 0.0
-        flat = self.spec.flatten(batch, self._tracker.command)
-        if self.clock:
-            flat = with_clock(flat, self._t)
-        act = self.act_flat(flat) * self.spec.scale
-        self._tracker.update(act)
-        self._t = self._t + self.spec.dt
+        if self._inputs is None or self._inputs.num_envs != B:
+            self._inputs, episode_start = AgentInputs(self.spec, B, self.clock), None
+        act = self.act_flat(self._inputs(batch, episode_start)) * self.spec.scale
+        self._inputs.act(act)
         return (act[0] if single else act), state
 
     def save(self, path: str | Path) -> Path:
@@ -128,9 +118,3 @@ def load_bc(path: str | Path, trust: bool = False) -> BCAgent:
     meta = dict(d.get("meta", {}))
     meta.setdefault("name", path.stem)
     return BCAgent(net, spec, mean, std, meta, clock)
-
-
-def with_clock(flat: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Append the episode clock ``min(t, 100 s) / 100 s`` (the ``--clock`` variant: the
-    teacher's control law is time-varying, Eqs. (49)/(52), which the image alone cannot tell)."""
-    return np.concatenate([flat, (np.minimum(t, 100.0) / 100.0).astype(np.float32)[:, None]], axis=1)

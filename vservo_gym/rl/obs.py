@@ -40,7 +40,7 @@ from vservo_gym.sim import ParkingConfig
 from vservo_gym.sim.kinematics import RobotLimits, limit_command
 from vservo_gym.vision import checks
 
-__all__ = ["ObsSpec", "CommandTracker", "ParkingRLWrapper"]
+__all__ = ["ObsSpec", "CommandTracker", "AgentInputs", "ParkingRLWrapper"]
 
 
 @dataclass(frozen=True)
@@ -160,6 +160,66 @@ class CommandTracker:
     def update(self, action_env: np.ndarray) -> np.ndarray:
         self.command = limit_command(np.asarray(action_env, np.float64).reshape(-1, 2), self.command, self.limits, self.spec.dt)
         return self.command
+
+
+class AgentInputs:
+    """An agent's flat inputs over a batch of envs, with the memory they need: the last applied
+    command (:class:`CommandTracker`), the motion estimate (:class:`MotionTracker`) and the
+    episode clock (``clock=True``: ``min(t, 100 s) / 100 s`` appended), each reset where
+    ``episode_start`` says an episode starts.  Evaluation (:class:`vservo_gym.rl.zoo.Agent`,
+    :class:`vservo_gym.rl.bc.BCAgent`) and the imitation collector use this one object, so a
+    student is trained on exactly the inputs it sees when it is evaluated.
+
+    Per call: ``flat = inputs(obs, episode_start)`` (batched raw observation), then
+    ``inputs.act(action)`` with the action executed (env units), which advances the command
+    and the clock.
+    """
+
+    def __init__(self, spec: ObsSpec, num_envs: int, clock: bool = False) -> None:
+        self.spec, self.clock, self.num_envs = spec, bool(clock), int(num_envs)
+        self.command = CommandTracker(spec, self.num_envs)
+        self.motion = MotionTracker(self.num_envs)
+        self.t = np.zeros(self.num_envs)
+
+    @property
+    def dim(self) -> int:
+        return self.spec.dim + int(self.clock)
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Start episodes in the envs of ``mask`` (all if None)."""
+        self.command.reset(mask)
+        self.motion.reset(mask)
+        if mask is None:
+            self.t[:] = 0.0
+        else:
+            self.t[np.asarray(mask, dtype=bool)] = 0.0
+
+    def __call__(self, obs: dict[str, np.ndarray], episode_start: Any = None) -> np.ndarray:
+        """``(B, dim)`` float32 inputs for a batched raw observation; ``episode_start``: bool or
+        ``(B,)`` flags of the envs whose episode starts with this observation."""
+        if episode_start is not None:
+            start = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (self.num_envs,))
+            if start.any():
+                self.reset(start)
+        motion = self.motion.update(obs) if self.spec.motion else None
+        flat = self.spec.flatten(obs, self.command.command, motion)
+        return self._with_clock(flat, self.t)
+
+    def peek(self, obs: dict[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
+        """The inputs of envs ``idx`` for ``obs`` (their rows), changing nothing (terminal observations)."""
+        idx = np.asarray(idx, dtype=np.intp)
+        motion = self.motion.peek(obs, idx) if self.spec.motion else None
+        return self._with_clock(self.spec.flatten(obs, self.command.command[idx], motion), self.t[idx])
+
+    def act(self, action_env: np.ndarray) -> None:
+        """The actions executed (env units, ``(B, 2)``): the command and the clock advance."""
+        self.command.update(action_env)
+        self.t = self.t + self.spec.dt
+
+    def _with_clock(self, flat: np.ndarray, t: np.ndarray) -> np.ndarray:
+        if not self.clock:
+            return flat
+        return np.concatenate([flat, (np.minimum(t, 100.0) / 100.0).astype(np.float32)[:, None]], axis=1)
 
 
 class ParkingRLWrapper(gym.Wrapper):

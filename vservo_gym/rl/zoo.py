@@ -36,10 +36,9 @@ from typing import Any
 import numpy as np
 
 from vservo_gym.envs.benchmark import TEST_SEED
-from vservo_gym.rl.motion import MotionTracker
-from vservo_gym.rl.obs import CommandTracker, ObsSpec
+from vservo_gym.rl.obs import AgentInputs, ObsSpec
 
-__all__ = ["Agent", "load", "save_sidecar", "evaluate", "AGENTS_DIR", "shipped_agents"]
+__all__ = ["Agent", "load", "load_agent", "save_sidecar", "evaluate", "AGENTS_DIR", "shipped_agents", "shipped_bc_agents"]
 
 AGENTS_DIR = Path(__file__).resolve().parent / "agents"  #: the shipped agents (package data)
 _ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
@@ -48,6 +47,25 @@ _ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
 def shipped_agents() -> list[str]:
     """Names of the SB3 agents in :data:`AGENTS_DIR` (``<name>.zip`` with its ``<name>.json``)."""
     return sorted(p.stem for p in AGENTS_DIR.glob("*.zip") if p.with_suffix(".json").is_file()) if AGENTS_DIR.is_dir() else []
+
+
+def shipped_bc_agents() -> list[str]:
+    """Names of the behaviour-cloned agents in :data:`AGENTS_DIR` (``<name>.pt``, :mod:`vservo_gym.rl.bc`)."""
+    return sorted(p.stem for p in AGENTS_DIR.glob("*.pt")) if AGENTS_DIR.is_dir() else []
+
+
+def load_agent(name: str) -> Any:
+    """Any agent by its shipped name or its path: an SB3 ``.zip`` (:func:`load`) or a BC ``.pt``
+    (:func:`vservo_gym.rl.bc.load_bc`)."""
+    from vservo_gym.rl.bc import load_bc
+
+    if name in shipped_bc_agents():
+        return load_bc(AGENTS_DIR / f"{name}.pt")
+    if name.endswith(".pt"):
+        return load_bc(name)
+    if name in shipped_agents():
+        return load(name)
+    return load(Path(name).stem, name)
 
 
 class Agent:
@@ -71,12 +89,11 @@ class Agent:
             self._clip = float(obs_rms.get("clip_obs", 10.0))
         else:
             self._mean = None
-        self._tracker: CommandTracker | None = None
-        self._motion: MotionTracker | None = None
+        self._inputs: AgentInputs | None = None
 
     def reset(self) -> None:
         """Forget the per-env memory (last commands, motion estimates): the next call starts episodes."""
-        self._tracker = None
+        self._inputs = None
 
     def normalize(self, flat: np.ndarray) -> np.ndarray:
         """Apply the training ``VecNormalize`` observation statistics."""
@@ -96,17 +113,12 @@ class Agent:
         single = feats.ndim == 2
         batch = {k: (np.asarray(v)[None] if single else np.asarray(v)) for k, v in obs.items() if k in ("features", "visible", "desired")}
         B = batch["features"].shape[0]
-        if self._tracker is None or self._tracker.command.shape[0] != B:
-            self._tracker, self._motion = CommandTracker(self.spec, B), MotionTracker(B)
-        elif episode_start is not None:
-            start = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,))
-            self._tracker.reset(start)
-            self._motion.reset(start)
-        motion = self._motion.update(batch) if self.spec.motion else None
-        flat = self.normalize(self.spec.flatten(batch, self._tracker.command, motion))
+        if self._inputs is None or self._inputs.num_envs != B:
+            self._inputs, episode_start = AgentInputs(self.spec, B), None
+        flat = self.normalize(self._inputs(batch, episode_start))
         act, _ = self.model.predict(flat, deterministic=deterministic)
         act = np.clip(np.asarray(act, np.float32).reshape(B, 2), -1.0, 1.0) * self.spec.scale
-        self._tracker.update(act)
+        self._inputs.act(act)
         return (act[0] if single else act), state
 
     def __repr__(self) -> str:
@@ -295,15 +307,13 @@ class AgentPolicies:
 
     @staticmethod
     def names() -> list[str]:
-        return shipped_agents()
+        return shipped_agents() + shipped_bc_agents()
 
     @staticmethod
     def known(name: str) -> bool:
-        return name in shipped_agents() or (name.endswith(".zip") and Path(name).is_file())
+        return name in AgentPolicies.names() or (name.endswith((".zip", ".pt")) and Path(name).is_file())
 
     @staticmethod
-    def load(name: str) -> Agent:
-        """The agent named ``name`` (shipped) or stored at ``name`` (a ``.zip`` with its ``.json``)."""
-        if name in shipped_agents():
-            return load(name)
-        return load(Path(name).stem, name)
+    def load(name: str) -> Any:
+        """The agent named ``name`` (shipped) or stored at ``name`` (a ``.zip`` with its ``.json``, or a BC ``.pt``)."""
+        return load_agent(name)

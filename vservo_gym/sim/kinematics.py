@@ -25,7 +25,7 @@ from numba import njit
 
 from vservo_gym.vision import checks
 
-__all__ = ["RobotLimits", "integrate_arc", "limit_command", "arc_step", "clip_command"]
+__all__ = ["RobotLimits", "integrate_arc", "limit_command", "arc_step", "clip_command", "min_steps_to_cover", "park_time_bound"]
 
 
 @dataclass(frozen=True)
@@ -129,3 +129,46 @@ def integrate_arc(
     out = np.empty_like(P)
     _arc_batch(P, vv, ww, float(dt), float(offset), out)
     return out.reshape(lead + (3,))
+
+
+def min_steps_to_cover(distance: np.ndarray, speed_max: float, step_change: float, end_speed: float, dt: float) -> np.ndarray:
+    """The fewest steps of ``dt`` in which a command starting at rest, changing by at most
+    ``step_change`` per step, at most ``speed_max`` and at most ``end_speed`` at the last step,
+    covers ``distance`` (one coordinate of the motion: a length at speed ``v`` or an angle at
+    rate ``w``).  The most a command of ``n`` steps covers is ``dt * sum_k min(speed_max,
+    k * step_change, (n - k) * step_change + end_speed)``; the answer is the first ``n`` that
+    reaches ``distance`` (exact for the env's clipped, piecewise-constant commands)."""
+    d = np.asarray(distance, dtype=float)
+    out = np.zeros(d.shape, dtype=np.int64)
+    todo = d > 0
+    n = 0
+    while todo.any():
+        n += 1
+        k = np.arange(1, n + 1)
+        reach = dt * np.minimum(np.minimum(speed_max, k * step_change), (n - k) * step_change + end_speed).sum()
+        hit = todo & (reach >= d)
+        out[hit] = n
+        todo &= ~hit
+        if n > 10**6:  # pragma: no cover - distances are bounded by the scenes
+            raise ValueError("park_time_bound: distance too large for the limits")
+    return out
+
+
+def park_time_bound(pose: np.ndarray, limits: RobotLimits, dt: float, position_tol: float, heading_tol: float,
+                    stop_speed: float, stop_yaw_rate: float, park_steps: int, offset: float = 0.0) -> np.ndarray:
+    """A lower bound (s) on the time to park from rest at the camera poses ``pose`` ``(B, 3)``
+    (v1's success: inside the tolerance and stopped for ``park_steps`` steps).
+
+    The camera must cover at least ``|p| - position_tol`` of path and turn through at least
+    ``|h| - heading_tol``, each from rest and ending at the stop thresholds under the speed and
+    acceleration limits (:func:`min_steps_to_cover`; the camera ahead of the axle by
+    ``offset`` moves at most ``v + |offset| w``); the two can overlap, so the bound takes the
+    longer, then adds the ``park_steps - 1`` steps of the dwell after the first step inside."""
+    pose = np.atleast_2d(np.asarray(pose, dtype=float))
+    dist = np.maximum(np.hypot(pose[:, 0], pose[:, 1]) - position_tol, 0.0)
+    turn = np.maximum(np.abs((pose[:, 2] + np.pi) % (2 * np.pi) - np.pi) - heading_tol, 0.0)
+    o = abs(float(offset))
+    n_move = min_steps_to_cover(dist, limits.v_max + o * limits.w_max, (limits.a_v_max + o * limits.a_w_max) * dt,
+                                stop_speed + o * stop_yaw_rate, dt)
+    n_turn = min_steps_to_cover(turn, limits.w_max, limits.a_w_max * dt, stop_yaw_rate, dt)
+    return (np.maximum(n_move, n_turn) + (park_steps - 1)) * dt

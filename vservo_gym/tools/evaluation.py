@@ -50,6 +50,7 @@ import numpy as np
 
 from vservo_gym.tools import rollout
 from vservo_gym.tools.atomic import check_destination, write_text
+from vservo_gym.tools.stats import wilson_ci
 
 __all__ = [
     "POLICIES",
@@ -73,7 +74,11 @@ class EpisodeRecord:
     seed: int
     success: bool
     reached: bool
-    time_to_success: float  # s, NaN if the tolerance was never reached
+    parked: bool
+    time_to_success: float  # s, NaN if never successful
+    time_to_reach: float  # s, NaN if the tolerance was never reached
+    time_to_park: float  # s, NaN if never parked
+    park_time_bound: float  # s, lower bound on the time to park from the start pose
     final_position_error: float  # m
     final_heading_error: float  # rad, wrapped
     steps: int
@@ -82,6 +87,18 @@ class EpisodeRecord:
     path_length: float  # m
     control_effort: float  # s
     low_visibility_fraction: float
+
+
+SUCCESS_WORDS = {0: "v0: inside the tolerance at one step", 1: "v1: parked, inside the tolerance and stopped for 1 s"}
+
+
+def version_of(env_kwargs: Mapping[str, Any]) -> int:
+    """The env version that ``env_kwargs`` of ``vservo/Parking-v1`` amount to (0: ``success_rule="reached"``)."""
+    from vservo_gym import SUCCESS_RULE_OF_VERSION
+    from vservo_gym.sim import ParkingConfig
+
+    rule = env_kwargs.get("success_rule", ParkingConfig.success_rule)
+    return {r: v for v, r in SUCCESS_RULE_OF_VERSION.items()}.get(rule, 1)
 
 
 def _stats(values: Sequence[float]) -> dict[str, float | None]:
@@ -121,11 +138,22 @@ class EvaluationResult:
             kind = r.failure if r.failure != "none" else ("timeout" if not r.success else None)
             if kind is not None:
                 failures[kind] = failures.get(kind, 0) + 1
+        parked = [r for r in recs if r.parked]
+        ratio = [r.time_to_park / r.park_time_bound for r in parked if r.park_time_bound > 0]
         return {
             "episodes": n,
+            "version": version_of(self.env_kwargs),
             "successes": int(sum(r.success for r in recs)),
             "success_rate": (sum(r.success for r in recs) / n) if n else None,
+            "success_rate_ci95": list(wilson_ci(sum(r.success for r in recs), n)) if n else None,
             "reached_rate": (sum(r.reached for r in recs) / n) if n else None,
+            "parked_rate": (len(parked) / n) if n else None,
+            "parked_rate_ci95": list(wilson_ci(len(parked), n)) if n else None,
+            "time_to_reach_s": _stats([r.time_to_reach for r in recs]),
+            "time_to_park_s": _stats([r.time_to_park for r in parked]),
+            "park_time_ratio_to_bound": _stats(ratio),
+            "parked_position_error_m": _stats([r.final_position_error for r in parked]),
+            "parked_heading_error_deg": _stats([abs(math.degrees(r.final_heading_error)) for r in parked]),
             "final_position_error_m": _stats([r.final_position_error for r in recs]),
             "final_heading_error_deg": _stats([abs(math.degrees(r.final_heading_error)) for r in recs]),
             "time_to_success_s": _stats([r.time_to_success for r in recs]),
@@ -153,11 +181,17 @@ class EvaluationResult:
         pos, head, tts = s["final_position_error_m"], s["final_heading_error_deg"], s["time_to_success_s"]
         f = lambda v, scale=1.0, fmt="{:.4g}": "n/a" if v is None else fmt.format(v * scale)  # noqa: E731
         kw = ", ".join(f"{k}={v}" for k, v in self.env_kwargs.items())
+        lo, hi = s["success_rate_ci95"] or (None, None)
+        tp, ratio = s["time_to_park_s"], s["park_time_ratio_to_bound"]
         lines = [
-            f"policy {self.policy} on vservo/Parking-v1 ({kw}); {s['episodes']} episodes, seeds "
+            f"policy {self.policy} on vservo/Parking-v{s['version']} ({kw}); {s['episodes']} episodes, seeds "
             f"{self.seed}..{self.seed + s['episodes'] - 1}",
             f"success rate        {s['successes']}/{s['episodes']} = {f(s['success_rate'], 100, '{:.1f}')} %"
-            f"  (tolerance reached at some step: {f(s['reached_rate'], 100, '{:.1f}')} %)",
+            f" [95 % CI {f(lo, 100, '{:.1f}')}, {f(hi, 100, '{:.1f}')}] ({SUCCESS_WORDS[s['version']]})",
+            f"parked / reached    {f(s['parked_rate'], 100, '{:.1f}')} % parked, {f(s['reached_rate'], 100, '{:.1f}')} % reached "
+            f"the tolerance at some step",
+            f"time to park        median {f(tp['median'], 1, '{:.1f}')} s, {f(ratio['median'], 1, '{:.2f}')}x its lower bound "
+            f"(over parked episodes)",
             f"final position err  median {f(pos['median'], 100, '{:.2f}')} cm, p95 {f(pos['p95'], 100, '{:.2f}')} cm",
             f"final heading err   median {f(head['median'], 1, '{:.3f}')} deg, p95 {f(head['p95'], 1, '{:.3f}')} deg",
             f"time to success     median {f(tts['median'], 1, '{:.1f}')} s, p95 {f(tts['p95'], 1, '{:.1f}')} s"
@@ -261,7 +295,7 @@ def _make_envs(env_kwargs: Mapping[str, Any], n: int, max_episode_steps: int | N
     kw = dict(env_kwargs)
     if max_episode_steps is not None:
         kw["max_episode_steps"] = int(max_episode_steps)
-    envs = gym.make_vec("vservo/Parking-v1", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    envs = gym.make_vec(vservo_gym.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kw)
     return envs.unwrapped
 
 
@@ -381,6 +415,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --observation frontend: Gaussian blur sigma of the camera image in px (default: 0)")
     p.add_argument("--dropout", type=_float_in(0.0, 1.0), default=None,
                    help="per-feature, per-frame dropout probability (default: 0; an agent's own)")
+    p.add_argument("--env-version", type=int, choices=(0, 1), default=1,
+                   help="the env version: 1 (default) succeeds when parked (inside the tolerance and stopped for 1 s), "
+                        "0 at any one step inside the tolerance (the published v0 numbers)")
     p.add_argument("--no-terminate-on-success", action="store_true",
                    help="run every episode to the time limit instead of ending it on success")
     p.add_argument("--max-steps", type=_positive_int, default=None,
@@ -407,8 +444,26 @@ def agent_for(p: argparse.ArgumentParser, policy: str, agents: Any) -> Any:
         p.error(f"--policy {policy!r}: {exc}")
 
 
+def trained_version(agent: Any) -> int:
+    """The env version an agent was trained on: its sidecar's ``env_id`` (``...-v0``), else its
+    env kwargs' ``success_rule``; agents from before v1 named ``vservo/Parking-v0``."""
+    import vservo_gym
+
+    meta = getattr(agent, "meta", None) or {}
+    v = vservo_gym.env_version(str(meta.get("env_id", getattr(agent, "env_id", ""))))
+    return v if v is not None else version_of(getattr(agent, "env_kwargs", {}) or {})
+
+
+def warn_version(name: str, trained: int, evaluated: int) -> None:
+    """The one-line warning when an agent is evaluated under another env version than it was trained on."""
+    if trained != evaluated:
+        print(f"warning: agent {name} was trained on v{trained} ({SUCCESS_WORDS[trained]}) and is evaluated on "
+              f"v{evaluated} ({SUCCESS_WORDS[evaluated]})", file=sys.stderr)
+
+
 def _policy_and_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, agents: Any) -> tuple[PolicyLike, dict[str, Any], int]:
     """The policy, env kwargs and first seed of the command line (an agent brings its own env kwargs)."""
+    from vservo_gym import SUCCESS_RULE_OF_VERSION
     from vservo_gym.envs.benchmark import SETTINGS, TEST_SEED
 
     agent = agent_for(p, args.policy, agents)
@@ -429,6 +484,9 @@ def _policy_and_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, age
         base = env_kwargs.get("image_options", ImageOptions())
         env_kwargs["image_options"] = dataclasses.replace(base, noise_std=args.image_noise if args.image_noise is not None else base.noise_std,
                                                           blur_sigma=args.blur if args.blur is not None else base.blur_sigma)
+    env_kwargs["success_rule"] = SUCCESS_RULE_OF_VERSION[args.env_version]
+    if agent is not None:
+        warn_version(getattr(agent, "name", args.policy), trained_version(agent), args.env_version)
     seed = args.seed if args.seed is not None else (TEST_SEED if args.benchmark is not None or agent is not None else 0)
     return (args.policy if agent is None else (lambda envs: agent)), env_kwargs, seed
 

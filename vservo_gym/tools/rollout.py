@@ -132,8 +132,11 @@ def run(policy: Any, envs: Any, seeds: Sequence[int], recorders: Sequence[Record
 
 class EpisodeMetrics(Recorder):
     """Per-episode metrics of the measured episodes (one dict per episode in ``records``,
-    in the order they end): ``env``, ``success``, ``reached`` (success was reached at some
-    step), ``time_to_success`` (s, NaN if never), ``final_position_error`` (m),
+    in the order they end): ``env``, ``success`` (``is_success`` at the end), ``reached`` (the
+    tolerance was entered at some step), ``parked`` (parked at the end), ``time_to_success``
+    (s, the first step with ``is_success``, NaN if never), ``time_to_reach`` and
+    ``time_to_park`` (s, the env's; NaN if never), ``park_time_bound`` (s, the lower bound of
+    :func:`vservo_gym.sim.kinematics.park_time_bound` from the start pose), ``final_position_error`` (m),
     ``final_heading_error`` (rad), ``steps``, ``failure`` (``none``, ``features_lost``,
     ``collision``), ``truncated``, ``path_length`` (m), ``control_effort``
     (``sum((v/v_max)^2 + (w/w_max)^2) dt``, s) and ``low_visibility_fraction``."""
@@ -142,11 +145,15 @@ class EpisodeMetrics(Recorder):
         self.records: list[dict[str, Any]] = []
 
     def on_reset(self, envs, obs, info) -> None:
-        n = envs.num_envs
+        from vservo_gym.sim.kinematics import park_time_bound
+
+        n, cfg = envs.num_envs, envs.config
         self.steps, self.path, self.effort, self.lowvis = np.zeros(n, int), np.zeros(n), np.zeros(n), np.zeros(n, int)
         self.tts = np.full(n, np.nan)
         self.xy = np.asarray(info["pose"], dtype=float)[:, :2].copy()
-        self.dt = float(envs.config.dt)
+        self.dt = float(cfg.dt)
+        self.bound = park_time_bound(np.asarray(info["pose"], dtype=float), cfg.limits, cfg.dt, cfg.position_tol, cfg.heading_tol,
+                                     cfg.stop_speed, cfg.stop_yaw_rate, cfg.park_steps, cfg.camera_offset)
 
     def on_step(self, envs, obs, action, reward, terminated, truncated, info, live) -> None:
         xy = np.asarray(info["pose"], dtype=float)[:, :2]
@@ -164,8 +171,12 @@ class EpisodeMetrics(Recorder):
         self.records.append({
             "env": i,
             "success": bool(info["is_success"][i]),
-            "reached": bool(np.isfinite(self.tts[i])),
+            "reached": bool(info["reached"][i]),
+            "parked": bool(info["parked"][i]),
             "time_to_success": float(self.tts[i]),
+            "time_to_reach": float(info["time_to_reach"][i]),
+            "time_to_park": float(info["time_to_park"][i]),
+            "park_time_bound": float(self.bound[i]),
             "final_position_error": float(info["position_error"][i]),
             "final_heading_error": float(info["heading_error"][i]),
             "steps": int(self.steps[i]),

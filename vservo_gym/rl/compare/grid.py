@@ -224,13 +224,13 @@ def _pixel_agent(sidecar: Path) -> bool:
 
 def available_agents(agents_dir: str | Path = AGENTS_DIR) -> list[str]:
     """Learned agents shipped in ``agents_dir``: SB3 ``<name>.zip`` with a ``<name>.json``
-    sidecar (loaded by :func:`vservo_gym.rl.zoo.load`) and ``bc*.pt`` (:mod:`vservo_gym.rl.bc`);
+    sidecar (loaded by :func:`vservo_gym.rl.zoo.load`) and ``*.pt`` (:mod:`vservo_gym.rl.bc`);
     the pixel agents are left out (they need ``observation="image"``: ``baselines/pixels_compare.py``)."""
     d = Path(agents_dir)
     if not d.is_dir():
         return []
     sb3 = [p.stem for p in sorted(d.glob("*.zip")) if p.with_suffix(".json").is_file() and not _pixel_agent(p.with_suffix(".json"))]
-    bc = [p.stem for p in sorted(d.glob("bc*.pt"))]
+    bc = [p.stem for p in sorted(d.glob("*.pt"))]
     return sb3 + [b for b in bc if b not in sb3]
 
 
