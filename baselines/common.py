@@ -170,14 +170,17 @@ def make_vec_env(
     log_diff: float = 0.0,
     reward_shaping: dict[str, float] | None = None,
     motion: bool = False,
+    spec: ObsSpec | None = None,
 ):
     """``VecMonitor(SB3VecEnv)`` (native) or ``VecMonitor(DummyVecEnv)`` (fallback, and
-    always with domain randomization), seeded ``seed + i`` on the first reset."""
+    always with domain randomization), seeded ``seed + i`` on the first reset; ``spec``
+    (default: from ``env_kwargs``, ``command``, ``log_diff``, ``motion``) is the agent's I/O."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     env_kwargs = dict(env_kwargs or {})
-    spec = ObsSpec.from_env_kwargs(env_kwargs, command=command, log_diff=log_diff, motion=motion)
-    if native and not domain_randomization and env_id == "vservo/Parking-v1":
+    if spec is None:
+        spec = ObsSpec.from_env_kwargs(env_kwargs, command=command, log_diff=log_diff, motion=motion)
+    if native and not domain_randomization and env_id in vservo_gym.PARKING_IDS:
         venv = SB3VecEnv(n_envs, spec, env_id, reward_shaping=reward_shaping, **env_kwargs)
     else:
         if reward_shaping:
@@ -212,7 +215,7 @@ def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str =
         config.get("domain_randomization"),
         float(config.get("obs_log_diff", 0.0)),
         config.get("reward_shaping"),
-        bool(config.get("motion_obs", False)),
+        spec=ObsSpec.from_config(config),  # the one spec of the config: the sidecar stores the same
     )
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:
@@ -227,8 +230,7 @@ def make_eval_env(config: dict[str, Any], n_envs: int = 10, seed: int = EVAL_SEE
     from stable_baselines3.common.vec_env import VecNormalize
 
     venv = make_vec_env(
-        n_envs, config.get("env_kwargs"), seed, env_id, bool(config.get("native_vec_env", True)), bool(config.get("command_obs", True)),
-        log_diff=float(config.get("obs_log_diff", 0.0)), motion=bool(config.get("motion_obs", False)),
+        n_envs, config.get("env_kwargs"), seed, env_id, bool(config.get("native_vec_env", True)), spec=ObsSpec.from_config(config),
     )
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:

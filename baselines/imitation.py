@@ -5,7 +5,9 @@ current and desired image, visibility, their masked difference, optionally its l
 copy, the robot's own last command and the paper's motion estimate; no privileged state) and
 outputs ``(v/v_max, w/w_max)`` through a tanh.  The teacher is a reference policy by name
 (:func:`vservo_gym.tools.evaluation.make_policy`): ``planner`` (the visibility-aware planner on
-the motion estimate, the default) or ``analytic`` (the paper's estimator and controller), run
+the motion estimate, the default), ``planner_oracle`` (the same planner on the true state: a
+privileged teacher, as in "learning by cheating"; the student still sees only images) or
+``analytic`` (the paper's estimator and controller), run
 on the native vector env of ``vservo/Parking-v1`` (parked success).
 
 * **BC**: roll the teacher out (``--envs`` envs x ``--steps`` steps, autoreset), record
@@ -53,7 +55,7 @@ __all__ = ["BC_SEED", "DEFAULT_ENV_KWARGS", "TEACHERS", "BCAgent", "make_net", "
 BC_SEED = 1_000_000
 #: the benchmark (v1) with 10 % dropout in the data, so that the student sees held inputs
 DEFAULT_ENV_KWARGS: dict[str, Any] = BENCHMARK.kwargs(dropout=0.1)
-TEACHERS = ("planner", "analytic")
+TEACHERS = ("planner", "planner_oracle", "analytic")
 
 
 def collect(n_envs: int, steps: int, env_kwargs: dict[str, Any], seed: int, student: BCAgent | None = None,

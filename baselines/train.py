@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from vservo_gym import PARKING_IDS
 from vservo_gym.tools.atomic import write_bytes, write_text
 
 from .common import EVAL_SEED, ObsSpec, make_eval_env, make_train_env
@@ -58,7 +59,8 @@ from vservo_gym.rl.zoo import AGENTS_DIR, save_sidecar
 __all__ = ["load_config", "build_model", "train", "main"]
 
 _OWN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "native_vec_env", "command_obs", "obs_log_diff",
-             "domain_randomization", "curriculum", "eval_n_envs", "reward_shaping", "log_std_min", "motion_obs")
+             "domain_randomization", "curriculum", "eval_n_envs", "reward_shaping", "log_std_min", "motion_obs",
+             "action_deadband", "init_from", "init_log_std")
 
 
 def _schedule(value: Any) -> Any:
@@ -139,7 +141,7 @@ def _goal_envs(env_id: str, block: dict[str, Any], n_envs: int, seed: int):
 
 def make_envs(env_id: str, block: dict[str, Any], seed: int):
     """(train_env, eval_env) for a config block."""
-    if env_id == "vservo/Parking-v1":
+    if env_id in PARKING_IDS:
         return make_train_env(block, seed, env_id), make_eval_env(block, int(block.get("eval_n_envs", 20)), EVAL_SEED, env_id)
     return _goal_envs(env_id, block, int(block.get("n_envs", 1)), seed), _goal_envs(env_id, block, int(block.get("eval_n_envs", 10)), EVAL_SEED)
 
@@ -237,7 +239,7 @@ def _write_sidecar(zip_path: Path, algo: str, env_id: str, block: dict[str, Any]
 
     from vservo_gym.tools.atomic import write_text
 
-    if env_id != "vservo/Parking-v1":  # goal-env agents take the flat goal obs directly; zoo.load is for Parking-v1
+    if env_id not in PARKING_IDS:  # goal-env agents take the flat goal obs directly; zoo.load is for the base env
         meta = {"algo": algo, "env_id": env_id, "env_kwargs": dict(block.get("env_kwargs") or {}), "num_timesteps": int(model.num_timesteps), **extra}
         write_text(Path(zip_path).with_suffix(".json"), json.dumps(meta, indent=1, default=str))
         return
@@ -325,6 +327,36 @@ def _resume(out: Path, algo: str, block: dict[str, Any], train_env: Any, tb_log:
     return model, train_env, history
 
 
+def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
+    """Start from an agent's weights and observation statistics (``init_from``: a shipped name or
+    a ``.zip`` path, relative paths from the repository root;
+    fine-tuning; ``init_log_std``: the policy's log std to start from instead of the agent's): the agent must have the config's inputs (its ``ObsSpec`` up to the dead band)
+    and network; loaded without unpickling (:func:`vservo_gym.rl.zoo.load`)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from vservo_gym.rl.zoo import load
+
+    path = Path(name)
+    if not path.is_absolute() and path.suffix == ".zip" and not path.is_file():
+        path = Path(__file__).resolve().parents[1] / path  # a path of the config, relative to the repository
+    agent = load(path.stem, path) if path.suffix == ".zip" else load(name)
+    spec = ObsSpec.from_config(block)
+    if dataclasses.replace(agent.spec, deadband=spec.deadband) != spec:
+        raise ValueError(f"init_from {name!r}: its inputs {agent.spec} differ from the config's {spec}")
+    model.policy.load_state_dict(agent.model.policy.state_dict())
+    if block.get("init_log_std") is not None and hasattr(model.policy, "log_std"):
+        import torch
+
+        with torch.no_grad():  # a fine-tuning run explores less than the agent ended with
+            model.policy.log_std.fill_(float(block["init_log_std"]))
+    vn = model.get_vec_normalize_env()
+    if isinstance(vn, VecNormalize) and agent.obs_rms is not None:
+        vn.obs_rms.mean = np.asarray(agent.obs_rms["mean"], np.float64).copy()
+        vn.obs_rms.var = np.asarray(agent.obs_rms["var"], np.float64).copy()
+        vn.obs_rms.count = 1e6  # the agent's statistics, not a few first samples, set the scale
+    _tqdm_write(f"[init] weights and observation statistics of {name!r} ({agent.meta.get('num_timesteps', '?')} steps)")
+
+
 # --------------------------------------------------------------------------- main
 def train(args: argparse.Namespace) -> Any:
     """Build (or resume) and train; returns the model.  See the module docstring."""
@@ -353,6 +385,8 @@ def train(args: argparse.Namespace) -> Any:
         model, train_env, history = resumed
     else:
         model, history = build_model(args.algo, block, train_env, args.seed, tb_log), None
+        if block.get("init_from"):
+            _init_from(model, str(block["init_from"]), block)
     formats = [resumable_csv(out / "progress.csv") if resumed else make_output_format("csv", str(out)), make_output_format("log", str(out))]
     if tb_log:
         formats.append(make_output_format("tensorboard", tb_log))

@@ -26,14 +26,14 @@ from vservo_gym.sim.scenes import Scene, make_scene
 )
 def test_bad_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        gym.make("vservo/Parking-v0", **kwargs)
+        gym.make("vservo/Parking-v1", **kwargs)
     with pytest.raises(ValueError, match=match):
-        gym.make_vec("vservo/Parking-v0", num_envs=2, **kwargs)
+        gym.make_vec("vservo/Parking-v1", num_envs=2, **kwargs)
 
 
 def test_unknown_keyword_lists_valid_ones():
     with pytest.raises(TypeError, match="noise_px"):
-        gym.make("vservo/Parking-v0", noise=0.3)
+        gym.make("vservo/Parking-v1", noise=0.3)
 
 
 def test_bad_scenes():
@@ -55,8 +55,8 @@ def test_bad_scenes():
 
 def test_bad_vector_sizes():
     with pytest.raises(ValueError, match="num_envs"):
-        gym.make_vec("vservo/Parking-v0", num_envs=0)
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=3)
+        gym.make_vec("vservo/Parking-v1", num_envs=0)
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=3)
     with pytest.raises(ValueError, match="3 seeds"):
         envs.reset(seed=[1, 2])
     envs.reset(seed=0)
@@ -65,7 +65,7 @@ def test_bad_vector_sizes():
 
 
 def test_action_of_wrong_shape():
-    env = gym.make("vservo/Parking-v0")
+    env = gym.make("vservo/Parking-v1")
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"shape \(2,\) = \(v, w\), got shape \(3,\)"):
         env.step(np.zeros(3, np.float32))
@@ -74,14 +74,14 @@ def test_action_of_wrong_shape():
 def test_actions_are_checked_by_shape_not_size():
     """A (2, B) stack of (v, w) has the right size but would apply v[1] as env 0's yaw rate:
     only (B, 2) is accepted by the vector env, only (2,) by the single env."""
-    venv = gym.make_vec("vservo/Parking-v0", num_envs=3, vectorization_mode="vector_entry_point", scene="random")
+    venv = gym.make_vec("vservo/Parking-v1", num_envs=3, vectorization_mode="vector_entry_point", scene="random")
     venv.reset(seed=0)
     v, w = np.array([0.1, 0.2, 0.3]), np.array([0.3, 0.4, 0.5])
     for bad in (np.stack([v, w]), np.zeros(6), np.zeros((3, 2, 1))):
         with pytest.raises(ValueError, match=r"shape \(3, 2\), one \(v, w\) row per env"):
             venv.step(bad)
     venv.step(np.stack([v, w], axis=1))  # (B, 2): the one accepted layout
-    env = gym.make("vservo/Parking-v0")
+    env = gym.make("vservo/Parking-v1")
     env.reset(seed=0)
     for bad in ((2, 1), (1, 2), (3,)):
         with pytest.raises(ValueError, match=r"shape \(2,\) = \(v, w\)"):

@@ -55,7 +55,7 @@ def test_adapter_contract_and_matches_dummy():
 
 
 def test_domain_randomization_sets_sim_config():
-    env = DomainRandomization(gym.make("vservo/Parking-v0", scene="random"), {"noise_px": (0.5, 1.5), "dropout": (0.0, 0.2)})
+    env = DomainRandomization(gym.make("vservo/Parking-v1", scene="random"), {"noise_px": (0.5, 1.5), "dropout": (0.0, 0.2)})
     seen = set()
     for s in range(3):
         env.reset(seed=s)
@@ -64,7 +64,7 @@ def test_domain_randomization_sets_sim_config():
         seen.add(cfg.noise_px)
     assert len(seen) == 3
     with pytest.raises(ValueError):
-        DomainRandomization(gym.make("vservo/Parking-v0"), {"n_features": (3, 5)})
+        DomainRandomization(gym.make("vservo/Parking-v1"), {"n_features": (3, 5)})
 
 
 EASY = {
@@ -106,7 +106,7 @@ def _tiny_config(tmp_path: Path, algo: str) -> Path:
                "  policy_kwargs: \"dict(net_arch=[32, 32])\"\n",
     }[algo]
     p = tmp_path / f"{algo}.yml"
-    p.write_text("vservo/Parking-v0:\n  n_timesteps: 1024\n  policy: MlpPolicy\n" + body
+    p.write_text("vservo/Parking-v1:\n  n_timesteps: 1024\n  policy: MlpPolicy\n" + body
                  + "  env_kwargs:\n    scene: random\n    max_episode_steps: 50\n  eval_n_envs: 2\n")
     return p
 
@@ -132,7 +132,7 @@ def test_resume_continues_step_count(tmp_path, algo, first, total, freq):
     if algo == "sac":
         assert m2.replay_buffer.size() > 0 and m2.replay_buffer.size() >= last_ckpt // 2 - 1
     agent = load(algo, out / "final.zip")
-    obs, _ = gym.make("vservo/Parking-v0", scene="random").reset(seed=1)
+    obs, _ = gym.make("vservo/Parking-v1", scene="random").reset(seed=1)
     a, _ = agent.predict(obs, episode_start=True)
     assert a.shape == (2,)
 
@@ -140,15 +140,14 @@ def test_resume_continues_step_count(tmp_path, algo, first, total, freq):
 def test_shipped_ppo_agent_loads_and_runs():
     from baselines.zoo import evaluate, load
 
-    try:
-        agent = load("ppo")
-    except FileNotFoundError:
-        pytest.skip("no shipped PPO agent")
-    env = gym.make("vservo/Parking-v0", **agent.env_kwargs)
+    from pathlib import Path
+
+    agent = load("ppo_park", Path(__file__).resolve().parents[1] / "baselines" / "candidates" / "ppo_park.zip")
+    env = gym.make("vservo/Parking-v1", **agent.env_kwargs)
     obs, _ = env.reset(seed=EVAL_SEED)
     a, state = agent.predict(obs, episode_start=True)
     assert a.shape == (2,) and a.dtype == np.float32 and np.all(np.abs(a) <= 1.0)
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=3, vectorization_mode="vector_entry_point", **agent.env_kwargs)
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=3, vectorization_mode="vector_entry_point", **agent.env_kwargs)
     bobs, _ = envs.reset(seed=EVAL_SEED)
     ab, _ = agent.predict(bobs, episode_start=np.ones(3, bool))
     assert ab.shape == (3, 2)
@@ -164,13 +163,13 @@ def test_obs_spec_log_diff_and_sidecar_roundtrip(tmp_path):
 
     spec = ObsSpec.from_env_kwargs({"scene": "random", "n_features": 3}, log_diff=0.01)
     assert spec.dim == 9 * 3 + 2
-    env = gym.make("vservo/Parking-v0", scene="random", n_features=3)
+    env = gym.make("vservo/Parking-v1", scene="random", n_features=3)
     obs, _ = env.reset(seed=0)
     flat = spec.flatten({k: v[None] for k, v in obs.items()})
     assert flat.shape == (1, spec.dim) and np.isfinite(flat).all()
     e = flat[0, 15:21]
     np.testing.assert_allclose(flat[0, 21:27], np.sign(e) * np.log1p(np.abs(e) / 0.01), rtol=1e-5, atol=1e-6)
-    p = save_sidecar(tmp_path / "x.zip", "ppo", "vservo/Parking-v0", {"scene": "random", "n_features": 3}, spec)
+    p = save_sidecar(tmp_path / "x.zip", "ppo", "vservo/Parking-v1", {"scene": "random", "n_features": 3}, spec)
     import json
 
     meta = json.loads(p.read_text())

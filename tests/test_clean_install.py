@@ -2,7 +2,7 @@
 outside the repository, then what a user runs first (issue 9's "done when"):
 
 1. a benchmark id in SB3 PPO on the vector adapter;
-2. ``load("ppo")`` + SB3's ``evaluate_policy``;
+2. ``load`` of an agent file (0.6.0 ships none: ``baselines/candidates/ppo_park.zip``) + SB3's ``evaluate_policy``;
 3. ``vservo-gym evaluate --policy ppo``;
 4. ``rl_zoo3.train`` + ``rl_zoo3.enjoy`` on the shipped hyperparameter file;
 5. ``vservo-gym compare`` on a local 2-worker Ray.
@@ -30,22 +30,24 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = "vservo/ParkingBenchmark-v0"
+ENV = "vservo/ParkingBenchmark-v1"
 
+AGENT = ROOT / "baselines" / "candidates" / "ppo_park.zip"  # an agent file (0.6.0 ships none that parks 90 %)
 SB3_PPO = """
 import gymnasium as gym, vservo_gym
 from stable_baselines3 import PPO
 from vservo_gym.rl import SB3VecEnv
-envs = gym.make_vec("vservo/ParkingBenchmark-v0", num_envs=4, vectorization_mode="vector_entry_point")
+envs = gym.make_vec("vservo/ParkingBenchmark-v1", num_envs=4, vectorization_mode="vector_entry_point")
 model = PPO("MlpPolicy", SB3VecEnv(envs), n_steps=16, batch_size=64, device="cpu").learn(64)
 print("trained", model.num_timesteps, "from", vservo_gym.__file__)
 """
 LOAD_EVALUATE = """
+import sys
 import gymnasium as gym, vservo_gym
 from stable_baselines3.common.evaluation import evaluate_policy
 from vservo_gym.rl import agent_vec_env, load
-agent = load("ppo")
-envs = gym.make_vec("vservo/ParkingBenchmark-v0", num_envs=2, vectorization_mode="vector_entry_point")
+agent = load("ppo_park", sys.argv[1])
+envs = gym.make_vec("vservo/ParkingBenchmark-v1", num_envs=2, vectorization_mode="vector_entry_point")
 mean, std = evaluate_policy(agent.model, agent_vec_env(agent, envs), n_eval_episodes=2)
 print("evaluated", agent.name, round(float(mean), 3))
 """
@@ -102,13 +104,14 @@ def user_session(py: Path, env: dict[str, str], work: Path) -> dict[str, str]:
     out = {
         "where": _run([str(py), "-c", "import vservo_gym; print(vservo_gym.__file__)"], work, env),
         "sb3_ppo": _run([str(py), "-c", SB3_PPO], work, env),
-        "load_evaluate": _run([str(py), "-c", LOAD_EVALUATE], work, env),
-        "evaluate": _run([cli, "evaluate", "--policy", "ppo", "--episodes", "2", "--no-progress", "--json", "ppo.json"], work, env),
+        "load_evaluate": _run([str(py), "-c", LOAD_EVALUATE, str(AGENT)], work, env),
+        "evaluate": _run([cli, "evaluate", "--policy", str(AGENT), "--episodes", "2", "--no-progress", "--json", "ppo.json"], work, env),
         "zoo_train": _run([str(py), "-m", "rl_zoo3.train", *zoo, "--conf-file", hp, "-n", "256", "--eval-freq", "-1", "--seed", "0",
                            "--hyperparams", "n_envs:2", "n_steps:64", "batch_size:64"], work, env),
         "zoo_enjoy": _run([str(py), "-m", "rl_zoo3.enjoy", *zoo, "--exp-id", "1", "--no-render", "-n", "200", "--deterministic"], work, env),
         "compare_ray": _run([cli, "compare", "--ray", "local", "--workers", "2", "--grid", "small", "--episodes", "1", "--max-steps", "60",
-                             "--policies", "analytic,ppo", "--boot", "50", "--no-plots", "--no-progress", "--out", "cmp"], work, env),
+                             "--policies", "analytic,ppo_park", "--agents-dir", str(AGENT.parent), "--boot", "50", "--no-plots",
+                             "--no-progress", "--out", "cmp"], work, env),
     }
     return out
 
@@ -120,12 +123,12 @@ def check(out: dict[str, str], work: Path, site_root: Path) -> None:
     assert Path(out["where"].strip()).is_relative_to(site_root) and not Path(out["where"].strip()).is_relative_to(ROOT)
     assert "trained 64" in out["sb3_ppo"] and "evaluated ppo" in out["load_evaluate"]
     res = json.loads((work / "ppo.json").read_text())
-    assert res["policy"] == "ppo" and len(res["episodes"]) == 2
-    assert (work / "logs" / "ppo" / "vservo-ParkingBenchmark-v0_1" / "vservo-ParkingBenchmark-v0.zip").is_file()
+    assert res["policy"] == str(AGENT) and len(res["episodes"]) == 2
+    assert (work / "logs" / "ppo" / "vservo-ParkingBenchmark-v1_1" / "vservo-ParkingBenchmark-v1.zip").is_file()
     assert "Loading running average" in out["zoo_enjoy"]
     with open(work / "cmp" / "summary.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert {r["policy"] for r in rows} == {"analytic", "ppo"} and len(rows) == 4  # 2 policies x the small grid's 2 cells
+    assert {r["policy"] for r in rows} == {"analytic", "ppo_park"} and len(rows) == 4  # 2 policies x the small grid's 2 cells
 
 
 @pytest.mark.slow

@@ -39,17 +39,40 @@ def test_every_option_has_help_text(command):
     assert not missing, f"{command}: options without help: {missing}"
 
 
-def test_evaluate_takes_a_shipped_agent_on_its_own_env_and_the_test_seeds(tmp_path, capsys):
+def test_evaluate_takes_an_agent_file_on_its_own_env_and_the_test_seeds(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
     import json
 
     from vservo_gym import cli as root_cli
 
+    from pathlib import Path
+
+    agent = str(Path(__file__).resolve().parents[1] / "baselines" / "candidates" / "ppo_park.zip")
     out = tmp_path / "ppo.json"
-    assert root_cli.main(["evaluate", "--policy", "ppo_motion", "--episodes", "4", "--no-progress", "--json", str(out)]) == 0
+    assert root_cli.main(["evaluate", "--policy", agent, "--episodes", "4", "--no-progress", "--json", str(out)]) == 0
     res = json.loads(out.read_text())
-    assert res["policy"] == "ppo_motion" and res["env_kwargs"]["scene"] == "random" and res["seed"] == 20_000_000
-    assert "policy ppo_motion on vservo/Parking-v0 (scene=random" in capsys.readouterr().out
+    assert res["policy"] == agent and res["env_kwargs"]["scene"] == "random" and res["seed"] == 20_000_000
+    captured = capsys.readouterr()
+    assert f"policy {agent} on vservo/Parking-v1 (scene=random" in captured.out and res["summary"]["version"] == 1
+    assert "warning" not in captured.err
+
+
+def test_an_agent_trained_on_v0_is_evaluated_on_v1_with_a_warning(capsys):
+    pytest.importorskip("stable_baselines3")
+    from pathlib import Path
+
+    from vservo_gym import cli as root_cli
+
+    # the v0 agent of 0.5.0, kept as a training input
+    v0_agent = str(Path(__file__).resolve().parents[1] / "baselines" / "init" / "ppo_motion.zip")
+    assert root_cli.main(["evaluate", "--policy", v0_agent, "--episodes", "2", "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    assert "on vservo/Parking-v1" in captured.out
+    assert "warning: agent ppo_motion was trained on v0" in captured.err and "evaluated on v1" in captured.err
+    assert len(captured.err.strip().splitlines()) == 1  # one line
+    assert root_cli.main(["evaluate", "--policy", v0_agent, "--episodes", "2", "--no-progress", "--env-version", "0"]) == 0
+    captured = capsys.readouterr()
+    assert "on vservo/Parking-v0" in captured.out and "warning" not in captured.err
 
 
 def test_evaluate_agent_by_path_and_unknown_names(tmp_path, capsys):
@@ -57,15 +80,16 @@ def test_evaluate_agent_by_path_and_unknown_names(tmp_path, capsys):
     import shutil
 
     from vservo_gym import cli as root_cli
-    from vservo_gym.rl.zoo import AGENTS_DIR
+    from pathlib import Path
 
+    candidates = Path(__file__).resolve().parents[1] / "baselines" / "candidates"
     for ext in (".zip", ".json"):
-        shutil.copy(AGENTS_DIR / f"ppo{ext}", tmp_path / f"mine{ext}")
+        shutil.copy(candidates / f"ppo_park{ext}", tmp_path / f"mine{ext}")
     assert root_cli.main(["evaluate", "--policy", str(tmp_path / "mine.zip"), "--episodes", "2", "--no-progress"]) == 0
     with pytest.raises(SystemExit) as exc:
         root_cli.main(["evaluate", "--policy", "nope"])
     err = capsys.readouterr().err
-    assert exc.value.code == 2 and "choose one of analytic" in err and "ppo_motion" in err
+    assert exc.value.code == 2 and "choose one of analytic" in err and "planner" in err
 
 
 def test_one_set_of_policy_names_and_timeouts_are_a_failure_kind(capsys):

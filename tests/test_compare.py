@@ -66,7 +66,7 @@ def test_single_pass_matches_terminate_on_success():
     ep = compare.run_policy(compare.make_policy("oracle", batch), batch)
     kw = cell.env_kwargs(max_steps=T)
     kw["terminate_on_success"] = True
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=E, vectorization_mode="vector_entry_point", **kw)
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=E, vectorization_mode="vector_entry_point", **kw)
     obs, _ = envs.reset(seed=compare.SEED_BASE)
     pol = OraclePolicy.from_env(envs)
     done, succ, t = np.zeros(E, bool), np.zeros(E, bool), np.zeros(E)

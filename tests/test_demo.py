@@ -15,7 +15,7 @@ def _expected_shape():
     import vservo_gym  # noqa: F401
     from vservo_gym.envs.rendering import frame_shape
 
-    env = gym.make("vservo/Parking-v0", render_mode="rgb_array")
+    env = gym.make("vservo/Parking-v1", render_mode="rgb_array")
     try:
         env.reset(seed=0)
         return frame_shape(env.unwrapped.sim.camera), env.unwrapped.render().shape

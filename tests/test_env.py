@@ -29,7 +29,7 @@ def rollout(env, seed, n=60, action_seed=0):
 def test_gymnasium_check_env_without_warnings():
     from gymnasium.utils.env_checker import check_env
 
-    for env_id in ("vservo/Parking-v0", "vservo/ParkingGoal-v0"):
+    for env_id in ("vservo/Parking-v1", "vservo/ParkingGoal-v1"):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             check_env(gym.make(env_id, scene="random").unwrapped)
@@ -41,20 +41,20 @@ def test_sb3_check_env_without_warnings():
         warnings.simplefilter("error")
         # SB3 warns on any observation that is not 1-D or an image; the (N, 2) layout of
         # Parking-v0 goes through Gymnasium's FlattenObservation, as for SB3's MlpPolicy.
-        sb3_checker.check_env(gym.wrappers.FlattenObservation(gym.make("vservo/Parking-v0")))
-        sb3_checker.check_env(gym.wrappers.FlattenObservation(gym.make("vservo/Parking-v0", scene="random")))
+        sb3_checker.check_env(gym.wrappers.FlattenObservation(gym.make("vservo/Parking-v1")))
+        sb3_checker.check_env(gym.wrappers.FlattenObservation(gym.make("vservo/Parking-v1", scene="random")))
         # SB3 calls env.compute_reward directly, which Gymnasium 1.x wrappers do not forward
-        sb3_checker.check_env(gym.make("vservo/ParkingGoal-v0").unwrapped)
+        sb3_checker.check_env(gym.make("vservo/ParkingGoal-v1").unwrapped)
 
 
 def test_make_in_fresh_subprocess():
-    code = "import gymnasium as gym; e = gym.make('vservo_gym:vservo/Parking-v0'); print(e.reset(seed=0)[0]['features'].shape)"
+    code = "import gymnasium as gym; e = gym.make('vservo_gym:vservo/Parking-v1'); print(e.reset(seed=0)[0]['features'].shape)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(3, 2)"
 
 
 def test_spaces_and_observation_contents():
-    env = gym.make("vservo/Parking-v0", noise_px=0.0)
+    env = gym.make("vservo/Parking-v1", noise_px=0.0)
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     assert env.action_space.low.tolist() == [-1.0, -1.0] and env.action_space.high.tolist() == [1.0, 1.0]
@@ -68,9 +68,9 @@ def test_spaces_and_observation_contents():
 
 @pytest.mark.parametrize("scene", ["paper", "random"])
 def test_same_seed_same_trajectory(scene):
-    a = rollout(gym.make("vservo/Parking-v0", scene=scene, dropout=0.2), seed=7)
-    b = rollout(gym.make("vservo/Parking-v0", scene=scene, dropout=0.2), seed=7)
-    c = rollout(gym.make("vservo/Parking-v0", scene=scene, dropout=0.2), seed=8)
+    a = rollout(gym.make("vservo/Parking-v1", scene=scene, dropout=0.2), seed=7)
+    b = rollout(gym.make("vservo/Parking-v1", scene=scene, dropout=0.2), seed=7)
+    c = rollout(gym.make("vservo/Parking-v1", scene=scene, dropout=0.2), seed=8)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
     assert not all(np.array_equal(x, y) for x, y in zip(a, c))
 
@@ -125,14 +125,15 @@ def test_action_clipping_and_nan_rejected():
 def test_success_termination_and_precision_mode():
     # start at the goal: success at the first step
     at_goal = make_scene("paper", start_pose=np.array([0.01, 0.0, 0.0]))
-    env = gym.make("vservo/Parking-v0", scene=at_goal, noise_px=0.0)
+    env = gym.make("vservo/Parking-v1", scene=at_goal, noise_px=0.0)
     env.reset(seed=0)
     _, r, term, trunc, info = env.step(np.zeros(2, np.float32))
     assert term and info["is_success"] and r > 5
-    env2 = ParkingEnv(terminate_on_success=False, noise_px=0.0, scene=at_goal)
+    env2 = ParkingEnv(terminate_on_success=False, noise_px=0.0, scene=at_goal)  # v1: parked after the 1 s dwell
     env2.reset(seed=0)
-    _, _, term, _, info = env2.step(np.zeros(2, np.float32))
-    assert not term and info["is_success"]
+    for k in range(12):
+        _, _, term, _, info = env2.step(np.zeros(2, np.float32))
+        assert not term and info["is_success"] == (k >= 9) == info["parked"] and info["reached"]
 
 
 def test_failure_when_features_lost():
@@ -156,7 +157,7 @@ def test_failure_on_collision():
 
 
 def test_truncation_by_time_limit():
-    env = gym.make("vservo/Parking-v0", max_episode_steps=7)
+    env = gym.make("vservo/Parking-v1", max_episode_steps=7)
     env.reset(seed=0)
     for k in range(7):
         _, _, term, trunc, _ = env.step(np.zeros(2, np.float32))
@@ -176,7 +177,7 @@ def test_dense_reward_is_progress():
 
 def test_goal_env_compute_reward_equals_step_reward():
     for mode in ("sparse", "dense"):
-        env = gym.make("vservo/ParkingGoal-v0", reward_mode=mode, lost_steps=3, dropout=0.3)
+        env = gym.make("vservo/ParkingGoal-v1", reward_mode=mode, lost_steps=3, dropout=0.3)
         obs, _ = env.reset(seed=1)
         rng = np.random.default_rng(0)
         ach, des, infos, rewards = [], [], [], []
@@ -205,7 +206,7 @@ def test_record_video_writes_a_file(tmp_path):
     pytest.importorskip("moviepy")
     from gymnasium.wrappers import RecordVideo
 
-    env = RecordVideo(gym.make("vservo/Parking-v0", render_mode="rgb_array", max_episode_steps=15), str(tmp_path / "videos"), disable_logger=True)
+    env = RecordVideo(gym.make("vservo/Parking-v1", render_mode="rgb_array", max_episode_steps=15), str(tmp_path / "videos"), disable_logger=True)
     env.reset(seed=0)
     done = False
     while not done:
@@ -214,7 +215,7 @@ def test_record_video_writes_a_file(tmp_path):
     env.close()
     files = list((tmp_path / "videos").glob("*.mp4"))
     assert files and files[0].stat().st_size > 1000
-    frame = gym.make("vservo/Parking-v0", render_mode="rgb_array")
+    frame = gym.make("vservo/Parking-v1", render_mode="rgb_array")
     frame.reset(seed=0)
     img = frame.render()
     assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
@@ -243,7 +244,7 @@ def test_numba_disable_jit_runs_the_same_model():
     """NUMBA_DISABLE_JIT=1 (debugging) runs the kernel as Python: the same trajectory up to
     float32 rounding of the noise."""
     code = ("import gymnasium as gym, numpy as np, vservo_gym\n"
-            "e = gym.make('vservo/Parking-v0', scene='random', dropout=0.2, latency_steps=1)\n"
+            "e = gym.make('vservo/Parking-v1', scene='random', dropout=0.2, latency_steps=1)\n"
             "o, _ = e.reset(seed=3)\n"
             "for _ in range(8): o, r, te, tr, i = e.step(np.array([0.3, 0.1], np.float32))\n"
             "print(*i['pose'], *o['features'].ravel(), r)\n")

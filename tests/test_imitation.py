@@ -1,4 +1,4 @@
-"""Behaviour cloning of the analytic policy (baselines/imitation.py)."""
+"""Behaviour cloning and DAgger of a reference policy (baselines/imitation.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -11,6 +11,7 @@ from baselines import imitation  # noqa: E402
 from baselines.common import ObsSpec  # noqa: E402
 
 KW = dict(imitation.DEFAULT_ENV_KWARGS)
+SPEC = ObsSpec.from_env_kwargs(KW, log_diff=0.01, motion=True)  # the collector's default student inputs
 
 
 @pytest.fixture(scope="module")
@@ -22,8 +23,8 @@ def data():
 
 def test_bc_improves_over_untrained(data):
     X, Y, Xv, Yv = data
-    spec = ObsSpec.from_env_kwargs(KW)
-    assert X.shape == (8 * 150, spec.dim) and Y.shape == (8 * 150, 2)
+    spec = SPEC
+    assert X.shape[1] == spec.dim and 8 * 140 <= len(X) <= 8 * 150 and Y.shape == (len(X), 2)
     assert np.abs(Y).max() <= 1.0 and np.abs(Y).max() > 0.05  # the teacher moves
     mean, std = X.mean(0), X.std(0) + 1e-3
     torch.manual_seed(0)
@@ -41,21 +42,57 @@ def test_agent_interface_and_roundtrip(data, tmp_path):
     import gymnasium as gym
 
     X, Y, _, _ = data
-    spec = ObsSpec.from_env_kwargs(KW)
+    spec = SPEC
     net, mean, std, _ = imitation.fit(X, Y, epochs=1, hidden=(16,), seed=0)
     agent = imitation.BCAgent(net, spec, mean, std, {"hidden": [16], "env_kwargs": KW})
     path = agent.save(tmp_path / "bc.pt")
     assert path.stat().st_size < 2_000_000
     loaded = imitation.load_bc(path)
-    env = gym.make("vservo/Parking-v0", **KW)
+    env = gym.make("vservo/Parking-v1", **KW)
     obs, _ = env.reset(seed=20_000_000)
     a1, _ = agent.predict(obs, episode_start=True)
     a2, _ = loaded.predict(obs, episode_start=True)
     assert a1.shape == (2,) and a1.dtype == np.float32
     np.testing.assert_allclose(a1, a2, atol=1e-6)
     assert np.all(np.abs(a1) <= spec.scale + 1e-6)
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=3, vectorization_mode="vector_entry_point", **KW)
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=3, vectorization_mode="vector_entry_point", **KW)
     bobs, _ = envs.reset(seed=20_000_000)
     ab, _ = loaded.predict(bobs, episode_start=np.ones(3, bool))
     assert ab.shape == (3, 2)
     np.testing.assert_allclose(ab[0], a2, atol=1e-6)  # env 0 of the batch = the single env, same seed
+
+
+def test_student_training_inputs_are_its_evaluation_inputs_step_by_step():
+    """The collector's samples are exactly what BCAgent.predict feeds its network on the same
+    seeds (the student acting alone), less the terminal observations whose action the env
+    ignores; every episode starts with a zero command (0.5.0 fed the ignored step's command)."""
+    import gymnasium as gym
+
+    import vservo_gym
+    from vservo_gym.tools.rollout import Trace, run
+
+    kw = {**imitation.DEFAULT_ENV_KWARGS, "max_episode_steps": 30}  # several episodes per env
+    spec = ObsSpec.from_env_kwargs(kw, log_diff=0.01, motion=True)
+    torch.manual_seed(0)
+    student = imitation.BCAgent(imitation.make_net(spec.dim, (16,)), spec, np.zeros(spec.dim), np.ones(spec.dim))
+    seed, n, steps = imitation.BC_SEED + 5, 3, 100
+    X, Y, _ = imitation.collect(n, steps, kw, seed, student=student, beta=0.0)
+
+    seen = []
+    act_flat = student.act_flat
+    student.act_flat = lambda flat: (seen.append(np.array(flat)), act_flat(flat))[1]
+    envs = gym.make_vec(vservo_gym.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    trace = Trace()
+    student.reset()
+    run(student, envs.unwrapped, [seed + i for i in range(n)], [trace], steps=steps)
+    done = trace.arrays()["done"]
+    terminal = np.vstack([np.zeros((1, n), bool), done[:-1]])  # the obs of call k is an episode's last
+    assert done.sum() >= n  # episodes did restart
+    expected = np.concatenate([f[~t] for f, t in zip(seen, terminal)])
+    np.testing.assert_array_equal(X, expected)
+    assert len(X) == len(Y) == n * steps - int(done[:-1].sum())
+    # the first call of every episode (after the ignored reset step) sees a zero command
+    starts = np.vstack([np.ones((1, n), bool), terminal[:-1]])
+    cmd = slice(9 * spec.n_features, 9 * spec.n_features + 2)
+    first = np.concatenate([f[s] for f, s in zip(seen, starts)])
+    assert len(first) > n and np.all(first[:, cmd] == 0.0)

@@ -13,7 +13,7 @@ from vservo_gym.envs.observation import OBSERVATION_MODES, ObservationConfig
 from vservo_gym.vision.pixels import ImageOptions
 
 PIXEL_MODES = [m for m in OBSERVATION_MODES if m != "features"]
-BENCH = "vservo/ParkingBenchmark-v0"
+BENCH = "vservo/ParkingBenchmark-v1"
 
 
 def _actions(n: int, seed: int = 0) -> np.ndarray:
@@ -66,8 +66,8 @@ def test_vector_env_i_equals_single_env_seeded_s_plus_i(mode):
 def test_frontend_features_match_the_exact_projections():
     """On the paper's scene without noise, the front-end's features are the exact image of
     the points to a fraction of a pixel (normalized units x focal length)."""
-    exact = gym.make("vservo/Parking-v0", scene="paper", noise_px=0.0)
-    front = gym.make("vservo/Parking-v0", scene="paper", noise_px=0.0, observation="frontend")
+    exact = gym.make("vservo/Parking-v1", scene="paper", noise_px=0.0)
+    front = gym.make("vservo/Parking-v1", scene="paper", noise_px=0.0, observation="frontend")
     (a, _), (b, _) = exact.reset(seed=0), front.reset(seed=0)
     f = exact.unwrapped.sim.camera.fu
     for _ in range(30):
@@ -122,7 +122,7 @@ def test_same_step_autoreset_keeps_the_last_image_and_restarts_like_a_single_env
 
 
 def test_render_shows_what_the_policy_sees():
-    env = gym.make("vservo/Parking-v0", scene="paper", observation="frontend", render_mode="rgb_array")
+    env = gym.make("vservo/Parking-v1", scene="paper", observation="frontend", render_mode="rgb_array")
     env.reset(seed=0)
     env.step(np.zeros(2, np.float32))
     frame = env.render()
@@ -149,8 +149,8 @@ def test_bad_observation_keywords_are_named(kwargs, error, match):
 
 def test_goal_env_takes_only_feature_observations():
     with pytest.raises(ValueError, match="observation"):
-        gym.make("vservo/ParkingGoal-v0", observation="image")
-    env = gym.make("vservo/ParkingGoal-v0", scene="paper", observation="frontend")
+        gym.make("vservo/ParkingGoal-v1", observation="image")
+    env = gym.make("vservo/ParkingGoal-v1", scene="paper", observation="frontend")
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
 

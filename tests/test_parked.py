@@ -48,7 +48,7 @@ def test_a_pass_through_the_goal_is_success_in_v0_and_not_in_v1():
     assert not any(t1) and not any(i["is_success"] for i in i1)
     assert any(i["reached"] for i in i1) and not any(i["parked"] for i in i1)
     first = next(k for k, i in enumerate(i1) if i["reached"])
-    assert i1[-1]["time_to_reach"] == pytest.approx(0.1 * (first + 1)) and np.isnan(i1[-1]["time_to_park"])
+    assert i1[-1]["time_to_reach"] == pytest.approx(0.1 * (first + 1)) and np.isinf(i1[-1]["time_to_park"])
 
 
 def test_stopping_inside_parks_after_exactly_park_steps():

@@ -117,9 +117,10 @@ def test_training_configs_and_comparison_use_the_benchmark():
     comparison's narrow FOV is the benchmark's."""
     from vservo_gym.rl.compare.grid import Cell
 
-    for name in ("ppo.yml", "ppo_motion.yml"):
+    v0 = {k: v for k, v in BENCHMARK.kwargs(version=0).items() if k != "success_rule"}  # v0 configs name Parking-v0
+    for name, kwargs in (("ppo.yml", v0), ("ppo_motion.yml", v0), ("ppo_park.yml", BENCHMARK.kwargs())):
         block = next(iter(yaml.safe_load(open(f"baselines/configs/{name}")).values()))
-        assert block["env_kwargs"] == BENCHMARK.kwargs(), name
+        assert block["env_kwargs"] == kwargs, name
     cell = Cell(0.3, 0.0, "narrow").env_kwargs()
     assert cell["camera"] == SETTINGS["narrow_fov"].kwargs()["camera"]
 

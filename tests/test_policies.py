@@ -1,4 +1,4 @@
-"""Closed-loop tests of the reference policies on ``vservo/Parking-v0``."""
+"""Closed-loop tests of the reference policies on ``vservo/Parking-v1``."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,7 +12,7 @@ from vservo_gym.policies import AnalyticPolicy, OraclePolicy, PolarPBVSPolicy, s
 
 def make_env(noise_px=0.3, **kw):
     kw.setdefault("terminate_on_success", False)
-    return gym.make("vservo/Parking-v0", scene="paper", noise_px=noise_px, dropout=0.0, **kw)
+    return gym.make("vservo/Parking-v1", scene="paper", noise_px=noise_px, dropout=0.0, **kw)
 
 
 def rollout(env, policy, seed=0, steps=1000):
@@ -109,7 +109,7 @@ def test_sb3_evaluate_policy_runs():
 
 
 def test_runs_on_the_vector_env():
-    env = gym.make_vec("vservo/Parking-v0", num_envs=2, vectorization_mode="vector_entry_point", noise_px=0.3)
+    env = gym.make_vec("vservo/Parking-v1", num_envs=2, vectorization_mode="vector_entry_point", noise_px=0.3)
     obs, _ = env.reset(seed=0)
     pol = AnalyticPolicy(action_space=env.single_action_space)
     for k in range(30):
@@ -180,7 +180,7 @@ def test_estimator_called_once_per_step_for_all_envs():
         calls.append(m.shape)
         return estimation.estimate_motion_batch(m, ms, vis, prev)
 
-    env = gym.make_vec("vservo/Parking-v0", num_envs=5, vectorization_mode="vector_entry_point", noise_px=0.3)
+    env = gym.make_vec("vservo/Parking-v1", num_envs=5, vectorization_mode="vector_entry_point", noise_px=0.3)
     obs, _ = env.reset(seed=0)
     pol = AnalyticPolicy(action_space=env.single_action_space, estimator=est)
     for k in range(3):
@@ -192,7 +192,7 @@ def test_next_step_episode_start_convention():
     """NEXT_STEP autoreset: env.step returns done with the old episode's last obs and the
     *following* env.step returns the new episode's first obs; the episode start of a call is
     therefore the done flags of the step before the one that produced its obs."""
-    env = gym.make_vec("vservo/Parking-v0", num_envs=2, vectorization_mode="vector_entry_point",
+    env = gym.make_vec("vservo/Parking-v1", num_envs=2, vectorization_mode="vector_entry_point",
                        scene="paper", noise_px=0.0, max_episode_steps=5)
     obs, _ = env.reset(seed=0)
     reset_obs = obs
@@ -216,7 +216,7 @@ def test_next_step_episode_start_convention():
 
 
 def test_oracle_on_vector_env():
-    env = gym.make_vec("vservo/Parking-v0", num_envs=3, vectorization_mode="vector_entry_point",
+    env = gym.make_vec("vservo/Parking-v1", num_envs=3, vectorization_mode="vector_entry_point",
                        scene="paper", noise_px=0.3, terminate_on_success=False)
     pol = OraclePolicy.from_env(env)
     obs, _ = env.reset(seed=0)

@@ -151,7 +151,7 @@ def test_valid_configs_give_finite_steps_in_the_space(kwargs, seed, actions):
 def test_vector_env_equals_single_envs_seeded_s_plus_i(kwargs, seed, B, actions):
     kwargs = {**kwargs, "lost_steps": 3}  # short episodes: the comparison goes through autoresets
     envs = ParkingVectorEnv(num_envs=B, max_episode_steps=10, **kwargs)
-    singles = [gym.make("vservo/Parking-v0", max_episode_steps=10, **kwargs) for _ in range(B)]
+    singles = [gym.make("vservo/Parking-v1", max_episode_steps=10, **kwargs) for _ in range(B)]
     vobs, _ = envs.reset(seed=seed)
     sobs = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
     done = [False] * B

@@ -3,6 +3,7 @@ give the same numbers and files on a local 2-worker Ray as the plain local run."
 from __future__ import annotations
 
 import socket
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from baselines import sweep  # noqa: E402
 from vservo_gym.rl import distributed  # noqa: E402
 from vservo_gym.rl.compare import grid as compare, ray_tasks as compare_ray  # noqa: E402
 
-TINY_PPO = """vservo/Parking-v0:
+TINY_PPO = """vservo/Parking-v1:
   n_timesteps: 1024
   policy: MlpPolicy
   n_envs: 4
@@ -58,13 +59,14 @@ def _assert_same_episodes(a: dict, b: dict) -> None:
 
 
 def _without_timing(text: str) -> str:
-    return "\n".join(line for line in text.splitlines() if not line.startswith(("Runtime ", ' "runtime_s"', '  "analytic"', '  "planner"', '  "bc"')))
+    return "\n".join(line for line in text.splitlines() if not line.startswith(("Runtime ", ' "runtime_s"', '  "analytic"', '  "planner"', '  "ppo_park"')))
 
 
 def test_compare_on_ray_equals_local(tmp_path, local_ray):
-    """2 built-in policies (one Ray task per cell) and the BC agent (one task, the local batch)."""
-    pols = ["analytic", "planner", "bc"]
+    """2 built-in policies (one Ray task per cell) and a shipped agent (one task, the local batch)."""
+    pols = ["analytic", "planner", "ppo_park"]
     kw = {"grid": "small", "episodes": 4, "max_steps": 150, "n_boot": 100, "plots": False, "progress": False}
+    kw["agents_dir"] = Path(__file__).resolve().parents[1] / "baselines" / "candidates"  # 0.6.0 ships no agent
     here = compare.run_comparison(pols, out=tmp_path / "local", **kw)
     there = compare.run_comparison(pols, out=tmp_path / "ray", ray_address=local_ray, **kw)
     assert repr(here["rows"]) == repr(there["rows"])  # exact floats (repr, as NaN != NaN)

@@ -17,7 +17,7 @@ from baselines import train  # noqa: E402
 from baselines.checkpoints import latest_complete  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = """vservo/Parking-v0:
+CONFIG = """vservo/Parking-v1:
   n_timesteps: 2048
   policy: MirrorPolicy
   n_envs: 8
@@ -31,7 +31,7 @@ CONFIG = """vservo/Parking-v0:
     max_episode_steps: 40
   eval_n_envs: 2
 """
-SAC_CONFIG = """vservo/Parking-v0:
+SAC_CONFIG = """vservo/Parking-v1:
   n_timesteps: 600
   policy: MlpPolicy
   n_envs: 2
@@ -213,7 +213,7 @@ def test_train_cli_rejects_bad_arguments_with_exit_2(argv, message, capsys):
 
 def test_train_config_that_is_not_rl_zoo_yaml_is_named(tmp_path, capsys):
     bad = tmp_path / "bad.yml"
-    for text in ("a: [1\n", "- just a list\n", "vservo/Parking-v0: 3\n"):
+    for text in ("a: [1\n", "- just a list\n", "vservo/Parking-v1: 3\n"):
         bad.write_text(text)
         with pytest.raises(SystemExit):
             train.parse_args(["--config", str(bad)])
@@ -222,7 +222,7 @@ def test_train_config_that_is_not_rl_zoo_yaml_is_named(tmp_path, capsys):
 
 def test_her_resume_restores_its_episode_bookkeeping(tmp_path):
     cfg = tmp_path / "her.yml"
-    cfg.write_text("""vservo/ParkingGoal-v0:
+    cfg.write_text("""vservo/ParkingGoal-v1:
   policy: MultiInputPolicy
   n_envs: 2
   replay_buffer_class: HerReplayBuffer

@@ -31,22 +31,22 @@ import vservo_gym
 from vservo_gym.rl.zoo import load
 out = {"vservo_gym": vservo_gym.__file__}
 
-agent = load("ppo")
-env = gym.make("vservo/ParkingBenchmark-v0")
+agent = load("ppo_park", sys.argv[1])
+env = gym.make("vservo/ParkingBenchmark-v1")
 obs, _ = env.reset(seed=20_000_000)
 action, _ = agent.predict(obs, episode_start=True)
 out["action"] = np.asarray(action).tolist()
 
 from stable_baselines3 import PPO
 from vservo_gym.rl import SB3VecEnv
-envs = gym.make_vec("vservo/ParkingBenchmark-v0", num_envs=4, vectorization_mode="vector_entry_point")
+envs = gym.make_vec("vservo/ParkingBenchmark-v1", num_envs=4, vectorization_mode="vector_entry_point")
 model = PPO("MlpPolicy", SB3VecEnv(envs), n_steps=64, batch_size=128, n_epochs=1, seed=0, device="cpu").learn(512)
 out["ppo_steps"] = int(model.num_timesteps)
 
 # the agent's model on the adapter (agent_vec_env: its ObsSpec, its frozen VecNormalize statistics)
 from stable_baselines3.common.evaluation import evaluate_policy
 from vservo_gym.rl import agent_vec_env
-make = lambda: gym.make_vec("vservo/ParkingBenchmark-v0", num_envs=4, vectorization_mode="vector_entry_point",
+make = lambda: gym.make_vec("vservo/ParkingBenchmark-v1", num_envs=4, vectorization_mode="vector_entry_point",
                             autoreset_mode="same_step")
 venv, raw = agent_vec_env(agent, make()), make()
 venv.seed(7)
@@ -55,7 +55,7 @@ gap, start = 0.0, np.ones(4, bool)
 for _ in range(60):  # model on the adapter == Agent.predict on the raw observation, step by step
     a_model = agent.model.predict(flat, deterministic=True)[0]
     a_agent = agent.predict(obs, episode_start=start)[0]
-    gap = max(gap, float(np.abs(a_model * agent.spec.scale - a_agent).max()))
+    gap = max(gap, float(np.abs(agent.spec.to_command(a_model) - a_agent).max()))
     flat, _, done, _ = venv.step(a_model)
     obs, _, term, trunc, _ = raw.step(a_agent)
     start = term | trunc
@@ -74,7 +74,7 @@ def outside(tmp_path_factory):
     env = dict(os.environ)
     keep = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != ROOT]
     env["PYTHONPATH"] = os.pathsep.join(keep)
-    r = subprocess.run([sys.executable, "-c", _OUTSIDE], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    r = subprocess.run([sys.executable, "-c", _OUTSIDE, str(ROOT / "baselines" / "candidates" / "ppo_park.zip")], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
 
@@ -100,7 +100,7 @@ def test_adapter_checks_its_inputs_and_switches_to_same_step_autoreset():
 
     from vservo_gym.rl import ObsSpec, SB3VecEnv
 
-    envs = gym.make_vec("vservo/ParkingBenchmark-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    envs = gym.make_vec("vservo/ParkingBenchmark-v1", num_envs=2, vectorization_mode="vector_entry_point")
     assert envs.unwrapped.autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP
     venv = SB3VecEnv(envs)
     assert envs.unwrapped.autoreset_mode == gym.vector.AutoresetMode.SAME_STEP
@@ -108,7 +108,7 @@ def test_adapter_checks_its_inputs_and_switches_to_same_step_autoreset():
     with pytest.raises(ValueError, match="n_features"):
         SB3VecEnv(envs, ObsSpec(n_features=3))
     with pytest.raises(TypeError, match="ParkingVectorEnv"):
-        SB3VecEnv(gym.make_vec("vservo/ParkingBenchmark-v0", num_envs=2, vectorization_mode="sync"))
+        SB3VecEnv(gym.make_vec("vservo/ParkingBenchmark-v1", num_envs=2, vectorization_mode="sync"))
     with pytest.raises(TypeError, match="env kwargs"):
         SB3VecEnv(envs, scene="random")
 
@@ -117,7 +117,7 @@ def test_vector_env_autoreset_mode_can_be_set_and_needs_a_reset():
     import gymnasium as gym
     from gymnasium.error import ResetNeeded
 
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=2)
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=2)
     envs.reset(seed=0)
     envs.unwrapped.autoreset_mode = "same_step"
     with pytest.raises(ResetNeeded):
@@ -136,8 +136,9 @@ def test_safe_loader_maps_both_mirror_policy_modules(tmp_path, module):
 
     d = tmp_path / "agent"
     d.mkdir()
-    shutil.copy(zoo.AGENTS_DIR / "ppo.json", d / "ppo.json")
-    with zipfile.ZipFile(zoo.AGENTS_DIR / "ppo.zip") as zin, zipfile.ZipFile(d / "ppo.zip", "w") as zout:
+    src = ROOT / "baselines" / "candidates"
+    shutil.copy(src / "ppo_park.json", d / "ppo_park.json")
+    with zipfile.ZipFile(src / "ppo_park.zip") as zin, zipfile.ZipFile(d / "ppo_park.zip", "w") as zout:
         for name in zin.namelist():
             data = zin.read(name)
             if name == "data":
@@ -145,7 +146,7 @@ def test_safe_loader_maps_both_mirror_policy_modules(tmp_path, module):
                 meta["policy_class"]["__module__"] = module
                 data = json.dumps(meta).encode()
             zout.writestr(name, data)
-    assert isinstance(zoo.load("ppo", d).model.policy, MirrorPolicy)
+    assert isinstance(zoo.load("ppo_park", d).model.policy, MirrorPolicy)
 
 
 def test_old_import_paths_are_the_moved_objects():
@@ -159,4 +160,4 @@ def test_old_import_paths_are_the_moved_objects():
     assert common.MirrorPolicy is sb3.MirrorPolicy and issubclass(common.SB3VecEnv, sb3.SB3VecEnv)
     assert zoo.load is rl.load and zoo.AGENTS_DIR == rl.AGENTS_DIR == ROOT / "vservo_gym" / "rl" / "agents"
     assert safe_io.load_model is rl_safe_io.load_model
-    assert set(rl.shipped_agents()) >= {"ppo", "ppo_motion", "sac"}
+    assert rl.shipped_agents() == [] and rl.AGENTS_DIR.is_dir()  # 0.6.0 ships no agent: none parks 90 % on v1

@@ -24,8 +24,8 @@ import vservo_gym  # noqa: E402
 from vservo_gym.rl.obs import ObsSpec, ParkingRLWrapper  # noqa: E402
 from vservo_gym.rl.zoo_compat import HYPERPARAMS_DIR, ObsSpecBox, ToleranceCurriculum, ZooObsWrapper  # noqa: E402
 
-ENV = "vservo/ParkingBenchmark-v0"
-ZOO_NAME = "vservo-ParkingBenchmark-v0"  # RL Zoo's folder name for the id
+ENV = "vservo/ParkingBenchmark-v1"
+ZOO_NAME = "vservo-ParkingBenchmark-v1"  # RL Zoo's folder name for the id
 ZOO_KEYS = {"n_timesteps", "policy", "n_envs", "normalize", "env_wrapper", "callback", "policy_kwargs", "env_kwargs"}
 ALGO_KEYS = {
     "ppo": {"n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate", "ent_coef", "clip_range", "max_grad_norm"},
@@ -61,7 +61,7 @@ def test_shipped_files_use_standard_rl_zoo_keys_for_every_benchmark_id(algo):
     assert set(vservo_gym.BENCHMARK_IDS.values()) <= set(data)
     for env_id, block in data.items():
         assert set(block) <= ZOO_KEYS | ALGO_KEYS[algo], f"{env_id}: non-RL-Zoo keys {set(block) - ZOO_KEYS - ALGO_KEYS[algo]}"
-        assert "env_kwargs" not in block or env_id == "vservo/Parking-v0"  # benchmark ids are defined by their id
+        assert "env_kwargs" not in block or env_id == "vservo/Parking-v1"  # benchmark ids are defined by their id
         wrapper = block["env_wrapper"][0]["vservo_gym.rl.zoo_compat.ZooObsWrapper"]
         assert wrapper == {"command": True, "log_diff": 0.01, "motion": True}  # ppo_motion.yml / sac_motion.yml
         assert block["normalize"].startswith("dict(norm_obs=True")

@@ -13,7 +13,7 @@ RANDOM = dict(scene="random", n_features=4, noise_px=0.3)
 def _single_env_actions(seed, steps, kwargs, max_episode_steps):
     """Reference: the teacher on one single env, episode_start True exactly at each
     episode's first observation, as SB3's evaluate_policy does for one env."""
-    env = gym.make("vservo/Parking-v0", max_episode_steps=max_episode_steps, **kwargs)
+    env = gym.make("vservo/Parking-v1", max_episode_steps=max_episode_steps, **kwargs)
     pol = AnalyticPolicy(dt=env.unwrapped.config.dt, action_space=env.action_space)
     obs, _ = env.reset(seed=seed)
     start, out = True, []
@@ -33,7 +33,7 @@ def test_runner_episode_starts_match_single_envs(mode):
     actions it chooses on a single env; under NEXT_STEP the reset steps (whose action
     the env ignores) are left out of the comparison."""
     B, T, seed, H = 4, 120, 5, 40
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=B, max_episode_steps=H, autoreset_mode=mode, **RANDOM).unwrapped
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=B, max_episode_steps=H, autoreset_mode=mode, **RANDOM).unwrapped
     pol = AnalyticPolicy(dt=envs.config.dt, action_space=envs.single_action_space)
     trace = rollout.Trace()
     rollout.run(pol, envs, [seed + i for i in range(B)], [trace], steps=T)
@@ -57,18 +57,21 @@ def test_imitation_teacher_labels_match_single_envs():
 
     B, T, seed = 4, 120, 3
     kw = {**imitation.DEFAULT_ENV_KWARGS, **RANDOM, "max_episode_steps": 40}
-    _, Y, stats = imitation.collect(B, T, kw, seed=seed)
+    _, Y, stats = imitation.collect(B, T, kw, seed=seed, teacher="analytic")
     assert stats["episodes_finished"] >= B  # the comparison goes through episode ends
     spec = ObsSpec.from_env_kwargs(kw)
-    Y = Y.reshape(T, B, 2) * spec.scale
     trace = rollout.Trace()
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=B, **kw).unwrapped
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=B, **kw).unwrapped
     rollout.run(AnalyticPolicy(dt=spec.dt, action_space=envs.single_action_space), envs,
                 [seed + i for i in range(B)], [trace], steps=T)
     done = trace.arrays()["done"]
+    # the collector keeps the calls whose observation is not an episode's last (its action is ignored)
+    keep_all = np.vstack([np.ones((1, B), bool), ~done[:-1]])
+    full = np.zeros((T, B, 2))
+    full[keep_all] = Y * spec.scale  # the samples are in call order, env by env within a call
+    Y = full
     for i in range(B):
-        keep = np.ones(T, bool)
-        keep[1:] = ~done[:-1, i]
+        keep = keep_all[:, i]
         single_kw = {k: v for k, v in kw.items() if k != "max_episode_steps"}
         ref = np.clip(_single_env_actions(seed + i, int(keep.sum()), single_kw, 40), -spec.scale, spec.scale)
         np.testing.assert_allclose(Y[keep, i], ref, atol=1e-5, err_msg=f"env {i}")
@@ -79,7 +82,7 @@ def test_oracle_and_precision_use_the_env_dt(vector):
     """Regression: OraclePolicy.from_env and the precision study read ``env.dt``, which no
     env has, and integrated at 0.1 s whatever the env's dt."""
     kw = dict(scene="paper", dt=0.05)
-    env = gym.make_vec("vservo/Parking-v0", num_envs=2, **kw) if vector else gym.make("vservo/Parking-v0", **kw)
+    env = gym.make_vec("vservo/Parking-v1", num_envs=2, **kw) if vector else gym.make("vservo/Parking-v1", **kw)
     assert OraclePolicy.from_env(env).dt == 0.05
     from vservo_gym.tools.evaluation import make_policy
 
@@ -94,7 +97,7 @@ def test_precision_study_clock_follows_dt():
 
 
 def test_episode_metrics_stop_at_the_first_episode():
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=3, max_episode_steps=7, scene="paper").unwrapped
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=3, max_episode_steps=7, scene="paper").unwrapped
     m = rollout.EpisodeMetrics()
 
     class Still:
@@ -108,7 +111,7 @@ def test_episode_metrics_stop_at_the_first_episode():
 
 
 def test_non_finite_policy_action_is_refused():
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=2).unwrapped
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=2).unwrapped
 
     class Bad:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):

@@ -15,7 +15,9 @@ import torch  # noqa: E402
 from baselines import imitation, safe_io, train, zoo  # noqa: E402
 from baselines.safe_io import UnsafeFileError, parse_literal  # noqa: E402
 
-SHIPPED = sorted(p.stem for p in zoo.AGENTS_DIR.glob("*.zip"))
+REPO = Path(__file__).resolve().parents[1]
+CANDIDATES = REPO / "baselines" / "candidates"  # 0.6.0 ships no agent (none parks 90 % on v1): the repo's agent files
+AGENT_FILES = sorted([*CANDIDATES.glob("*.zip"), *(REPO / "baselines" / "init").glob("*.zip"), *zoo.AGENTS_DIR.glob("*.zip")])
 
 
 class _Payload:
@@ -45,14 +47,14 @@ def _rewrite_zip(src: Path, dst: Path, edit) -> None:
 
 def _copy_agent(name: str, folder: Path) -> Path:
     for ext in (".zip", ".json"):
-        shutil.copy(zoo.AGENTS_DIR / f"{name}{ext}", folder / f"{name}{ext}")
+        shutil.copy(CANDIDATES / f"{name}{ext}", folder / f"{name}{ext}")
     return folder / f"{name}.zip"
 
 
-@pytest.mark.parametrize("name", SHIPPED)
-def test_safe_load_equals_sb3_load_for_every_shipped_agent(name):
-    agent = zoo.load(name)
-    trusted = zoo.load(name, trust=True)
+@pytest.mark.parametrize("path", AGENT_FILES, ids=lambda p: p.name)
+def test_safe_load_equals_sb3_load_for_every_agent_file(path):
+    agent = zoo.load(path.stem, path)
+    trusted = zoo.load(path.stem, path, trust=True)
     shape = agent.spec.space().shape
     x = np.random.default_rng(0).normal(size=(16, *shape)).astype(np.float32) if len(shape) == 1 else \
         np.random.default_rng(0).integers(0, 256, (16, *shape), dtype=np.uint8)  # a pixel agent: images
@@ -62,8 +64,8 @@ def test_safe_load_equals_sb3_load_for_every_shipped_agent(name):
 @pytest.mark.parametrize("key", ["policy_class", "observation_space", "_last_obs", "evil_extra"])
 def test_pickled_entries_in_an_agent_zip_do_not_run(tmp_path, key):
     marker = tmp_path / "ran.txt"
-    src = _copy_agent("ppo", tmp_path)
-    bad = tmp_path / "bad" / "ppo.zip"
+    src = _copy_agent("ppo_park", tmp_path)
+    bad = tmp_path / "bad" / "ppo_park.zip"
     bad.parent.mkdir()
     shutil.copy(src.with_suffix(".json"), bad.with_suffix(".json"))
 
@@ -73,16 +75,16 @@ def test_pickled_entries_in_an_agent_zip_do_not_run(tmp_path, key):
 
     _rewrite_zip(src, bad, edit)
     try:
-        agent = zoo.load("ppo", bad)
+        agent = zoo.load("ppo_park", bad)
     except UnsafeFileError as exc:  # an entry it cannot rebuild: refused, named
         assert key in str(exc) and "trust=True" in str(exc)
     else:
-        assert agent.spec.dim == 38
+        assert agent.spec.dim == 42
     assert not marker.exists(), "code from the file ran"
 
 
 def test_corrupted_and_inconsistent_agent_files_are_named(tmp_path):
-    src = _copy_agent("ppo", tmp_path)
+    src = _copy_agent("ppo_park", tmp_path)
     cases = {
         "truncated": lambda z, j: z.write_bytes(z.read_bytes()[:1000]),
         "empty": lambda z, j: z.write_bytes(b""),
@@ -94,49 +96,52 @@ def test_corrupted_and_inconsistent_agent_files_are_named(tmp_path):
         "rms": lambda z, j: j.write_text(json.dumps({**json.loads(j.read_text()), "obs_rms": {"mean": [0.0], "var": [1.0]}})),
     }
     expect = {"truncated": "not an SB3 model zip", "empty": "not an SB3 model zip", "json": "not valid JSON", "no_spec": "missing ['obs_spec']",
-              "n_features": "the network in", "algo": "does not load as a SAC model", "rms": "obs_rms must hold 38"}
+              "n_features": "the network in", "algo": "does not load as a SAC model", "rms": "obs_rms must hold 42"}
     for case, damage in cases.items():
         d = tmp_path / case
         d.mkdir()
-        z = d / "ppo.zip"
+        z = d / "ppo_park.zip"
         shutil.copy(src, z)
         shutil.copy(src.with_suffix(".json"), z.with_suffix(".json"))
         damage(z, z.with_suffix(".json"))
         with pytest.raises(ValueError) as exc:
-            zoo.load("ppo", z)
+            zoo.load("ppo_park", z)
         assert expect[case] in str(exc.value) and str(d) in str(exc.value), (case, str(exc.value))
 
 
 def test_shipped_agents_are_checked_against_their_checksums(tmp_path, monkeypatch):
     shipped = tmp_path / "agents"
-    shutil.copytree(zoo.AGENTS_DIR, shipped)
+    shutil.copytree(CANDIDATES, shipped)  # a shipped folder with its SHA256SUMS
     from vservo_gym.rl import zoo as rl_zoo
 
     monkeypatch.setattr(rl_zoo, "AGENTS_DIR", shipped)  # where load looks (baselines.zoo re-exports it)
-    assert zoo.load("ppo").spec.dim == 38
-    data = bytearray((shipped / "ppo.zip").read_bytes())
+    assert zoo.load("ppo_park").spec.dim == 42
+    data = bytearray((shipped / "ppo_park.zip").read_bytes())
     data[-100] ^= 1
-    (shipped / "ppo.zip").write_bytes(bytes(data))
+    (shipped / "ppo_park.zip").write_bytes(bytes(data))
     with pytest.raises(ValueError, match="does not match its checksum"):
-        zoo.load("ppo")
-    shutil.copy(shipped / "sac.json", shipped / "extra.json")
-    shutil.copy(shipped / "sac.zip", shipped / "extra.zip")
+        zoo.load("ppo_park")
+    shutil.copy(shipped / "ppo_park.json", shipped / "extra.json")
+    shutil.copy(CANDIDATES / "ppo_park.zip", shipped / "extra.zip")
     with pytest.raises(ValueError, match="not listed"):
         zoo.load("extra")
 
 
 def test_bc_files_load_weights_only(tmp_path):
     marker = tmp_path / "ran.txt"
-    agent = imitation.load_bc(zoo.AGENTS_DIR / "bc.pt")
+    spec = imitation.ObsSpec(4, log_diff=0.01, motion=True)
+    good = imitation.BCAgent(imitation.make_net(spec.dim, (16,)), spec, np.zeros(spec.dim), np.ones(spec.dim),
+                             {"hidden": [16]}).save(tmp_path / "good.pt")
+    agent = imitation.load_bc(good)
     bad = tmp_path / "bc.pt"
-    d = torch.load(zoo.AGENTS_DIR / "bc.pt", weights_only=True)
+    d = torch.load(good, weights_only=True)
     _Payload.marker = str(marker)
     d["meta"] = _Payload()
     torch.save(d, bad)
     with pytest.raises(ValueError, match="trust=True"):
         imitation.load_bc(bad)
     assert not marker.exists()
-    (tmp_path / "cut.pt").write_bytes((zoo.AGENTS_DIR / "bc.pt").read_bytes()[:500])
+    (tmp_path / "cut.pt").write_bytes(good.read_bytes()[:500])
     with pytest.raises(ValueError, match="cut.pt"):
         imitation.load_bc(tmp_path / "cut.pt")
     assert agent.spec.dim > 0
@@ -191,12 +196,12 @@ def test_vecnormalize_state_roundtrip_and_shape_check():
     ("n_features", 4.0, "n_features must be an int"),
 ])
 def test_sidecar_obs_spec_fields_are_checked(tmp_path, field, value, message):
-    z = _copy_agent("ppo", tmp_path)
+    z = _copy_agent("ppo_park", tmp_path)
     meta = json.loads(z.with_suffix(".json").read_text())
     meta["obs_spec"][field] = value
     z.with_suffix(".json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match=message):
-        zoo.load("ppo", z)
+        zoo.load("ppo_park", z)
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -207,25 +212,25 @@ def test_sidecar_obs_spec_fields_are_checked(tmp_path, field, value, message):
     (lambda m: m.update(policy_kwargs={"activation_fn": "nn.Evil"}), "not a known activation"),
 ])
 def test_sidecar_values_are_checked_naming_the_file(tmp_path, edit, message):
-    z = _copy_agent("ppo", tmp_path)
+    z = _copy_agent("ppo_park", tmp_path)
     meta = json.loads(z.with_suffix(".json").read_text())
     edit(meta)
     z.with_suffix(".json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match=message) as exc:
-        zoo.load("ppo", z)
+        zoo.load("ppo_park", z)
     assert str(z.with_suffix(".json")) in str(exc.value)
 
 
 @pytest.mark.filterwarnings("ignore:Detected pickle protocol")
 def test_pickle_in_a_weights_entry_is_refused_naming_the_file(tmp_path):
     marker = tmp_path / "ran.txt"
-    src = _copy_agent("ppo", tmp_path)
-    bad = tmp_path / "bad" / "ppo.zip"
+    src = _copy_agent("ppo_park", tmp_path)
+    bad = tmp_path / "bad" / "ppo_park.zip"
     bad.parent.mkdir()
     shutil.copy(src.with_suffix(".json"), bad.with_suffix(".json"))
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w") as zout:
         for name in zin.namelist():
             zout.writestr(name, _payload(marker) if name == "policy.pth" else zin.read(name))
     with pytest.raises(ValueError, match=str(bad)):
-        zoo.load("ppo", bad)
+        zoo.load("ppo_park", bad)
     assert not marker.exists()

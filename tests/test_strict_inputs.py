@@ -125,7 +125,7 @@ def test_robot_limits():
         RobotLimits(a_w_max=1e300)
     assert RobotLimits(a_v_max=np.inf).a_v_max == np.inf
     with pytest.raises(TypeError, match="v_max"):
-        gym.make("vservo/Parking-v0", v_max=[1.0])
+        gym.make("vservo/Parking-v1", v_max=[1.0])
 
 
 def test_from_kwargs_limits_on_top_of_passed_limits():
@@ -253,7 +253,7 @@ def test_infeasible_random_scene_spec_is_refused_when_the_env_is_made(spec_kw):
     from vservo_gym.sim.scenes import RandomSceneSpec
 
     with pytest.raises(ValueError, match="^random_spec: no draw in 1000 tries"):
-        gym.make("vservo/Parking-v0", scene="random", random_spec=RandomSceneSpec(**spec_kw))
+        gym.make("vservo/Parking-v1", scene="random", random_spec=RandomSceneSpec(**spec_kw))
     with pytest.raises(ValueError, match="^random_spec: no draw"):
-        gym.make_vec("vservo/Parking-v0", num_envs=2, vectorization_mode="vector_entry_point", scene="random",
+        gym.make_vec("vservo/Parking-v1", num_envs=2, vectorization_mode="vector_entry_point", scene="random",
                      random_spec=RandomSceneSpec(**spec_kw))

@@ -17,9 +17,9 @@ from vservo_gym.envs.vector import ParkingVectorEnv
 )
 def test_vector_trajectories_equal_single_env(kwargs):
     B, T, seed = 4, 120, 11
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=B, max_episode_steps=40, **kwargs)
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=B, max_episode_steps=40, **kwargs)
     assert isinstance(envs, ParkingVectorEnv)
-    singles = [gym.make("vservo/Parking-v0", max_episode_steps=40, **kwargs) for _ in range(B)]
+    singles = [gym.make("vservo/Parking-v1", max_episode_steps=40, **kwargs) for _ in range(B)]
     vobs, _ = envs.reset(seed=seed)
     sobs = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
     for i, o in enumerate(sobs):
@@ -50,7 +50,7 @@ def test_vector_trajectories_equal_single_env(kwargs):
 
 
 def test_vector_env_spaces_and_info():
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=5)
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=5)
     obs, info = envs.reset(seed=0)
     assert envs.observation_space.contains(obs)
     assert obs["features"].shape == (5, 3, 2) and obs["visible"].dtype == np.int8
@@ -60,7 +60,7 @@ def test_vector_env_spaces_and_info():
 
 
 def test_vector_reset_seed_none_continues_streams():
-    envs = gym.make_vec("vservo/Parking-v0", num_envs=2, scene="random")
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=2, scene="random")
     a, _ = envs.reset(seed=0)
     b, _ = envs.reset()
     c, _ = envs.reset(seed=0)
@@ -70,8 +70,8 @@ def test_vector_reset_seed_none_continues_streams():
 
 def test_same_step_autoreset_keeps_final_obs():
     kw = dict(num_envs=3, max_episode_steps=5)
-    nxt = gym.make_vec("vservo/Parking-v0", **kw)
-    same = gym.make_vec("vservo/Parking-v0", autoreset_mode="same_step", **kw)
+    nxt = gym.make_vec("vservo/Parking-v1", **kw)
+    same = gym.make_vec("vservo/Parking-v1", autoreset_mode="same_step", **kw)
     assert same.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     nxt.reset(seed=0), same.reset(seed=0)
     a = np.full((3, 2), 0.2, np.float32)

@@ -24,6 +24,7 @@ SUCCESS_RULE_OF_VERSION = {0: "reached", 1: "parked"}
 VERSION = 1  #: the current version, the default everywhere
 ENV_ID = "vservo/Parking-v1"  #: the base env at the current version
 GOAL_ENV_ID = "vservo/ParkingGoal-v1"
+PARKING_IDS = tuple(f"vservo/Parking-v{v}" for v in SUCCESS_RULE_OF_VERSION)  #: the base env at every version
 
 _SETTING_IDS = {"benchmark": "vservo/ParkingBenchmark", "noise_2px": "vservo/ParkingBenchmark-Noise2px",
                 "dropout_0.3": "vservo/ParkingBenchmark-Dropout", "narrow_fov": "vservo/ParkingBenchmark-NarrowFOV"}

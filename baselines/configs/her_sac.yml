@@ -1,7 +1,7 @@
 # HER + SAC on the goal-conditioned env (flat image observation/goals, sparse image-space
 # reward, success = true-pose tolerance).  DummyVecEnv of single envs; no VecNormalize.
 # copy_info_dict=True: compute_reward needs info["penalty"] (SB3 passes {} otherwise).
-vservo/ParkingGoal-v1:
+vservo/ParkingGoal-v0:
   n_timesteps: 300000
   policy: MultiInputPolicy
   n_envs: 4

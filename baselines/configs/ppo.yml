@@ -1,6 +1,6 @@
 # PPO on the default benchmark setting (random scenes, 4 features, 0.3 px, no dropout).
 # RL Zoo format: env id -> hyperparameters.  See baselines/train.py for our extra keys.
-vservo/Parking-v1:
+vservo/Parking-v0:  # benchmark v0 (success = reached): the recipe of the shipped v0 agent
   n_timesteps: 15000000
   policy: MirrorPolicy  # mirror-equivariant actor-critic (vservo_gym.rl.sb3.MirrorPolicy)
   n_envs: 64

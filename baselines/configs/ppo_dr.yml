@@ -1,7 +1,7 @@
 # PPO with domain randomization: pixel noise U(0, 2) px and dropout U(0, 0.3) drawn per episode
 # (DummyVecEnv of single envs), otherwise the default PPO setting.
 # RL Zoo format: env id -> hyperparameters.  See baselines/train.py for our extra keys.
-vservo/Parking-v1:
+vservo/Parking-v0:  # benchmark v0 (success = reached): the recipe of the shipped v0 agent
   n_timesteps: 8000000
   policy: MlpPolicy
   n_envs: 64

@@ -3,7 +3,7 @@
 # stay parked instead of drifting off after arriving.  Resume from ppo_motion's last checkpoint:
 #   mkdir -p runs/ppo_motion_settle/checkpoints && cp runs/ppo_motion/checkpoints/model_*2999808* runs/ppo_motion_settle/checkpoints/
 #   python -m baselines.train --algo ppo --config baselines/configs/ppo_motion_settle.yml --out runs/ppo_motion_settle --resume
-vservo/Parking-v1:
+vservo/Parking-v0:  # benchmark v0 (success = reached): the recipe of the shipped v0 agent
   n_timesteps: 4000000
   policy: MirrorPolicy  # mirror-equivariant actor-critic (vservo_gym.rl.sb3.MirrorPolicy)
   n_envs: 64

@@ -1,11 +1,15 @@
 # PPO with the motion inputs that parks (benchmark v1: inside 5 cm / 2 deg and stopped, |v| <= 2 cm/s and
-# |w| <= 2 deg/s, for 1 s).  The ppo_motion set-up plus a curriculum on the *stop* as well as on the
-# tolerance, on the training env only (validation and test: the strict v1 rule):
-#   stage 1: reach a loose tolerance (v0's rule), as ppo_motion learns to;
-#   stages 2-5: parked, with the dwell growing 3 -> 10 steps and the stop thresholds shrinking
-#   0.3 m/s -> 2 cm/s, so that a stochastic policy can park early in training (its Gaussian noise
-#   moves the applied command by up to the acceleration limit, 5 cm/s, per step) and the terminal
-#   bonus is seen while the policy's std shrinks.
+# |w| <= 2 deg/s, for 1 s).  One run, two phases, by a curriculum on the *training* env only (validation
+# and test: the strict v1 rule):
+#   reach (0 - 50 % of the budget): ppo_motion's recipe, the tolerance shrinking 30 cm -> 5 cm, the
+#     episode ending when inside (v0's rule);
+#   settle (50 - 100 %): episodes run to the time limit and every step inside a tighter tolerance
+#     (3 cm / 1.5 deg) *and* slow (|v| <= 6 cm/s, |w| <= 12 deg/s, just above what one step of the
+#     acceleration limits moves a stopped command) earns success_bonus = 1: the agent is paid for
+#     staying parked.  A stochastic policy cannot meet v1's 2 cm/s for 1 s (its noise moves the
+#     command by the acceleration limit, 5 cm/s, each step), so the strict stop is left to
+#   the action dead band (ObsSpec.deadband = 0.1): a deterministic action within 0.1 of zero
+#     commands exactly zero, and the settle phase drives the mean there.
 #   python -m baselines.train --algo ppo --config baselines/configs/ppo_park.yml --out runs/ppo_park
 vservo/Parking-v1:
   n_timesteps: 3000000
@@ -24,6 +28,7 @@ vservo/Parking-v1:
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-0.5)"
   obs_log_diff: 0.01
   motion_obs: true
+  action_deadband: 0.1  # |action| < 0.1 commands exactly 0: the deterministic policy can stop (ObsSpec.deadband)
   env_kwargs:
     scene: random
     n_features: 4
@@ -32,7 +37,9 @@ vservo/Parking-v1:
     success_rule: parked
   curriculum:
     - [0.0, {position_tol: 0.30, heading_tol: 0.26, success_rule: reached}]
-    - [0.15, {position_tol: 0.20, heading_tol: 0.14, success_rule: parked, park_steps: 3, stop_speed: 0.3, stop_yaw_rate: 0.6}]
-    - [0.30, {position_tol: 0.12, heading_tol: 0.087, park_steps: 5, stop_speed: 0.15, stop_yaw_rate: 0.3}]
-    - [0.50, {position_tol: 0.08, heading_tol: 0.052, park_steps: 8, stop_speed: 0.06, stop_yaw_rate: 0.12}]
-    - [0.70, {position_tol: 0.05, heading_tol: 0.0349, park_steps: 10, stop_speed: 0.02, stop_yaw_rate: 0.0349}]
+    - [0.10, {position_tol: 0.20, heading_tol: 0.14}]
+    - [0.20, {position_tol: 0.12, heading_tol: 0.087}]
+    - [0.30, {position_tol: 0.08, heading_tol: 0.052}]
+    - [0.40, {position_tol: 0.05, heading_tol: 0.0349}]
+    - [0.50, {position_tol: 0.03, heading_tol: 0.0262, success_rule: parked, park_steps: 1, stop_speed: 0.06, stop_yaw_rate: 0.21,
+              terminate_on_success: false, success_bonus: 1.0}]

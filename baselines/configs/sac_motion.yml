@@ -1,6 +1,6 @@
 # SAC with the paper's motion estimate as 4 extra inputs (vservo_gym.rl.motion.MotionTracker), on the benchmark.
 # Off-policy updates dominate the cost on CPU: 4 gradient steps per 64 env steps (8 envs x 8).
-vservo/Parking-v1:
+vservo/Parking-v0:  # benchmark v0 (success = reached): the recipe of the shipped v0 agent
   n_timesteps: 600000
   policy: MlpPolicy
   n_envs: 8

@@ -1,5 +1,5 @@
 # TD3 on the default benchmark setting (random scenes, 4 features, 0.3 px, no dropout).
-vservo/Parking-v1:
+vservo/Parking-v0:  # benchmark v0 (success = reached): the recipe of the shipped v0 agent
   n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 8

@@ -30,7 +30,7 @@ Example::
     >>> env = gym.make("vservo/ParkingBenchmark-v1")
     >>> env.unwrapped.config.noise_px, env.unwrapped.config.num_features, env.unwrapped.config.success_rule
     (0.3, 4, 'parked')
-    >>> gym.make("vservo/ParkingBenchmark-v1").unwrapped.config.success_rule
+    >>> gym.make("vservo/ParkingBenchmark-v0").unwrapped.config.success_rule
     'reached'
     >>> SETTINGS["narrow_fov"].kwargs()["camera"].margin_px
     (140.0, 60.0)

@@ -152,7 +152,7 @@ class ParkingEnv(gym.Env):
     ``command`` (the applied ``(v, w)`` after the limits), ``reached`` (the tolerance was
     entered at some step of the episode), ``parked`` (parked now, whatever ``success_rule``),
     ``time_to_reach`` and ``time_to_park`` (s from the reset to the first entry / to parking;
-    NaN until it happens).  The vector env's ``info``
+    inf until it happens).  The vector env's ``info``
     holds the same keys as arrays.
 
     Debugging: the simulator is numba-compiled (cached on disk after the first run); with

@@ -28,6 +28,7 @@ Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,6 +57,9 @@ class ObsSpec:
     dt: float = 0.1
     log_diff: float = 0.0  #: > 0: append sign(e) * log1p(|e| / log_diff) of e = features - desired
     motion: bool = False  #: append the 4 motion-estimate entries (:class:`MotionTracker`)
+    #: action dead band: a normalized action within +-deadband of 0 commands exactly 0, the rest is
+    #: rescaled to keep [-1, 1] (so a deterministic policy can stop, as v1's parked success needs)
+    deadband: float = 0.0
 
     def __post_init__(self) -> None:  # a sidecar is user input: every field checked, stored canonical
         checks.put(self, "n_features", checks.integer(self.n_features, "n_features", 2, 64))
@@ -67,6 +71,7 @@ class ObsSpec:
             checks.put(self, name, checks.real(getattr(self, name), name, 0, 1000, low_open=True, inf_ok=True))
         checks.put(self, "dt", checks.real(self.dt, "dt", 0, 1, low_open=True, unit="seconds"))
         checks.put(self, "log_diff", checks.real(self.log_diff, "log_diff", 0, 10))
+        checks.put(self, "deadband", checks.real(self.deadband, "deadband", 0, 0.5))
 
     @classmethod
     def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True, log_diff: float = 0.0,
@@ -84,13 +89,23 @@ class ObsSpec:
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> "ObsSpec":
         """Spec of a training config block (keys ``env_kwargs``, ``command_obs``, ``obs_log_diff``, ``motion_obs``)."""
-        return cls.from_env_kwargs(config.get("env_kwargs"), checks.boolean(config.get("command_obs", True), "command_obs"),
+        spec = cls.from_env_kwargs(config.get("env_kwargs"), checks.boolean(config.get("command_obs", True), "command_obs"),
                                    checks.real(config.get("obs_log_diff", 0.0), "obs_log_diff", 0, 10),
                                    checks.boolean(config.get("motion_obs", False), "motion_obs"))
+        return dataclasses.replace(spec, deadband=checks.real(config.get("action_deadband", 0.0), "action_deadband", 0, 0.5))
 
     @property
     def dim(self) -> int:
         return (9 if self.log_diff > 0 else 7) * self.n_features + (2 if self.command else 0) + (4 if self.motion else 0)
+
+    def to_command(self, action: np.ndarray) -> np.ndarray:
+        """``(v, w)`` in env units (float32, ``(..., 2)``) of normalized actions: clipped to
+        ``[-1, 1]``, through the dead band, times :attr:`scale`."""
+        a = np.clip(np.asarray(action, np.float32), -1.0, 1.0)
+        if self.deadband > 0:
+            d = np.float32(self.deadband)
+            a = np.sign(a) * np.maximum(np.abs(a) - d, 0) / (1 - d)
+        return (a * self.scale).astype(np.float32)
 
     @property
     def scale(self) -> np.ndarray:
@@ -245,7 +260,7 @@ class ParkingRLWrapper(gym.Wrapper):
         return self._flat(obs), info
 
     def step(self, action):
-        a = np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0) * self.obs_spec.scale
+        a = self.obs_spec.to_command(np.asarray(action, np.float32).reshape(2))
         self._cmd.update(a)
         obs, r, term, trunc, info = self.env.step(a)
         return self._flat(obs), r, term, trunc, info

@@ -99,7 +99,7 @@ class PixelAgent:
         x = self.spec.flatten(obs)
         single = x.ndim == 3
         act, _ = self.model.predict(x[None] if single else x, deterministic=deterministic)
-        act = np.clip(np.asarray(act, np.float32), -1.0, 1.0) * self.spec.scale
+        act = self.spec.to_command(np.asarray(act, np.float32))
         return (act[0] if single else act), state
 
 

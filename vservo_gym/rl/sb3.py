@@ -93,7 +93,7 @@ class SB3VecEnv(VecEnv):
         return self._motion.update(obs) if self.obs_spec.motion else None
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.clip(np.asarray(actions, np.float32).reshape(self.num_envs, 2), -1.0, 1.0) * self.obs_spec.scale
+        self._actions = self.obs_spec.to_command(np.asarray(actions, np.float32).reshape(self.num_envs, 2))
 
     def step_wait(self):
         self._cmd.update(self._actions)

@@ -117,7 +117,7 @@ class Agent:
             self._inputs, episode_start = AgentInputs(self.spec, B), None
         flat = self.normalize(self._inputs(batch, episode_start))
         act, _ = self.model.predict(flat, deterministic=deterministic)
-        act = np.clip(np.asarray(act, np.float32).reshape(B, 2), -1.0, 1.0) * self.spec.scale
+        act = self.spec.to_command(np.asarray(act, np.float32).reshape(B, 2))
         self._inputs.act(act)
         return (act[0] if single else act), state
 

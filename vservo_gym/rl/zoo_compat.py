@@ -60,10 +60,13 @@ class ZooObsWrapper(ParkingRLWrapper):
     :param command: the last applied command as 2 inputs.
     :param log_diff: > 0: also log-scaled image errors (``obs_log_diff`` of the project configs).
     :param motion: the paper's motion estimate as 4 inputs (``motion_obs``).
+    :param deadband: the action dead band (``action_deadband``, :attr:`ObsSpec.deadband`).
     """
 
-    def __init__(self, env: gym.Env, command: bool = True, log_diff: float = 0.0, motion: bool = False) -> None:
+    def __init__(self, env: gym.Env, command: bool = True, log_diff: float = 0.0, motion: bool = False,
+                 deadband: float = 0.0) -> None:
         spec = ObsSpec.from_parking_config(env.unwrapped.config, command=command, log_diff=log_diff, motion=motion)
+        spec = dataclasses.replace(spec, deadband=deadband)
         super().__init__(env, spec)
         self.observation_space = ObsSpecBox(spec)
 
@@ -75,8 +78,9 @@ class ZooObsWrapper(ParkingRLWrapper):
 
 
 class ToleranceCurriculum(BaseCallback):
-    """Success tolerances on the *training* env, by fraction of the run's budget (RL Zoo's
-    ``callback`` key; evaluation envs keep the env's defaults).
+    """Config fields on the *training* env, by fraction of the run's budget (RL Zoo's
+    ``callback`` key; evaluation envs keep the env's defaults): the success tolerances, and for
+    parking the stop thresholds, the dwell, ``success_rule`` and ``terminate_on_success``.
 
     :param stages: ``[[fraction, {position_tol: m, heading_tol: rad}], ...]``: from
         ``fraction * total_timesteps`` on, those config fields (the project configs'
@@ -92,7 +96,9 @@ class ToleranceCurriculum(BaseCallback):
             frac = float(stage[0])
             if not 0.0 <= frac <= 1.0:
                 raise ValueError(f"curriculum stage {stage!r}: fraction must be in [0, 1]")
-            parsed.append((frac, {str(k): float(v) for k, v in stage[1].items()}))
+            # numbers as floats (YAML writes 1 for 1.0), but ints, bools and strings kept: park_steps,
+            # terminate_on_success, success_rule (ParkingConfig checks every type)
+            parsed.append((frac, {str(k): (float(v) if type(v) is float else v) for k, v in stage[1].items()}))
         self.stages = sorted(parsed, key=lambda s: s[0])
         self.applied = -1  #: index of the stage in force (-1: none yet)
 

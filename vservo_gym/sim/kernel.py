@@ -54,7 +54,8 @@ STATE_COLUMNS = ("x", "y", "h", "v", "w", "potential", "nearest_x", "steps", "lo
 X, Y, H, V, W, POT, NEAR, STEPS, LOST, K0, K1, S0, S1, EPISODE, SETTLE, REACH, PARK = range(17)
 #: rows of the per-call outputs: float64 (len(OUT_F), B), bool (len(OUT_B), B), int64
 #: (len(OUT_I), B); and ``pose`` (B, 5): x, y, wrapped h, then the applied v, w
-#: ``time_to_reach``/``time_to_park``: s since the reset, NaN until it happened; ``reached``: the
+#: ``time_to_reach``/``time_to_park``: s since the reset, inf until it happens (NaN would break
+#: Gymnasium's determinism check: NaN != NaN); ``reached``: the
 #: tolerance was entered at some step of the episode; ``parked``: inside and stopped for ``park_steps``
 OUT_F = ("reward", "effort", "position_error", "heading_error", "time", "time_to_reach", "time_to_park")
 OUT_B = ("terminated", "truncated", "is_success", "reached", "parked")
@@ -319,8 +320,8 @@ def _emit(S, i, N, p, of, oi, pose, feat, vis, des):
     pose[i, 0], pose[i, 1], pose[i, 2] = S[i, X], S[i, Y], wrap(S[i, H])
     pose[i, 3], pose[i, 4] = S[i, V], S[i, W]
     of[F_TIME, i] = S[i, STEPS] * p[P_DT]
-    of[F_TREACH, i] = S[i, REACH] * p[P_DT] if S[i, REACH] >= 0.0 else np.nan
-    of[F_TPARK, i] = S[i, PARK] * p[P_DT] if S[i, PARK] >= 0.0 else np.nan
+    of[F_TREACH, i] = S[i, REACH] * p[P_DT] if S[i, REACH] >= 0.0 else np.inf
+    of[F_TPARK, i] = S[i, PARK] * p[P_DT] if S[i, PARK] >= 0.0 else np.inf
 
 
 @njit(cache=True, inline="always")

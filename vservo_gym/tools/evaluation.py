@@ -76,8 +76,8 @@ class EpisodeRecord:
     reached: bool
     parked: bool
     time_to_success: float  # s, NaN if never successful
-    time_to_reach: float  # s, NaN if the tolerance was never reached
-    time_to_park: float  # s, NaN if never parked
+    time_to_reach: float  # s, inf if the tolerance was never reached
+    time_to_park: float  # s, inf if never parked
     park_time_bound: float  # s, lower bound on the time to park from the start pose
     final_position_error: float  # m
     final_heading_error: float  # rad, wrapped

@@ -135,7 +135,7 @@ class EpisodeMetrics(Recorder):
     in the order they end): ``env``, ``success`` (``is_success`` at the end), ``reached`` (the
     tolerance was entered at some step), ``parked`` (parked at the end), ``time_to_success``
     (s, the first step with ``is_success``, NaN if never), ``time_to_reach`` and
-    ``time_to_park`` (s, the env's; NaN if never), ``park_time_bound`` (s, the lower bound of
+    ``time_to_park`` (s, the env's; inf if never), ``park_time_bound`` (s, the lower bound of
     :func:`vservo_gym.sim.kinematics.park_time_bound` from the start pose), ``final_position_error`` (m),
     ``final_heading_error`` (rad), ``steps``, ``failure`` (``none``, ``features_lost``,
     ``collision``), ``truncated``, ``path_length`` (m), ``control_effort``

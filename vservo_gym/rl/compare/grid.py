@@ -451,6 +451,8 @@ def build_parser(prog: str = "vservo-gym compare") -> argparse.ArgumentParser:
     p.add_argument("--boot", type=int, default=1000, help="bootstrap resamples of the confidence intervals (default: 1000)")
     p.add_argument("--no-plots", action="store_true", help="write the tables only")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.add_argument("--agents-dir", default=None, help="take the learned agents from this folder (default: the shipped ones, "
+                                                      "vservo_gym/rl/agents)")
     add_ray_arguments(p)
     return p
 
@@ -465,9 +467,12 @@ def run_cli(argv: list[str] | None = None, prog: str = "vservo-gym compare") -> 
         p.error(f"--out {a.out!r} exists and is not a folder")
     cli_check(a, p.prog)
     pols = None if a.policies == "all" else [s.strip() for s in a.policies.split(",") if s.strip()]
+    if a.agents_dir is not None and not Path(a.agents_dir).is_dir():
+        p.error(f"--agents-dir {a.agents_dir!r}: no such folder")
     try:
         res = run_comparison(pols, a.grid, a.episodes, a.scene, a.n_features, a.max_steps, a.out, a.boot,
-                             plots=not a.no_plots, progress=not a.no_progress, ray_address=a.ray, num_cpus=a.workers)
+                             plots=not a.no_plots, progress=not a.no_progress, ray_address=a.ray, num_cpus=a.workers,
+                             agents_dir=AGENTS_DIR if a.agents_dir is None else Path(a.agents_dir))
     except DistributedError as exc:
         print(f"{p.prog}: error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -1,7 +1,7 @@
 """The leaderboard of benchmark v1: every reference policy and shipped agent on every benchmark
 setting, parked success, with paired comparisons against the planner.
 
-``vservo-gym leaderboard [--episodes 200] [--policies all] [--settings all] [--out results/leaderboard]``
+``vservo-gym leaderboard [--episodes 200] [--policies all] [--settings all] [--agents-dir DIR] [--out results/leaderboard]``
 
 Each policy runs episode ``k`` of each setting on ``reset(seed=TEST_SEED + k)`` (the held-out
 test seeds, :data:`vservo_gym.envs.benchmark.TEST_SEED`), ``TEST_EPISODES`` = 200 episodes, at
@@ -48,33 +48,42 @@ REFERENCE = "planner"  #: the policy every other one is compared with, paired
 BUILTIN = ("planner", "planner_oracle", "analytic", "oracle", "pbvs")
 
 
-def default_policies() -> list[str]:
-    """The built-in reference policies, then every shipped features agent (SB3 and BC)."""
+def default_policies(agents_dir: str | Path | None = None) -> list[str]:
+    """The built-in reference policies, then every features agent (SB3 and BC) of ``agents_dir``
+    (default: the shipped ones)."""
     from vservo_gym.rl.compare.grid import available_agents
+    from vservo_gym.rl.zoo import AGENTS_DIR
 
-    return list(BUILTIN) + available_agents()
+    return list(BUILTIN) + available_agents(AGENTS_DIR if agents_dir is None else agents_dir)
 
 
-def _load(name: str) -> Any:
+def _load(name: str, agents_dir: str | Path | None) -> Any:
     if name in BUILTIN:
         return name
     from vservo_gym.rl.zoo import load_agent
 
+    if agents_dir is not None:
+        d = Path(agents_dir)
+        for ext in (".zip", ".pt"):
+            if (d / f"{name}{ext}").is_file():
+                return load_agent(str(d / f"{name}{ext}"))
     return load_agent(name)
 
 
 def _training(policy: Any) -> dict[str, Any]:
     meta = getattr(policy, "meta", None) or {}
     wall = meta.get("train_time_s", meta.get("train_wall_s"))
-    return {"train_steps": meta.get("num_timesteps"), "train_wall_s": None if wall is None else float(wall)}
+    steps = meta.get("train_steps_total", meta.get("num_timesteps"))  # a fine-tuned agent counts its start too
+    return {"train_steps": steps, "train_wall_s": None if wall is None else float(wall)}
 
 
 def run_leaderboard(policies: Sequence[str], settings: Sequence[str], episodes: int = TEST_EPISODES, seed: int = TEST_SEED,
-                    log: Any = print) -> dict[str, Any]:
-    """Evaluate every policy on every setting; returns ``{"rows": [...], "parked": {policy: {setting: [bool]}}}``."""
+                    log: Any = print, agents_dir: str | Path | None = None) -> dict[str, Any]:
+    """Evaluate every policy on every setting (agents by name from ``agents_dir``, else shipped, or
+    by path); returns ``{"rows": [...], "parked": {policy: {setting: [bool]}}, ...}``."""
     rows, parked = [], {}
     for name in policies:
-        policy = _load(name)
+        policy = _load(name, agents_dir)
         parked[name] = {}
         for setting in settings:
             t0 = time.perf_counter()
@@ -117,7 +126,8 @@ def format_markdown(board: dict[str, Any]) -> str:
              f"(seeds {board['seed']}..{board['seed'] + board['episodes'] - 1})", "",
              "Parked: inside 5 cm / 2 deg with |v| <= 2 cm/s and |w| <= 2 deg/s for 1 s (`vservo_gym.envs.benchmark`). "
              "Time to park, its ratio to the per-episode lower bound and the error at park are medians over the parked "
-             f"episodes of `{main_setting}`. Regenerate: `vservo-gym leaderboard`.", "",
+             f"episodes of `{main_setting}`. Regenerate: `vservo-gym leaderboard"
+             + (f" --agents-dir {board['agents_dir']}" if board.get("agents_dir") else "") + "`.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for p in policies:
         cells = [p]
@@ -195,13 +205,19 @@ def write(board: dict[str, Any], out: Path) -> list[Path]:
     return paths
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vservo-gym leaderboard", description="The benchmark-v1 leaderboard: every policy on "
                                 "every setting, parked success, paired against the planner.")
     p.add_argument("--episodes", type=int, default=TEST_EPISODES, help=f"held-out episodes per cell (default: {TEST_EPISODES})")
     p.add_argument("--policies", default="all", help="comma-separated policy or agent names (default: all built-in and shipped)")
     p.add_argument("--settings", default="all", help=f"comma-separated settings of {sorted(SETTINGS)} (default: all)")
     p.add_argument("--out", default="results/leaderboard", help="output folder (default: results/leaderboard)")
+    p.add_argument("--agents-dir", default=None, help="also rank the agents of this folder (default: only the shipped ones)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
     a = p.parse_args(argv)
     if a.episodes < 1:
         p.error(f"--episodes must be >= 1, got {a.episodes}")
@@ -209,7 +225,9 @@ def main(argv: list[str] | None = None) -> int:
     bad = [s for s in settings if s not in SETTINGS]
     if bad:
         p.error(f"--settings: unknown {bad}; known: {sorted(SETTINGS)}")
-    known = default_policies()
+    if a.agents_dir is not None and not Path(a.agents_dir).is_dir():
+        p.error(f"--agents-dir {a.agents_dir!r}: no such folder")
+    known = default_policies(a.agents_dir)
     policies = known if a.policies == "all" else [s.strip() for s in a.policies.split(",")]
     bad = [q for q in policies if q not in known and not Path(q).is_file()]
     if bad:
@@ -221,7 +239,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         p.error(f"--out: {exc}")
     t0 = time.perf_counter()
-    board = run_leaderboard(policies, settings, a.episodes, log=lambda m: print(m, file=sys.stderr, flush=True))
+    board = run_leaderboard(policies, settings, a.episodes, log=lambda m: print(m, file=sys.stderr, flush=True),
+                            agents_dir=a.agents_dir)
+    board["agents_dir"] = a.agents_dir
     board["wall_s"] = time.perf_counter() - t0
     for path in write(board, out):
         print(f"wrote {path}")
