@@ -2,6 +2,6 @@
 training (:mod:`baselines.train`), comparison and reports.  The reusable pieces (observation,
 SB3 adapter, agent loader, shipped agents) are in the installed package, :mod:`vservo_gym.rl`.
 
-``from vservo_gym.rl.zoo import load; agent = load("ppo")`` gives a policy on raw observations.
+``from vservo_gym.rl.zoo import load; agent = load("ppo_park", "baselines/candidates/ppo_park.zip")`` gives a policy on raw observations.
 """
 __all__ = ["common", "zoo", "train"]

@@ -330,7 +330,8 @@ def _resume(out: Path, algo: str, block: dict[str, Any], train_env: Any, tb_log:
 def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
     """Start from an agent's weights and observation statistics (``init_from``: a shipped name or
     a ``.zip`` path, relative paths from the repository root;
-    fine-tuning; ``init_log_std``: the policy's log std to start from instead of the agent's): the agent must have the config's inputs (its ``ObsSpec`` up to the dead band)
+    fine-tuning; ``init_log_std``: the policy's log std to start from instead of the agent's): the
+    agent must have the config's inputs (its ``ObsSpec`` up to the dead band)
     and network; loaded without unpickling (:func:`vservo_gym.rl.zoo.load`)."""
     from stable_baselines3.common.vec_env import VecNormalize
 

@@ -1,5 +1,5 @@
 """The agent loader, moved to :mod:`vservo_gym.rl.zoo` (the installed package: ``from
-vservo_gym.rl.zoo import load; agent = load("ppo")``) and re-exported here, plus its CLI.
+vservo_gym.rl.zoo import load; agent = load(name, path)``) and re-exported here, plus its CLI.
 
 ``python -m baselines.zoo ppo --episodes 200`` evaluates an agent (:func:`evaluate`) on the
 benchmark's test seeds (from 20,000,000; :mod:`vservo_gym.envs.benchmark`).

@@ -125,7 +125,7 @@ def test_action_clipping_and_nan_rejected():
 def test_success_termination_and_precision_mode():
     # start at the goal: success at the first step
     at_goal = make_scene("paper", start_pose=np.array([0.01, 0.0, 0.0]))
-    env = gym.make("vservo/Parking-v1", scene=at_goal, noise_px=0.0)
+    env = ParkingEnv(scene=at_goal, noise_px=0.0, success_rule="reached")  # v0: one step inside succeeds
     env.reset(seed=0)
     _, r, term, trunc, info = env.step(np.zeros(2, np.float32))
     assert term and info["is_success"] and r > 5

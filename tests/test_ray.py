@@ -59,7 +59,8 @@ def _assert_same_episodes(a: dict, b: dict) -> None:
 
 
 def _without_timing(text: str) -> str:
-    return "\n".join(line for line in text.splitlines() if not line.startswith(("Runtime ", ' "runtime_s"', '  "analytic"', '  "planner"', '  "ppo_park"')))
+    skip = ("Runtime ", ' "runtime_s"', '  "analytic"', '  "planner"', '  "ppo_park"')
+    return "\n".join(line for line in text.splitlines() if not line.startswith(skip))
 
 
 def test_compare_on_ray_equals_local(tmp_path, local_ray):

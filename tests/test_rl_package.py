@@ -74,7 +74,8 @@ def outside(tmp_path_factory):
     env = dict(os.environ)
     keep = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != ROOT]
     env["PYTHONPATH"] = os.pathsep.join(keep)
-    r = subprocess.run([sys.executable, "-c", _OUTSIDE, str(ROOT / "baselines" / "candidates" / "ppo_park.zip")], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+    agent = str(ROOT / "baselines" / "candidates" / "ppo_park.zip")  # 0.6.0 ships no agent
+    r = subprocess.run([sys.executable, "-c", _OUTSIDE, agent], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
 

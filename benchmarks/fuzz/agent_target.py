@@ -1,4 +1,5 @@
-"""Target ``agent``: damaged copies of vservo_gym/rl/agents/ppo.zip + ppo.json given to :func:`vservo_gym.rl.zoo.load`."""
+"""Target ``agent``: damaged copies of baselines/candidates/ppo_park.zip + .json (0.6.0 ships no agent) given to
+:func:`vservo_gym.rl.zoo.load`."""
 from __future__ import annotations
 
 import base64
@@ -82,14 +83,15 @@ def gen_agent(rng, scale):
 def setup_agent() -> dict:
     import torch
 
-    from vservo_gym.rl.zoo import AGENTS_DIR, load
+    from vservo_gym.rl.zoo import load
 
     torch.set_num_threads(1)
     tmp = Path(tempfile.mkdtemp(prefix="vservo-fuzz-agent-"))
     r = np.random.default_rng(12345)
     inputs = [{"features": r.uniform(-0.3, 0.3, (4, 2)).astype(np.float32), "visible": np.ones(4, np.int8),
                "desired": r.uniform(-0.3, 0.3, (4, 2)).astype(np.float32)} for _ in range(8)]
-    ctx = {"tmp": tmp, "src": AGENTS_DIR, "inputs": inputs, "load": load}
+    src = Path(__file__).resolve().parents[2] / "baselines" / "candidates"  # 0.6.0 ships no agent
+    ctx = {"tmp": tmp, "src": src, "inputs": inputs, "load": load}
     d = _agent_copy(ctx)
     ctx["ref"] = _agent_actions(load("ppo", d / "ppo.zip"), inputs)
     return ctx
@@ -98,7 +100,7 @@ def setup_agent() -> dict:
 def _agent_copy(ctx) -> Path:
     d = Path(tempfile.mkdtemp(dir=ctx["tmp"]))
     for ext in (".zip", ".json"):
-        shutil.copyfile(ctx["src"] / f"ppo{ext}", d / f"ppo{ext}")
+        shutil.copyfile(ctx["src"] / f"ppo_park{ext}", d / f"ppo{ext}")
     return d
 
 

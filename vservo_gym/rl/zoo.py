@@ -13,7 +13,7 @@ Example::
 
     >>> import gymnasium as gym, vservo_gym
     >>> from vservo_gym.rl.zoo import load
-    >>> agent = load("ppo")                                   # doctest: +SKIP
+    >>> agent = load("ppo_park", "baselines/candidates/ppo_park.zip")  # doctest: +SKIP
     >>> env = gym.make("vservo/Parking-v1", scene="random")   # doctest: +SKIP
     >>> obs, info = env.reset(seed=20_000_000)                # doctest: +SKIP
     >>> action, _ = agent.predict(obs, episode_start=True)   # doctest: +SKIP

@@ -190,8 +190,8 @@ class EvaluationResult:
             f" [95 % CI {f(lo, 100, '{:.1f}')}, {f(hi, 100, '{:.1f}')}] ({SUCCESS_WORDS[s['version']]})",
             f"parked / reached    {f(s['parked_rate'], 100, '{:.1f}')} % parked, {f(s['reached_rate'], 100, '{:.1f}')} % reached "
             f"the tolerance at some step",
-            f"time to park        median {f(tp['median'], 1, '{:.1f}')} s, {f(ratio['median'], 1, '{:.2f}')}x its lower bound "
-            f"(over parked episodes)",
+            "time to park        " + ("none parked" if tp["median"] is None else
+                                        f"median {tp['median']:.1f} s, {ratio['median']:.2f}x its lower bound (over parked episodes)"),
             f"final position err  median {f(pos['median'], 100, '{:.2f}')} cm, p95 {f(pos['p95'], 100, '{:.2f}')} cm",
             f"final heading err   median {f(head['median'], 1, '{:.3f}')} deg, p95 {f(head['p95'], 1, '{:.3f}')} deg",
             f"time to success     median {f(tts['median'], 1, '{:.1f}')} s, p95 {f(tts['p95'], 1, '{:.1f}')} s"
@@ -396,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vservo-gym evaluate",
                                 description="Evaluate a policy on vservo/Parking-v1 over seeded episodes.")
     p.add_argument("--policy", default="analytic", metavar="POLICY",
-                   help=f"one of {', '.join(POLICIES)}, a shipped agent (ppo, ppo_motion, ...; needs the rl extra) "
+                   help=f"one of {', '.join(POLICIES)}, a shipped agent (needs the rl extra) "
                         "or the path of an agent .zip with its .json (default: analytic)")
     from vservo_gym.envs.benchmark import SETTINGS
 

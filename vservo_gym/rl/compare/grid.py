@@ -58,7 +58,8 @@ Policies: ``analytic`` (:class:`vservo_gym.policies.AnalyticPolicy`), ``oracle``
 controller on the true state, :class:`vservo_gym.policies.OraclePolicy`), ``pbvs``
 (:class:`~vservo_gym.policies.PolarPBVSPolicy`), every agent shipped in
 ``vservo_gym/rl/agents`` (``<name>.zip`` + ``.json``, loaded by :func:`vservo_gym.rl.zoo.load`) and the
-behaviour-cloned ``bc`` (``vservo_gym/rl/agents/bc.pt``, :mod:`vservo_gym.rl.bc`).
+behaviour-cloned agents (``*.pt``, :mod:`vservo_gym.rl.bc`); ``agents_dir`` (``--agents-dir``)
+takes them from another folder (0.6.0 ships none: ``baselines/candidates/``).
 """
 from __future__ import annotations
 
