@@ -18,11 +18,16 @@ the paper's motion-estimation-based controller (**analytic**: Zhang, Fang, Liu, 
 the same controller on the true state (**oracle**, an upper reference that cheats), a
 classical polar position-based controller on the estimated pose (**pbvs**), the
 visibility-aware receding-horizon planner on the paper's motion estimate (**planner**) and
-on the true state (**planner_oracle**), and the learned agents shipped in `vservo_gym/rl/agents`
-(PPO on the image, `ppo`; PPO with the paper's motion estimate as four more inputs,
-`ppo_motion`; a domain-randomized PPO `ppo_dr`; SAC; behaviour cloning `bc`, `bc_clock`).
+on the true state (**planner_oracle**), and the learned agents.
 
-Two studies, each committed under `results/`:
+**Benchmark v1** (0.6.0) counts a success only when the robot is *parked* (inside 5 cm / 2 deg
+and stopped for 1 s); its leaderboard (`vservo-gym leaderboard --agents-dir
+baselines/candidates`, `results/leaderboard/`) comes first. The studies after it were measured
+on **v0** (success = reached at one step) with the agents of 0.5.0 (PPO on the image, `ppo`;
+PPO with the paper's motion estimate as four more inputs, `ppo_motion`; a domain-randomized PPO
+`ppo_dr`; SAC; behaviour cloning `bc`, `bc_clock`), which left the package in 0.6.0: none parks.
+
+Two v0 studies, each committed under `results/`:
 
 * **the benchmark** (`results/benchmark`, `vservo-gym compare --grid benchmark
   --episodes 200 --out results/benchmark`): the four named settings of
@@ -65,7 +70,19 @@ meta = json.loads((RESULTS / "meta.json").read_text())
 print("policies:", sorted({r['policy'] for r in rows}), "| cells:", len({(r['noise_px'], r['dropout'], r['fov']) for r in rows}))
 print("settings:", meta["settings"], "| runtime %.0f s" % meta["runtime_s"])"""
 
-_NB_BENCH_MD = """## 0. The benchmark: success on the four named settings
+_NB_BOARD_MD = """## The v1 leaderboard: who parks
+
+Parked rate with Wilson 95 % intervals over 200 held-out episodes per setting, the time to park
+against its lower bound, and McNemar's exact test against the planner on the same seeds."""
+
+_NB_BOARD = """BOARD = ROOT / "results" / "leaderboard"
+if (BOARD / "leaderboard.md").is_file():
+    display(Markdown((BOARD / "leaderboard.md").read_text().split("\n", 1)[1]))
+    display(Image(filename=str(BOARD / "leaderboard.png")))
+else:
+    print("results/leaderboard not found: run `vservo-gym leaderboard --agents-dir baselines/candidates`")"""
+
+_NB_BENCH_MD = """## 0. The benchmark (v0): success on the four named settings
 
 `success rate [95 % bootstrap CI]` over 200 held-out episodes per setting."""
 
@@ -128,7 +145,7 @@ Time to success, and the fraction of steps in which fewer than 3 features were m
 _NB_OTHER = """display(Markdown(report._table(rows, "time_to_success_s", 1)))
 display(Markdown(report._table(rows, "frac_lt3_visible", 2)))"""
 
-_NB_READ_MD = """## 7. Reading (of the committed results: `results/benchmark`, 200 episodes per setting, and `results/compare`, 100 per cell)
+_NB_READ_MD = """## 7. Reading (of the committed v0 results: `results/benchmark`, 200 episodes per setting, and `results/compare`, 100 per cell)
 
 * **The paper's law is limited by visibility, not by its estimate.** The oracle (the same
   controller on the true pose) succeeds 0.75 at every noise level and 0.13 in the narrow
@@ -160,7 +177,7 @@ def build_notebook(path: str | Path = "notebooks/02_rl_vs_analytic.ipynb") -> Pa
     from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
     cells = []
-    for md, code in ((_NB_INTRO, _NB_SETUP), (_NB_BENCH_MD, _NB_BENCH), (_NB_TABLE_MD, _NB_TABLE), (_NB_FIND_MD, _NB_FIND),
+    for md, code in ((_NB_INTRO, _NB_SETUP), (_NB_BOARD_MD, _NB_BOARD), (_NB_BENCH_MD, _NB_BENCH), (_NB_TABLE_MD, _NB_TABLE), (_NB_FIND_MD, _NB_FIND),
                      (_NB_PLOTS_MD, _NB_PLOTS), (_NB_PREC_MD, _NB_PREC), (_NB_TRAJ_MD, _NB_TRAJ),
                      (_NB_OTHER_MD, _NB_OTHER), (_NB_READ_MD, None)):
         cells.append(new_markdown_cell(md))

@@ -72,6 +72,7 @@ EASY = {
     "random_spec": RandomSceneSpec(start_x=(-0.6, -0.3), start_y=(-0.15, 0.15), start_h=(-0.15, 0.15)),
     "position_tol": 0.1,
     "heading_tol": 0.15,
+    "success_rule": "reached",  # v0's rule: 8 k steps teach reaching an easy goal, not stopping at it
     "max_episode_steps": 100,
 }
 

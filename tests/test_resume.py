@@ -171,8 +171,10 @@ def test_off_policy_resume_restores_the_replay_buffer_without_pickles(tmp_path):
 @pytest.mark.slow
 def test_random_sigkills_then_resume(tmp_path, cfg):
     """Kill ``python -m baselines.train`` with SIGKILL at random moments (saves included)
-    until a run finishes; the artefacts are those of an uninterrupted run's structure."""
-    out, total = tmp_path / "run", 4096
+    until a run finishes; the artefacts are those of an uninterrupted run's structure.  The
+    budget keeps the first run longer than the first kill times (4-9 s) on a quiet machine
+    with a warm numba cache, so that at least one kill lands while the process is alive."""
+    out, total = tmp_path / "run", 16384
     cmd = [sys.executable, "-m", "baselines.train", "--algo", "ppo", "--config", str(cfg), "--out", str(out), "--timesteps", str(total),
            "--eval-freq", "256", "--save-freq", "512", "--eval-episodes", "2"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
