@@ -77,7 +77,7 @@ against its lower bound, and McNemar's exact test against the planner on the sam
 
 _NB_BOARD = """BOARD = ROOT / "results" / "leaderboard"
 if (BOARD / "leaderboard.md").is_file():
-    display(Markdown((BOARD / "leaderboard.md").read_text().split("\n", 1)[1]))
+    display(Markdown("".join((BOARD / "leaderboard.md").read_text().splitlines(keepends=True)[1:])))
     display(Image(filename=str(BOARD / "leaderboard.png")))
 else:
     print("results/leaderboard not found: run `vservo-gym leaderboard --agents-dir baselines/candidates`")"""
