@@ -444,7 +444,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m baselines.train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", default="ppo", choices=["ppo", "sac", "td3", "a2c", "ddpg"], help="SB3 algorithm (default: ppo)")
-    p.add_argument("--config", default=None, help="YAML hyperparameters (default baselines/configs/<algo>.yml)")
+    p.add_argument("--config", default=None, help="YAML hyperparameters (default: baselines/configs/ppo_park_ft.yml for ppo, "
+                                                  "else baselines/configs/<algo>.yml)")
     p.add_argument("--env", default=None, help="env id (a top key of the config; default its first)")
     p.add_argument("--timesteps", type=_int_at_least(1), default=None, help="total env steps (default n_timesteps of the config)")
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="training envs are seeded seed + i (default: 0)")
@@ -458,7 +459,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ship", default=None, help="copy the final agent to vservo_gym/rl/agents/<NAME>.zip")
     a = p.parse_args(argv)
     if a.config is None:
-        a.config = str(Path(__file__).resolve().parent / "configs" / f"{a.algo}.yml")
+        # v1's parking recipe for PPO; the other algorithms' configs are their v0 recipes
+        a.config = str(Path(__file__).resolve().parent / "configs" / ("ppo_park_ft.yml" if a.algo == "ppo" else f"{a.algo}.yml"))
     if not Path(a.config).is_file():
         p.error(f"--config {a.config!r}: no such file")
     if a.ship is not None and not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", a.ship):

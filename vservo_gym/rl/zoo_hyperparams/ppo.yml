@@ -1,4 +1,7 @@
 # RL Zoo hyperparameters for PPO on the vservo benchmark (rl_zoo3 runs this file unchanged):
+# Benchmark v1 (0.6.0) counts a success only when parked; these blocks keep the v0 recipe of baselines/configs/ppo_motion.yml
+# on the v1 ids: it learns to reach the goal, not to stop there. The parking recipe (fine-tuning with the action
+# dead band, baselines/configs/ppo_park_ft.yml) needs baselines.train's init_from, which RL Zoo has no key for.
 #
 #   python -m rl_zoo3.train --algo ppo --env vservo/ParkingBenchmark-v1 --gym-packages vservo_gym \
 #       --conf-file vservo_gym/rl/zoo_hyperparams/ppo.yml
