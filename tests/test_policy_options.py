@@ -36,7 +36,7 @@ ANALYTIC = {
 PLANNER = {
     "horizon_s": ("real", 0, 600, True, False), "segments_s": ("seq", 0, 600, True, False, 1, 8), "step_s": ("real", 0, 10, True, False),
     "v_levels": ("seq", -1, 1, False, False, 1, 21), "w_levels": ("seq", -1, 1, False, False, 1, 21),
-    **{n: ("real", 0, 100, True, False) for n in ("gamma", "k", "h_gain")},
+    **{n: ("real", 0, 100, True, False) for n in ("gamma", "near_gamma", "k", "h_gain")},
     **{n: ("real", 0, 1e6, False, False) for n in ("heading_weight", "final_weight", "visibility_weight", "lost_weight",
                                                     "collision_weight", "switch_cost")},
     "need_visible": ("int", 0, 64), "lost_grace_s": ("real", 0, 600, False, False), "fov_shrink": ("real", 0, 1, True, False),
@@ -185,7 +185,8 @@ BAD = {  # field: (a value of a wrong type, a value of the right type out of ran
     "freeze_band": (b"3", INF), "dock_lateral": ([], 2.0), "dock_heading": (None, 0.0), "dock_window": (np.float32(3), 0),
     "dock_restart": ("10", 1.0), "clock_cap": (False, 0.0), "scale_min": (None, -1e-3), "depth_weight_min": ({}, NAN),
     "horizon_s": ("12", 0.0), "segments_s": (1.0, (0.0, 1.0)), "step_s": (None, 11.0), "v_levels": ("abc", (0.0, 2.0)),
-    "w_levels": ((True, 1.0), tuple(np.linspace(-1, 1, 22))), "gamma": (True, 0.0), "k": (None, 101.0), "h_gain": ("1.5", -1.5),
+    "w_levels": ((True, 1.0), tuple(np.linspace(-1, 1, 22))), "gamma": (True, 0.0), "near_gamma": ("2", 0.0), "k": (None, 101.0),
+    "h_gain": ("1.5", -1.5),
     "heading_weight": ([0.5], -0.5), "final_weight": (None, NAN), "need_visible": (3.0, 65), "visibility_weight": ("2", -2.0),
     "lost_weight": (np.array([50.0]), 1e7), "lost_grace_s": (None, -0.5), "fov_shrink": ("0.9", 0.0),
     "collision_distance": (None, 11.0), "collision_weight": (True, -1.0), "switch_cost": ("0.3", INF), "goal_radius": (None, 0.0),

@@ -38,7 +38,8 @@ The method, each control period (:func:`plan_batch`, one compiled kernel for all
    otherwise make the first command chatter between forward and backward).
 5. The first command of the cheapest rollout is applied.  Within ``near_radius`` of the goal
    (and 0.2 rad) the search is skipped and the tail law chosen last runs on (all features
-   are in view there).  Within a **terminal band** (``goal_radius`` for the true state; for
+   are in view there), with its own gain ``near_gamma``: the exponential approach at
+   ``gamma`` would spend seconds on the last centimetres.  Within a **terminal band** (``goal_radius`` for the true state; for
    the estimate, ``band_gain`` times the RMS of its own innovation, clipped to ``band_max``:
    a few mm at 0.3 px, about 1 cm at 2 px) the position is at its noise floor and the robot
    only turns to the goal heading (stopping within ``goal_heading``), until it is twice the
@@ -85,7 +86,7 @@ class PlannerOptions:
     of range, naming the field; stored as float, int, tuples of floats): ``horizon_s`` in
     (0, 600]; ``step_s`` in [horizon_s / 10000, horizon_s] (at most 10000 rollout steps);
     ``segments_s`` 1-8 durations in (0, horizon_s]; ``v_levels``, ``w_levels`` 1-21 fractions in
-    [-1, 1]; ``gamma``, ``k``, ``h_gain`` in (0, 100] (the tail law's conditions); the weights
+    [-1, 1]; ``gamma``, ``near_gamma``, ``k``, ``h_gain`` in (0, 100] (the tail law's conditions); the weights
     and ``switch_cost`` in [0, 1e6] (the rollout's early exit needs every cost term >= 0);
     ``need_visible`` an int in [0, 64]; ``lost_grace_s`` in [0, 600]; ``fov_shrink``,
     ``band_rate`` in (0, 1]; ``collision_distance``, ``near_radius`` in [0, 10]; ``goal_radius``
@@ -99,6 +100,7 @@ class PlannerOptions:
     v_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
     w_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
     gamma: float = 0.5  #: tail law: v = gamma cos(a) e
+    near_gamma: float = 2.0  #: the tail law's gamma within near_radius: the final approach, all points in view, no search
     k: float = 1.0  #: tail law: bearing gain
     h_gain: float = 1.5  #: tail law: approach-direction gain
     heading_weight: float = 0.5
@@ -135,7 +137,7 @@ class PlannerOptions:
         return np.array([self.horizon_s, 0.0, self.step_s, self.gamma, self.k, self.h_gain, self.heading_weight,
                          self.final_weight, self.need_visible, self.visibility_weight, self.lost_weight,
                          self.collision_distance, self.collision_weight, self.switch_cost, self.goal_radius,
-                         self.goal_heading, self.near_radius, self.lost_grace_s], dtype=np.float64)
+                         self.goal_heading, self.near_radius, self.lost_grace_s, self.near_gamma], dtype=np.float64)
 
     def grid(self) -> np.ndarray:
         """``(K, 3)`` first segments: commands as fractions of ``(v_max, w_max)`` and durations (s)."""
@@ -146,7 +148,7 @@ class PlannerOptions:
 _OPTION_CHECKS = {
     "horizon_s": _real(0.0, 600.0, "(", "s"), "segments_s": _reals(0.0, 600.0, (1, 8), "(", "s"), "step_s": _real(0.0, 10.0, "(", "s"),
     **dict.fromkeys(("v_levels", "w_levels"), _reals(-1.0, 1.0, (1, 21), "", "fractions of the limits")),
-    **dict.fromkeys(("gamma", "k", "h_gain"), _real(0.0, 100.0, "(")),
+    **dict.fromkeys(("gamma", "near_gamma", "k", "h_gain"), _real(0.0, 100.0, "(")),
     **dict.fromkeys(("heading_weight", "final_weight", "visibility_weight", "lost_weight", "collision_weight", "switch_cost"),
                     _real(0.0, 1e6)),
     "need_visible": _int(0, 64, "points"), "lost_grace_s": _real(0.0, 600.0, "", "s"), "fov_shrink": _real(0.0, 1.0, "("),
@@ -256,7 +258,7 @@ def _plan_one(x, y, h, v0, w0, P, box, band, mem, min_depth, lim, opt, grid, dt_
     if e < opt[16] and abs(_wrap(h)) < 0.2:  # at the goal the image is full: no search
         d = max(int(mem[0]), 0)
         mem[0], mem[1], mem[2] = d, K, 0.0
-        return _polar(x, y, h, d == 1, opt[3], opt[4], opt[5], opt[14], opt[15])
+        return _polar(x, y, h, d == 1, opt[18], opt[4], opt[5], opt[14], opt[15])
     # what the goal itself shows in the shrunk image bounds the requirement (else waiting
     # far away looks cheaper than arriving: the penalty would never end at the goal)
     need = min(opt[8], float(_n_visible(0.0, 0.0, 0.0, P, box, min_depth)[0]))
