@@ -38,7 +38,8 @@ have run (checked in ``tests/test_compare.py``).  Metrics (per cell and policy, 
 95 % percentile-bootstrap CI over episodes, 1000 resamples, fixed seed):
 
 ==========================  =============================================================
-``success_rate``            fraction of episodes reaching 5 cm / 2 deg before a failure or 100 s
+``success_rate``            fraction of episodes successful before a failure or 100 s: parked
+                            (5 cm / 2 deg and stopped for 1 s) on v1, reached on v0
 ``time_to_success_s``       median over successful episodes
 ``path_length_m``           median over successful episodes, path of the camera to success
 ``effort``                  median over successful episodes of the integral of

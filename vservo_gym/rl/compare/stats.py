@@ -10,7 +10,7 @@ __all__ = ["METRICS", "bootstrap_ci", "cell_metrics", "wilson_ci"]
 
 #: (column, per-episode field, statistic, description)
 METRICS: tuple[tuple[str, str, str, str], ...] = (
-    ("success_rate", "success", "mean", "fraction reaching 5 cm / 2 deg"),
+    ("success_rate", "success", "mean", "fraction successful (v1: parked at 5 cm / 2 deg; v0: reached)"),
     ("time_to_success_s", "t_success", "median", "median time to success (successes), s"),
     ("path_length_m", "path_success", "median", "median path length to success (successes), m"),
     ("effort", "effort_success", "median", "median integral of (v/vmax)^2+(w/wmax)^2 dt to success (successes), s"),
