@@ -211,11 +211,9 @@ def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str =
         seed,
         env_id,
         bool(config.get("native_vec_env", True)),
-        bool(config.get("command_obs", True)),
-        config.get("domain_randomization"),
-        float(config.get("obs_log_diff", 0.0)),
-        config.get("reward_shaping"),
-        spec=ObsSpec.from_config(config),  # the one spec of the config: the sidecar stores the same
+        domain_randomization=config.get("domain_randomization"),
+        reward_shaping=config.get("reward_shaping"),
+        spec=ObsSpec.from_config(config),  # the one spec of the config (command, log_diff, motion, dead band): the sidecar's
     )
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:

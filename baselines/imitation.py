@@ -102,7 +102,7 @@ class _DAgger(Recorder):
         self.Y.append(a_t[keep] / self.inputs.spec.scale)
         act = a_t
         if self.student is not None:
-            a_s = self.student.act_flat(flat) * self.inputs.spec.scale
+            a_s = self.inputs.spec.to_command(self.student.act_flat(flat))
             act = np.where((self.rng.random(len(a_t)) < self.beta)[:, None], a_t, a_s).astype(np.float32)
         self.inputs.act(act)
         return act, None

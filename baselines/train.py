@@ -332,15 +332,15 @@ def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
     a ``.zip`` path, relative paths from the repository root;
     fine-tuning; ``init_log_std``: the policy's log std to start from instead of the agent's): the
     agent must have the config's inputs (its ``ObsSpec`` up to the dead band)
-    and network; loaded without unpickling (:func:`vservo_gym.rl.zoo.load`)."""
+    and network; loaded without unpickling (:func:`vservo_gym.rl.zoo.load_agent`)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from vservo_gym.rl.zoo import load
+    from vservo_gym.rl.zoo import load_agent
 
     path = Path(name)
     if not path.is_absolute() and path.suffix == ".zip" and not path.is_file():
         path = Path(__file__).resolve().parents[1] / path  # a path of the config, relative to the repository
-    agent = load(path.stem, path) if path.suffix == ".zip" else load(name)
+    agent = load_agent(str(path) if path.suffix == ".zip" else name)
     spec = ObsSpec.from_config(block)
     if dataclasses.replace(agent.spec, deadband=spec.deadband) != spec:
         raise ValueError(f"init_from {name!r}: its inputs {agent.spec} differ from the config's {spec}")

@@ -19,7 +19,7 @@ from vservo_gym.vision import checks
 
 __all__ = ["ParkingVectorEnv", "MAX_ENVS"]
 
-MAX_ENVS = 100_000  #: the most envs of one vector env (the state alone is 8 (14 + 12 N) bytes per env)
+MAX_ENVS = 100_000  #: the most envs of one vector env (the state alone is 8 (17 + 12 N) bytes per env)
 
 _INFO_KEYS = ("pose", "position_error", "heading_error", "n_visible", "is_success", "failure", "time", "effort", "command",
               "reached", "parked", "time_to_reach", "time_to_park")

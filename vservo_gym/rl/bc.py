@@ -63,7 +63,7 @@ class BCAgent:
         B = batch["features"].shape[0]
         if self._inputs is None or self._inputs.num_envs != B:
             self._inputs, episode_start = AgentInputs(self.spec, B, self.clock), None
-        act = self.act_flat(self._inputs(batch, episode_start)) * self.spec.scale
+        act = self.spec.to_command(self.act_flat(self._inputs(batch, episode_start)))
         self._inputs.act(act)
         return (act[0] if single else act), state
 

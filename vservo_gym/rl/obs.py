@@ -183,7 +183,8 @@ class AgentInputs:
     episode clock (``clock=True``: ``min(t, 100 s) / 100 s`` appended), each reset where
     ``episode_start`` says an episode starts.  Evaluation (:class:`vservo_gym.rl.zoo.Agent`,
     :class:`vservo_gym.rl.bc.BCAgent`) and the imitation collector use this one object, so a
-    student is trained on exactly the inputs it sees when it is evaluated.
+    student is trained on exactly the inputs it sees when it is evaluated; the training adapters
+    (:class:`vservo_gym.rl.sb3.SB3VecEnv`, :class:`ParkingRLWrapper`) use it too.
 
     Per call: ``flat = inputs(obs, episode_start)`` (batched raw observation), then
     ``inputs.act(action)`` with the action executed (env units), which advances the command
@@ -195,10 +196,6 @@ class AgentInputs:
         self.command = CommandTracker(spec, self.num_envs)
         self.motion = MotionTracker(self.num_envs)
         self.t = np.zeros(self.num_envs)
-
-    @property
-    def dim(self) -> int:
-        return self.spec.dim + int(self.clock)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start episodes in the envs of ``mask`` (all if None)."""
@@ -245,22 +242,19 @@ class ParkingRLWrapper(gym.Wrapper):
         self.obs_spec = spec
         self.observation_space = spec.space()
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self._cmd = CommandTracker(spec, 1)
-        self._motion = MotionTracker(1)
+        self._inputs = AgentInputs(spec, 1)
 
     def _flat(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         batch = {k: np.asarray(v)[None] for k, v in obs.items()}
-        motion = self._motion.update(batch) if self.obs_spec.motion else None
-        return self.obs_spec.flatten(batch, self._cmd.command, motion)[0]
+        return self._inputs(batch)[0]
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
-        self._cmd.reset()
-        self._motion.reset()
+        self._inputs.reset()
         return self._flat(obs), info
 
     def step(self, action):
         a = self.obs_spec.to_command(np.asarray(action, np.float32).reshape(2))
-        self._cmd.update(a)
+        self._inputs.act(a)
         obs, r, term, trunc, info = self.env.step(a)
         return self._flat(obs), r, term, trunc, info

@@ -24,8 +24,7 @@ except ImportError as exc:  # pragma: no cover - depends on the install
 import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.envs.benchmark import TRAIN_SEED
 from vservo_gym.envs.vector import ParkingVectorEnv
-from vservo_gym.rl.motion import MotionTracker
-from vservo_gym.rl.obs import CommandTracker, ObsSpec, ParkingRLWrapper
+from vservo_gym.rl.obs import AgentInputs, ObsSpec, ParkingRLWrapper
 
 __all__ = ["SB3VecEnv", "MirrorPolicy", "make_vec_env", "single_env_fn", "agent_vec_env"]
 
@@ -66,8 +65,7 @@ class SB3VecEnv(VecEnv):
         self.render_mode = None
         n = native.num_envs
         super().__init__(n, self.obs_spec.space(), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32))
-        self._cmd = CommandTracker(self.obs_spec, n)
-        self._motion = MotionTracker(n)
+        self._inputs = AgentInputs(self.obs_spec, n)  # the agents' own inputs (evaluation uses the same object)
         self._actions = np.zeros((n, 2), np.float32)
         self.env_step_time = 0.0  #: seconds spent in the native env's step (for benchmarks)
 
@@ -85,18 +83,14 @@ class SB3VecEnv(VecEnv):
         self._on_reset(info)
         self._reset_seeds()
         self._reset_options()
-        self._cmd.reset()
-        self._motion.reset()
-        return self.obs_spec.flatten(obs, self._cmd.command, self._motion_entries(obs))
-
-    def _motion_entries(self, obs: dict[str, np.ndarray]) -> np.ndarray | None:
-        return self._motion.update(obs) if self.obs_spec.motion else None
+        self._inputs.reset()
+        return self._inputs(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = self.obs_spec.to_command(np.asarray(actions, np.float32).reshape(self.num_envs, 2))
 
     def step_wait(self):
-        self._cmd.update(self._actions)
+        self._inputs.act(self._actions)
         t0 = time.perf_counter()
         obs, reward, term, trunc, info = self.venv.step(self._actions)
         self.env_step_time += time.perf_counter() - t0
@@ -106,18 +100,16 @@ class SB3VecEnv(VecEnv):
             final_obs, final_info = info["final_obs"], info["final_info"]
             idx = np.flatnonzero(done)
             last = {k: np.stack([final_obs[i][k] for i in idx]) for k in final_obs[idx[0]]}
-            term_motion = self._motion.peek(last, idx) if self.obs_spec.motion else None
-            term_flat = self.obs_spec.flatten(last, self._cmd.command[idx], term_motion)
+            term_flat = self._inputs.peek(last, idx)
             for j, i in enumerate(idx):
                 fi = final_info[i]
                 infos[i] = {k: fi[k] for k in self.INFO_KEYS}
                 infos[i]["is_success"] = bool(fi["is_success"])
                 infos[i]["terminal_observation"] = term_flat[j]
                 infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-            self._cmd.reset(done)
-            self._motion.reset(done)
+            self._inputs.reset(done)
         reward = self._reward(reward, info, done)
-        flat = self.obs_spec.flatten(obs, self._cmd.command, self._motion_entries(obs))
+        flat = self._inputs(obs)
         return flat, np.asarray(reward).astype(np.float32), done, infos
 
     def close(self) -> None:

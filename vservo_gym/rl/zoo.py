@@ -54,11 +54,18 @@ def shipped_bc_agents() -> list[str]:
     return sorted(p.stem for p in AGENTS_DIR.glob("*.pt")) if AGENTS_DIR.is_dir() else []
 
 
-def load_agent(name: str) -> Any:
-    """Any agent by its shipped name or its path: an SB3 ``.zip`` (:func:`load`) or a BC ``.pt``
-    (:func:`vservo_gym.rl.bc.load_bc`)."""
+def load_agent(name: str, agents_dir: str | Path | None = None) -> Any:
+    """Any agent by name or path: ``<name>.pt`` or ``<name>.zip`` in ``agents_dir`` when given and
+    present there, else a shipped one, else the file ``name``; an SB3 ``.zip`` (:func:`load`) or a
+    BC ``.pt`` (:func:`vservo_gym.rl.bc.load_bc`)."""
     from vservo_gym.rl.bc import load_bc
 
+    if agents_dir is not None:
+        d = Path(agents_dir)
+        if (d / f"{name}.pt").is_file():
+            return load_bc(d / f"{name}.pt")
+        if (d / f"{name}.zip").is_file():
+            return load(name, d)
     if name in shipped_bc_agents():
         return load_bc(AGENTS_DIR / f"{name}.pt")
     if name.endswith(".pt"):

@@ -52,11 +52,12 @@ SCENE_BATCH = 4  # candidates per scene counter
 STATE_COLUMNS = ("x", "y", "h", "v", "w", "potential", "nearest_x", "steps", "lost", "key0", "key1",
                  "stream0", "stream1", "episode", "settle", "reach_step", "park_step")
 X, Y, H, V, W, POT, NEAR, STEPS, LOST, K0, K1, S0, S1, EPISODE, SETTLE, REACH, PARK = range(17)
+N_SCALARS = len(STATE_COLUMNS)  #: where the per-feature blocks of a state row start
 #: rows of the per-call outputs: float64 (len(OUT_F), B), bool (len(OUT_B), B), int64
 #: (len(OUT_I), B); and ``pose`` (B, 5): x, y, wrapped h, then the applied v, w
 #: ``time_to_reach``/``time_to_park``: s since the reset, inf until it happens (NaN would break
-#: Gymnasium's determinism check: NaN != NaN); ``reached``: the
-#: tolerance was entered at some step of the episode; ``parked``: inside and stopped for ``park_steps``
+#: Gymnasium's determinism check: NaN != NaN); ``reached``: the tolerance was entered at some
+#: step of the episode; ``parked``: inside and stopped for ``park_steps``
 OUT_F = ("reward", "effort", "position_error", "heading_error", "time", "time_to_reach", "time_to_park")
 OUT_B = ("terminated", "truncated", "is_success", "reached", "parked")
 OUT_I = ("failure", "n_visible")
@@ -66,14 +67,14 @@ I_FAIL, I_NVIS = range(2)
 
 
 def state_width(n_features: int) -> int:
-    return len(STATE_COLUMNS) + 12 * n_features
+    return N_SCALARS + 12 * n_features
 
 
 @njit(cache=True, inline="always")
 def layout(N):
     """Column offsets of points, features, visible, desired, in-FOV, pending features and
     pending visible in a state row of ``N`` features."""
-    pts = 17
+    pts = N_SCALARS
     feat = pts + 3 * N
     vis = feat + 2 * N
     des = vis + N

@@ -257,14 +257,9 @@ def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR
 
         # per-env scenes (B, N, 3) and poses (B, 3), read live from the batch
         return OraclePolicy(lambda: batch.points, lambda: batch.pose, dt=batch.dt, action_space=space)
-    d = Path(agents_dir)
-    if (d / f"{name}.pt").is_file():
-        from vservo_gym.rl.bc import load_bc
+    from vservo_gym.rl.zoo import load_agent
 
-        return load_bc(d / f"{name}.pt")
-    from vservo_gym.rl.zoo import load
-
-    return load(name, d if (d / f"{name}.zip").is_file() else None)
+    return load_agent(name, agents_dir)
 
 
 def run_policy(policy: Any, batch: CellBatch, trace_slots: Sequence[int] = (), progress: Any = None) -> dict[str, np.ndarray]:

@@ -62,12 +62,7 @@ def _load(name: str, agents_dir: str | Path | None) -> Any:
         return name
     from vservo_gym.rl.zoo import load_agent
 
-    if agents_dir is not None:
-        d = Path(agents_dir)
-        for ext in (".zip", ".pt"):
-            if (d / f"{name}{ext}").is_file():
-                return load_agent(str(d / f"{name}{ext}"))
-    return load_agent(name)
+    return load_agent(name, agents_dir)
 
 
 def _training(policy: Any) -> dict[str, Any]:
