@@ -35,10 +35,13 @@ TINY_PPO = """vservo/Parking-v1:
 
 @pytest.fixture(scope="module")
 def local_ray():
-    """One local 2-CPU Ray for the module (map_tasks reuses an initialized Ray)."""
+    """One local 2-CPU Ray for the module (map_tasks reuses an initialized Ray).  Its workers'
+    output is not forwarded: Ray forwards it asynchronously, and a training task's late progress
+    bar landed in a later test's captured stderr (test_bad_address_is_one_line_exit_2 counts the
+    CLI's error lines there)."""
     if ray.is_initialized():
         ray.shutdown()
-    distributed.init_local(num_cpus=2)
+    distributed.init_local(num_cpus=2, log_to_driver=False)
     yield "local"
     ray.shutdown()
 

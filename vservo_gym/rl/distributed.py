@@ -77,10 +77,11 @@ def cli_check(args: Any, prog: str) -> None:
     raise SystemExit(2)
 
 
-def init_local(num_cpus: int | None = None) -> None:
+def init_local(num_cpus: int | None = None, log_to_driver: bool = True) -> None:
     """Start a Ray on this machine with ``num_cpus`` CPUs (default all), no dashboard, no runtime
     env, and the package's root and the current folder (where ``python -m baselines...`` finds
-    the repository's scripts) on the workers' ``PYTHONPATH`` (they inherit the environment)."""
+    the repository's scripts) on the workers' ``PYTHONPATH`` (they inherit the environment);
+    ``log_to_driver=False`` keeps the workers' output out of this process's stderr."""
     import ray
 
     os.environ.setdefault("RAY_ENABLE_UV_RUN_RUNTIME_ENV", "0")
@@ -88,7 +89,7 @@ def init_local(num_cpus: int | None = None) -> None:
     extra = [p for p in dict.fromkeys([_ROOT, os.getcwd()]) if p not in paths]
     if extra:
         os.environ["PYTHONPATH"] = os.pathsep.join(extra + paths)
-    ray.init(num_cpus=int(num_cpus or os.cpu_count() or 1), include_dashboard=False)
+    ray.init(num_cpus=int(num_cpus or os.cpu_count() or 1), include_dashboard=False, log_to_driver=log_to_driver)
 
 
 @contextmanager
