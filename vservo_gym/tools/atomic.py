@@ -23,19 +23,13 @@ Example::
 from __future__ import annotations
 
 import os
+import secrets
 import stat
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
 __all__ = ["atomic_path", "check_destination", "write_text", "write_bytes", "save_figure"]
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def check_destination(path: str | os.PathLike) -> Path:
@@ -44,6 +38,9 @@ def check_destination(path: str | os.PathLike) -> Path:
     a socket, or when a part of its folder is an existing non-folder.  Creates nothing."""
     if path is None or str(path) == "":
         raise ValueError("output path is empty")
+    text = os.fspath(path)
+    if text.endswith((os.sep, os.altsep or os.sep)) or os.path.basename(text) in (".", ".."):
+        raise ValueError(f"output path {text!r} names a folder (it ends in {os.sep!r}, '.' or '..'), not a file")
     real = Path(os.path.realpath(os.fspath(path)))  # write through symlinks (also dangling ones)
     if real.exists():
         mode = os.stat(real).st_mode
@@ -73,22 +70,41 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def _create_temp(folder: Path, suffix: str) -> str:
+    """A new empty file ``folder/.tmp-<random><suffix>``: a short name (``name + suffix``
+    overflows NAME_MAX for names of ~240+ characters), created with mode 0666 so that the
+    kernel applies the umask (and default ACLs) -- reading the umask with ``os.umask``
+    would change it for every thread of the process meanwhile."""
+    suffix = suffix if len(suffix) <= 16 else ".tmp"
+    for _ in range(100):
+        tmp = str(folder / f".tmp-{secrets.token_hex(6)}{suffix}")
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666))
+            return tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name in {folder}")
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[str]:
     """Yield a temporary path beside ``path``'s target (creating its folder); when the
-    block ends without an exception the file is flushed to disk and replaces the target
-    (with the usual permissions, not mkstemp's 0600), otherwise it is deleted.  ``suffix``
-    keeps an extension for writers that infer the format from it (matplotlib, OpenCV)."""
+    block ends without an exception the file is flushed to disk and replaces the target,
+    otherwise it is deleted.  The result keeps the mode of the file it replaces (a 0600
+    secret stays 0600, a 0755 script 0755); a new file gets 0666 less the umask.
+    ``suffix`` keeps an extension for writers that infer the format from it (matplotlib, OpenCV)."""
     real = check_destination(path)
     real.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=suffix or ".tmp")
-    os.close(fd)
+    tmp = _create_temp(real.parent, suffix)
     try:
         yield tmp
         with open(tmp, "rb+") as f:  # the data must be on disk before the rename makes it visible
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
         check_destination(path)  # refuse a pipe or device that appeared meanwhile
+        try:
+            os.chmod(tmp, stat.S_IMODE(os.stat(real).st_mode))  # keep the replaced file's permissions
+        except FileNotFoundError:
+            pass
         os.replace(tmp, real)
         _fsync_dir(real.parent)
     except BaseException:
