@@ -89,13 +89,55 @@ def _est_problem(rows: list, m, ms, vis, opts) -> str | None:
 
 
 def gen_estimator(rng, scale) -> list:
-    """One seed per estimator call."""
-    return list(rng.integers(0, 2**63, max(1, round(20000 * scale))))
+    """One seed per estimator call; then ``("outlier", seed)`` cases with a known truth."""
+    seeds = list(rng.integers(0, 2**63, max(1, round(20000 * scale))))
+    return seeds + [("outlier", int(s)) for s in rng.integers(0, 2**63, max(1, round(2000 * scale)))]
+
+
+MAX_DEG = 3.0  #: a status ok/two_point answer further than this from the true heading is silent bad
+
+
+def _outlier_case(s: int):
+    """A scene seen from a known pose (exact projections, or 1e-4 noise), then one row of the current or the desired
+    image replaced by coordinates of magnitude 10..1e6: (m, m_star, true theta, label)."""
+    from vservo_gym.vision.camera import normalize, points_in_camera
+
+    r = np.random.default_rng(s)
+    N = int(r.integers(4, 9))
+    X = r.uniform(1.5, 4, N)
+    P = np.stack([X, r.uniform(-1, 1, N) * X / 2.5, r.choice([-1, 1], N) * r.uniform(0.1, 0.6, N)], -1)
+    pose = np.array([r.uniform(-1.5, 0.3), r.uniform(-0.4, 0.4), r.uniform(-0.4, 0.4)])
+    m, ms = normalize(points_in_camera(P, pose))[0], normalize(P)[0]
+    if r.random() < 0.5:
+        m, ms = m + r.normal(0, 1e-4, m.shape), ms + r.normal(0, 1e-4, ms.shape)
+    img, i = ("desired", ms) if r.random() < 0.5 else ("current", m), int(r.integers(N))
+    row = r.choice([-1, 1], 2) * 10 ** r.uniform(1, 6, 2)
+    if r.random() < 0.3:
+        row[int(r.integers(2))] = img[1][i, 0]  # only one coordinate wild
+    img[1][i] = row
+    return m, ms, -pose[2], f"N={N}, {img[0]} row {i} = ({row[0]:.3g}, {row[1]:.3g})"
+
+
+def run_outlier(s: int):
+    from vservo_gym.vision.estimation import estimate_motion
+
+    m, ms, truth, label = _outlier_case(s)
+    at = "estimate_motion(outlier row)"
+    try:
+        e = estimate_motion(m, ms)
+    except Exception as exc:
+        return record("clear" if clear_error(exc, ["m", "m_star", "outlier"]) else "unclear", at, label, exc_text(exc))
+    err = abs(math.degrees(math.atan2(math.sin(e.theta - truth), math.cos(e.theta - truth))))
+    if e.ok and not err <= MAX_DEG:
+        return record("silent_bad", at, label, f"status {e.status} with heading error {err:.1f} deg (theta {e.theta:.3f}, true {truth:.3f})")
+    return record("ok" if e.ok else "clear", at, label, f"status {e.status}, heading error {err:.2f} deg")
 
 
 def run_estimator(s, ctx):
     from vservo_gym.vision.estimation import estimate_motion, estimate_motion_batch
 
+    if isinstance(s, tuple):
+        return run_outlier(s[1])
     r = np.random.default_rng(s)
     single, args, kw, bad, tags = _est_inputs(r)
     at = ("estimate_motion" if single else "estimate_motion_batch") + (f"({'=..., '.join(bad)}=...)" if bad else "")

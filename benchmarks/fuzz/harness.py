@@ -17,9 +17,31 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
-ENV_ID, VEC = "vservo/Parking-v1", "vector_entry_point"
-ORDER = ("config", "step", "vector", "estimator", "options", "agent", "kill")
+ROOT = Path(__file__).resolve().parents[2]  # the fuzzer's own tree (may be a copy run against another checkout)
+VEC = "vector_entry_point"
+#: every target; the index seeds its inputs, so new targets go at the end (``kill`` still runs last by default)
+ORDER = ("config", "step", "vector", "estimator", "options", "agent", "kill", "frontend", "spec", "vecnorm", "replay", "bc", "atomic")
+RUN_ORDER = ORDER[:6] + ORDER[7:] + ("kill",)
+
+
+def pkg_root() -> Path:
+    """The checkout of the imported ``vservo_gym`` (its ``baselines`` and agent files), maybe not :data:`ROOT`."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("vservo_gym")
+    return Path(spec.origin).resolve().parents[1] if spec and spec.origin else ROOT
+
+
+def _env_id() -> str:
+    """``vservo/Parking-v1``, or ``-v0`` for a release before v1 (0.5.0)."""
+    try:
+        text = (pkg_root() / "vservo_gym" / "__init__.py").read_text()
+    except OSError:
+        return "vservo/Parking-v1"
+    return "vservo/Parking-v1" if "Parking-v1" in text else "vservo/Parking-v0"
+
+
+ENV_ID = _env_id()
 CATS = ("clear", "unclear", "silent_bad", "crash", "ok")
 INF_OK = ("a_v_max", "a_w_max")  # documented: inf disables the acceleration limit
 NAN, INF = float("nan"), float("inf")

@@ -1,49 +1,79 @@
-"""Target ``kill``: SIGKILLs of ``vservo-gym evaluate --json`` and of a tiny ``baselines.train`` run resumed until it
-finishes; runs in the parent process (it starts its own subprocesses)."""
+"""Target ``kill``: SIGKILLs of ``vservo-gym evaluate --json`` and of tiny ``baselines.train`` runs (PPO and SAC, save
+and eval periods in both orders) resumed until they finish and compared with an uninterrupted run of the same seed;
+runs in the parent process (it starts its own subprocesses).
+
+A kill *lands* when the process is alive right before the signal (``poll() is None``) and its return code is
+``-SIGKILL`` after; the moments are drawn inside the measured time of an unkilled warm run.  Kills that did not land
+(the process ended first) are recorded as ``not_landed``: neither survived nor failed."""
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from . import harness
 from .harness import ORDER, ROOT, exc_text, record
 
-
-_TRAIN_CFG = """vservo/Parking-v1:
-  n_timesteps: 2048
+_PPO = """{env}:
+  n_timesteps: 4096
   policy: MirrorPolicy
   n_envs: 8
   n_steps: 32
   batch_size: 128
   n_epochs: 1
   normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.99)"
-  env_kwargs: {scene: random, max_episode_steps: 40}
+  env_kwargs: {{scene: random, max_episode_steps: 40}}
   eval_n_envs: 2
 """
+_SAC = """{env}:
+  n_timesteps: 2048
+  policy: MlpPolicy
+  n_envs: 4
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  buffer_size: 4096
+  batch_size: 32
+  learning_starts: 128
+  train_freq: 4
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[16, 16])"
+  env_kwargs: {{scene: random, max_episode_steps: 40}}
+  eval_n_envs: 2
+"""
+#: (algo, config, total steps, eval period, save period): both orders of the two periods
+RUNS = (("ppo", _PPO, 4096, 256, 512), ("ppo", _PPO, 4096, 512, 256), ("sac", _SAC, 2048, 256, 512), ("sac", _SAC, 2048, 512, 256))
+WALL = ("time/fps", "time/time_elapsed")  # wall-time columns of progress.csv, not compared
 
 
-def _popen(cmd: list[str], log: Path) -> subprocess.Popen:
+def _popen(cmd: list[str], log: Path, cwd: Path) -> subprocess.Popen:
+    path = os.pathsep.join(dict.fromkeys([str(harness.pkg_root()), str(ROOT)]))  # the checkout under test first
     with open(log, "wb") as f:
-        return subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=f, stderr=subprocess.STDOUT)
+        return subprocess.Popen(cmd, cwd=cwd, env={**os.environ, "PYTHONPATH": path}, stdout=f, stderr=subprocess.STDOUT)
 
 
-def _wait_or_kill(p: subprocess.Popen, delay: float) -> bool:
-    """Wait ``delay`` s, then SIGKILL ``p``; True when it was killed (False: it ended first)."""
+def kill_at(p: subprocess.Popen, delay: float) -> bool:
+    """SIGKILL ``p`` ``delay`` s from now; True when the kill landed (alive right before, ``-SIGKILL`` after)."""
     try:
-        p.wait(timeout=max(delay, 0.01))
+        p.wait(timeout=max(delay, 0.0))
         return False
     except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait()
-        return True
+        pass
+    if p.poll() is not None:
+        return False
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    return p.returncode == -signal.SIGKILL
 
 
 def _json_ok(path: Path, n: int) -> bool:
@@ -58,76 +88,125 @@ def _kill_evaluate(rng, n: int, tmp: Path, add) -> None:
     out = tmp / "eval.json"
     cmd = [sys.executable, "-m", "vservo_gym.tools.cli", "evaluate", "--policy", "analytic", "--scene", "random", "--episodes", "64",
            "--num-envs", "64", "--max-steps", "300", "--json", str(out), "--no-progress"]
-    t0 = time.time()
-    rc = _popen(cmd, tmp / "eval0.log").wait(600)
-    T = time.time() - t0
+    for warm in range(2):  # the first run fills the compile cache; the second (warm) one is timed
+        t0 = time.time()
+        rc = _popen(cmd, tmp / "eval0.log", tmp).wait(600)
+        T = time.time() - t0
     ok = rc == 0 and _json_ok(out, 64)
     log = (tmp / "eval0.log").read_text()[-200:]
-    add("ok" if ok else "crash" if rc else "silent_bad", "evaluate (no kill)", f"ran {T:.1f} s", f"rc {rc}" + ("" if ok else f": {log}"))
+    add("ok" if ok else "crash" if rc else "silent_bad", "evaluate (no kill)", f"warm run {T:.1f} s", f"rc {rc}" + ("" if ok else f": {log}"))
     if not ok:
         return
     ref = out.read_text()
     for k in range(n):
         pre = k % 2 == 1
-        out.write_text(ref) if pre else out.unlink(missing_ok=True)
-        frac = rng.uniform(0.85, 1.1) if k % 3 == 2 else rng.uniform(0.05, 0.95)
-        p = _popen(cmd, tmp / "eval.log")
-        killed = _wait_or_kill(p, frac * T)
+        for _draw in range(3):  # re-draw a moment when the process ended first
+            out.write_text(ref) if pre else out.unlink(missing_ok=True)
+            for t in tmp.glob(".eval.json.*"):
+                t.unlink()
+            frac = float(rng.uniform(0.05, 0.95))
+            p = _popen(cmd, tmp / "eval.log", tmp)
+            if kill_at(p, frac * T):
+                break
+        what = f"at {frac:.2f} x {T:.1f} s" + (" over an earlier result" if pre else "")
+        if p.returncode != -signal.SIGKILL:
+            add("not_landed", "evaluate SIGKILL", what, f"the process ended first 3 times (rc {p.returncode})")
+            continue
         state = "absent" if not out.exists() else "valid" if _json_ok(out, 64) else "damaged"
-        bad = state == "damaged" or (pre and state == "absent")
-        cat = "crash" if not killed and p.returncode else "silent_bad" if bad else "ok"
         left = len(list(tmp.glob(".eval.json.*")))
-        what = f"at {frac:.2f} x {T:.1f} s" + (" over an earlier result" if pre else "") + ("" if killed else " (it ended first)")
-        add(cat, "evaluate SIGKILL", what, f"--json {state}; {left} temporary file(s) left")
+        bad = state == "damaged" or (pre and state == "absent") or left
+        add("silent_bad" if bad else "ok", "evaluate SIGKILL", what, f"--json {state}; {left} temporary file(s) left")
 
 
-def _train_problems(out: Path, total: int | None) -> str | None:
-    """Damaged artefacts of a run (``total`` None: after a kill, a prefix of the grid is fine)."""
+# --------------------------------------------------------------------------- training
+def _policy_tensors(path: Path) -> dict:
+    import torch
+
+    with zipfile.ZipFile(path) as z:
+        return torch.load(io.BytesIO(z.read("policy.pth")), weights_only=True, map_location="cpu")
+
+
+def _progress_rows(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return [{k: v for k, v in row.items() if k not in WALL} for row in csv.DictReader(f)]
+
+
+def compare_runs(ref: Path, run: Path) -> str | None:
+    """How the resumed run in ``run`` differs from the uninterrupted one in ``ref`` (None: bit-identical weights of
+    ``final.zip``, ``evaluations.npz`` and ``progress.csv`` without its wall-time columns)."""
+    import torch
+
     probs = []
     try:
-        if (out / "evaluations.npz").exists():
-            with np.load(out / "evaluations.npz", allow_pickle=False) as z:
-                ts, means = z["timesteps"].tolist(), z["results"].mean(axis=1)
-            grid = list(range(256, (total if total else 256 * len(ts)) + 1, 256))
-            probs += [] if ts == grid else [f"evaluations timesteps {ts} != grid {grid}"]
-            if total:
-                best = json.loads((out / "best" / "best_model.json").read_text())["best_mean_reward"]
-                probs += [] if math.isclose(best, float(means.max()), rel_tol=1e-9) else [f"best_mean_reward {best} != max mean {means.max()}"]
-        elif total:
-            probs.append("no evaluations.npz")
+        a, b = _policy_tensors(ref / "final.zip"), _policy_tensors(run / "final.zip")
+        diff = sorted(k for k in set(a) | set(b) if k not in a or k not in b or not torch.equal(a[k], b[k]))
+        if diff:
+            dmax = max((float((a[k].double() - b[k].double()).abs().max()) for k in diff if k in a and k in b and a[k].shape == b[k].shape),
+                       default=math.nan)
+            probs.append(f"final weights differ in {len(diff)} tensors ({diff[0]}, ...; max |d| {dmax:.3g})")
+        with np.load(ref / "evaluations.npz") as za, np.load(run / "evaluations.npz") as zb:
+            bad = [k for k in sorted(set(za.files) | set(zb.files)) if k not in za.files or k not in zb.files or not np.array_equal(za[k], zb[k])]
+            probs += [f"evaluations.npz differs in {bad} (timesteps {zb['timesteps'].tolist()} vs {za['timesteps'].tolist()})"] if bad else []
+        ra, rb = _progress_rows(ref / "progress.csv"), _progress_rows(run / "progress.csv")
+        if ra != rb:
+            first = next((i for i, (x, y) in enumerate(zip(ra, rb)) if x != y), min(len(ra), len(rb)))
+            probs.append(f"progress.csv: {len(rb)} rows vs {len(ra)}, first difference at row {first}")
     except Exception as e:
         probs.append(f"unreadable artefact: {exc_text(e)}")
-    pkl = [p.name for p in out.rglob("*.pkl")]
+    pkl = [p.name for p in run.rglob("*.pkl")]
     return "; ".join(probs + ([f"pickles written: {pkl}"] if pkl else [])) or None
 
 
-def _kill_train(rng, n: int, tmp: Path, add) -> None:
-    cfg, out = tmp / "ppo.yml", tmp / "run"
-    cfg.write_text(_TRAIN_CFG)
-    cmd = [sys.executable, "-m", "baselines.train", "--algo", "ppo", "--config", str(cfg), "--out", str(out), "--timesteps", "2048",
-           "--eval-freq", "256", "--save-freq", "512", "--eval-episodes", "2"]
-    kills, conf = 0, out / "config.json"
+def _newest_step(out: Path) -> int:
+    steps = [int(p.stem.split("_")[1]) for p in out.glob("checkpoints/model_*_steps.zip") if p.stem.split("_")[1].isdigit()]
+    return max(steps, default=0)
+
+
+def _train_started(p: subprocess.Popen, conf: Path, t0: float) -> float:
+    """Wait until the run wrote its config (imports done, training begins); the time it took."""
+    while p.poll() is None and time.time() - t0 < 300 and not (conf.exists() and conf.stat().st_mtime >= t0 - 0.01):
+        time.sleep(0.02)
+    return time.time() - t0
+
+
+def _kill_train(rng, n: int, tmp: Path, run_spec: tuple, add) -> None:
+    algo, text, total, ev, sv = run_spec
+    tag = f"{algo} eval {ev} {'<' if ev < sv else '>'} save {sv}"
+    cfg = tmp / f"{algo}.yml"
+    cfg.write_text(text.format(env=harness.ENV_ID))
+    base = [sys.executable, "-m", "baselines.train", "--algo", algo, "--config", str(cfg), "--timesteps", str(total),
+            "--eval-freq", str(ev), "--save-freq", str(sv), "--eval-episodes", "2"]
+    ref, out = tmp / f"ref_{algo}_{ev}_{sv}", tmp / f"run_{algo}_{ev}_{sv}"
+    t0 = time.time()
+    p = _popen(base + ["--out", str(ref)], tmp / "ref.log", tmp)
+    start = _train_started(p, ref / "config.json", t0)
+    p.wait(600)
+    T = max(time.time() - t0 - start, 0.2)  # the training part of the warm run
+    if p.returncode:
+        add("crash", f"train {tag} (no kill)", "uninterrupted run", f"rc {p.returncode}: {(tmp / 'ref.log').read_text()[-240:]}")
+        return
+    kills = 0
     for attempt in range(n + 4):
         t0, log = time.time(), tmp / f"train{attempt}.log"
-        p = _popen(cmd + (["--resume"] if attempt else []), log)
-        delay = 600.0
+        left = 1 - _newest_step(out) / total
+        p = _popen(base + ["--out", str(out)] + (["--resume"] if attempt else []), log, tmp)
         if kills < n:
-            while p.poll() is None and time.time() - t0 < 300 and not (conf.exists() and conf.stat().st_mtime >= t0 - 0.01):
-                time.sleep(0.05)
-            delay = float(rng.uniform(0.0, 2.5))
-        if _wait_or_kill(p, delay):
-            kills += 1
-            prob = _train_problems(out, None)
-            add("silent_bad" if prob else "ok", "train SIGKILL", f"kill {kills}: {delay:.2f} s after training started",
-                prob or "artefacts readable, evaluations a prefix of the grid, no pickles")
-            continue
+            _train_started(p, out / "config.json", t0)
+            delay = float(rng.uniform(0.0, T * max(left, 0.1)))
+            if kill_at(p, delay):
+                kills += 1
+                add("ok", f"train {tag} SIGKILL", f"kill {kills}: {delay:.2f} s into training (checkpoint {_newest_step(out)})", "landed")
+                continue
+            if p.returncode is not None and p.returncode == 0:
+                add("not_landed", f"train {tag} SIGKILL", f"{delay:.2f} s into training", "the run ended first")
+        p.wait(600)
         if p.returncode:
-            add("crash", "train --resume", f"attempt {attempt} after {kills} kills", f"rc {p.returncode}: {log.read_text()[-240:]}")
+            add("crash", f"train {tag} --resume", f"attempt {attempt} after {kills} kills", f"rc {p.returncode}: {log.read_text()[-240:]}")
             return
-        prob = _train_problems(out, 2048)
-        add("silent_bad" if prob else "ok", "train finished", f"after {kills} kills", prob or "evaluations on the grid, best == max, no pickles")
+        prob = compare_runs(ref, out)
+        add("silent_bad" if prob else "ok", f"train {tag} resumed", f"after {kills} kills", prob or "bit-identical to the uninterrupted run")
         return
-    add("crash", "train --resume", "never finished", "")
+    add("crash", f"train {tag} --resume", "never finished", "")
 
 
 def run_kill(seed: int, scale: float) -> dict:
@@ -136,7 +215,8 @@ def run_kill(seed: int, scale: float) -> dict:
     add = lambda cat, where, value, detail: recs.append(record(cat, where, value, detail))  # noqa: E731
     try:
         _kill_evaluate(rng, max(1, round(10 * scale)), tmp, add)
-        _kill_train(rng, max(1, round(4 * scale)), tmp, add)
+        for spec in RUNS:
+            _kill_train(rng, max(1, round(3 * scale)), tmp, spec, add)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return {"records": recs, "error": None}
