@@ -2,7 +2,9 @@
 
 A checkpoint at step ``N`` (``checkpoints/``) is the model ``model_N_steps.zip``, the
 VecNormalize statistics ``model_vecnormalize_N_steps.json``, the replay buffer
-``model_replay_buffer_N_steps.npz`` (off-policy), a copy of the best model so far
+``model_replay_buffer_N_steps.npz`` (off-policy), the run state ``model_runstate_N_steps.npz``
+(:mod:`baselines.run_state`: env, generators, logger), the rows of ``progress.csv`` so far
+``progress_N.csv``, a copy of the best model so far
 ``best_model_at_T.zip`` (+ ``.json``), and, written **last**, the manifest
 ``checkpoint_N.json``: the SHA-256 of each of those files, the evaluation history and the
 best score at step ``N``.  Every file is written atomically (:mod:`vservo_gym.tools.atomic`),
@@ -12,9 +14,13 @@ so a kill leaves either a whole checkpoint or one without a manifest, which
 :class:`RunRecorder` evaluates on the held-out seeds, keeps ``best/best_model.zip`` the
 best evaluation seen, writes ``evaluations.npz`` and the checkpoints, all on the grid of
 env steps (``eval_every``, ``save_every``), so a resumed run evaluates and saves where the
-uninterrupted one would.  :func:`restore_run` rewinds the run folder to a checkpoint: the
-evaluation history, the best model and the rows of ``progress.csv`` after it are dropped
-(those steps are trained again), so the artefacts read as if the run had never stopped.
+uninterrupted one would.  A checkpoint is taken at a rollout's start (after the previous
+rollout was trained on), so with the run state a resumed run is bit-identical to an
+uninterrupted one.  :func:`restore_run` rewinds the run folder to a checkpoint: the
+evaluation history, the best model and ``progress.csv`` go back to that step; the steps
+after it are trained again identically, so the evaluations, the best model (a better one
+found after the checkpoint is found again) and the rows after it are those of the
+uninterrupted run.
 """
 from __future__ import annotations
 
@@ -62,10 +68,11 @@ class EvalHistory:
         return False
 
     def npz_bytes(self) -> bytes:
-        buf = io.BytesIO()
-        n = len(self.timesteps)
-        np.savez(buf, timesteps=np.asarray(self.timesteps, np.int64), results=np.asarray(self.results, np.float64).reshape(n, -1),
-                 ep_lengths=np.asarray(self.ep_lengths, np.int64).reshape(n, -1), successes=np.asarray(self.successes, bool).reshape(n, -1))
+        buf, n = io.BytesIO(), len(self.timesteps)
+        width = len(self.results[0]) if n else 0  # no evaluation yet: (0, 0) arrays (a reshape of size 0 with -1 fails)
+        np.savez(buf, timesteps=np.asarray(self.timesteps, np.int64), results=np.asarray(self.results, np.float64).reshape(n, width),
+                 ep_lengths=np.asarray(self.ep_lengths, np.int64).reshape(n, width),
+                 successes=np.asarray(self.successes, bool).reshape(n, width))
         return buf.getvalue()
 
     def to_json(self) -> dict[str, Any]:
@@ -121,8 +128,8 @@ class RunRecorder:
                 rec.on_step(self.model, self.logger)
                 return True
 
-            def _on_rollout_end(self) -> None:
-                rec.on_rollout_end(self.model)
+            def _on_rollout_start(self) -> None:
+                rec.on_rollout_start(self.model)
 
         return _Callback()
 
@@ -133,9 +140,10 @@ class RunRecorder:
             self.last_eval = steps // self.eval_every
             self.run_evaluation(model, logger)
 
-    def on_rollout_end(self, model: Any) -> None:
-        """Checkpoint at the first rollout end past each ``save_every`` step: there the
-        step's transitions are in the replay buffer (they are not yet in ``on_step``)."""
+    def on_rollout_start(self, model: Any) -> None:
+        """Checkpoint at the first rollout start past each ``save_every`` step: there the
+        learn loop is between two rollouts, the last one trained on (PPO's update, SAC's
+        gradient steps done) and its transitions stored, so a resume continues exactly."""
         if model.num_timesteps // self.save_every > self.last_save:
             self.last_save = model.num_timesteps // self.save_every
             self.save_checkpoint(model)
@@ -159,10 +167,14 @@ class RunRecorder:
         """Write the checkpoint at ``model.num_timesteps``, manifest last; returns the manifest."""
         from stable_baselines3.common.vec_env import VecNormalize
 
+        from .run_state import capture
         from .safe_io import save_replay_buffer, vecnormalize_state
 
         N, ck = model.num_timesteps, self.out / "checkpoints"
-        files = {f"model_{N}_steps.zip": model_bytes(model)}
+        files = {f"model_{N}_steps.zip": model_bytes(model), f"model_runstate_{N}_steps.npz": capture(model)}
+        progress = self.out / "progress.csv"
+        if progress.is_file():  # the rows dumped so far (SB3 flushes each): a resume restores exactly these
+            files[f"progress_{N}.csv"] = progress.read_bytes()
         vn = model.get_vec_normalize_env()
         if isinstance(vn, VecNormalize):
             files[f"model_vecnormalize_{N}_steps.json"] = json.dumps(vecnormalize_state(vn)).encode()
@@ -178,7 +190,8 @@ class RunRecorder:
                 if not snap.is_file():
                     write_bytes(snap, (self.out / "best" / f"best_model{ext}").read_bytes())
                 names.append(snap.name)
-        manifest = {"num_timesteps": N, "files": {n: sha256(ck / n) for n in names}, "history": self.history.to_json()}
+        manifest = {"num_timesteps": N, "files": {n: sha256(ck / n) for n in names}, "history": self.history.to_json(),
+                    "run_state": f"model_runstate_{N}_steps.npz", "progress": f"progress_{N}.csv" if f"progress_{N}.csv" in files else None}
         return write_text(ck / f"checkpoint_{N}.json", json.dumps(manifest, indent=1))
 
 
@@ -217,7 +230,10 @@ def restore_run(out: Path, manifest: dict[str, Any]) -> EvalHistory:
     history = EvalHistory.from_json(manifest["history"])
     for p in (out / "checkpoints").glob(".*.tmp"):  # temporaries of an interrupted save
         p.unlink()
-    write_bytes(out / "evaluations.npz", history.npz_bytes())
+    if history.timesteps:
+        write_bytes(out / "evaluations.npz", history.npz_bytes())
+    else:  # as the uninterrupted run at this step: no evaluation yet
+        (out / "evaluations.npz").unlink(missing_ok=True)
     best = out / "best"
     if history.best_timestep is None:
         shutil.rmtree(best, ignore_errors=True)
@@ -225,7 +241,9 @@ def restore_run(out: Path, manifest: dict[str, Any]) -> EvalHistory:
         for ext in (".zip", ".json"):
             write_bytes(best / f"best_model{ext}", (out / "checkpoints" / f"best_model_at_{history.best_timestep}{ext}").read_bytes())
     progress = out / "progress.csv"
-    if progress.is_file():
+    if manifest.get("progress"):  # the CSV as it was at the checkpoint, whatever was dumped after it
+        write_bytes(progress, (out / "checkpoints" / manifest["progress"]).read_bytes())
+    elif progress.is_file():  # a checkpoint without the copy: the rows up to its step
         with open(progress, newline="") as f:
             rows = list(csv.reader(f))
         if rows:

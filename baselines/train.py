@@ -185,6 +185,10 @@ def _callbacks(block: dict[str, Any], total: int, recorder: Any):
             self.stages = sorted((float(f), dict(kw)) for f, kw in stages)
             self.applied = -1
 
+        def _on_training_start(self) -> None:
+            if self.model.num_timesteps > 0:  # a resumed run: its env has the config's tolerances, not the stage's
+                self._on_step()
+
         def _on_step(self) -> bool:
             frac = self.model.num_timesteps / max(total, 1)
             idx = max((i for i, (f, _) in enumerate(self.stages) if frac >= f), default=-1)
@@ -295,7 +299,9 @@ def _rebuild(algo: str, block: dict[str, Any]) -> dict[str, Any]:
 
 
 def _resume(out: Path, algo: str, block: dict[str, Any], train_env: Any, tb_log: str | None):
-    """``(model, train_env, history)`` from the newest complete checkpoint, or ``None``."""
+    """``(model, train_env, history, run_state)`` from the newest complete checkpoint, or
+    ``None``; ``run_state``: the checkpoint's :mod:`baselines.run_state` file (``None`` for a
+    checkpoint of an older version: its envs restart, so the resume is not exact)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     from .checkpoints import latest_complete, restore_run
@@ -313,9 +319,10 @@ def _resume(out: Path, algo: str, block: dict[str, Any], train_env: Any, tb_log:
     model = load_model(_algo_class(algo), ck / f"model_{N}_steps.zip", env=train_env, rebuild=_rebuild(algo, block))
     model.tensorboard_log = tb_log
     rb = ck / f"model_replay_buffer_{N}_steps.npz"
+    state = ck / manifest["run_state"] if manifest.get("run_state") else None
     if getattr(model, "replay_buffer", None) is not None and rb.is_file():
         load_replay_buffer(model.replay_buffer, rb)
-        if hasattr(model.replay_buffer, "truncate_last_trajectory"):  # HER: the interrupted episode is cut
+        if state is None and hasattr(model.replay_buffer, "truncate_last_trajectory"):  # HER, envs restart: the episode is cut
             import warnings
 
             with warnings.catch_warnings():  # SB3 warns that it does what we want here (the envs restart)
@@ -323,8 +330,21 @@ def _resume(out: Path, algo: str, block: dict[str, Any], train_env: Any, tb_log:
                 model.replay_buffer.truncate_last_trajectory()
     history = restore_run(out, manifest)
     print(f"resumed from the checkpoint at step {N} ({ck / f'checkpoint_{N}.json'}); "
-          f"{len(history.timesteps)} evaluations kept, best {history.best_mean_reward:.3f} at step {history.best_timestep}")
-    return model, train_env, history
+          f"{len(history.timesteps)} evaluations kept, best {history.best_mean_reward:.3f} at step {history.best_timestep}"
+          + ("" if state else "; a checkpoint without run state: the envs restart (not an exact continuation)"))
+    return model, train_env, history, state
+
+
+def _run_logger(folder: str, formats: list, iterations: int):
+    """SB3's ``Logger`` whose ``time/iterations`` count on from ``iterations`` (on-policy
+    ``learn`` counts them from 1 in each call; a resumed run's rows must read as one run's)."""
+    from stable_baselines3.common.logger import Logger
+
+    class RunLogger(Logger):
+        def record(self, key: str, value: Any, exclude: Any = None) -> None:
+            super().record(key, value + iterations if key == "time/iterations" else value, exclude)
+
+    return RunLogger(folder, formats)
 
 
 def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
@@ -362,7 +382,7 @@ def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
 def train(args: argparse.Namespace) -> Any:
     """Build (or resume) and train; returns the model.  See the module docstring."""
     import torch
-    from stable_baselines3.common.logger import Logger, make_output_format
+    from stable_baselines3.common.logger import make_output_format
 
     from .checkpoints import RunRecorder, resumable_csv
     from .safe_io import write_checksums
@@ -382,8 +402,9 @@ def train(args: argparse.Namespace) -> Any:
     resumed = _resume(out, args.algo, block, train_env, tb_log) if args.resume else None
     if args.resume and resumed is None:
         print(f"--resume: no complete checkpoint in {out / 'checkpoints'}, starting fresh")
+    state = None
     if resumed is not None:
-        model, train_env, history = resumed
+        model, train_env, history, state = resumed
     else:
         model, history = build_model(args.algo, block, train_env, args.seed, tb_log), None
         if block.get("init_from"):
@@ -391,7 +412,12 @@ def train(args: argparse.Namespace) -> Any:
     formats = [resumable_csv(out / "progress.csv") if resumed else make_output_format("csv", str(out)), make_output_format("log", str(out))]
     if tb_log:
         formats.append(make_output_format("tensorboard", tb_log))
-    model.set_logger(Logger(str(out), formats))
+    on_policy = hasattr(model, "n_steps") and resumed is not None  # PPO, A2C: a rollout is n_steps * n_envs env steps
+    model.set_logger(_run_logger(str(out), formats, model.num_timesteps // (model.n_steps * model.n_envs) if on_policy else 0))
+    if state is not None:  # last: loading the model re-seeded the generators and the env
+        from .run_state import restore
+
+        restore(model, state.read_bytes(), str(state))
     write_text(out / "config.json", json.dumps({"env_id": env_id, "block": block, "args": vars(args)}, indent=1, default=str))
 
     save = _save_model(args.algo, env_id, block)
