@@ -13,8 +13,8 @@ import traceback  # noqa: E402
 from collections import Counter  # noqa: E402
 
 import benchmarks.fuzz as package  # noqa: E402
-from benchmarks.fuzz import agent_target, env_targets, estimator_target  # noqa: E402
-from benchmarks.fuzz.harness import CATS, ORDER, run_child, warm_env  # noqa: E402
+from benchmarks.fuzz import agent_target, cli_target, env_targets, estimator_target, scene_targets, state_targets  # noqa: E402
+from benchmarks.fuzz.harness import CATS, ORDER, RUN_ORDER, run_child, warm_env  # noqa: E402
 from benchmarks.fuzz.kill_target import run_kill  # noqa: E402
 
 #: name -> (cases from (rng, scale), run one case with the context, context set up once per worker); ``kill`` runs apart
@@ -22,14 +22,19 @@ TARGETS = {"config": (env_targets.gen_config, env_targets.run_config, warm_env),
            "vector": (env_targets.gen_vector, env_targets.run_steps, warm_env),
            "estimator": (estimator_target.gen_estimator, estimator_target.run_estimator, dict),
            "options": (env_targets.gen_options, env_targets.run_options, warm_env),
-           "agent": (agent_target.gen_agent, agent_target.run_agent, agent_target.setup_agent)}
+           "agent": (agent_target.gen_agent, agent_target.run_agent, agent_target.setup_agent),
+           "frontend": (scene_targets.gen_frontend, scene_targets.run_frontend, warm_env),
+           "spec": (scene_targets.gen_spec, scene_targets.run_spec, warm_env),
+           **{t: (getattr(state_targets, f"gen_{t}"), getattr(state_targets, f"run_{t}"), state_targets.setup_state)
+              for t in ("vecnorm", "replay", "bc", "literal", "atomic")},
+           "cli": (cli_target.gen_cli, cli_target.run_cli, cli_target.setup_cli)}
 DOC = package.__doc__
 
 
 def _summary(res: dict) -> dict:
     recs = res["records"]
     c = Counter(r["cat"] for r in recs)
-    by = {cat: dict(Counter(r["where"] for r in recs if r["cat"] == cat).most_common()) for cat in CATS[1:4]}
+    by = {cat: dict(Counter(r["where"] for r in recs if r["cat"] == cat).most_common()) for cat in CATS[1:4]}  # unclear, silent, crash
     return {"tried": len(recs), **{k: c.get(k, 0) for k in CATS}, "code_ran": sum(bool(r.get("code_ran")) for r in recs), "by_where": by}
 
 
@@ -48,12 +53,15 @@ def _examples(recs: list[dict], k: int) -> list[dict]:
 
 
 def _markdown(results: dict, k: int) -> str:
-    lines = ["| target | inputs tried | clear errors | unclear errors | silent bad | crashes | ok | time (s) |", "|---|" + "---:|" * 7]
+    lines = ["| target | inputs tried | clear errors | unclear errors | silent bad | crashes | ok | kills not landed | time (s) |",
+             "|---|" + "---:|" * 8]
     for t, res in results.items():
         s = _summary(res)
-        lines.append(f"| {t} | {s['tried']} | {s['clear']} | {s['unclear']} | {s['silent_bad']} | {s['crash']} | {s['ok']} | {res['seconds']:.0f} |")
+        lines.append(f"| {t} | {s['tried']} | {s['clear']} | {s['unclear']} | {s['silent_bad']} | {s['crash']} | {s['ok']} | {s['not_landed']} "
+                     f"| {res['seconds']:.0f} |")
     if "agent" in results:
-        lines.append(f"\nagent: pickle payloads that ran code: **{_summary(results['agent'])['code_ran']}** (must be 0)")
+        lines.append(f"\nagent: files whose content ran code (pickle payloads, planted modules): **{_summary(results['agent'])['code_ran']}** "
+                     "(must be 0)")
     for t, res in results.items():
         if res.get("error"):
             lines.append(f"\n**{t}: target failed**: {res['error'].strip().splitlines()[-1] if res['error'].strip() else res['error']}")
@@ -70,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--scale", type=float, default=1.0, help="multiplies the number of inputs of every target")
     p.add_argument("--json", default=None, metavar="PATH", help="also write the full report here (atomically)")
-    p.add_argument("--targets", default=",".join(ORDER), help=f"comma-separated subset of {','.join(ORDER)}")
+    p.add_argument("--targets", default=",".join(RUN_ORDER), help=f"comma-separated subset of {','.join(RUN_ORDER)}")
     p.add_argument("--timeout", type=float, default=120.0, help="seconds one input may take before it counts as a hang (crash)")
     p.add_argument("--examples", type=int, default=10, help="examples printed per target")
     a = p.parse_args(argv)

@@ -78,7 +78,10 @@ _JSON_EDITS = {"no algo": lambda m: m.pop("algo"), "no obs_spec": lambda m: m.po
 
 
 _RAW = {"empty zip": ("zip", b""), "garbage zip": ("zip", bytes(range(256)) * 4), "truncated JSON": ("json", None), "empty JSON": ("json", b""),
-        "JSON list": ("json", b"[]"), "JSON not UTF-8": ("json", b"\xff\xfe{"), "zip missing": ("zip", "rm"), "JSON missing": ("json", "rm")}
+        "JSON list": ("json", b"[]"), "JSON not UTF-8": ("json", b"\xff\xfe{"), "zip missing": ("zip", "rm"), "JSON missing": ("json", "rm"),
+        "JSON nested 100000 deep": ("json", b'{"algo": ' + b"[" * 100000 + b"]" * 100000 + b"}"),
+        "JSON 5000-digit int": ("json", b'{"algo": "ppo", "num_timesteps": ' + b"9" * 5000 + b"}")}
+_VALID = {("sums", "upper-case hex"), ("sums", "*name lines")}  # SHA256SUMS forms that sha256sum -c accepts
 
 
 #: plain (not pickled) JSON values that name a module; ``MOD`` is replaced by the planted module's name
@@ -97,7 +100,8 @@ def gen_agent(rng, scale):
     cases = [("truncate", float(f)) for f in rng.uniform(0.01, 0.99, max(1, round(5 * scale)))]
     cases += [("flip", int(s), nb) for nb, k in ((1, 8), (64, 2)) for s in rng.integers(0, 2**31, max(1, round(k * scale)))]
     fixed = [("raw", k) for k in _RAW] + [("zip", k) for k in _ZIP_EDITS] + [("json", k) for k in _JSON_EDITS] + [("sums", "zip"), ("sums", "json")]
-    fixed += [("plain", k) for k in _PLAIN] + [("ptvars", k) for k in _PTVARS] + [("bomb", "inflates"), ("bomb", "declared")]
+    fixed += sorted(_VALID) + [("sums", "*name line of a changed zip")] + [("plain", k) for k in _PLAIN]
+    fixed += [("ptvars", k) for k in _PTVARS] + [("bomb", "inflates"), ("bomb", "declared")]
     keep = np.sort(rng.permutation(len(fixed))[:max(3, round(len(fixed) * scale))]) if scale < 1 else range(len(fixed))
     return cases + [fixed[i] for i in keep]
 
@@ -222,7 +226,15 @@ def _corrupt(case, d: Path, marker: str) -> str:
     z, j = d / "ppo.zip", d / "ppo.json"
     kind, arg = case[0], case[1]
     if kind == "sums":
-        write_checksums(d, ["ppo.zip", "ppo.json"])
+        sums = write_checksums(d, ["ppo.zip", "ppo.json"])
+        if case in _VALID:  # the files are intact; only the checksum file's form changes
+            lines = [ln.split(None, 1) for ln in sums.read_text().splitlines() if ln.strip()]
+            star = arg == "*name lines"
+            sums.write_text("".join(f"{h.lower() if star else h.upper()} {'*' if star else ' '}{n.strip().lstrip('*')}\n" for h, n in lines))
+            return sums.name
+        if arg == "*name line of a changed zip":  # a '*name' line must be read, not skipped: a wrong hash is refused
+            sums.write_text(f"{'0' * 64} *ppo.zip\n")
+            return sums.name
         kind, arg, case = ("flip", 7, ("flip", 7, 1)) if arg == "zip" else ("json", "obs_spec dt 'x'", case)
     if kind == "truncate":
         b = z.read_bytes()
@@ -284,7 +296,9 @@ def run_agent(case, ctx):
             named = any(s in str(e) for s in ("ppo.zip", "ppo.json", str(d)))
             grew = _peak_mb() - peak
             cat = "silent_bad" if grew > 200 else "clear" if isinstance(e, (ValueError, FileNotFoundError)) and named else "unclear"
-            rec = record(cat, where, label, exc_text(e) + (f" (after using {grew:.0f} MB more memory)" if grew > 200 else ""))
+            cat = "unclear" if case in _VALID else cat
+            rec = record(cat, where, label, ("valid file rejected: " if case in _VALID else "") + exc_text(e)
+                         + (f" (after using {grew:.0f} MB more memory)" if grew > 200 else ""))
         else:
             grew, shared = _peak_mb() - peak, _shared_data(agent)
             try:
@@ -295,6 +309,8 @@ def run_agent(case, ctx):
                 prob = f"loaded from a damaged file, then predict raised {exc_text(e)}"
             prob = "; ".join(x for x in (prob, f"set .data on shared classes {shared}" if shared else "",
                                          f"loading used {grew:.0f} MB" if grew > 200 else "") if x) or None
+            if case == ("sums", "*name line of a changed zip"):
+                prob = prob or "loaded although SHA256SUMS gives ppo.zip another hash (its '*name' line was skipped)"
             rec = record("silent_bad" if prob else "ok", where, label, prob or "loaded; same actions (damage in an unused part)")
         rec["code_ran"] = os.path.exists(marker)
         if rec["code_ran"]:

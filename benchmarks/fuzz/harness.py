@@ -20,7 +20,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]  # the fuzzer's own tree (may be a copy run against another checkout)
 VEC = "vector_entry_point"
 #: every target; the index seeds its inputs, so new targets go at the end (``kill`` still runs last by default)
-ORDER = ("config", "step", "vector", "estimator", "options", "agent", "kill", "frontend", "spec", "vecnorm", "replay", "bc", "atomic")
+ORDER = ("config", "step", "vector", "estimator", "options", "agent", "kill", "frontend", "spec", "vecnorm", "replay", "bc", "literal",
+         "atomic", "cli")
 RUN_ORDER = ORDER[:6] + ORDER[7:] + ("kill",)
 
 
@@ -42,7 +43,7 @@ def _env_id() -> str:
 
 
 ENV_ID = _env_id()
-CATS = ("clear", "unclear", "silent_bad", "crash", "ok")
+CATS = ("clear", "unclear", "silent_bad", "crash", "ok", "not_landed")  # not_landed: a kill that came after the process ended
 INF_OK = ("a_v_max", "a_w_max")  # documented: inf disables the acceleration limit
 NAN, INF = float("nan"), float("inf")
 NEAR = ("-default", "default*1000", "str(default)", "default+0.5", "float32(default)")
