@@ -1,5 +1,6 @@
-"""Training that survives kills and resumes honestly (issue 10, defects 1 and 2)."""
+"""Training that survives kills and resumes honestly (issue 10, defects 1 and 2), exactly (issue 19, defects 2-5)."""
 import csv
+import io
 import json
 import os
 import signal
@@ -13,8 +14,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import train  # noqa: E402
-from baselines.checkpoints import latest_complete  # noqa: E402
+from baselines import checkpoints, train  # noqa: E402
+from baselines.checkpoints import EvalHistory, latest_complete  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = """vservo/Parking-v1:
@@ -248,3 +249,161 @@ def test_her_resume_restores_its_episode_bookkeeping(tmp_path):
     assert set(i2) == set(i1) and "penalty" in i2 and i2["penalty"] == pytest.approx(float(i1["penalty"]))
     np.testing.assert_array_equal(rb2.ep_start[:40], rb1.ep_start[:40])
     assert _evaluations(out)["timesteps"].tolist() == [100, 200, 300]
+
+
+# --------------------------------------------------------------------------- exact resume (issue 19)
+SMALL_SAC = SAC_CONFIG.replace("learning_starts: 100", "learning_starts: 60").replace("n_timesteps: 600", "n_timesteps: 300")
+#: (algo, total steps, eval every, save every): save < eval and save > eval for each algorithm
+CASES = {"ppo-save<eval": ("ppo", 1280, 512, 256), "ppo-save>eval": ("ppo", 1280, 256, 512),
+         "sac-save<eval": ("sac", 300, 100, 50), "sac-save>eval": ("sac", 300, 50, 100)}
+WALL = ("time/fps", "time/time_elapsed")  # wall-clock columns: the only ones a resumed run may differ in
+
+
+class _Kill(Exception):
+    """A simulated SIGKILL: nothing after it runs in this 'process'."""
+
+
+def _run(tmp: Path, out: Path, case: str, resume: bool = False, kill_step: int | None = None, kill_after_save: int | None = None):
+    """Train ``case`` into ``out``; stop dead at the first env step >= ``kill_step`` (mid-rollout)
+    or right after the checkpoint at ``kill_after_save`` is complete.  The model, or None if killed."""
+    algo, total, ev, sv = CASES[case]
+    cfg = tmp / f"{algo}.yml"
+    cfg.write_text(CONFIG if algo == "ppo" else SMALL_SAC)
+    on_step, save = checkpoints.RunRecorder.on_step, checkpoints.RunRecorder.save_checkpoint
+
+    def killing_step(self, model, logger=None):
+        on_step(self, model, logger)
+        if kill_step is not None and model.num_timesteps >= kill_step:
+            raise _Kill
+
+    def killing_save(self, model):
+        path = save(self, model)
+        if model.num_timesteps == kill_after_save:
+            raise _Kill
+        return path
+
+    checkpoints.RunRecorder.on_step, checkpoints.RunRecorder.save_checkpoint = killing_step, killing_save
+    try:
+        return train.train(_args(cfg, out, total, algo=algo, resume=resume, freq=ev, save=sv))
+    except _Kill:
+        return None
+    finally:
+        checkpoints.RunRecorder.on_step, checkpoints.RunRecorder.save_checkpoint = on_step, save
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted run of each case (made once per module)."""
+    made: dict[str, tuple[Path, object]] = {}
+
+    def get(case: str):
+        if case not in made:
+            tmp = tmp_path_factory.mktemp(case.replace("<", "lt").replace(">", "gt"))
+            made[case] = tmp / "run", _run(tmp, tmp / "run", case)
+        return made[case]
+
+    return get
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "progress.csv", newline="") as f:  # compared as dicts: SB3 orders new columns by a set
+        return [{k: v for k, v in r.items() if k not in WALL} for r in csv.DictReader(f)]
+
+
+def _same_tensors(a, b, what: str) -> None:
+    if isinstance(a, dict):
+        assert set(a) == set(b), what
+        for k in a:
+            _same_tensors(a[k], b[k], f"{what}[{k}]")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), what
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same_tensors(x, y, f"{what}[{i}]")
+    elif hasattr(a, "dtype") and hasattr(a, "shape"):
+        assert a.dtype == b.dtype and a.shape == b.shape and bool((a == b).all()), f"{what} differs"
+    else:
+        assert a == b, f"{what}: {a!r} != {b!r}"
+
+
+def _best_weights(out: Path) -> dict:
+    import zipfile
+
+    import torch
+
+    with zipfile.ZipFile(out / "best" / "best_model.zip") as z:
+        return torch.load(io.BytesIO(z.read("policy.pth")), weights_only=True)
+
+
+def assert_same_run(ref: tuple[Path, object], out: Path, model) -> None:
+    """Bit-identical: every tensor of the policy and of the optimizers (``get_parameters``), the
+    torch variables (SAC's log_ent_coef), ``_n_updates``, evaluations.npz, progress.csv rows
+    (without the wall-clock columns), the best model's weights and record."""
+    ref_out, ref_model = ref
+    assert model is not None and model.num_timesteps == ref_model.num_timesteps
+    assert model._n_updates == ref_model._n_updates
+    _same_tensors(ref_model.get_parameters(), model.get_parameters(), "parameters")
+    for name in ref_model._get_torch_save_params()[1]:
+        _same_tensors(getattr(ref_model, name), getattr(model, name), name)
+    ev_a, ev_b = _evaluations(ref_out), _evaluations(out)
+    assert set(ev_a) == set(ev_b) and all(np.array_equal(ev_a[k], ev_b[k]) for k in ev_a), "evaluations.npz"
+    assert _rows(out) == _rows(ref_out), "progress.csv"
+    rec = [{k: json.loads((o / "best" / "best_model.json").read_text())[k] for k in ("best_mean_reward", "eval_timestep")}
+           for o in (ref_out, out)]
+    assert rec[0] == rec[1]
+    _same_tensors(_best_weights(ref_out), _best_weights(out), "best model")
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c.startswith("sac") else c for c in CASES])
+def test_killed_and_resumed_run_is_bit_identical(tmp_path, reference, case):
+    """Defect 3: killed twice mid-rollout (once before any evaluation when save < eval),
+    resumed each time with the same seed; the end is the uninterrupted run's, bit for bit."""
+    algo, total, ev, sv = CASES[case]
+    out = tmp_path / "run"
+    first, second = (sv + (8 if algo == "ppo" else 2)), (total * 2 // 3 + 3)  # past a checkpoint, inside a rollout
+    assert _run(tmp_path, out, case, kill_step=first) is None
+    assert _run(tmp_path, out, case, resume=True, kill_step=second) is None
+    assert_same_run(reference(case), out, _run(tmp_path, out, case, resume=True))
+
+
+def test_resume_before_the_first_evaluation(tmp_path, reference):
+    """Defect 2: the newest checkpoint (256) comes before the first evaluation (512)."""
+    assert EvalHistory().npz_bytes()  # no evaluation yet: (0, 0) arrays, no reshape error
+    with np.load(io.BytesIO(EvalHistory().npz_bytes())) as z:
+        assert z["results"].shape == (0, 0) and z["timesteps"].shape == (0,)
+    out = tmp_path / "run"
+    assert _run(tmp_path, out, "ppo-save<eval", kill_step=300) is None
+    assert latest_complete(out)["history"]["timesteps"] == []
+    assert_same_run(reference("ppo-save<eval"), out, _run(tmp_path, out, "ppo-save<eval", resume=True))
+
+
+def test_kill_right_after_a_checkpoint_loses_no_progress_row(tmp_path, reference):
+    """Defect 4: a kill just after the manifest of step 512 is written; the resumed
+    progress.csv has every row of the uninterrupted run, none lost or repeated."""
+    out = tmp_path / "run"
+    assert _run(tmp_path, out, "ppo-save>eval", kill_after_save=512) is None
+    assert (out / "checkpoints" / "checkpoint_512.json").is_file()
+    model = _run(tmp_path, out, "ppo-save>eval", resume=True)
+    assert [r["time/total_timesteps"] for r in _rows(out)] == [str(s) for s in range(256, 1281, 256)]
+    assert _rows(out) == _rows(reference("ppo-save>eval")[0])
+    assert_same_run(reference("ppo-save>eval"), out, model)
+
+
+def test_a_better_model_found_after_the_checkpoint_is_found_again(tmp_path, reference):
+    """Defect 5: the kill lands after an evaluation that set a new best after the newest
+    checkpoint; the resume rewinds the best to the checkpoint's, and the exact re-run finds
+    the same better model again: best/best_model.zip and evaluations.npz end as uninterrupted."""
+    ref_out, _ = ref = reference("ppo-save>eval")
+    ev = _evaluations(ref_out)
+    means = ev["results"].mean(axis=1)
+    new_best = [int(t) for i, t in enumerate(ev["timesteps"]) if means[i] > means[:i].max(initial=-np.inf)]
+    after = [t for t in new_best if t > 512 and t % 512]  # checkpoints every 512: a best between two of them
+    assert after, f"the reference run has no new best between checkpoints ({new_best})"
+    out = tmp_path / "run"
+    assert _run(tmp_path, out, "ppo-save>eval", kill_step=after[0] + 8) is None
+    killed = json.loads((out / "best" / "best_model.json").read_text())["eval_timestep"]
+    assert killed == after[0]
+    model = _run(tmp_path, out, "ppo-save>eval", resume=True)
+    best = [json.loads((o / "best" / "best_model.json").read_text()) for o in (ref_out, out)]
+    assert (best[1]["eval_timestep"], best[1]["best_mean_reward"]) == (best[0]["eval_timestep"], best[0]["best_mean_reward"])
+    _same_tensors(_best_weights(ref_out), _best_weights(out), "best model")
+    assert_same_run(ref, out, model)
