@@ -20,7 +20,7 @@ from typing import Any
 
 
 from vservo_gym.envs.benchmark import BENCHMARK, TRAIN_SEED, VALIDATION_SEED
-from vservo_gym.rl.pixels import PIXEL_ENV_KWARGS, load_pixel_agent, pixel_vec_env, sidecar
+from vservo_gym.rl.pixels import PIXEL_ENV_ID, PIXEL_ENV_KWARGS, load_pixel_agent, pixel_vec_env, sidecar
 from vservo_gym.tools.atomic import write_text
 
 
@@ -45,13 +45,13 @@ def train(timesteps: int, out: Path, n_envs: int = 16, size: int = 64, checkpoin
         from vservo_gym.vision.pixels import ImageOptions
 
         env_kwargs["image_options"] = ImageOptions(radius=radius)
-    venv = pixel_vec_env(n_envs, **env_kwargs)
+    venv = pixel_vec_env(n_envs, PIXEL_ENV_ID, **env_kwargs)
     venv.seed(TRAIN_SEED)
     model = PPO("CnnPolicy", venv, n_steps=128, batch_size=256, n_epochs=4, learning_rate=2.5e-4, gamma=0.99, gae_lambda=0.95,
                 ent_coef=0.005, clip_range=0.2, seed=seed, device="cpu", verbose=0)
     out.mkdir(parents=True, exist_ok=True)
     history: list[dict[str, Any]] = []
-    meta = sidecar(venv.obs_spec, env_kwargs, name="ppo_pixels", n_envs=n_envs, seed=seed)
+    meta = sidecar(venv.obs_spec, env_kwargs, env_id=PIXEL_ENV_ID, name="ppo_pixels", n_envs=n_envs, seed=seed)  # the env it trains on
     t0 = time.perf_counter()
 
     class Checkpoints(BaseCallback):

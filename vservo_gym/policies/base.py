@@ -99,6 +99,10 @@ class _ServoBase:
         self._need_start = np.ones(B, dtype=bool)
 
     def _batch(self, obs: Mapping[str, np.ndarray], episode_start: Any) -> tuple[dict[str, np.ndarray], bool]:
+        missing = [k for k in ("features", "visible", "desired") if k not in obs]
+        if missing:  # e.g. observation="image": one line naming both sides, not a bare KeyError
+            raise ValueError(f"{type(self).__name__} reads the observation keys ['desired', 'features', 'visible']; "
+                             f"missing {missing} in the keys given {sorted(map(str, obs))} (it needs the feature observation)")
         f = np.asarray(obs["features"], dtype=float)
         single = f.ndim == 2
         o = {k: np.asarray(obs[k])[None] if single else np.asarray(obs[k]) for k in ("features", "visible", "desired")}

@@ -32,8 +32,9 @@ from gymnasium import spaces
 from vservo_gym.rl.obs import ObsSpec
 from vservo_gym.vision import checks
 
-__all__ = ["PixelSpec", "pixel_vec_env", "PixelAgent", "load_pixel_agent", "PIXEL_ENV_KWARGS"]
+__all__ = ["PixelSpec", "pixel_vec_env", "PixelAgent", "load_pixel_agent", "PIXEL_ENV_ID", "PIXEL_ENV_KWARGS", "sidecar"]
 
+PIXEL_ENV_ID = "vservo/ParkingBenchmark-v1"  #: the env of the pixel agents (pixel_vec_env's default)
 #: the benchmark from pixels: the benchmark's scenes, the 84x84 camera view (no kernel noise: the image's own)
 PIXEL_ENV_KWARGS: dict[str, Any] = {"observation": "image", "image_size": (84, 84)}
 
@@ -67,7 +68,7 @@ class PixelSpec(ObsSpec):
         raise NotImplementedError("PixelSpec has no mirror sign (use a horizontal flip)")
 
 
-def pixel_vec_env(num_envs: int, env_id: str = "vservo/ParkingBenchmark-v1", **env_kwargs: Any):
+def pixel_vec_env(num_envs: int, env_id: str = PIXEL_ENV_ID, **env_kwargs: Any):
     """:class:`~vservo_gym.rl.sb3.SB3VecEnv` with a :class:`PixelSpec` over the native vector env
     of ``env_id`` in ``observation="image"`` (``env_kwargs`` on top of :data:`PIXEL_ENV_KWARGS`)."""
     import gymnasium as gym
@@ -139,7 +140,9 @@ def load_pixel_agent(path: str | Path, device: str = "cpu", trust: bool = False)
     return PixelAgent(model, spec, meta)
 
 
-def sidecar(spec: PixelSpec, env_kwargs: dict[str, Any], **extra: Any) -> dict[str, Any]:
-    """The JSON sidecar of a pixel agent (written by ``baselines/pixels.py``)."""
+def sidecar(spec: PixelSpec, env_kwargs: dict[str, Any], env_id: str = PIXEL_ENV_ID, **extra: Any) -> dict[str, Any]:
+    """The JSON sidecar of a pixel agent (written by ``baselines/pixels.py``): its complete env,
+    ``env_id`` and the ``env_kwargs`` on top of it (what :func:`pixel_vec_env` was given), so that
+    ``vservo-gym evaluate`` runs it on that env and not on the default scene."""
     kw = {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else list(v) if isinstance(v, tuple) else v) for k, v in env_kwargs.items()}
-    return {"kind": "pixels", "algo": "ppo", "obs_spec": asdict(spec), "env_kwargs": kw, **extra}
+    return {"kind": "pixels", "algo": "ppo", "env_id": env_id, "obs_spec": asdict(spec), "env_kwargs": kw, **extra}

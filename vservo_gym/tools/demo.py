@@ -96,6 +96,13 @@ def make_policy(name: str, env, seed: int | None = None, agent: Any = None):
 
         policy = make_reference(name, env)
 
+    from vservo_gym.tools.policy_env import check_fits
+
+    try:  # before the episode: the planner on observation="image" is refused here, not by a KeyError
+        check_fits(policy, env, f"agent {agent.name}" if agent is not None and hasattr(agent, "name") else f"policy {name}")
+    except ValueError as exc:
+        raise PolicyUnavailable(str(exc)) from None
+
     def act(obs):
         return np.asarray(policy.predict(obs, deterministic=True)[0])
 
@@ -127,39 +134,71 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _env_kwargs(parser: argparse.ArgumentParser, args: argparse.Namespace, agent: Any) -> dict[str, Any]:
+    """The env of the demo: an agent's own (its sidecar's id and kwargs, shown) with the options on top."""
+    import vservo_gym  # noqa: F401  (registers the envs)
+
+    kwargs: dict[str, Any] = {}
+    if agent is not None:
+        from vservo_gym.tools.policy_env import agent_settings, describe, resolve_env_kwargs
+
+        label = getattr(agent, "name", args.policy)
+        env_id, stored, warning = agent_settings(agent, label)
+        if warning:
+            print(warning, file=sys.stderr)
+        print(f"agent {label}: trained on {env_id} ({describe(stored)})")
+        try:
+            kwargs = resolve_env_kwargs(env_id, stored, label)
+        except ValueError as exc:
+            parser.error(f"--policy {args.policy!r}: {exc}")
+    kwargs["scene"] = args.scene or kwargs.get("scene", "paper")
+    args.scene = kwargs["scene"]
+    for key, value in (("noise_px", args.noise_px), ("dropout", args.dropout), ("observation", args.observation)):
+        if value is not None:
+            kwargs[key] = value
+    return kwargs
+
+
 def main(argv: list[str] | None = None, agents: Any = None) -> int:
     """``vservo-gym demo``; ``agents``: the hook of :class:`vservo_gym.rl.zoo.AgentPolicies`."""
     parser = build_parser()
     args = parser.parse_args(argv)
     from vservo_gym.tools.evaluation import agent_for
 
-    agent = agent_for(parser, args.policy, agents)
     if args.steps < 1 or args.every < 1:
         parser.error("--steps and --every must be >= 1")
     if args.seed < 0:
         parser.error(f"--seed must be >= 0, got {args.seed}")
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f"--out {args.out!r} exists and is not a folder (frames and summary.json are written into a folder)")
+    if args.video:
+        try:  # gymnasium's RecordVideo would fail at the end pointing to gymnasium[other]; the project's extra is video
+            import moviepy  # noqa: F401
+        except ImportError:
+            parser.error('--video needs moviepy: pip install "vservo-gym[video]" (or write PNG frames without --video)')
+    agent = agent_for(parser, args.policy, agents)
+    kwargs = _env_kwargs(parser, args, agent)
+    try:  # a probe write into --out (created): /proc/x is refused now, in one line
+        from vservo_gym.tools.outputs import check_folder
+
+        check_folder(args.out, "--out", ("summary.json", "final.png"))
+    except ValueError as exc:
+        parser.error(str(exc))
 
     import gymnasium as gym
 
-    import vservo_gym  # noqa: F401  (registers the envs)
-
-    kwargs: dict[str, Any] = {k: v for k, v in (agent.env_kwargs if agent is not None else {}).items() if k != "max_episode_steps"}
-    kwargs["scene"] = args.scene or kwargs.get("scene", "paper")
-    args.scene = kwargs["scene"]
-    if args.noise_px is not None:
-        kwargs["noise_px"] = args.noise_px
-    if args.dropout is not None:
-        kwargs["dropout"] = args.dropout
-    if args.observation is not None:
-        kwargs["observation"] = args.observation
     try:
         env = gym.make("vservo/Parking-v1", render_mode="rgb_array", max_episode_steps=args.steps, **kwargs)
     except ValueError as exc:
         print(f"vservo-gym demo: {exc}", file=sys.stderr)
         return 2
 
+    try:  # before the output folder fills: a policy that cannot act on this env is one line
+        reset_policy, act = make_policy(args.policy, env, args.seed, agent)
+    except PolicyUnavailable as exc:
+        env.close()
+        print(f"vservo-gym demo: {exc}", file=sys.stderr)
+        return 2
     os.makedirs(args.out, exist_ok=True)
     stem = f"{args.scene}_{os.path.basename(args.policy).removesuffix('.zip')}_seed{args.seed}"
     video_tmp = None
@@ -169,12 +208,6 @@ def main(argv: list[str] | None = None, agents: Any = None) -> int:
         env = gym.wrappers.RecordVideo(env, video_tmp, episode_trigger=lambda ep: ep == 0,
                                        name_prefix=stem, disable_logger=True)
     try:
-        try:
-            reset_policy, act = make_policy(args.policy, env, args.seed, agent)
-        except PolicyUnavailable as exc:
-            print(f"vservo-gym demo: {exc}", file=sys.stderr)
-            return 2
-
         obs, info = env.reset(seed=args.seed)
         reset_policy()
         written: list[str] = []

@@ -50,6 +50,8 @@ import numpy as np
 
 from vservo_gym.tools import rollout
 from vservo_gym.tools.atomic import check_destination, write_text
+from vservo_gym.tools.outputs import check_writable, remove_stale_temps
+from vservo_gym.tools.policy_env import SENSOR_KEYS, agent_settings, check_fits, describe, resolve_env_kwargs
 from vservo_gym.tools.stats import wilson_ci
 
 __all__ = [
@@ -338,7 +340,12 @@ def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, ep
     from tqdm.auto import tqdm
 
     envs = _make_envs(env_kwargs, B, max_episode_steps)
-    pol, name = _resolve_policy(policy, envs)
+    try:  # before any episode: an observation the policy cannot read is refused in one line
+        pol, name = _resolve_policy(policy, envs)
+        check_fits(pol, envs, name)
+    except BaseException:
+        envs.close()
+        raise
     bar = tqdm(total=episodes, desc=f"{name} episodes", unit="ep", disable=not progress, file=sys.stderr)
     try:
         for first in range(0, episodes, B):
@@ -461,16 +468,35 @@ def warn_version(name: str, trained: int, evaluated: int) -> None:
               f"v{evaluated} ({SUCCESS_WORDS[evaluated]})", file=sys.stderr)
 
 
+def _agent_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, agent: Any) -> dict[str, Any]:
+    """The agent's own env (its sidecar's id and kwargs, shown on stdout), or under ``--benchmark``
+    the setting's kwargs with the agent's sensor (observation kind, image size and options)."""
+    from vservo_gym.envs.benchmark import SETTINGS
+
+    label = getattr(agent, "name", args.policy)
+    env_id, stored, warning = agent_settings(agent, label)
+    if warning:
+        print(warning, file=sys.stderr)
+    print(f"agent {label}: trained on {env_id} ({describe(stored)})")
+    try:
+        own = resolve_env_kwargs(env_id, stored, label)
+    except ValueError as exc:
+        p.error(f"--policy {args.policy!r}: {exc}")
+    if args.benchmark is None:
+        return own
+    return {**SETTINGS[args.benchmark].kwargs(), **{k: own[k] for k in SENSOR_KEYS if k in own}}
+
+
 def _policy_and_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, agents: Any) -> tuple[PolicyLike, dict[str, Any], int]:
     """The policy, env kwargs and first seed of the command line (an agent brings its own env kwargs)."""
     from vservo_gym import SUCCESS_RULE_OF_VERSION
     from vservo_gym.envs.benchmark import SETTINGS, TEST_SEED
 
     agent = agent_for(p, args.policy, agents)
-    env_kwargs: dict[str, Any] = dict(agent.env_kwargs) if agent is not None else {"scene": "paper", "noise_px": 0.3, "dropout": 0.0}
-    env_kwargs.pop("max_episode_steps", None)
-    if args.benchmark is not None:
-        env_kwargs = SETTINGS[args.benchmark].kwargs()
+    if agent is not None:
+        env_kwargs = _agent_kwargs(p, args, agent)
+    else:
+        env_kwargs = SETTINGS[args.benchmark].kwargs() if args.benchmark is not None else {"scene": "paper", "noise_px": 0.3, "dropout": 0.0}
     for key, value in (("scene", args.scene), ("noise_px", args.noise_px), ("dropout", args.dropout), ("observation", args.observation)):
         if value is not None:
             env_kwargs[key] = value
@@ -485,10 +511,17 @@ def _policy_and_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, age
         env_kwargs["image_options"] = dataclasses.replace(base, noise_std=args.image_noise if args.image_noise is not None else base.noise_std,
                                                           blur_sigma=args.blur if args.blur is not None else base.blur_sigma)
     env_kwargs["success_rule"] = SUCCESS_RULE_OF_VERSION[args.env_version]
-    if agent is not None:
+    if agent is None:
+        policy: PolicyLike = args.policy
+    else:
         warn_version(getattr(agent, "name", args.policy), trained_version(agent), args.env_version)
+
+        def policy(envs: Any) -> Any:
+            return agent
+
+        policy.__name__ = f"agent {getattr(agent, 'name', args.policy)}"  # the label of one-line errors
     seed = args.seed if args.seed is not None else (TEST_SEED if args.benchmark is not None or agent is not None else 0)
-    return (args.policy if agent is None else (lambda envs: agent)), env_kwargs, seed
+    return policy, env_kwargs, seed
 
 
 def main(argv: list[str] | None = None, agents: Any = None) -> int:
@@ -502,6 +535,11 @@ def main(argv: list[str] | None = None, agents: Any = None) -> int:
             p.error(f"--json: {exc}")
     policy, env_kwargs, seed = _policy_and_kwargs(p, args, agents)
     env_kwargs["terminate_on_success"] = not args.no_terminate_on_success
+    if args.json is not None:
+        try:  # a probe write where the result will go (its folder created): /proc/nope fails now, not after the episodes
+            check_writable(args.json, "--json")
+        except ValueError as exc:
+            p.error(str(exc))
     try:
         res = evaluate(policy, env_kwargs, args.episodes, seed=seed, num_envs=args.num_envs,
                        progress=not args.no_progress, max_episode_steps=args.max_steps)
@@ -512,6 +550,7 @@ def main(argv: list[str] | None = None, agents: Any = None) -> int:
         res.policy = args.policy
     print(res.format())
     if args.json is not None:
+        remove_stale_temps(args.json)  # left by a run killed while writing (a SIGKILL cannot be caught)
         try:
             write_text(args.json, json.dumps(_jsonable(res.to_dict()), indent=2, allow_nan=False) + "\n")
         except OSError as exc:

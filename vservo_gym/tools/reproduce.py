@@ -408,6 +408,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         ap.error(f"--out {args.out!r} exists and is not a directory")
+    from vservo_gym.tools.outputs import check_folder
+
+    try:  # a probe write before the episodes: an --out that cannot be written is refused now
+        check_folder(args.out, "--out", ("summary.md", "results.json"))
+    except ValueError as exc:
+        ap.error(str(exc))
     try:
         res = reproduce(args.out, seeds=args.seeds, quick=args.quick, num_envs=args.num_envs,
                         progress=not args.no_progress)

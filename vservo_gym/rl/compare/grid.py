@@ -86,7 +86,7 @@ from vservo_gym.rl.compare.stats import METRICS, bootstrap_ci, cell_metrics
 __all__ = [
     "SEED_BASE", "NARROW_MARGIN_PX", "GRIDS", "BUILTIN_POLICIES", "METRICS", "Cell", "grid_cells",
     "CellBatch", "available_agents", "make_policy", "run_policy", "bootstrap_ci",
-    "cell_metrics", "run_comparison", "build_parser", "run_cli", "main",
+    "cell_metrics", "CompareInputError", "check_inputs", "run_comparison", "build_parser", "run_cli", "main",
 ]
 
 SEED_BASE = TEST_SEED  #: episode k of every cell uses seed SEED_BASE + k (no training used these)
@@ -348,6 +348,41 @@ class _CellMetrics(Recorder):
 
 
 # ----------------------------------------------------------------------------- driver
+class CompareInputError(ValueError):
+    """A policy, an agent or the output folder of a comparison is unusable (found before the grid runs)."""
+
+
+OUTPUT_FILES = ("summary.csv", "summary.md", "meta.json")
+
+
+def check_inputs(policies: Sequence[str], cells: Sequence[Cell], scene: str, n_features: int, max_steps: int,
+                 agents_dir: str | Path, out: str | Path | None) -> None:
+    """Before the grid: every policy is built (agents loaded) on a one-episode batch of the cells and
+    can read its observation (:func:`vservo_gym.tools.policy_env.check_fits`: an agent's feature
+    count against the scene's), and ``out`` takes a probe write; else one-line :class:`CompareInputError`."""
+    from vservo_gym.tools.outputs import check_folder
+    from vservo_gym.tools.policy_env import check_fits
+
+    if not policies:
+        raise CompareInputError("--policies: no policy given")
+    batch = CellBatch(cells, 1, scene, n_features, max_steps)
+    try:
+        for name in policies:
+            try:
+                check_fits(make_policy(name, batch, agents_dir), batch.envs[0], f"policy {name}")
+            except (FileNotFoundError, ImportError, ValueError) as exc:
+                known = (f"; built-in: {', '.join(BUILTIN_POLICIES)}; agents in {agents_dir}: {available_agents(agents_dir)}"
+                         if isinstance(exc, FileNotFoundError) else "")
+                raise CompareInputError(f"--policies {name!r}: {str(exc).strip().splitlines()[0]}{known}") from None
+    finally:
+        batch.close()
+    if out is not None:
+        try:
+            check_folder(out, "--out", OUTPUT_FILES)
+        except ValueError as exc:
+            raise CompareInputError(str(exc)) from None
+
+
 def run_comparison(
     policies: Sequence[str] | None = None,
     grid: str | dict = "default",
@@ -378,6 +413,7 @@ def run_comparison(
     if policies is None:
         policies = list(BUILTIN_POLICIES) + available_agents(agents_dir)
     cells = grid_cells(grid)
+    check_inputs(policies, cells, scene, n_features, max_steps, agents_dir, out)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     episodes_by_policy: dict[str, dict[str, np.ndarray]] = {}
@@ -470,7 +506,7 @@ def run_cli(argv: list[str] | None = None, prog: str = "vservo-gym compare") -> 
         res = run_comparison(pols, a.grid, a.episodes, a.scene, a.n_features, a.max_steps, a.out, a.boot,
                              plots=not a.no_plots, progress=not a.no_progress, ray_address=a.ray, num_cpus=a.workers,
                              agents_dir=AGENTS_DIR if a.agents_dir is None else Path(a.agents_dir))
-    except DistributedError as exc:
+    except (DistributedError, CompareInputError) as exc:
         print(f"{p.prog}: error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
     print(f"policies: {', '.join(res['policies'])}; {len(res['cells'])} cells x {a.episodes} episodes")

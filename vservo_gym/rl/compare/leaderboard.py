@@ -38,7 +38,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from vservo_gym.envs.benchmark import SETTINGS, TEST_EPISODES, TEST_SEED
-from vservo_gym.tools.atomic import check_destination, write_bytes, write_text
+from vservo_gym.tools.atomic import write_bytes, write_text
+from vservo_gym.tools.outputs import check_folder
 from vservo_gym.tools.evaluation import evaluate
 from vservo_gym.tools.stats import mcnemar_exact
 
@@ -228,11 +229,10 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         p.error(f"--policies: unknown {bad}; known: {known} or an agent's file")
     out = Path(a.out)
-    try:
-        for name in ("leaderboard.md", "leaderboard.csv", "leaderboard.json", "leaderboard.png"):
-            check_destination(str(out / name))
+    try:  # a probe write of every file (its folder created) before the episodes: /proc/x fails now
+        check_folder(out, "--out", ("leaderboard.md", "leaderboard.csv", "leaderboard.json", "leaderboard.png"))
     except ValueError as exc:
-        p.error(f"--out: {exc}")
+        p.error(str(exc))
     t0 = time.perf_counter()
     board = run_leaderboard(policies, settings, a.episodes, log=lambda m: print(m, file=sys.stderr, flush=True),
                             agents_dir=a.agents_dir)

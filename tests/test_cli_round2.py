@@ -1,0 +1,239 @@
+"""Issue 19, defects 13-15: the long commands check their outputs and inputs before the work, in
+one line; an agent runs on the env it was trained on (its stored id and kwargs), and an override
+its network cannot take is refused; a killed writer's temporaries are cleaned on the next write."""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from vservo_gym.tools import demo, evaluation, rollout
+
+ROOT = Path(__file__).resolve().parents[1]
+PPO_PARK = str(ROOT / "baselines" / "candidates" / "ppo_park.zip")  # 4 features (its .json)
+UNWRITABLE = "/proc/nope"  # no folder can be made there, not even by root
+
+
+def _no_episodes(monkeypatch):
+    """Any episode fails the test: the check must come first."""
+    monkeypatch.setattr(rollout, "run", lambda *a, **k: pytest.fail("an episode ran before the check"))
+
+
+def _one_line(err: str) -> str:
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith(("usage:", " "))]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+# ----------------------------------------------------------------------------- outputs before the work
+def test_evaluate_json_that_cannot_be_written_is_refused_before_any_episode(monkeypatch, capsys):
+    _no_episodes(monkeypatch)
+    with pytest.raises(SystemExit) as e:
+        evaluation.main(["--episodes", "2", "--no-progress", "--json", f"{UNWRITABLE}/x.json"])
+    assert e.value.code == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "--json" in line and UNWRITABLE in line and "Traceback" not in line
+
+
+@pytest.mark.parametrize("argv", [["--out", f"{UNWRITABLE}/d", "--steps", "3"],
+                                  ["--policy", "planner", "--observation", "image", "--steps", "3"]])
+def test_demo_bad_out_or_planner_on_images_is_one_line_before_the_episode(tmp_path, monkeypatch, capsys, argv):
+    import gymnasium as gym
+
+    monkeypatch.setattr(gym.Env, "step", lambda *a, **k: pytest.fail("stepped before the check"), raising=False)
+    argv = argv if "--out" in argv else argv + ["--out", str(tmp_path / "d")]
+    try:
+        rc = demo.main(argv)
+    except SystemExit as e:
+        rc = e.code
+    assert rc == 2
+    line = _one_line(capsys.readouterr().err)
+    assert ("--out" in line and UNWRITABLE in line) or ("observation='image'" in line and "features" in line), line
+    assert not (tmp_path / "d").exists() or not any((tmp_path / "d").iterdir())
+
+
+def test_demo_video_without_moviepy_names_the_projects_extra_before_any_work(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "moviepy", None)  # import moviepy now fails
+    with pytest.raises(SystemExit) as e:
+        demo.main(["--video", "--steps", "3", "--out", str(tmp_path / "v")])
+    assert e.value.code == 2
+    line = _one_line(capsys.readouterr().err)
+    assert 'pip install "vservo-gym[video]"' in line and "gymnasium[other]" not in line
+    assert not (tmp_path / "v").exists()
+
+
+def test_the_video_extra_exists():
+    import tomllib
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    assert any(d.startswith("moviepy") for d in extras["video"])
+
+
+def test_leaderboard_and_reproduce_probe_their_out_before_any_episode(monkeypatch, capsys):
+    from vservo_gym.rl.compare import leaderboard
+    from vservo_gym.tools import reproduce
+
+    monkeypatch.setattr(leaderboard, "run_leaderboard", lambda *a, **k: pytest.fail("the leaderboard ran"))
+    monkeypatch.setattr(reproduce, "reproduce", lambda *a, **k: pytest.fail("reproduce ran"))
+    for main in (leaderboard.main, reproduce.main):
+        with pytest.raises(SystemExit) as e:
+            main(["--out", f"{UNWRITABLE}/x", "--episodes", "1"] if main is leaderboard.main else ["--out", f"{UNWRITABLE}/x", "--quick"])
+        assert e.value.code == 2
+        line = _one_line(capsys.readouterr().err)
+        assert "--out" in line and UNWRITABLE in line
+
+
+def test_compare_checks_policies_and_out_before_the_grid(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("torch")
+    from vservo_gym.rl.compare import grid
+
+    monkeypatch.setattr(grid, "run_policy", lambda *a, **k: pytest.fail("the grid ran before the check"))
+    cases = [(["--policies", "nosuch", "--out", str(tmp_path / "c")], "'nosuch'"),
+             (["--policies", "analytic", "--out", f"{UNWRITABLE}/c"], UNWRITABLE),
+             (["--policies", "ppo_park", "--agents-dir", str(ROOT / "baselines" / "candidates"), "--scene", "paper",
+               "--out", str(tmp_path / "c")], "n_features=4")]
+    for argv, word in cases:
+        with pytest.raises(SystemExit) as e:
+            grid.main(argv + ["--grid", "small", "--episodes", "1", "--no-progress"])
+        assert e.value.code == 2
+        line = _one_line(capsys.readouterr().err)
+        assert word in line and line.startswith("vservo-gym compare: error:"), line
+    assert not (tmp_path / "c").exists() or not any((tmp_path / "c").iterdir())
+
+
+# ----------------------------------------------------------------------------- clear errors
+def test_an_agent_on_a_scene_with_another_feature_count_is_refused_in_one_line(monkeypatch, capsys):
+    pytest.importorskip("stable_baselines3")
+    from vservo_gym import cli as root_cli
+
+    _no_episodes(monkeypatch)
+    rc = root_cli.main(["evaluate", "--policy", PPO_PARK, "--scene", "paper", "--episodes", "2", "--no-progress"])
+    assert rc == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "n_features=4" in line and "3 features" in line and "paper" in line and "broadcast" not in line
+
+
+def test_the_planner_on_an_image_observation_is_a_value_error_naming_the_keys():
+    with pytest.raises(ValueError, match=r"observation='image' gives \['desired_image', 'image'\]"):
+        evaluation.evaluate("planner", {"observation": "image"}, episodes=1, progress=False, max_episode_steps=3)
+
+
+def test_a_policy_given_an_observation_without_its_keys_names_them():
+    from vservo_gym.policies import AnalyticPolicy
+
+    pol = AnalyticPolicy(dt=0.1)
+    with pytest.raises(ValueError, match=r"missing \['visible', 'desired'\] in the keys given \['features'\]"):
+        pol.predict({"features": np.zeros((3, 2), np.float32)})
+
+
+# ----------------------------------------------------------------------------- an agent's own env
+class _FakePixelAgent:
+    """What the CLI reads of a pixel agent (no network): ``meta``, ``env_kwargs``, ``spec``, ``predict``."""
+
+    def __init__(self, meta: dict, size: int = 36) -> None:
+        from vservo_gym.rl.pixels import PixelSpec
+
+        self.meta, self.name = meta, meta.get("name", "pix")
+        self.env_kwargs = dict(meta.get("env_kwargs", {}))
+        self.spec = PixelSpec(n_features=4, width=size, height=size)
+        self.seen: list[tuple] = []
+
+    def reset(self) -> None:
+        pass
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        img = np.asarray(obs["image"])
+        self.seen.append(img.shape)
+        return np.zeros((img.shape[0], 2), np.float32), state
+
+
+def _hook(agent):
+    return SimpleNamespace(known=lambda name: name == "pix", names=lambda: ["pix"], load=lambda name: agent)
+
+
+def test_an_old_pixel_agent_without_env_id_runs_on_its_benchmark_with_a_warning(tmp_path, capsys):
+    pytest.importorskip("torch")
+    # a 0.5.0 ppo_pixels sidecar: the sensor only, no env id, no scene
+    agent = _FakePixelAgent({"kind": "pixels", "name": "pix", "env_kwargs": {"observation": "image", "image_size": [36, 36]}})
+    out = tmp_path / "r.json"
+    rc = evaluation.main(["--policy", "pix", "--episodes", "1", "--max-steps", "2", "--no-progress", "--json", str(out)],
+                         agents=_hook(agent))
+    assert rc == 0
+    cap = capsys.readouterr()
+    warning = _one_line(cap.err)
+    assert warning.startswith("warning: agent pix stores no env_id") and "vservo/ParkingBenchmark-v1" in warning
+    kw = json.loads(out.read_text())["env_kwargs"]
+    assert kw["scene"] == "random" and kw["n_features"] == 4 and kw["observation"] == "image"  # not the paper scene
+    assert "agent pix: trained on vservo/ParkingBenchmark-v1" in cap.out
+    assert agent.seen and agent.seen[0][1:] == (36, 36, 3)
+
+
+def test_a_pixel_agent_keeps_its_sensor_under_benchmark_and_refuses_other_ones(tmp_path, capsys):
+    pytest.importorskip("torch")
+    meta = {"kind": "pixels", "name": "pix", "env_id": "vservo/ParkingBenchmark-v1",
+            "env_kwargs": {"observation": "image", "image_size": [36, 36]}}
+    agent = _FakePixelAgent(meta)
+    base = ["--policy", "pix", "--episodes", "1", "--max-steps", "2", "--no-progress"]
+    assert evaluation.main(base + ["--benchmark", "noise_2px"], agents=_hook(agent)) == 0  # 0.5.0: KeyError 'image'
+    cap = capsys.readouterr()
+    assert "warning" not in cap.err and "observation=image" in cap.out and "noise_px=2.0" in cap.out
+    assert evaluation.main(base + ["--observation", "features"], agents=_hook(agent)) == 2
+    assert "reads the observation keys ['desired_image', 'image']" in _one_line(capsys.readouterr().err)
+    wrong = _FakePixelAgent(meta, size=40)  # a network for 40x40 on a 36x36 sensor
+    assert evaluation.main(base, agents=_hook(wrong)) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "40x40" in line and "36x36" in line and not wrong.seen
+
+
+def test_check_fits_refuses_another_image_size():
+    import gymnasium as gym
+
+    from vservo_gym.tools.policy_env import check_fits
+
+    env = gym.make("vservo/ParkingBenchmark-Image-v1")  # 84x84
+    with pytest.raises(ValueError, match="takes 64x64 images, but this env renders 84x84"):
+        check_fits(_FakePixelAgent({}, size=64), env, "agent ppo_pixels")
+
+
+def test_a_pixel_agents_sidecar_stores_its_complete_env(tmp_path):
+    pytest.importorskip("torch")
+    from vservo_gym.rl.pixels import PIXEL_ENV_KWARGS, PixelSpec, sidecar
+    from vservo_gym.tools.policy_env import resolve_env_kwargs
+
+    meta = json.loads(json.dumps(sidecar(PixelSpec(n_features=4, width=64, height=64), {**PIXEL_ENV_KWARGS, "image_size": (64, 64)})))
+    assert meta["env_id"] == "vservo/ParkingBenchmark-v1"
+    kw = resolve_env_kwargs(meta["env_id"], meta["env_kwargs"], "ppo_pixels")
+    assert kw["scene"] == "random" and kw["observation"] == "image" and tuple(kw["image_size"]) == (64, 64)
+
+
+def test_an_agent_env_id_outside_the_package_is_refused_without_importing_it():
+    from vservo_gym.tools.policy_env import resolve_env_kwargs
+
+    with pytest.raises(ValueError, match="'plantedmod:X-v0' is not one of vservo_gym's envs"):
+        resolve_env_kwargs("plantedmod:X-v0", {}, "agent")
+    assert "plantedmod" not in sys.modules
+
+
+# ----------------------------------------------------------------------------- temporaries of killed writers
+def test_evaluate_removes_the_temporaries_a_killed_run_left_and_keeps_fresh_ones(tmp_path, capsys):
+    out = tmp_path / "eval.json"
+    stale = tmp_path / ".eval.json.k1ll3d_x.tmp"  # tempfile.mkstemp's name for the atomic writer's temporary
+    stale.write_text("{half")
+    os.utime(stale, (time.time() - 3600, time.time() - 3600))
+    other = tmp_path / ".eval.json.backup"  # not a temporary: kept
+    other.write_text("mine")
+    os.utime(other, (time.time() - 3600, time.time() - 3600))
+    assert evaluation.main(["--policy", "zero", "--episodes", "1", "--max-steps", "2", "--no-progress", "--json", str(out)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".eval.json.backup", "eval.json"]
+    from vservo_gym.tools.outputs import remove_stale_temps
+
+    fresh = tmp_path / ".eval.json.abcdefgh.tmp"  # a live writer's (newer than this process's start): kept
+    fresh.write_text("{")
+    assert remove_stale_temps(out) == [] and fresh.exists()
+    assert remove_stale_temps(out, before=time.time() + 1) == [fresh]
