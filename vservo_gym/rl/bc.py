@@ -96,9 +96,11 @@ def load_bc(path: str | Path, trust: bool = False) -> BCAgent:
 
     from vservo_gym.rl import zoo
     from vservo_gym.rl.safe_io import verify_checksum
+    from vservo_gym.rl.safe_zip import check_torch_file
 
     path = Path(path)
     verify_checksum(path, required=path.resolve().parent == zoo.AGENTS_DIR.resolve())
+    check_torch_file(path)  # sizes from the zip's directory, before torch allocates them
     try:
         d = torch.load(str(path), map_location="cpu", weights_only=not trust)
     except pickle.UnpicklingError as exc:
@@ -113,8 +115,10 @@ def load_bc(path: str | Path, trust: bool = False) -> BCAgent:
         mean, std = (np.asarray(d[k], np.float32).reshape(-1) for k in ("mean", "std"))
     except (KeyError, TypeError, RuntimeError, ValueError) as exc:
         raise ValueError(f"{path}: not a BC agent of this project ({type(exc).__name__}: {str(exc)[:200]})") from None
-    if mean.shape != (spec.dim + clock,) or std.shape != mean.shape or not (np.isfinite(mean).all() and (std > 0).all()):
-        raise ValueError(f"{path}: normalization must hold {spec.dim + clock} finite means and positive stds")
+    # an inf std silently zeroes its input, a NaN one makes every action NaN
+    if mean.shape != (spec.dim + clock,) or std.shape != mean.shape or not (np.isfinite(mean).all() and np.isfinite(std).all()
+                                                                             and (std > 0).all()):
+        raise ValueError(f"{path}: normalization must hold {spec.dim + clock} finite means and finite positive stds")
     meta = dict(d.get("meta", {}))
     meta.setdefault("name", path.stem)
     return BCAgent(net, spec, mean, std, meta, clock)

@@ -18,6 +18,7 @@ import ast
 import hashlib
 import io
 import json
+import math
 import pickle
 import re
 import zipfile
@@ -25,6 +26,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from vservo_gym.vision import checks
+from vservo_gym.rl.safe_zip import WrongAlgorithm, read_json, read_zip_data, sanitized_model_zip
 
 __all__ = ["UnsafeFileError", "parse_literal", "read_zip_data", "load_model", "vecnormalize_state", "vecnormalize_from_state",
            "save_replay_buffer", "load_replay_buffer", "sha256", "write_checksums", "verify_checksum", "CHECKSUMS"]
@@ -60,30 +64,47 @@ def parse_literal(value: Any) -> Any:
         return value
     try:
         tree = ast.parse(value.strip(), mode="eval")
+        return _literal_node(tree.body, value)
     except SyntaxError as exc:
-        raise ValueError(f"{value!r} is not a valid dict(...) literal: {exc.msg}") from None
-    return _literal_node(tree.body, value)
+        raise ValueError(f"{value[:200]!r} is not a valid dict(...) literal: {exc.msg[:200]}") from None
+    except (RecursionError, MemoryError):
+        raise ValueError(f"{value[:200]!r}: the dict(...) literal is nested too deeply") from None
+
+
+def _unique(pairs: list[tuple[Any, Any]], src: str) -> dict[Any, Any]:
+    out: dict[Any, Any] = {}
+    for k, v in pairs:
+        if k in out:  # Python keeps the last one silently; a config with two values is a mistake
+            raise ValueError(f"{src[:200]!r}: key {k!r} is given twice in a config literal")
+        out[k] = v
+    return out
+
+
+def _number(value: Any, src: str) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{src[:200]!r}: {value} is not a finite number (a literal such as 1e999 overflows)")
+    return value
 
 
 def _literal_node(node: ast.AST, src: str) -> Any:
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float, str, bool, type(None))):
-        return node.value
+        return _number(node.value, src)
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)) and isinstance(node.operand, ast.Constant) \
             and isinstance(node.operand.value, (int, float)) and not isinstance(node.operand.value, bool):
-        return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+        return _number(-node.operand.value if isinstance(node.op, ast.USub) else node.operand.value, src)
     if isinstance(node, (ast.List, ast.Tuple)):
         items = [_literal_node(e, src) for e in node.elts]
         return items if isinstance(node, ast.List) else tuple(items)
     if isinstance(node, ast.Dict) and all(k is not None for k in node.keys):
-        return {_literal_node(k, src): _literal_node(v, src) for k, v in zip(node.keys, node.values)}
+        return _unique([(_literal_node(k, src), _literal_node(v, src)) for k, v in zip(node.keys, node.values)], src)
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args \
             and all(k.arg is not None for k in node.keywords):
-        return {k.arg: _literal_node(k.value, src) for k in node.keywords}
+        return _unique([(k.arg, _literal_node(k.value, src)) for k in node.keywords], src)
     if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "nn" and node.attr in _ACTIVATIONS:
         import torch.nn as nn
 
         return getattr(nn, node.attr)
-    raise ValueError(f"{src!r}: {type(node).__name__} is not allowed in a config literal "
+    raise ValueError(f"{src[:200]!r}: {type(node).__name__} is not allowed in a config literal "
                      "(numbers, strings, booleans, None, lists, tuples, dicts, dict(...), nn.<activation>)")
 
 
@@ -107,26 +128,6 @@ def policy_kwargs_from_json(kwargs: dict[str, Any]) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- SB3 zips
-def read_zip_data(path: str | Path) -> dict[str, Any]:
-    """The ``data`` JSON of an SB3 zip (no entry unpickled); ``ValueError`` naming the file
-    when it is not a readable SB3 zip."""
-    try:
-        with zipfile.ZipFile(path) as z:
-            names = z.namelist()
-            if "data" not in names or "policy.pth" not in names:
-                raise ValueError(f"{path} is not an SB3 model: it lacks {'data' if 'data' not in names else 'policy.pth'}")
-            data = json.loads(z.read("data"))
-    except zipfile.BadZipFile as exc:
-        raise ValueError(f"{path} is not an SB3 model zip ({exc}); the file may be truncated or corrupted") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: its 'data' entry is not valid JSON ({exc})") from None
-    except OSError as exc:
-        raise ValueError(f"{path} cannot be read as an SB3 model zip ({exc})") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: its 'data' entry is not a JSON object")
-    return data
-
-
 def _pickled(data: dict[str, Any]) -> list[str]:
     return [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
 
@@ -172,7 +173,8 @@ def load_model(cls: type, path: str | Path, *, env: Any = None, observation_spac
     :raises UnsafeFileError: a pickled entry that cannot be rebuilt safely.
     :raises ValueError: the file is not an SB3 zip, or does not load as a ``cls`` model.
     """
-    if trust:
+    if trust:  # the code in the file is trusted, its size is still checked
+        read_zip_data(path)
         return cls.load(str(path), env=env, device=device)
     import gymnasium as gym
     import inspect
@@ -212,8 +214,14 @@ def load_model(cls: type, path: str | Path, *, env: Any = None, observation_spac
         else:
             raise UnsafeFileError(f"{path}: entry {key!r} is a pickle this loader does not run; "
                                   "load with trust=True only if you trust the file")
+    try:  # SB3 reads a copy with only the checked keys and entries (it acts on every key of `data`)
+        clean = sanitized_model_zip(cls, path, data, _pickled(data))
+    except WrongAlgorithm as exc:
+        raise ValueError(f"{path} does not load as a {cls.__name__} model ({exc})") from None
+    except ValueError as exc:
+        raise UnsafeFileError(f"{exc}; load with trust=True only if you trust the file") from None
     try:
-        return cls.load(str(path), env=env, device=device, custom_objects=custom)
+        return cls.load(clean, env=env, device=device, custom_objects=custom)
     except (RuntimeError, KeyError, AssertionError, AttributeError, TypeError, ValueError, zipfile.BadZipFile, EOFError,
             pickle.UnpicklingError) as exc:  # weights_only=True refuses a pickle in a .pth entry
         if isinstance(exc, UnsafeFileError):
@@ -230,17 +238,35 @@ def _rms_state(rms: Any) -> Any:
 
 def _set_rms(rms: Any, state: Any, what: str) -> None:
     if isinstance(rms, dict):
-        if set(rms) != set(state):
-            raise ValueError(f"{what}: keys {sorted(state)} do not match the env's {sorted(rms)}")
+        if not isinstance(state, dict) or set(rms) != set(state):
+            raise ValueError(f"{what}: keys {sorted(state) if isinstance(state, dict) else state!r} do not match the env's {sorted(rms)}")
         for k in rms:
             _set_rms(rms[k], state[k], f"{what}[{k}]")
         return
-    mean, var = np.asarray(state["mean"], np.float64), np.asarray(state["var"], np.float64)
+    if not isinstance(state, dict) or not {"mean", "var", "count"} <= set(state):
+        raise ValueError(f"{what}: must hold mean, var and count")
+    mean, var = (checks.real_array(state[k], f"{what}.{k}", (None,) * np.ndim(getattr(rms, k)), -np.inf, np.inf) for k in ("mean", "var"))
     if mean.shape != np.shape(rms.mean) or var.shape != np.shape(rms.var):
         raise ValueError(f"{what}: shape {mean.shape} does not match the env's {np.shape(rms.mean)}")
-    if not (np.isfinite(mean).all() and np.isfinite(var).all() and (var >= 0).all()):
-        raise ValueError(f"{what}: non-finite or negative statistics")
-    rms.mean, rms.var, rms.count = mean, var, float(state["count"])
+    if not (var >= 0).all():
+        raise ValueError(f"{what}.var must be >= 0, got {var.min():g}")
+    # count > 0: SB3 divides by the summed counts when it updates the statistics
+    rms.mean, rms.var, rms.count = mean, var, checks.real(state["count"], f"{what}.count", 0, np.inf, low_open=True)
+
+
+def _vecnormalize_settings(state: Any) -> dict[str, Any]:
+    """The VecNormalize constructor arguments of ``state``, each checked (a NaN clip or
+    gamma, or epsilon <= 0, gives NaN observations)."""
+    if not isinstance(state, dict):
+        raise TypeError(f"must be a JSON object, got {type(state).__name__}")
+    keys = state.get("norm_obs_keys")
+    if keys is not None and not (isinstance(keys, list) and all(isinstance(k, str) for k in keys)):
+        raise TypeError(f"norm_obs_keys must be None or a list of str, got {keys!r:.80}")
+    return {"norm_obs": checks.boolean(state["norm_obs"], "norm_obs"), "norm_reward": checks.boolean(state["norm_reward"], "norm_reward"),
+            "clip_obs": checks.real(state["clip_obs"], "clip_obs", 0, np.inf, low_open=True),
+            "clip_reward": checks.real(state["clip_reward"], "clip_reward", 0, np.inf, low_open=True),
+            "gamma": checks.real(state["gamma"], "gamma", 0, 1, low_open=True),
+            "epsilon": checks.real(state["epsilon"], "epsilon", 0, 1, low_open=True), "norm_obs_keys": keys}
 
 
 def vecnormalize_state(vn: Any) -> dict[str, Any]:
@@ -252,18 +278,20 @@ def vecnormalize_state(vn: Any) -> dict[str, Any]:
 
 
 def vecnormalize_from_state(venv: Any, state: dict[str, Any], training: bool = True) -> Any:
-    """A ``VecNormalize`` around ``venv`` with the statistics of :func:`vecnormalize_state`."""
+    """A ``VecNormalize`` around ``venv`` with the statistics of :func:`vecnormalize_state`;
+    ``ValueError`` naming the field for a missing, mistyped, non-finite or out-of-range one."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     try:
-        vn = VecNormalize(venv, training=training, norm_obs=state["norm_obs"], norm_reward=state["norm_reward"],
-                          clip_obs=state["clip_obs"], clip_reward=state["clip_reward"], gamma=state["gamma"],
-                          epsilon=state["epsilon"], norm_obs_keys=state.get("norm_obs_keys"))
-        if state["norm_obs"]:
+        settings = _vecnormalize_settings(state)
+        vn = VecNormalize(venv, training=training, **settings)
+        if settings["norm_obs"]:
             _set_rms(vn.obs_rms, state["obs_rms"], "obs_rms")
         _set_rms(vn.ret_rms, state["ret_rms"], "ret_rms")
-    except (KeyError, TypeError) as exc:
-        raise ValueError(f"VecNormalize state is incomplete or malformed ({type(exc).__name__}: {exc})") from None
+    except KeyError as exc:
+        raise ValueError(f"VecNormalize state is incomplete: it lacks {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"VecNormalize state: {exc}") from None
     return vn
 
 
@@ -295,33 +323,61 @@ def _json_default(x: Any) -> Any:
     return str(x)
 
 
+def _buffer_counter(buffer: Any, name: str, value: np.ndarray, path: str | Path) -> Any:
+    """``pos``/``_current_ep_start`` as an int in ``[0, buffer_size)``, ``full`` as a bool."""
+    size = int(getattr(buffer, "buffer_size", 0))
+    x = value.item()
+    if name == "full":
+        if value.dtype != np.bool_:
+            raise ValueError(f"{path}: full must be a bool, got {value.dtype} {x!r}")
+        return bool(x)
+    if value.dtype.kind not in "iu" or not 0 <= x < size:
+        raise ValueError(f"{path}: {name} must be an int in [0, {size}) (the buffer's size), got {value.dtype} {x!r}")
+    return int(x)
+
+
 def load_replay_buffer(buffer: Any, path: str | Path) -> None:
     """Fill ``buffer`` (freshly built by the model) in place from :func:`save_replay_buffer`'s
-    file; ``ValueError`` when a name or a shape does not match."""
+    file; ``ValueError`` when a name, a shape, a type or a value (NaN, a counter out of
+    range) does not fit -- checked for every entry before the buffer is touched."""
     try:
         with np.load(path, allow_pickle=False) as z:
             stored = {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise ValueError(f"{path}: not a readable replay buffer ({exc})") from None
+    updates: list[tuple[str, Any]] = []
     for key, value in stored.items():
         if key == "infos_json":
-            infos = json.loads(value.tobytes().decode())
+            infos = read_json(value.tobytes(), f"{path}: infos_json")
             arr = np.empty(np.shape(buffer.infos), dtype=object)
             flat = np.asarray(infos, dtype=object).reshape(-1) if arr.size else []
+            if len(flat) != arr.size:
+                raise ValueError(f"{path}: infos_json holds {len(flat)} entries, the buffer {arr.size}")
             for i, item in enumerate(flat):
                 arr.flat[i] = item
-            buffer.infos = arr
+            updates.append(("infos", arr))
             continue
         name, _, sub = key.partition("/")
         current = getattr(buffer, name, None)
         target = current[sub] if sub and isinstance(current, dict) else current
         if name in ("pos", "full", "_current_ep_start") and not sub and value.ndim == 0:
-            setattr(buffer, name, value.item())
+            updates.append((name, _buffer_counter(buffer, name, value, path)))
             continue
         if not isinstance(target, np.ndarray) or target.shape != value.shape:
             raise ValueError(f"{path}: {key} of shape {value.shape} does not fit the model's buffer "
                              f"({None if not isinstance(target, np.ndarray) else target.shape})")
-        target[...] = value
+        if value.dtype.kind not in "biuf" or (value.dtype.kind == "b") != (target.dtype.kind == "b"):
+            raise ValueError(f"{path}: {key} is {value.dtype}, the model's buffer {target.dtype}")
+        if value.dtype.kind == "f" and not np.isfinite(value).all():
+            raise ValueError(f"{path}: {key} holds {int((~np.isfinite(value)).sum())} non-finite values (NaN or inf)")
+        updates.append((key, value))
+    for key, value in updates:  # all checked: now fill the buffer
+        name, _, sub = key.partition("/")
+        current = getattr(buffer, name, None)
+        if isinstance(value, np.ndarray) and value.dtype != object:
+            (current[sub] if sub else current)[...] = value
+        else:
+            setattr(buffer, name, value)
 
 
 # --------------------------------------------------------------------------- checksums
@@ -333,16 +389,28 @@ def sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+_SUM_LINE = re.compile(r"(?P<hex>[0-9a-fA-F]{64}) [ *](?P<name>.+)")  # `sha256sum` text (two spaces) and binary (" *") lines
+_SUM_TAG = re.compile(r"SHA256 \((?P<name>.+)\) ?= ?(?P<hex>[0-9a-fA-F]{64})")  # `sha256sum --tag` (BSD) lines
+
+
 def read_checksums(folder: str | Path) -> dict[str, str]:
-    """``{file name: sha256}`` from ``folder/SHA256SUMS`` (empty when there is none)."""
+    """``{file name: sha256 (lower case)}`` from ``folder/SHA256SUMS`` (empty when there is
+    none), in the formats ``sha256sum`` writes and ``sha256sum -c`` reads: ``<hex>  name``,
+    ``<hex> *name``, ``SHA256 (name) = <hex>``, hex in either case, ``\\``-escaped names;
+    ``ValueError`` naming the line for anything else."""
     p = Path(folder) / CHECKSUMS
     if not p.is_file():
         return {}
     out = {}
-    for line in p.read_text().splitlines():
-        if line.strip():
-            digest, _, name = line.strip().partition("  ")
-            out[name.lstrip("*")] = digest
+    for i, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+        if not line.strip():
+            continue
+        escaped = line.startswith("\\")  # sha256sum marks names holding "\\" or a newline so
+        m = _SUM_LINE.fullmatch(line[escaped:]) or _SUM_TAG.fullmatch(line[escaped:])
+        if m is None:
+            raise ValueError(f"{p}, line {i}: {line[:80]!r} is not a checksum line ('<64 hex digits>  name' or '<hex> *name')")
+        name = re.sub(r"\\(.)", lambda e: {"n": "\n", "r": "\r"}.get(e[1], e[1]), m["name"]) if escaped else m["name"]
+        out[name] = m["hex"].lower()
     return out
 
 

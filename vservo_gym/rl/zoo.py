@@ -142,10 +142,15 @@ def _resolve(name: str, path: str | Path | None) -> tuple[Path, Path]:
 
 
 def _read_sidecar(meta_path: Path) -> dict[str, Any]:
+    from vservo_gym.rl.safe_zip import read_json
+
     try:
-        meta = json.loads(meta_path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{meta_path}: not valid JSON ({exc})") from None
+        raw = meta_path.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"{meta_path}: cannot be read ({exc})") from None
+    if len(raw) > 16 << 20:  # a sidecar is a few kB of settings
+        raise ValueError(f"{meta_path}: {len(raw) >> 20} MB is not an agent sidecar (over 16 MB)")
+    meta = read_json(raw, str(meta_path))
     if not isinstance(meta, dict):
         raise ValueError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
     missing = [k for k in ("algo", "obs_spec") if k not in meta]
