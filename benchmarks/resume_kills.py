@@ -1,0 +1,219 @@
+"""Real SIGKILLs of ``python -m baselines.train``, resumed until done, compared with an uninterrupted run.
+
+For each case (PPO and SAC, with ``--save-freq`` < ``--eval-freq`` and >), the uninterrupted
+run is trained once; then the same command is started, SIGKILLed at a moment drawn uniformly
+over the uninterrupted run's wall time, restarted with ``--resume``, and so on until
+``--kills`` kills have landed, then resumed to the end.  A kill *lands* when the process was
+alive before the signal (``proc.poll() is None``) and its return code is ``-SIGKILL`` after;
+one that finds the process already gone is counted apart (not landed).  The finished run is
+bit-identical when every tensor of its final model zip (policy and optimizers, SAC's
+``log_ent_coef``), ``_n_updates``, ``evaluations.npz``, the rows of ``progress.csv``
+(without the wall-clock columns ``time/fps`` and ``time/time_elapsed``; compared as dicts,
+since SB3 orders new columns by a set) and the best model (weights and record) equal the
+uninterrupted run's.
+
+    nice .venv/bin/python benchmarks/resume_kills.py --kills 6 --out results/resume_kills.md
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+PPO = """vservo/Parking-v1:
+  policy: MirrorPolicy
+  n_envs: 8
+  n_steps: 32
+  batch_size: 128
+  n_epochs: 2
+  normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.99)"
+  learning_rate: lin_3e-4
+  env_kwargs:
+    scene: random
+    max_episode_steps: 40
+  eval_n_envs: 2
+"""
+SAC = """vservo/Parking-v1:
+  policy: MlpPolicy
+  n_envs: 2
+  learning_starts: 100
+  buffer_size: 5000
+  batch_size: 32
+  normalize: true
+  policy_kwargs: "dict(net_arch=[16, 16], activation_fn=nn.ReLU)"
+  env_kwargs:
+    scene: random
+    max_episode_steps: 40
+  eval_n_envs: 2
+"""
+#: name: (algo, config, total steps, eval every, save every)
+CASES = {"PPO, save < eval": ("ppo", PPO, 6144, 1024, 512), "PPO, save > eval": ("ppo", PPO, 6144, 512, 1024),
+         "SAC, save < eval": ("sac", SAC, 1200, 200, 100), "SAC, save > eval": ("sac", SAC, 1200, 100, 200)}
+WALL = ("time/fps", "time/time_elapsed")
+
+
+def _command(algo: str, cfg: Path, out: Path, total: int, ev: int, sv: int, seed: int) -> list[str]:
+    return [sys.executable, "-m", "baselines.train", "--algo", algo, "--config", str(cfg), "--out", str(out), "--timesteps",
+            str(total), "--eval-freq", str(ev), "--save-freq", str(sv), "--eval-episodes", "2", "--seed", str(seed)]
+
+
+def _start(cmd: list[str], log: Path) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    with open(log, "ab") as f:
+        return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
+
+
+def _zip_tensors(path: Path) -> dict[str, Any]:
+    import torch
+
+    with zipfile.ZipFile(path) as z:
+        out = {n: torch.load(io.BytesIO(z.read(n)), weights_only=True) for n in z.namelist() if n.endswith(".pth")}
+        out["_n_updates"] = json.loads(z.read("data"))["_n_updates"]
+    return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and set(a) == set(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if hasattr(a, "shape") and hasattr(a, "dtype"):
+        return hasattr(b, "shape") and a.dtype == b.dtype and a.shape == b.shape and bool((a == b).all())
+    return a == b
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "progress.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in WALL} for r in csv.DictReader(f)]
+
+
+def differences(ref: Path, out: Path) -> list[str]:
+    """The artefacts of ``out`` that differ from the uninterrupted run ``ref`` (empty: bit-identical)."""
+    bad = []
+    if not _same(_zip_tensors(ref / "final.zip"), _zip_tensors(out / "final.zip")):
+        bad.append("final weights/optimizers/_n_updates")
+    with np.load(ref / "evaluations.npz") as a, np.load(out / "evaluations.npz") as b:
+        if set(a.files) != set(b.files) or not all(np.array_equal(a[k], b[k]) for k in a.files):
+            bad.append("evaluations.npz")
+    if _rows(ref) != _rows(out):
+        bad.append("progress.csv")
+    best = [json.loads((o / "best" / "best_model.json").read_text()) for o in (ref, out)]
+    if [(b["best_mean_reward"], b["eval_timestep"]) for b in best] != [(best[0]["best_mean_reward"], best[0]["eval_timestep"])] * 2:
+        bad.append("best record")
+    if not _same(_zip_tensors(ref / "best" / "best_model.zip"), _zip_tensors(out / "best" / "best_model.zip")):
+        bad.append("best weights")
+    return bad
+
+
+def _chain(cmd: list[str], log: Path, wall: float, kills: int, rng: np.random.Generator) -> tuple[list[float], int, int]:
+    """Start, kill, resume until ``kills`` kills landed, then resume to the end; returns the
+    kill moments, the kills that did not land and the process starts.  A run that finishes
+    before its kills landed ends the chain early."""
+    moments: list[float] = []
+    missed = starts = 0
+    while True:
+        proc = _start(cmd + (["--resume"] if starts else []), log)
+        starts += 1
+        if len(moments) >= kills:
+            if proc.wait() != 0:
+                raise SystemExit(f"the last resume failed (see {log})")
+            return moments, missed, starts
+        at = float(rng.uniform(0.0, wall))
+        try:
+            proc.wait(timeout=at)
+        except subprocess.TimeoutExpired:
+            pass
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
+            if proc.wait() == -signal.SIGKILL:
+                moments.append(at)
+                continue
+        missed += 1  # it had exited, or exited between the check and the signal
+        if proc.wait() != 0:
+            raise SystemExit(f"a run exited with {proc.returncode} (see {log})")
+        return moments, missed, starts
+
+
+def run_case(name: str, work: Path, kills: int, rng: np.random.Generator, seed: int) -> dict[str, Any]:
+    """The uninterrupted run, then chains of killed runs until ``kills`` kills landed."""
+    algo, config, total, ev, sv = CASES[name]
+    work.mkdir(parents=True)
+    cfg = work / f"{algo}.yml"
+    cfg.write_text(config)
+    t0 = time.perf_counter()
+    if _start(_command(algo, cfg, work / "ref", total, ev, sv, seed), work / "ref.log").wait() != 0:
+        raise SystemExit(f"{name}: the uninterrupted run failed (see {work / 'ref.log'})")
+    wall = time.perf_counter() - t0
+    r: dict[str, Any] = {"case": name, "wall": wall, "moments": [], "missed": 0, "starts": 0, "runs": 0, "identical": 0, "diff": []}
+    while len(r["moments"]) < kills:
+        out = work / f"run{r['runs']}"
+        moments, missed, starts = _chain(_command(algo, cfg, out, total, ev, sv, seed), work / f"run{r['runs']}.log", wall,
+                                         kills - len(r["moments"]), rng)
+        diff = differences(work / "ref", out)
+        r["moments"] += moments
+        r["missed"] += missed
+        r["starts"] += starts
+        r["runs"] += 1
+        r["identical"] += not diff
+        r["diff"] += [d for d in diff if d not in r["diff"]]
+    r["landed"] = len(r["moments"])
+    return r
+
+
+def table(results: list[dict[str, Any]]) -> str:
+    lines = ["| case | kills landed | kills not landed | process starts | uninterrupted wall (s) | kill moments (s) "
+             "| killed runs bit-identical | differing |", "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lines.append(f"| {r['case']} | {r['landed']} | {r['missed']} | {r['starts']} | {r['wall']:.1f} | "
+                     f"{', '.join(f'{m:.1f}' for m in r['moments'])} | {r['identical']} of {r['runs']} | {', '.join(r['diff']) or '-'} |")
+    lines += ["", f"{sum(r['landed'] for r in results)} kills landed in all, {sum(r['missed'] for r in results)} did not land; "
+              f"{sum(r['identical'] for r in results)} of {sum(r['runs'] for r in results)} killed-and-resumed runs "
+              "bit-identical to their uninterrupted run."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--kills", type=int, default=6, help="kills that must land per case before the last resume (default 6)")
+    ap.add_argument("--seed", type=int, default=0, help="training seed and kill-moment seed (default 0)")
+    ap.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES), metavar="CASE", help=f"default: all of {list(CASES)}")
+    ap.add_argument("--out", default=None, help="also write the table (markdown) to this file")
+    a = ap.parse_args(argv)
+    if a.kills < 1:
+        ap.error(f"--kills must be >= 1, got {a.kills}")
+    if a.out is not None and not Path(a.out).parent.is_dir():
+        ap.error(f"--out {a.out!r}: its folder does not exist")
+    rng = np.random.default_rng(a.seed)
+    results = []
+    with tempfile.TemporaryDirectory(prefix="resume_kills_") as tmp:
+        for i, name in enumerate(a.cases):
+            results.append(run_case(name, Path(tmp) / f"case{i}", a.kills, rng, a.seed))
+            print(table(results[-1:]).splitlines()[-3], flush=True)
+    text = table(results)
+    print(text)
+    if a.out:
+        from vservo_gym.tools.atomic import write_text
+
+        header = (f"# Resume after real SIGKILLs (`benchmarks/resume_kills.py --kills {a.kills} --seed {a.seed}`)\n\n"
+                  "Each kill lands at a moment drawn uniformly over the uninterrupted run's wall time "
+                  "(process start included); bit-identical: final weights and optimizers, `_n_updates`, "
+                  "`evaluations.npz`, `progress.csv` rows without `time/fps` and `time/time_elapsed`, best model.\n\n")
+        write_text(Path(a.out), header + text + "\n")
+    return results
+
+
+if __name__ == "__main__":
+    main()
