@@ -230,6 +230,9 @@ def restore_run(out: Path, manifest: dict[str, Any]) -> EvalHistory:
     history = EvalHistory.from_json(manifest["history"])
     for p in (out / "checkpoints").glob(".*.tmp"):  # temporaries of an interrupted save
         p.unlink()
+    for p in (out / "checkpoints").glob("best_model_at_*"):  # bests of the steps trained again: found again, saved anew
+        if (m := re.fullmatch(r"best_model_at_(\d+)\.(zip|json)", p.name)) and int(m.group(1)) > N:
+            p.unlink()
     if history.timesteps:
         write_bytes(out / "evaluations.npz", history.npz_bytes())
     else:  # as the uninterrupted run at this step: no evaluation yet

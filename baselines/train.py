@@ -26,10 +26,15 @@ last), ``best/best_model.zip`` (+ ``.json``: the best evaluation seen), ``final.
 ``final.json`` (+ ``final_vecnormalize.json``), ``evaluations.npz``, ``progress.csv`` and
 TensorBoard logs under ``tb/`` when tensorboard is installed.  Every file is written
 atomically.  ``--resume`` continues from the newest *complete* checkpoint (it says which,
-and why it skipped newer ones) as if the run had never stopped: model, replay buffer,
-normalization statistics, step counter, evaluation history, best model and
-``progress.csv`` are rewound to that step and carried on; evaluations and checkpoints stay
-on the same grid of env steps.  Loading a checkpoint runs no code from it
+and why it skipped newer ones) exactly as if the run had never stopped: a checkpoint is
+taken between two rollouts (after the update) and holds the model and its optimizers, the
+replay buffer, the normalization statistics and the run state (:mod:`baselines.run_state`:
+the training env's state, the random generators, the logger's pending values), so a run
+killed at any moment and resumed with the same arguments ends bit-identical to the
+uninterrupted one (weights, ``_n_updates``, ``evaluations.npz``, ``progress.csv`` up to its
+wall-clock columns, best model; ``benchmarks/resume_kills.py``).  The evaluation history,
+best model and ``progress.csv`` are rewound to the checkpoint and found again; evaluations
+and checkpoints stay on the same grid of env steps.  Loading a checkpoint runs no code from it
 (:mod:`vservo_gym.rl.safe_io`).  ``--ship NAME`` copies the final agent to
 ``vservo_gym/rl/agents/NAME.zip`` + ``NAME.json`` and updates ``SHA256SUMS``.  Training seeds
 are ``seed + i``; evaluation uses held-out seeds from 10,000,000 (re-seeded at each
