@@ -120,3 +120,54 @@ def test_bad_address_is_one_line_exit_2(tmp_path, capsys, address):
         sweep.main(["--config", "baselines/configs/ppo.yml", "--seeds", "0", "--ray", address, "--out", str(tmp_path / "s")])
     assert e.value.code == 2 and len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not (tmp_path / "c").exists() and not (tmp_path / "s").exists()
+
+
+def _crashing_task(marker_dir: str, always: bool):
+    """A task whose worker dies (os._exit, as a killed worker) on task 1: once (a marker file says
+    it already did) or every time; defined here so that Ray pickles it by value."""
+
+    def task(i: int) -> int:
+        import os
+        from pathlib import Path
+
+        marker = Path(marker_dir) / f"attempt_{i}"
+        attempts = int(marker.read_text()) if marker.exists() else 0
+        marker.write_text(str(attempts + 1))
+        if i == 1 and (always or attempts == 0):
+            os._exit(1)
+        return 10 * i
+
+    return task
+
+
+def test_a_killed_worker_is_retried_and_the_finished_tasks_kept(tmp_path, local_ray):
+    done = []
+    out = distributed.map_tasks(_crashing_task(str(tmp_path), always=False), [(0,), (1,), (2,)], local_ray,
+                                on_done=lambda i, r: done.append(i))  # the default retries (0.5.0: none)
+    assert out == [0, 10, 20] and sorted(done) == [0, 1, 2]
+    runs = {i: int((tmp_path / f"attempt_{i}").read_text()) for i in range(3)}
+    assert runs == {0: 1, 1: 2, 2: 1}  # only the killed task ran again
+
+
+def test_retries_spent_fail_in_one_line_naming_the_cell(tmp_path, local_ray):
+    labels = ["policy analytic, cell noise=0.3px dropout=0 fov=default", "policy pbvs, cell noise=2px dropout=0.3 fov=narrow",
+              "policy oracle, cell noise=0px dropout=0 fov=default"]
+    with pytest.raises(distributed.DistributedError) as e:
+        distributed.map_tasks(_crashing_task(str(tmp_path), always=True), [(0,), (1,), (2,)], local_ray, retries=1, labels=labels)
+    msg = str(e.value)
+    assert len(msg.splitlines()) == 1 and msg.startswith(labels[1] + ": its Ray worker died 2 times")
+    assert int((tmp_path / "attempt_1").read_text()) == 2
+
+
+def test_compare_on_ray_names_each_task_by_its_policy_and_cell(monkeypatch):
+    seen = {}
+
+    def fake_map_tasks(fn, args, address, num_cpus, on_done=None, labels=None, **kw):
+        seen["labels"] = labels
+        raise distributed.DistributedError(f"{labels[1]}: its Ray worker died 3 times")
+
+    monkeypatch.setattr(distributed, "map_tasks", fake_map_tasks)
+    cells = compare.grid_cells("small")
+    with pytest.raises(distributed.DistributedError, match="policy analytic, cell noise=0.3px dropout=0.3 fov=default"):
+        compare_ray.run_distributed(["analytic", "ppo_park"], cells, (1, "random", 4, 10, 0), [], "x", "local", None, False)
+    assert seen["labels"][2] == "policy ppo_park, all 2 cells"

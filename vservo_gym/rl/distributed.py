@@ -119,13 +119,24 @@ def ray_session(address: str, num_cpus: int | None = None) -> Iterator[Any]:
         ray.shutdown()
 
 
+def _system_failures(ray: Any) -> tuple[type, ...]:
+    """Ray's errors of a lost worker or node (not the task's own exception): a retry can succeed."""
+    names = ("WorkerCrashedError", "NodeDiedError", "OutOfMemoryError", "ObjectLostError", "OwnerDiedError", "LocalRayletDiedError")
+    return tuple(getattr(ray.exceptions, n) for n in names if hasattr(ray.exceptions, n))
+
+
 def map_tasks(fn: Callable[..., Any], args_list: Sequence[Sequence[Any]], ray_address: str | None = None,
-              num_cpus: int | None = None, on_done: Callable[[int, Any], None] | None = None, task_cpus: float = 1) -> list[Any]:
+              num_cpus: int | None = None, on_done: Callable[[int, Any], None] | None = None, task_cpus: float = 1,
+              retries: int = 2, labels: Sequence[str] | None = None) -> list[Any]:
     """``[fn(*args) for args in args_list]``, locally or as Ray tasks (module docstring).
 
     ``on_done(i, result)`` is called as each task finishes (in completion order on Ray); the
     returned list is in the order of ``args_list``.  A failing task re-raises its error (Ray
     wraps it in ``RayTaskError``, which subclasses the original type) and cancels the rest.
+    A task whose worker dies (killed, out of memory, node lost) is run again, up to ``retries``
+    times, while the finished ones are kept (the tasks must be deterministic, as the sweeps'
+    are given their seeds); when the retries are spent, :class:`DistributedError` names the
+    task by ``labels[i]`` (default: its index) in one line.
     """
     args_list = [tuple(a) for a in args_list]
     if ray_address is None:
@@ -135,18 +146,29 @@ def map_tasks(fn: Callable[..., Any], args_list: Sequence[Sequence[Any]], ray_ad
             if on_done is not None:
                 on_done(i, results[-1])
         return results
+    if int(retries) < 0:
+        raise ValueError(f"retries must be >= 0, got {retries!r}")
     with ray_session(ray_address, num_cpus) as ray:
-        remote = ray.remote(num_cpus=task_cpus, max_retries=0)(fn)
+        remote = ray.remote(num_cpus=task_cpus, max_retries=int(retries), retry_exceptions=False)(fn)
         refs = [remote.remote(*a) for a in args_list]
         index = {ref: i for i, ref in enumerate(refs)}
         results: list[Any] = [None] * len(refs)
         pending = list(refs)
+        lost, finished = _system_failures(ray), 0
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
                 for ref in done:
                     i = index[ref]
-                    results[i] = ray.get(ref)
+                    try:
+                        results[i] = ray.get(ref)
+                    except lost as exc:
+                        what = labels[i] if labels is not None else f"task {i}"
+                        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                        raise DistributedError(f"{what}: its Ray worker died {int(retries) + 1} times "
+                                               f"({type(exc).__name__}: {first[:160]}); {finished} of {len(refs)} "
+                                               f"tasks had finished") from None
+                    finished += 1
                     if on_done is not None:
                         on_done(i, results[i])
         except BaseException:

@@ -71,8 +71,11 @@ def run_distributed(policies: Sequence[str], cells: Sequence[Cell], setup: tuple
     args = [(name, [cells[j] for j in ids], setup, [ids.index(s // E) * E + s % E for s in slots if s // E in ids], str(agents_dir))
             for name, ids in units]
     bar = tqdm(total=len(units), desc="compare (ray)", unit="task", disable=not progress, file=sys.stderr)
-    results = map_tasks(policy_task, args, ray_address, num_cpus, on_done=lambda i, r: bar.update(1))
-    bar.close()
+    labels = [f"policy {name}, " + (f"cell {cells[ids[0]].label}" if len(ids) == 1 else f"all {len(ids)} cells") for name, ids in units]
+    try:  # a killed worker's task runs again (deterministic given its seeds); the finished ones are kept
+        results = map_tasks(policy_task, args, ray_address, num_cpus, on_done=lambda i, r: bar.update(1), labels=labels)
+    finally:
+        bar.close()
     episodes_by_policy, timing = {}, {}
     for name in policies:
         mine = [(ids, res) for (n, ids), res in zip(units, results) if n == name]
