@@ -46,9 +46,12 @@ def setup_cli() -> dict:
 
 
 def _agent_zip(tmp: Path) -> str:
+    """``ppo_motion``: its name where the package ships it (0.5.0), else a copy's path."""
     from .agent_target import agent_source
 
     src, d = agent_source(), tmp / "agent"
+    if src.name == "agents":
+        return "ppo_motion"
     d.mkdir(exist_ok=True)
     for ext in (".zip", ".json"):
         (d / f"ppo_motion{ext}").write_bytes((src / f"ppo_motion{ext}").read_bytes())

@@ -45,6 +45,7 @@ def _env_id() -> str:
 ENV_ID = _env_id()
 CATS = ("clear", "unclear", "silent_bad", "crash", "ok", "not_landed")  # not_landed: a kill that came after the process ended
 INF_OK = ("a_v_max", "a_w_max")  # documented: inf disables the acceleration limit
+INF_INFO = ("time_to_reach", "time_to_park")  # documented (v1): +inf until the robot reached / parked
 NAN, INF = float("nan"), float("inf")
 NEAR = ("-default", "default*1000", "str(default)", "default+0.5", "float32(default)")
 
@@ -138,7 +139,7 @@ def bad_output(space, obs, r=None, info=None, render=None) -> str | None:
         return "observation outside observation_space"
     for key, val in list(obs.items() if isinstance(obs, dict) else [("obs", obs)]) + [("reward", r)] + list((info or {}).items()):
         a = np.asarray(val) if val is not None and not isinstance(val, (dict, str)) else np.zeros(0)
-        if a.dtype.kind in "fc" and not np.isfinite(a).all():
+        if a.dtype.kind in "fc" and not np.isfinite(a).all() and not (key in INF_INFO and (np.isfinite(a) | (a == INF)).all()):
             return f"non-finite {key}: {show(val)}"
     if render is not None:
         frame = render()

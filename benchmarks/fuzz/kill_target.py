@@ -133,7 +133,8 @@ def _progress_rows(path: Path) -> list[dict]:
 
 def compare_runs(ref: Path, run: Path) -> str | None:
     """How the resumed run in ``run`` differs from the uninterrupted one in ``ref`` (None: bit-identical weights of
-    ``final.zip``, ``evaluations.npz`` and ``progress.csv`` without its wall-time columns)."""
+    ``final.zip``, ``evaluations.npz``, the best model (its reward, step and weights) and ``progress.csv`` without
+    its wall-time columns)."""
     import torch
 
     probs = []
@@ -147,6 +148,11 @@ def compare_runs(ref: Path, run: Path) -> str | None:
         with np.load(ref / "evaluations.npz") as za, np.load(run / "evaluations.npz") as zb:
             bad = [k for k in sorted(set(za.files) | set(zb.files)) if k not in za.files or k not in zb.files or not np.array_equal(za[k], zb[k])]
             probs += [f"evaluations.npz differs in {bad} (timesteps {zb['timesteps'].tolist()} vs {za['timesteps'].tolist()})"] if bad else []
+        best = [json.loads((d / "best" / "best_model.json").read_text()) for d in (ref, run)]
+        ba, bb = ((b.get("best_mean_reward"), b.get("eval_timestep")) for b in best)
+        probs += [] if ba == bb else [f"best model: reward {bb[0]} at step {bb[1]}, uninterrupted {ba[0]} at step {ba[1]}"]
+        wa, wb = _policy_tensors(ref / "best" / "best_model.zip"), _policy_tensors(run / "best" / "best_model.zip")
+        probs += [] if set(wa) == set(wb) and all(torch.equal(wa[k], wb[k]) for k in wa) else ["best/best_model.zip weights differ"]
         ra, rb = _progress_rows(ref / "progress.csv"), _progress_rows(run / "progress.csv")
         if ra != rb:
             first = next((i for i, (x, y) in enumerate(zip(ra, rb)) if x != y), min(len(ra), len(rb)))
