@@ -220,7 +220,7 @@ def _pixel_agent(sidecar: Path) -> bool:
 
     try:
         return json.loads(sidecar.read_text()).get("kind") == "pixels"
-    except (OSError, ValueError, AttributeError):
+    except (OSError, ValueError, AttributeError, RecursionError):  # a bad sidecar: zoo.load names it
         return False
 
 
