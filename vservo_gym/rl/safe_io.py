@@ -6,8 +6,11 @@ A Stable-Baselines3 ``.zip`` stores the weights as ``torch`` state dicts (read w
 SB3's ``load`` would execute it.  :func:`load_model` never unpickles: it rebuilds each such
 entry from what the caller knows (the env's spaces, the run's config, the agent's JSON
 sidecar) or drops it where SB3 rebuilds it itself (per-run state), and refuses a file that
-has any other pickled entry.  ``trust=True`` falls back to SB3's own loader (for files you
-made yourself and trust).  VecNormalize statistics are JSON (:func:`vecnormalize_state`),
+has any other pickled entry.  SB3 copies every key of ``data`` onto the model (and
+calls ``gym.make`` on a stored ``env``), so it is given an in-memory copy of the zip holding only
+the plain keys it saves, checked, and the algorithm's own torch entries; sizes are checked
+before anything is unpacked (:mod:`vservo_gym.rl.safe_zip`).  ``trust=True`` falls back to
+SB3's own loader (for files you made yourself and trust; the size checks still apply).  VecNormalize statistics are JSON (:func:`vecnormalize_state`),
 replay buffers ``.npz`` without object arrays (:func:`save_replay_buffer`), YAML
 ``"dict(...)"`` strings are parsed by :func:`parse_literal` (no ``eval``), and shipped
 files carry SHA-256 checksums (:func:`verify_checksum`).
@@ -28,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from vservo_gym.vision import checks
-from vservo_gym.rl.safe_zip import WrongAlgorithm, read_json, read_zip_data, sanitized_model_zip
+from vservo_gym.rl.safe_zip import UnsafeEntry, WrongAlgorithm, read_json, read_zip_data, sanitized_model_zip
 
 __all__ = ["UnsafeFileError", "parse_literal", "read_zip_data", "load_model", "vecnormalize_state", "vecnormalize_from_state",
            "save_replay_buffer", "load_replay_buffer", "sha256", "write_checksums", "verify_checksum", "CHECKSUMS"]
@@ -218,7 +221,7 @@ def load_model(cls: type, path: str | Path, *, env: Any = None, observation_spac
         clean = sanitized_model_zip(cls, path, data, _pickled(data))
     except WrongAlgorithm as exc:
         raise ValueError(f"{path} does not load as a {cls.__name__} model ({exc})") from None
-    except ValueError as exc:
+    except UnsafeEntry as exc:
         raise UnsafeFileError(f"{exc}; load with trust=True only if you trust the file") from None
     try:
         return cls.load(clean, env=env, device=device, custom_objects=custom)

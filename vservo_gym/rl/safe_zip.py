@@ -23,7 +23,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ENTRY_CAPS", "TOTAL_CAP", "MAX_RATIO", "PLAIN_KEYS", "check_zip", "check_torch_file", "read_json", "read_zip_data", "sanitized_model_zip"]
+__all__ = ["UnsafeEntry", "WrongAlgorithm", "ENTRY_CAPS", "TOTAL_CAP", "MAX_RATIO", "PLAIN_KEYS", "check_zip", "check_torch_file",
+           "read_json", "read_zip_data", "sanitized_model_zip"]
 
 MB = 1 << 20
 #: largest uncompressed size of an entry, by name (SB3: ``data`` is ~50 kB, a policy a few MB)
@@ -61,6 +62,10 @@ _META_ENTRIES = ("_stable_baselines3_version", "system_info.txt")
 
 class WrongAlgorithm(ValueError):
     """The zip holds another algorithm's entries (not unsafe: the wrong class was asked for)."""
+
+
+class UnsafeEntry(ValueError):
+    """A ``data`` key or a torch variable that SB3 would act on and this loader does not pass."""
 
 
 def _cap(name: str) -> int:
@@ -140,11 +145,11 @@ def _plain(value: Any, strings: bool) -> bool:
 
 
 def check_plain_keys(data: dict[str, Any], pickled: list[str], where: str) -> None:
-    """``UnsafeFileError``-worthy problems of the plain keys, as ``ValueError``: a key SB3
-    does not save, or a value of a type SB3 does not save there."""
+    """:class:`UnsafeEntry` for a plain key that SB3 does not save, or a value of a type
+    that SB3 does not save there."""
     unknown = sorted(k for k in data if k not in pickled and k not in PLAIN_KEYS)
     if unknown:
-        raise ValueError(f"{where}: 'data' has keys {unknown} that are not plain settings SB3 saves (SB3 would act on them: "
+        raise UnsafeEntry(f"{where}: 'data' has keys {unknown} that are not plain settings SB3 saves (SB3 would act on them: "
                          "an 'env' string is passed to gym.make, which imports the module it names)")
     for key in data:
         if key in pickled:
@@ -156,7 +161,7 @@ def check_plain_keys(data: dict[str, Any], pickled: list[str], where: str) -> No
         if key in _STR_KEYS and isinstance(value, str):
             ok = len(value) <= 4096
         if not ok:
-            raise ValueError(f"{where}: 'data' key {key!r} holds {type(value).__name__} {str(value)[:60]!r}, "
+            raise UnsafeEntry(f"{where}: 'data' key {key!r} holds {type(value).__name__} {str(value)[:60]!r}, "
                              "not a value SB3 saves there")
 
 
@@ -201,7 +206,7 @@ def sanitized_model_zip(cls: type, path: str | Path, data: dict[str, Any], pickl
             if name == "pytorch_variables.pth":
                 extra = sorted(set(_torch_names(raw, name, where)) - set(TORCH_VARIABLES.get(algo, ())))
                 if extra:
-                    raise ValueError(f"{where}: pytorch_variables {extra} are not variables of a {algo} model "
+                    raise UnsafeEntry(f"{where}: pytorch_variables {extra} are not variables of a {algo} model "
                                      f"({list(TORCH_VARIABLES.get(algo, ())) or 'none'}); SB3 would set their .data")
             else:
                 try:
