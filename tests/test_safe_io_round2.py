@@ -287,3 +287,23 @@ def test_finite_literals_still_parse():
     assert parse_literal("dict(lr=1e-3, clip=-0.2, arch={'pi': [64], 'vf': [64]})") == {
         "lr": 1e-3, "clip": -0.2, "arch": {"pi": [64], "vf": [64]}}
     assert np.isfinite(parse_literal("dict(x=1e308)")["x"])
+
+
+@pytest.mark.parametrize("entry", ["data", "policy.pth"])
+def test_a_damaged_compressed_entry_is_one_line_naming_it(tmp_path, entry):
+    src = _agent(tmp_path)
+    path = tmp_path / "bad" / "agent.zip"
+    path.parent.mkdir()
+    shutil.copy(src.with_suffix(".json"), path.with_suffix(".json"))
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name in zin.namelist():
+            zout.writestr(name, zin.read(name))
+    with zipfile.ZipFile(path) as z:
+        info = z.getinfo(entry)
+    raw = bytearray(path.read_bytes())
+    start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra) + 10
+    raw[start:start + 64] = bytes(range(64))  # a broken deflate stream
+    path.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match=f"entry '{entry}' cannot be unpacked") as exc:
+        zoo.load("agent", path)
+    assert str(path) in str(exc.value) and "\n" not in str(exc.value)

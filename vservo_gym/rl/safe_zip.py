@@ -20,6 +20,7 @@ import io
 import json
 import math
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -109,6 +110,19 @@ def read_json(raw: str | bytes, where: str) -> Any:
         raise ValueError(f"{where}: not valid JSON ({str(exc).splitlines()[0][:200]})") from None
 
 
+#: what zipfile raises for a damaged, encrypted or oddly compressed entry
+_ENTRY_ERRORS = (zipfile.BadZipFile, RuntimeError, NotImplementedError, zlib.error, EOFError, OSError)
+
+
+def read_entry(z: zipfile.ZipFile, name: str, where: str) -> bytes:
+    """``z.read(name)`` (after :func:`check_zip`) with its failures as one line naming the entry."""
+    try:
+        return z.read(name)
+    except _ENTRY_ERRORS as exc:
+        raise ValueError(f"{where}: entry {name!r} cannot be unpacked ({type(exc).__name__}: {str(exc)[:200]}); "
+                         "the file is corrupted or not an agent file") from None
+
+
 def read_zip_data(path: str | Path) -> dict[str, Any]:
     """The ``data`` JSON of an SB3 zip (no entry unpickled), its sizes checked first;
     ``ValueError`` naming the file when it is not a readable SB3 zip."""
@@ -118,7 +132,7 @@ def read_zip_data(path: str | Path) -> dict[str, Any]:
             names = z.namelist()
             if "data" not in names or "policy.pth" not in names:
                 raise ValueError(f"{path} is not an SB3 model: it lacks {'data' if 'data' not in names else 'policy.pth'}")
-            raw = z.read("data")
+            raw = read_entry(z, "data", str(path))
     except zipfile.BadZipFile as exc:
         raise ValueError(f"{path} is not an SB3 model zip ({exc}); the file may be truncated or corrupted") from None
     except (OSError, EOFError) as exc:
@@ -202,7 +216,7 @@ def sanitized_model_zip(cls: type, path: str | Path, data: dict[str, Any], pickl
                 continue
             if name not in allowed:
                 raise WrongAlgorithm(f"entry {name!r} is not one a {algo} model saves ({sorted(allowed)})")
-            raw = z.read(name)
+            raw = read_entry(z, name, where)
             if name == "pytorch_variables.pth":
                 extra = sorted(set(_torch_names(raw, name, where)) - set(TORCH_VARIABLES.get(algo, ())))
                 if extra:
