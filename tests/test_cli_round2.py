@@ -237,3 +237,30 @@ def test_evaluate_removes_the_temporaries_a_killed_run_left_and_keeps_fresh_ones
     fresh.write_text("{")
     assert remove_stale_temps(out) == [] and fresh.exists()
     assert remove_stale_temps(out, before=time.time() + 1) == [fresh]
+
+
+def test_a_pixel_agent_names_the_image_size_and_keys_it_takes():
+    pytest.importorskip("torch")
+    import gymnasium as gym
+
+    from vservo_gym.rl.pixels import PixelAgent, PixelSpec
+
+    agent = PixelAgent(None, PixelSpec(n_features=4, width=64, height=64), {"name": "ppo_pixels"})
+    obs, _ = gym.make("vservo/ParkingBenchmark-Image-v0").reset(seed=0)  # 84x84 (the issue's case): 0.5.0 gave SB3's shape error
+    with pytest.raises(ValueError, match=r"takes 64x64 RGB images .* image has shape \(84, 84, 3\); make the env with image_size=\(64, 64\)"):
+        agent.predict(obs)
+    with pytest.raises(ValueError, match=r"missing \['image', 'desired_image'\] in the keys given \['desired', 'features', 'visible'\]"):
+        agent.predict(gym.make("vservo/ParkingBenchmark-v0").reset(seed=0)[0])
+
+
+def test_demo_shows_an_agents_env_and_refuses_a_scene_its_network_cannot_take(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("stable_baselines3")
+    from vservo_gym import cli as root_cli
+
+    rc = root_cli.main(["demo", "--policy", PPO_PARK, "--scene", "paper", "--steps", "3", "--out", str(tmp_path / "d")])
+    assert rc == 2
+    cap = capsys.readouterr()
+    assert "agent ppo_park: trained on vservo/Parking-v1 (scene='random', n_features=4" in cap.out
+    line = _one_line(cap.err)
+    assert "n_features=4" in line and "3 features" in line
+    assert not (tmp_path / "d").exists() or not any((tmp_path / "d").iterdir())

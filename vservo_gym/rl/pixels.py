@@ -95,8 +95,22 @@ class PixelAgent:
     def reset(self) -> None:
         """No memory."""
 
+    def _check(self, obs: dict[str, np.ndarray]) -> None:
+        """One line instead of a KeyError or SB3's shape error: the keys and the image size the network takes."""
+        missing = [k for k in ("image", "desired_image") if k not in obs]
+        if missing:
+            raise ValueError(f"pixel agent {self.name} reads the observation keys ['desired_image', 'image']; missing {missing} "
+                             f"in the keys given {sorted(map(str, obs))} (make the env with observation='image')")
+        w, h = self.spec.width, self.spec.height
+        for k in ("image", "desired_image"):
+            shape = np.shape(obs[k])
+            if len(shape) not in (3, 4) or tuple(shape[-3:]) != (h, w, 3):
+                raise ValueError(f"pixel agent {self.name} takes {w}x{h} RGB images (its obs_spec), but {k} has shape "
+                                 f"{tuple(shape)}; make the env with image_size=({w}, {h})")
+
     def predict(self, obs: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        self._check(obs)
         x = self.spec.flatten(obs)
         single = x.ndim == 3
         act, _ = self.model.predict(x[None] if single else x, deterministic=deterministic)
