@@ -264,3 +264,13 @@ def test_demo_shows_an_agents_env_and_refuses_a_scene_its_network_cannot_take(tm
     line = _one_line(cap.err)
     assert "n_features=4" in line and "3 features" in line
     assert not (tmp_path / "d").exists() or not any((tmp_path / "d").iterdir())
+
+
+def test_demo_removes_the_video_folder_of_a_killed_demo(tmp_path, capsys):
+    out = tmp_path / "d"
+    stale = out / ".tmp-video-123-deadbeef"
+    stale.mkdir(parents=True)
+    (stale / "part.mp4").write_bytes(b"\0")
+    os.utime(stale, (time.time() - 3600, time.time() - 3600))
+    assert demo.main(["--policy", "zero", "--steps", "2", "--every", "1", "--out", str(out)]) == 0
+    assert not stale.exists() and (out / "summary.json").is_file()

@@ -134,6 +134,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _remove_stale_video_folders(out: str) -> None:
+    """RecordVideo's folders of demos killed before the end (a live demo's is newer than this process)."""
+    from vservo_gym.tools.outputs import STARTED
+
+    for e in os.scandir(out):
+        if e.name.startswith(".tmp-video-") and e.is_dir(follow_symlinks=False) and e.stat().st_mtime < STARTED:
+            shutil.rmtree(e.path, ignore_errors=True)
+
+
 def _env_kwargs(parser: argparse.ArgumentParser, args: argparse.Namespace, agent: Any) -> dict[str, Any]:
     """The env of the demo: an agent's own (its sidecar's id and kwargs, shown) with the options on top."""
     import vservo_gym  # noqa: F401  (registers the envs)
@@ -202,6 +211,7 @@ def main(argv: list[str] | None = None, agents: Any = None) -> int:
     os.makedirs(args.out, exist_ok=True)
     stem = f"{args.scene}_{os.path.basename(args.policy).removesuffix('.zip')}_seed{args.seed}"
     video_tmp = None
+    _remove_stale_video_folders(args.out)
     if args.video:
         # a fresh name (RecordVideo creates the folder and warns if it already exists)
         video_tmp = os.path.join(args.out, f".tmp-video-{os.getpid()}-{uuid.uuid4().hex[:8]}")
