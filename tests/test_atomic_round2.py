@@ -107,3 +107,16 @@ def test_a_path_that_names_a_folder_is_refused(tmp_path, tail):
 def test_check_destination_refuses_a_trailing_slash_before_any_work(tmp_path):
     with pytest.raises(ValueError, match=r"out/' names a folder"):
         atomic.check_destination(str(tmp_path / "out") + "/")
+
+
+@pytest.mark.parametrize("name", ["a.json", "n" * 250 + ".json", "é" * 120 + ".json"])
+def test_temporaries_keep_mkstemps_pattern_and_fit_name_max(tmp_path, name):
+    import re
+
+    with atomic.atomic_path(tmp_path / name) as tmp:
+        base = os.path.basename(tmp)
+        assert len(base.encode()) <= 255 and re.fullmatch(r"\..+\.[a-z0-9_]{8}\.tmp", base), base
+        if len(name.encode()) < 200:  # what outputs.remove_stale_temps looks for: '.<name>.<8 random>.tmp'
+            assert base.startswith(f".{name}.")
+        open(tmp, "w").write("x")
+    assert (tmp_path / name).read_text() == "x"

@@ -70,20 +70,39 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def _create_temp(folder: Path, suffix: str) -> str:
-    """A new empty file ``folder/.tmp-<random><suffix>``: a short name (``name + suffix``
-    overflows NAME_MAX for names of ~240+ characters), created with mode 0666 so that the
-    kernel applies the umask (and default ACLs) -- reading the umask with ``os.umask``
-    would change it for every thread of the process meanwhile."""
-    suffix = suffix if len(suffix) <= 16 else ".tmp"
+_ALPHABET = "abcdefghijklmnopqrstuvwxyz0123456789_"  # tempfile.mkstemp's, so that its temporaries' pattern still applies
+
+
+def _name_max(folder: Path) -> int:
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError, AttributeError):
+        return 255
+
+
+def temp_name(target: Path, suffix: str = "") -> str:
+    """A temporary's name for ``target``: ``.<name>.<8 random>.tmp`` (or the given suffix)
+    like ``tempfile.mkstemp``'s, with ``<name>`` cut short where the whole would pass the
+    folder's NAME_MAX (a name of ~240+ characters plus the random part overflowed it)."""
+    suffix = suffix if len(suffix) <= 16 else ""
+    suffix = suffix or ".tmp"
+    room = _name_max(target.parent) - len(f"..{'x' * 8}{suffix}".encode())
+    stem = target.name.encode()[:max(room, 1)].decode(errors="ignore")
+    return f".{stem}.{''.join(secrets.choice(_ALPHABET) for _ in range(8))}{suffix}"
+
+
+def _create_temp(target: Path, suffix: str) -> str:
+    """A new empty temporary beside ``target``, created with mode 0666 so that the kernel
+    applies the umask (and default ACLs): reading the umask with ``os.umask`` would change
+    it for every thread of the process meanwhile."""
     for _ in range(100):
-        tmp = str(folder / f".tmp-{secrets.token_hex(6)}{suffix}")
+        tmp = str(target.parent / temp_name(target, suffix))
         try:
             os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666))
             return tmp
         except FileExistsError:
             continue
-    raise FileExistsError(f"no free temporary name in {folder}")
+    raise FileExistsError(f"no free temporary name in {target.parent}")
 
 
 @contextmanager
@@ -95,7 +114,7 @@ def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[str]:
     ``suffix`` keeps an extension for writers that infer the format from it (matplotlib, OpenCV)."""
     real = check_destination(path)
     real.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _create_temp(real.parent, suffix)
+    tmp = _create_temp(real, suffix)
     try:
         yield tmp
         with open(tmp, "rb+") as f:  # the data must be on disk before the rename makes it visible
