@@ -12,8 +12,11 @@ dumped (``train/*`` of the last update go into the next ``progress.csv`` row).
 Values are encoded with their types (a ``float32`` stays a ``float32``: its CSV text differs
 from a ``float``'s); arrays go to the ``.npz``, the rest to a JSON entry ``meta``.  Objects
 are walked by their ``__dict__`` (classes of this project, SB3's vector envs and Gymnasium's
-wrappers; not dataclasses, enums or spaces); an attribute that cannot be encoded (a config,
-a callable) is not state that changes during training and is rebuilt by the resumed run.
+wrappers; not enums or spaces); dataclasses (configs that domain randomization or a
+curriculum replace) are encoded by their fields and rebuilt from the fresh env's instance of
+the same class (no class is looked up by a name from the file).  An attribute that cannot be
+encoded (a callable, a space) is not state that changes during training: the resumed run
+builds it as the uninterrupted one did.
 """
 from __future__ import annotations
 
@@ -58,6 +61,9 @@ def _enc(v: Any, arrays: dict[str, np.ndarray], key: str) -> Any:
         return {"@l" if isinstance(v, list) else "@t": [_enc(x, arrays, f"{key}[{i}]") for i, x in enumerate(v)]}
     if isinstance(v, dict) and all(isinstance(k, str) for k in v):
         return {"@d": {k: _enc(x, arrays, f"{key}[{k}]") for k, x in v.items()}}
+    if dataclasses.is_dataclass(v) and not isinstance(v, type) and all(f.init for f in dataclasses.fields(v)):
+        # a config drawn or changed during training (domain randomization, curricula): its fields, by value
+        return {"@c": type(v).__qualname__, "f": {f.name: _enc(getattr(v, f.name), arrays, f"{key}.{f.name}") for f in dataclasses.fields(v)}}
     raise _Skip
 
 
@@ -99,6 +105,15 @@ def _dec(e: Any, arrays: dict[str, np.ndarray], cur: Any = None) -> Any:
         for k, x in e["@d"].items():
             d[k] = _dec(x, arrays, d.get(k))
         return d
+    if "@c" in e:  # rebuilt from the fresh object of the same class, never from a class name in the file
+        if not (dataclasses.is_dataclass(cur) and type(cur).__qualname__ == e["@c"]):
+            raise ValueError(f"run state: a {e['@c']} where the env holds {type(cur).__name__}")
+        new = dataclasses.replace(cur, **{k: _dec(x, arrays, getattr(cur, k)) for k, x in e["f"].items()})
+        try:
+            same = bool(new == cur)
+        except (ValueError, TypeError):  # array fields
+            same = False
+        return cur if same else new
     raise ValueError(f"run state: unknown entry {sorted(e)[:3]}")
 
 

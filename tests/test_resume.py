@@ -253,9 +253,19 @@ def test_her_resume_restores_its_episode_bookkeeping(tmp_path):
 
 # --------------------------------------------------------------------------- exact resume (issue 19)
 SMALL_SAC = SAC_CONFIG.replace("learning_starts: 100", "learning_starts: 60").replace("n_timesteps: 600", "n_timesteps: 300")
-#: (algo, total steps, eval every, save every): save < eval and save > eval for each algorithm
-CASES = {"ppo-save<eval": ("ppo", 1280, 512, 256), "ppo-save>eval": ("ppo", 1280, 256, 512),
-         "sac-save<eval": ("sac", 300, 100, 50), "sac-save>eval": ("sac", 300, 50, 100)}
+#: the training env changes during the run: per-episode configs (DummyVecEnv), tolerance stages, shaped rewards
+DR_CURRICULUM = CONFIG + """  domain_randomization:
+    noise_px: [0.0, 2.0]
+    dropout: [0.0, 0.3]
+  curriculum:
+    - [0.0, {position_tol: 0.30, heading_tol: 0.26}]
+    - [0.5, {position_tol: 0.12, heading_tol: 0.087}]
+"""
+SHAPED = CONFIG + "  reward_shaping: {k: 0.5, r0: 0.1}\n"
+#: (algo, config, total steps, eval every, save every): save < eval and save > eval for each algorithm
+CASES = {"ppo-save<eval": ("ppo", CONFIG, 1280, 512, 256), "ppo-save>eval": ("ppo", CONFIG, 1280, 256, 512),
+         "sac-save<eval": ("sac", SMALL_SAC, 300, 100, 50), "sac-save>eval": ("sac", SMALL_SAC, 300, 50, 100),
+         "ppo-dr-curriculum": ("ppo", DR_CURRICULUM, 1280, 256, 512), "ppo-shaped": ("ppo", SHAPED, 1280, 256, 512)}
 WALL = ("time/fps", "time/time_elapsed")  # wall-clock columns: the only ones a resumed run may differ in
 
 
@@ -266,9 +276,9 @@ class _Kill(Exception):
 def _run(tmp: Path, out: Path, case: str, resume: bool = False, kill_step: int | None = None, kill_after_save: int | None = None):
     """Train ``case`` into ``out``; stop dead at the first env step >= ``kill_step`` (mid-rollout)
     or right after the checkpoint at ``kill_after_save`` is complete.  The model, or None if killed."""
-    algo, total, ev, sv = CASES[case]
+    algo, config, total, ev, sv = CASES[case]
     cfg = tmp / f"{algo}.yml"
-    cfg.write_text(CONFIG if algo == "ppo" else SMALL_SAC)
+    cfg.write_text(config)
     on_step, save = checkpoints.RunRecorder.on_step, checkpoints.RunRecorder.save_checkpoint
 
     def killing_step(self, model, logger=None):
@@ -353,11 +363,11 @@ def assert_same_run(ref: tuple[Path, object], out: Path, model) -> None:
     _same_tensors(_best_weights(ref_out), _best_weights(out), "best model")
 
 
-@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c.startswith("sac") else c for c in CASES])
+@pytest.mark.parametrize("case", [c if c in ("ppo-save<eval", "ppo-save>eval") else pytest.param(c, marks=pytest.mark.slow) for c in CASES])
 def test_killed_and_resumed_run_is_bit_identical(tmp_path, reference, case):
     """Defect 3: killed twice mid-rollout (once before any evaluation when save < eval),
     resumed each time with the same seed; the end is the uninterrupted run's, bit for bit."""
-    algo, total, ev, sv = CASES[case]
+    algo, _, total, ev, sv = CASES[case]
     out = tmp_path / "run"
     first, second = (sv + (8 if algo == "ppo" else 2)), (total * 2 // 3 + 3)  # past a checkpoint, inside a rollout
     assert _run(tmp_path, out, case, kill_step=first) is None
