@@ -120,3 +120,25 @@ def test_temporaries_keep_mkstemps_pattern_and_fit_name_max(tmp_path, name):
             assert base.startswith(f".{name}.")
         open(tmp, "w").write("x")
     assert (tmp_path / name).read_text() == "x"
+
+
+def test_a_secret_is_not_readable_by_others_while_it_is_rewritten(tmp_path):
+    dest = tmp_path / "token"
+    dest.write_text("old")
+    os.chmod(dest, 0o600)
+    old = os.umask(0o022)
+    try:
+        with atomic.atomic_path(dest) as tmp:
+            open(tmp, "w").write("new secret")
+            assert stat.S_IMODE(os.stat(tmp).st_mode) & 0o077 == 0, oct(os.stat(tmp).st_mode)
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(os.stat(dest).st_mode) == 0o600 and dest.read_text() == "new secret"
+
+
+def test_a_read_only_file_is_replaced_and_stays_read_only(tmp_path):
+    dest = tmp_path / "ro.json"
+    dest.write_text("old")
+    os.chmod(dest, 0o444)
+    write_text(dest, "new")
+    assert dest.read_text() == "new" and stat.S_IMODE(os.stat(dest).st_mode) == 0o444

@@ -2,7 +2,8 @@
 disk, then :func:`os.replace` it into place, so that an interrupted run never leaves a
 half-written file and readers never see one.
 
-Destinations are regular files only.  A symlink is written *through*: its target is
+A replaced file keeps its permissions (a new one gets 0666 less the umask, which is
+never changed: ``os.umask`` is process-wide).  Destinations are regular files only.  A symlink is written *through*: its target is
 replaced and the link kept.  A named pipe, a device, a socket or a folder is refused with
 a ``ValueError`` that names it (replacing ``/dev/full`` or a pipe with a file would
 silently lose the output).  :func:`check_destination` applies the same rules without
@@ -116,6 +117,10 @@ def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[str]:
     real.parent.mkdir(parents=True, exist_ok=True)
     tmp = _create_temp(real, suffix)
     try:
+        try:  # no wider than the file it replaces while the data is written (a 0600 secret is not 0644 meanwhile)
+            os.chmod(tmp, (stat.S_IMODE(os.stat(real).st_mode) & stat.S_IMODE(os.stat(tmp).st_mode)) | stat.S_IRUSR | stat.S_IWUSR)
+        except FileNotFoundError:
+            pass
         yield tmp
         with open(tmp, "rb+") as f:  # the data must be on disk before the rename makes it visible
             os.fsync(f.fileno())
