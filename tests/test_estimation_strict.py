@@ -138,7 +138,8 @@ def test_select_alpha_edges_work():
     ("model_selection", 1, TypeError), ("model_selection", "yes", TypeError), ("model_selection", None, TypeError),
     ("noise_sigma", 0.0, ValueError), ("noise_sigma", -4e-4, ValueError), ("noise_sigma", math.inf, ValueError),
     ("noise_sigma", False, TypeError), ("min_spread", -1.0, ValueError), ("min_spread", math.nan, ValueError),
-    ("tol_rank", 10 ** 400, ValueError),
+    ("tol_rank", 10 ** 400, ValueError), ("max_view", 0.0, ValueError), ("max_view", 2e6, ValueError),
+    ("outlier_residual", 0.0, ValueError), ("outlier_residual", math.nan, ValueError), ("outlier_residual", None, TypeError),
 ], ids=lambda v: repr(v)[:12] if not isinstance(v, type) else v.__name__)
 def test_options_validate_every_field(name, value, exc):
     """Was: nothing validated."""
@@ -216,6 +217,101 @@ def test_every_special_value_in_every_coordinate():
             _same(estimate_motion(rows_m[k], rows_ms[k]), bb, k)
 
 
+# ----------------------------------------------------------------------------- outliers (issue 19, defect 10)
+P4 = np.vstack([P3, [[2.2, -.4, -.5]]])
+POSE = np.array([-1.0, 0.2, 0.3])  # theta = -0.3
+
+
+def _outlier_scenes(seed, n_scenes):
+    """(m, m_star, true theta) of random scenes of 3 to 8 points, every point in view."""
+    rng = np.random.default_rng(seed)
+    for k in range(n_scenes):
+        N = 3 + k % 6
+        X = rng.uniform(1.5, 3.5, N)
+        P = np.stack([X, rng.uniform(-.25, .25, N) * X, rng.choice([-1, 1], N) * rng.uniform(.15, .5, N)], 1)
+        pose = np.array([rng.uniform(-2, .3), rng.uniform(-.4, .4), rng.uniform(-.4, .4)])
+        yield normalize(points_in_camera(P, pose))[0], normalize(P)[0], -pose[2]
+
+
+def _angle_err(theta, truth):
+    return abs(math.degrees(math.remainder(theta - truth, 2 * math.pi)))
+
+
+def test_outlier_desired_row_at_100_is_left_out():
+    """Was: status ok, theta wrong by 154 deg (desired row 2 at (100, 100)).  A row beyond
+    max_view (outside any field of view) is no visible point: the other three give the answer."""
+    m, ms = normalize(points_in_camera(P4, POSE))[0], normalize(P4)[0]
+    for img in (0, 1):
+        for j in range(4):
+            a, b = m.copy(), ms.copy()
+            (a, b)[img][j] = (100.0, 100.0)
+            e = estimate_motion(a, b)
+            assert e.status == "ok" and _angle_err(e.theta, -0.3) < 1e-6 and e.depth_ratios[j] == 0, (img, j, e)
+            _same(e, estimate_motion(m, ms, visible=np.arange(4) != j))
+    old = estimate_motion(m, np.where(np.arange(4)[:, None] == 2, 100.0, ms), options=EstimatorOptions(max_view=1e6,
+                                                                                                     outlier_residual=math.inf))
+    assert old.status == "ok" and _angle_err(old.theta, -0.3) > 150  # the defect, with both tests off
+
+
+def test_outlier_sweep_10_to_1e6_never_ok_and_wrong():
+    """One outlier row of magnitude 10 to 1e6 (either image, any sign, any row): status ok
+    only with the angle within 3 deg; two_point (3 points less one) only as the two inliers give."""
+    n_cases = n_ok = 0
+    for m, ms, th in _outlier_scenes(1, 24):
+        cases = []
+        for mag in 10.0 ** np.arange(1, 6.5, 0.5):
+            for img in (0, 1):
+                for sy, sz in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+                    a, b = m.copy(), ms.copy()
+                    (a, b)[img][len(cases) % len(m)] = (sy * mag, sz * mag)
+                    cases.append((a, b))
+        e = estimate_motion_batch(np.array([c[0] for c in cases]), np.array([c[1] for c in cases]))
+        errs = np.array([_angle_err(t, th) for t in e.theta])
+        assert not ((e.status == 0) & (errs > 3)).any(), (len(m), errs[e.status == 0].max())
+        n_cases, n_ok = n_cases + len(cases), n_ok + (e.status == 0).sum()
+        for k in np.flatnonzero(e.status == 1)[::9]:  # two_point: the two inliers' answer
+            a, b = cases[k]
+            _same(e.item(k), estimate_motion(a, b, visible=(np.abs(a).max(1) <= 5) & (np.abs(b).max(1) <= 5)))
+    assert n_cases > 2000 and n_ok > 0.75 * n_cases  # mostly the inliers' answer, not a blanket refusal
+
+
+def test_moderate_outlier_is_dropped_or_refused():
+    """An outlier inside the view (~250 px off) is found by its residual: with 6 points the one
+    refit without it is the answer; with 3 the answer is degenerate (reason outlier).  (One
+    moved along its epipolar line fits as another depth: no residual can see it.)"""
+    rng = np.random.default_rng(0)
+    X = rng.uniform(1.5, 3.5, 6)
+    P = np.stack([X, rng.uniform(-.25, .25, 6) * X, rng.choice([-1, 1], 6) * rng.uniform(.15, .5, 6)], 1)
+    m, ms = normalize(points_in_camera(P, POSE))[0], normalize(P)[0]
+    a = m.copy()
+    a[4] += (0.3, -0.2)
+    off = estimate_motion(a, ms, options=EstimatorOptions(outlier_residual=math.inf))
+    assert off.status == "ok" and _angle_err(off.theta, -0.3) > 15  # the defect: ok and 19.5 deg off
+    e = estimate_motion(a, ms)
+    assert e.status == "ok" and _angle_err(e.theta, -0.3) < 1e-6 and e.depth_ratios[4] == 0 and e.depth_ratios[3] > 0
+    _same(e, estimate_motion(m, ms, visible=np.arange(6) != 4))
+    _same(e, estimate_motion_batch(a[None], ms[None]), 0)
+    e3 = estimate_motion(a[2:5], ms[2:5], prev_theta=0.1)
+    assert e3.status == "degenerate" and e3.message.startswith("outlier") and e3.theta == 0.1
+    _check_contract(e3, 0.1)
+    _same(e3, estimate_motion_batch(a[None, 2:5], ms[None, 2:5], prev_theta=0.1), 0)
+
+
+def test_outlier_test_leaves_inliers_alone():
+    """Noisy inlier data (0.3 px, hidden points, prev_theta): the same answers, bit for bit, as
+    with both outlier tests off; the closed form is never touched."""
+    rng = np.random.default_rng(8)
+    m, ms, th = map(np.array, zip(*[(a, b, t) for a, b, t in _outlier_scenes(2, 60) if len(a) == 6]))
+    m, ms = m + rng.normal(0, 4e-4, m.shape), ms + rng.normal(0, 4e-4, ms.shape)
+    vis, prev = rng.random(m.shape[:2]) > 0.15, th + 0.02
+    off = EstimatorOptions(max_view=1e6, outlier_residual=math.inf)
+    for refine in (True, False):
+        e, o = estimate_motion_batch(m, ms, vis, prev, refine=refine), estimate_motion_batch(m, ms, vis, prev, refine=refine,
+                                                                                           options=off)
+        for k in range(len(m)):
+            _same(e.item(k), o, k)
+
+
 # ----------------------------------------------------------------------------- property-based
 @st.composite
 def feature_sets(draw, n=None):
@@ -273,7 +369,8 @@ def test_property_batch_row_equals_single(rows, refine):
 _FIELDS = {"z_min": ("(0, 1]", 0, 1), "tol_rank": ("[0, 1]", 0, 1), "tol_vert": ("[0, 1]", 0, 1),
            "noise_tol": ("[0, 1]", 0, 1), "doubt_dtheta": ("[0, pi]", 0, math.pi), "doubt_ratio": ("[0, 1]", 0, 1),
            "noise_sigma": ("(0, 1)", 0, 1), "select_alpha": ("[1e-15, 1)", 1e-15, 1), "min_spread": ("[0, inf)", 0, math.inf),
-           "max_iter": ("int", 1, 300), "n_refs": ("int", 1, 64), "model_selection": ("bool", 0, 0)}
+           "max_iter": ("int", 1, 300), "n_refs": ("int", 1, 64), "model_selection": ("bool", 0, 0),
+           "max_view": ("(0, 1e6]", 0, 1e6), "outlier_residual": ("(0, inf]", 0, math.inf)}
 
 
 def _valid(name, v):
@@ -295,7 +392,7 @@ def _valid(name, v):
         x = math.inf
     ok_lo = lo < x if kind[0] == "(" else lo <= x
     ok_hi = x <= hi if kind[-1] == "]" else x < hi
-    return math.isfinite(x) and ok_lo and ok_hi
+    return (math.isfinite(x) or kind == "(0, inf]" and x == math.inf) and ok_lo and ok_hi
 
 
 _ANY = st.one_of(st.none(), st.booleans(), st.integers(-3, 400), st.integers(), st.floats(), st.floats(0, 1),

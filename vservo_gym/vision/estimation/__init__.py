@@ -41,8 +41,12 @@ Degeneracies (status codes, :data:`STATUS_NAMES`; the reason in ``message``/``re
 (Property 1) or the rank condition (28) failing while the pure-rotation model does not fit
 (Property 2, one vertical plane) -> ``"degenerate"``.  Zero translation makes (28) rank 1
 too; it is recognised by the pure-rotation fit (``y = tan(theta + atan y*)``) and reported
-``"ok"``.  Input rows that are not finite or beyond :data:`MAX_COORD` (1e6) in either
-image are treated as not visible (no ValueError; they can lead to ``"insufficient"``).
+``"ok"``.  Input rows that are not finite or beyond ``max_view`` (5: outside any camera's
+field of view; at most :data:`MAX_COORD`, 1e6) in either image are treated as not visible
+(no ValueError; they can lead to ``"insufficient"``).  Outliers (refined path): a point
+farther than ``outlier_residual`` from the fit is left out when exactly one refit without a
+single point fits the rest (``n >= 4``), else the answer is ``"degenerate"`` (reason
+outlier); see :class:`EstimatorOptions`.
 ``"ok"`` and ``"two_point"`` promise finite outputs: an answer with a non-finite theta, t,
 depth ratio or residual (no fit keeps every point in front of the camera; overflow) is
 ``"degenerate"`` instead.  When the status is not ok/two_point,

@@ -14,8 +14,9 @@ import numpy as np
 from numba import njit, prange
 
 from vservo_gym.vision.estimation.core import (
-    MAX_COORD, MODEL_PLANAR, MODEL_ROTATION, REASON_AT_HORIZON, REASON_CURRENT_COLLAPSED, REASON_DESIRED_COLLAPSED,
-    REASON_FEW_POINTS, REASON_NO_FIT, REASON_NONFINITE, REASON_VERTICAL_LINE, REASON_VERTICAL_PLANE, STATUS_DEGENERATE,
+    MODEL_PLANAR, MODEL_ROTATION, REASON_AT_HORIZON, REASON_CURRENT_COLLAPSED, REASON_DESIRED_COLLAPSED,
+    REASON_FEW_POINTS, REASON_NO_FIT, REASON_NONFINITE, REASON_OUTLIER, REASON_VERTICAL_LINE, REASON_VERTICAL_PLANE,
+    STATUS_DEGENERATE,
     STATUS_INSUFFICIENT, STATUS_OK, STATUS_TWO_POINT, _select_z, spread_threshold,
 )
 from vservo_gym.vision.estimation.lm import _cost, _lm, _rot_lm
@@ -23,14 +24,14 @@ from vservo_gym.vision.estimation.lm import _cost, _lm, _rot_lm
 __all__ = ["estimate_rows", "estimate_row", "pack_options"]
 
 (O_ZMIN, O_TOL_RANK, O_TOL_VERT, O_NOISE_TOL, O_MAX_ITER, O_N_REFS, O_DOUBT_DTHETA, O_DOUBT_RATIO, O_MODEL_SEL,
- O_NOISE_SIGMA, O_SELECT_Z, O_MIN_SPREAD) = range(12)
+ O_NOISE_SIGMA, O_SELECT_Z, O_MIN_SPREAD, O_MAX_VIEW, O_OUTLIER) = range(14)
 
 
 def pack_options(o) -> np.ndarray:
     """:class:`~vservo_gym.vision.estimation.core.EstimatorOptions` as the kernel's vector."""
     return np.array([o.z_min, o.tol_rank, o.tol_vert, o.noise_tol, o.max_iter, o.n_refs, o.doubt_dtheta,
                      o.doubt_ratio, o.model_selection, -1.0 if o.noise_sigma is None else o.noise_sigma, _select_z(o),
-                     spread_threshold(o)])
+                     spread_threshold(o), o.max_view, o.outlier_residual])
 
 
 @njit(cache=True)
@@ -310,19 +311,84 @@ def _estimate_one(m, ms, visible, prev, refine, opt, rho, work):
     return _finish(theta, tx, ty, r0, cost, status, model, n_vis, vis, rho, fallback)
 
 
+@njit(cache=True)
+def _worst_point(theta, tx, ty, rho, m, ms, vis):
+    """The largest reprojection residual ``|(y, z) - predicted|`` of (29) over the visible
+    points (inf where one is not in front of the camera)."""
+    c, s = math.cos(theta), math.sin(theta)
+    worst = 0.0
+    for j in range(m.shape[0]):
+        if vis[j]:
+            D = c - ms[j, 0] * s + rho[j] * tx
+            if D <= 1e-9:
+                return math.inf
+            worst = max(worst, math.hypot(m[j, 0] - (s + ms[j, 0] * c + rho[j] * ty) / D, m[j, 1] - ms[j, 1] / D))
+    return worst
+
+
+@njit(cache=True)
+def _fits(ans, rho, m, ms, vis, prev, refine, opt, tmp, work):
+    """Whether every visible point lies within ``outlier_residual`` of the answer ``ans`` (rho
+    its depth ratios), or, for the rotation model (whose residuals also hold the translation it
+    leaves out: 0.01-0.02 near the goal at 2 px of noise), of the planar fit."""
+    lim = opt[O_OUTLIER]
+    if not _worst_point(ans[0], ans[1], ans[2], rho, m, ms, vis) > lim:
+        return True
+    if ans[7] != MODEL_ROTATION:
+        return False
+    planar = opt.copy()
+    planar[O_MODEL_SEL] = 0.0
+    p = _estimate_one(m, ms, vis, prev, refine, planar, tmp, work)
+    return p[5] == STATUS_OK and not _worst_point(p[0], p[1], p[2], tmp, m, ms, vis) > lim
+
+
+@njit(cache=True)
+def _estimate_checked(m, ms, vis, prev, refine, opt, rho, work):
+    """:func:`_estimate_one` with the outlier test of ``outlier_residual`` (refined path): an ok
+    answer with a point far off the fit is replaced by the one refit without a single point
+    that fits the rest (``n >= 4``), else by ``degenerate`` (reason outlier).  ``m``, ``ms``,
+    ``vis`` are the row's own copies (a left-out point is hidden and zeroed, then restored)."""
+    ans = _estimate_one(m, ms, vis, prev, refine, opt, rho, work)
+    N = m.shape[0]
+    tmp = np.empty(N)
+    if not refine or ans[5] != STATUS_OK or _fits(ans, rho, m, ms, vis, prev, refine, opt, tmp, work):
+        return ans
+    rho_j, rho_best = np.empty(N), np.empty(N)
+    best, found = ans, 0
+    if vis.sum() >= 4:
+        for j in range(N):
+            if not vis[j]:
+                continue
+            keep = (m[j, 0], m[j, 1], ms[j, 0], ms[j, 1])
+            vis[j] = False
+            m[j, 0] = m[j, 1] = ms[j, 0] = ms[j, 1] = 0.0
+            a = _estimate_one(m, ms, vis, prev, refine, opt, rho_j, work)
+            if a[5] == STATUS_OK and _fits(a, rho_j, m, ms, vis, prev, refine, opt, tmp, work):
+                best, found = a, found + 1
+                rho_best[:] = rho_j
+            vis[j] = True
+            m[j, 0], m[j, 1], ms[j, 0], ms[j, 1] = keep
+    if found == 1:
+        rho[:] = rho_best
+        return best
+    rho[:] = 0.0
+    return prev if math.isfinite(prev) else 0.0, 0.0, 0.0, 0, math.inf, STATUS_DEGENERATE, REASON_OUTLIER, MODEL_PLANAR
+
+
 def _rows(m, ms, vis, prev, refine, opt, theta, t, ref, rho, residual, status, reason, model):
     B, N = vis.shape
     for b in prange(B):
         work = np.empty((8, N))
         mb, msb, vb = np.empty((N, 2)), np.empty((N, 2)), np.empty(N, np.bool_)
-        for j in range(N):  # rows not finite or beyond MAX_COORD count as not visible; invisible rows enter as 0
-            ok = vis[b, j] and abs(m[b, j, 0]) <= MAX_COORD and abs(m[b, j, 1]) <= MAX_COORD and \
-                abs(ms[b, j, 0]) <= MAX_COORD and abs(ms[b, j, 1]) <= MAX_COORD
+        lim = opt[O_MAX_VIEW]
+        for j in range(N):  # rows not finite or outside any field of view count as not visible; invisible rows enter as 0
+            ok = vis[b, j] and abs(m[b, j, 0]) <= lim and abs(m[b, j, 1]) <= lim and \
+                abs(ms[b, j, 0]) <= lim and abs(ms[b, j, 1]) <= lim
             vb[j] = ok
             for d in range(2):
                 mb[j, d] = m[b, j, d] if ok else 0.0
                 msb[j, d] = ms[b, j, d] if ok else 0.0
-        th, tx, ty, r0, res, st, rs, md = _estimate_one(mb, msb, vb, prev[b], refine, opt, rho[b], work)
+        th, tx, ty, r0, res, st, rs, md = _estimate_checked(mb, msb, vb, prev[b], refine, opt, rho[b], work)
         theta[b], t[b, 0], t[b, 1], ref[b], residual[b], status[b], reason[b], model[b] = th, tx, ty, r0, res, st, rs, md
 
 

@@ -18,11 +18,11 @@ STATUS_NAMES: tuple[str, ...] = ("ok", "two_point", "degenerate", "insufficient"
 #: estimator (up to ~coordinate^4 / z_min) far from overflow.
 MAX_COORD = 1e6
 (REASON_FEW_POINTS, REASON_AT_HORIZON, REASON_VERTICAL_LINE, REASON_VERTICAL_PLANE, REASON_DESIRED_COLLAPSED,
- REASON_CURRENT_COLLAPSED, REASON_NO_FIT, REASON_NONFINITE) = range(1, 9)
+ REASON_CURRENT_COLLAPSED, REASON_NO_FIT, REASON_NONFINITE, REASON_OUTLIER) = range(1, 10)
 #: Messages by reason code (``MotionEstimateBatch.reason``); 0 = nothing wrong.
 REASONS: tuple[str, ...] = (
     "",
-    "fewer than 2 visible points with finite coordinates (|y|, |z| <= MAX_COORD = 1e6)",
+    "fewer than 2 visible points with finite coordinates within the field of view (|y|, |z| <= max_view)",
     "fewer than 2 points with |z| and |z*| >= z_min (points at the camera height)",
     "two points on one vertical line (Property 1): a_12 = b_12 = c_12 = 0",
     "rank condition (28) fails: points on one vertical plane (Property 2)",
@@ -30,6 +30,7 @@ REASONS: tuple[str, ...] = (
     "current image collapsed: the visible features span less than min_spread * noise_sigma",
     "no fit keeps every visible point in front of the camera: the residual (29) is not finite",
     "non-finite result (overflow) in theta, t or the depth ratios",
+    "outlier: a point's reprojection residual exceeds outlier_residual and no single point left out explains the rest",
 )
 MODEL_PLANAR, MODEL_ROTATION = 0, 1
 #: Names by model code (``MotionEstimateBatch.model``): the full planar model (Eq. (29): theta,
@@ -85,6 +86,22 @@ class EstimatorOptions:
         two points 8-10 sigma apart still give two-point answers within ~1 deg, so the
         threshold is kept below that.  With ``noise_sigma=None`` it is ``tol_vert`` (two
         points closer than it in y are on one vertical line); 0 turns the check off.
+    max_view: the field of view of any camera, in normalized units: a row with ``|y|`` or
+        ``|z|`` above it in either image (more than ``atan(max_view)`` off the optical axis,
+        78.7 deg at the default 5; the paper's cameras see 0.5) cannot be a visible point and
+        counts as not visible, like a non-finite one.  Without it one such outlier row (10 to
+        1e6) gave status ok with the angle wrong by up to 154 deg.
+    outlier_residual: after the refinement (status ok; the closed form is left as the paper has
+        it, its residuals are not least squares), a visible point whose reprojection residual
+        ``|(y, z) - predicted|`` of (29) exceeds it is an outlier (for the rotation model: also in
+        the planar fit, which holds the translation the rotation model leaves out).  With ``n >= 4`` visible points
+        each one is left out in turn; if exactly one such refit keeps every residual within it,
+        that answer is returned (the point gets depth ratio 0, like a hidden one), else the
+        status is ``degenerate`` (reason outlier): a wrong point must not give a confident
+        answer.  With 3 points an outlier can only be detected, and with 2 not even that (the
+        fit is exact).  Default 0.02 (15 px at f = 750 px, 50 default ``noise_sigma``): no inlier
+        fit was flagged in our sweeps (25,600 random scenes at 0-1.5 px of noise; the analytic
+        policy's episodes at 0.3-2 px); raise it for noisier images; ``inf`` turns it off.
 
     Every field is checked on construction (TypeError for a wrong type, ValueError out of
     range; a bool is not a number): ``z_min`` in (0, 1] (``z*/z`` is divided by it);
@@ -92,7 +109,8 @@ class EstimatorOptions:
     [0, pi]; ``max_iter`` an int in [1, 300] (more LM iterations can underflow the damping);
     ``n_refs`` an int in [1, 64]; ``model_selection`` a bool; ``noise_sigma`` None or in
     (0, 1); ``select_alpha`` in [1e-15, 1) (``1 - select_alpha`` must stay below 1 in
-    float64 for the quantile); ``min_spread`` finite and >= 0.
+    float64 for the quantile); ``min_spread`` finite and >= 0; ``max_view`` in (0, 1e6]
+    (:data:`MAX_COORD`); ``outlier_residual`` in (0, inf].
 
     >>> EstimatorOptions(select_alpha=0.0)
     Traceback (most recent call last):
@@ -112,6 +130,8 @@ class EstimatorOptions:
     noise_sigma: float | None = 4e-4
     select_alpha: float = 1e-4
     min_spread: float = 3.0
+    max_view: float = 5.0
+    outlier_residual: float = 0.02
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -122,7 +142,8 @@ class EstimatorOptions:
                 v = checks.boolean(v, f.name)
             elif not (f.name == "noise_sigma" and v is None):
                 low, high, low_open, high_open = _REAL_FIELDS[f.name]
-                v = checks.real(v, f.name, low, high, low_open=low_open, high_open=high_open)
+                v = checks.real(v, f.name, low, high, low_open=low_open, high_open=high_open,
+                                inf_ok=f.name == "outlier_residual")  # inf: the test off
             checks.put(self, f.name, v)  # normalised (numpy scalars -> float/int/bool): one hash per value
 
 
@@ -139,6 +160,8 @@ _REAL_FIELDS = {
     "noise_sigma": (0.0, 1.0, True, True),  # or None
     "select_alpha": (1e-15, 1.0, False, True),
     "min_spread": (0.0, math.inf, False, False),
+    "max_view": (0.0, MAX_COORD, True, False),
+    "outlier_residual": (0.0, math.inf, True, True),  # or inf
 }
 
 
