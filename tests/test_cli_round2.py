@@ -274,3 +274,17 @@ def test_demo_removes_the_video_folder_of_a_killed_demo(tmp_path, capsys):
     os.utime(stale, (time.time() - 3600, time.time() - 3600))
     assert demo.main(["--policy", "zero", "--steps", "2", "--every", "1", "--out", str(out)]) == 0
     assert not stale.exists() and (out / "summary.json").is_file()
+
+
+def test_leaderboard_checks_every_agent_before_the_first_episode(tmp_path, monkeypatch, capsys):
+    from vservo_gym.rl.compare import leaderboard
+
+    pix = tmp_path / "pix.zip"
+    pix.write_bytes(b"")
+    monkeypatch.setattr(leaderboard, "_load", lambda name, d: name if name in leaderboard.BUILTIN else _FakePixelAgent({"name": "pix"}))
+    monkeypatch.setattr(leaderboard, "evaluate", lambda *a, **k: pytest.fail("an episode ran before the check"))
+    with pytest.raises(SystemExit) as e:  # 0.5.0: the planner's episodes ran first, then the agent failed
+        leaderboard.main(["--policies", f"planner,{pix}", "--settings", "benchmark", "--episodes", "1", "--out", str(tmp_path / "o")])
+    assert e.value.code == 2
+    line = _one_line(capsys.readouterr().err)
+    assert f"policy {pix} on setting benchmark reads the observation keys ['desired_image', 'image']" in line

@@ -43,7 +43,7 @@ from vservo_gym.tools.outputs import check_folder
 from vservo_gym.tools.evaluation import evaluate
 from vservo_gym.tools.stats import mcnemar_exact
 
-__all__ = ["REFERENCE", "default_policies", "run_leaderboard", "format_markdown", "main"]
+__all__ = ["REFERENCE", "default_policies", "load_policies", "run_leaderboard", "format_markdown", "main"]
 
 REFERENCE = "planner"  #: the policy every other one is compared with, paired
 BUILTIN = ("planner", "planner_oracle", "analytic", "oracle", "pbvs")
@@ -73,13 +73,40 @@ def _training(policy: Any) -> dict[str, Any]:
     return {"train_steps": steps, "train_wall_s": None if wall is None else float(wall)}
 
 
+def load_policies(policies: Sequence[str], settings: Sequence[str], agents_dir: str | Path | None = None) -> dict[str, Any]:
+    """Every policy loaded and checked against every setting's observation (an agent's feature count
+    or image size, :func:`vservo_gym.tools.policy_env.check_fits`) before any episode; one-line
+    ``ValueError`` naming the policy and the setting."""
+    import gymnasium as gym
+
+    from vservo_gym import ENV_ID
+    from vservo_gym.tools.policy_env import check_fits
+
+    loaded: dict[str, Any] = {}
+    for name in policies:
+        try:
+            loaded[name] = _load(name, agents_dir)
+        except (FileNotFoundError, ImportError) as exc:
+            raise ValueError(f"--policies {name!r}: {exc}") from None
+        if isinstance(loaded[name], str):
+            continue
+        for setting in settings:
+            env = gym.make(ENV_ID, **SETTINGS[setting].kwargs())
+            try:
+                check_fits(loaded[name], env, f"policy {name} on setting {setting}")
+            finally:
+                env.close()
+    return loaded
+
+
 def run_leaderboard(policies: Sequence[str], settings: Sequence[str], episodes: int = TEST_EPISODES, seed: int = TEST_SEED,
                     log: Any = print, agents_dir: str | Path | None = None) -> dict[str, Any]:
     """Evaluate every policy on every setting (agents by name from ``agents_dir``, else shipped, or
     by path); returns ``{"rows": [...], "parked": {policy: {setting: [bool]}}, ...}``."""
     rows, parked = [], {}
+    loaded = load_policies(policies, settings, agents_dir)  # every agent checked before the first episode
     for name in policies:
-        policy = _load(name, agents_dir)
+        policy = loaded[name]
         parked[name] = {}
         for setting in settings:
             t0 = time.perf_counter()
@@ -231,6 +258,10 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     try:  # a probe write of every file (its folder created) before the episodes: /proc/x fails now
         check_folder(out, "--out", ("leaderboard.md", "leaderboard.csv", "leaderboard.json", "leaderboard.png"))
+    except ValueError as exc:
+        p.error(str(exc))
+    try:  # agents loaded and checked before any episode (run_leaderboard loads them again: a second or two)
+        load_policies(policies, settings, a.agents_dir)
     except ValueError as exc:
         p.error(str(exc))
     t0 = time.perf_counter()
