@@ -184,6 +184,9 @@ def restore(model: Any, data: bytes, what: str = "run state") -> None:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
         meta = json.loads(arrays.pop("meta").tobytes().decode())
+        saved_n, n = meta["env"]["env"].get("num_envs"), model.env.num_envs
+        if saved_n != n:
+            raise ValueError(f"it was saved with {saved_n} training envs, this run has {n} (n_envs / --n-envs must stay the same)")
         fresh = dict(_objects(model.env))
         if set(fresh) != set(meta["env"]):
             raise ValueError(f"its env objects {sorted(set(meta['env']) ^ set(fresh))[:4]} do not match the training env's")

@@ -417,3 +417,14 @@ def test_a_better_model_found_after_the_checkpoint_is_found_again(tmp_path, refe
     assert (best[1]["eval_timestep"], best[1]["best_mean_reward"]) == (best[0]["eval_timestep"], best[0]["best_mean_reward"])
     _same_tensors(_best_weights(ref_out), _best_weights(out), "best model")
     assert_same_run(ref, out, model)
+
+
+def test_resume_with_other_n_envs_is_refused_in_one_line(tmp_path, cfg):
+    """The run state (env state, rollout counts) is for the checkpoint's number of envs."""
+    out = tmp_path / "run"
+    train.train(_args(cfg, out, 512))
+    argv = ["--algo", "ppo", "--config", str(cfg), "--out", str(out), "--timesteps", "1024", "--eval-freq", "256",
+            "--save-freq", "512", "--eval-episodes", "2", "--resume", "--n-envs", "4"]
+    with pytest.raises(ValueError, match=r"model_runstate_512_steps\.npz: it was saved with 8 training envs, this run has 4") as exc:
+        train.train(train.parse_args(argv))
+    assert "\n" not in str(exc.value)
