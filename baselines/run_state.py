@@ -30,7 +30,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-__all__ = ["capture", "restore"]
+__all__ = ["capture", "restore", "run_logger"]
 
 _WALK = ("vservo_gym.", "baselines.", "stable_baselines3.common.vec_env", "stable_baselines3.common.running_mean_std",
          "gymnasium.")
@@ -207,3 +207,18 @@ def restore(model: Any, data: bytes, what: str = "run state") -> None:
         raise ValueError(f"{what}: not a run state of this model ({type(exc).__name__}: {exc})") from None
     except ValueError as exc:
         raise ValueError(f"{what}: {exc}") from None
+
+
+def run_logger(folder: str, formats: list, model: Any):
+    """SB3's ``Logger`` whose ``time/iterations`` count on from the rollouts ``model`` has
+    done (on-policy ``learn`` counts them from 1 in each call; a resumed run's rows must
+    read as one run's; a PPO/A2C rollout is ``n_steps * n_envs`` env steps)."""
+    from stable_baselines3.common.logger import Logger
+
+    done = model.num_timesteps // (model.n_steps * model.n_envs) if hasattr(model, "n_steps") else 0
+
+    class RunLogger(Logger):
+        def record(self, key: str, value: Any, exclude: Any = None) -> None:
+            super().record(key, value + done if key == "time/iterations" else value, exclude)
+
+    return RunLogger(folder, formats)

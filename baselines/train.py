@@ -340,18 +340,6 @@ def _resume(out: Path, algo: str, block: dict[str, Any], train_env: Any, tb_log:
     return model, train_env, history, state
 
 
-def _run_logger(folder: str, formats: list, iterations: int):
-    """SB3's ``Logger`` whose ``time/iterations`` count on from ``iterations`` (on-policy
-    ``learn`` counts them from 1 in each call; a resumed run's rows must read as one run's)."""
-    from stable_baselines3.common.logger import Logger
-
-    class RunLogger(Logger):
-        def record(self, key: str, value: Any, exclude: Any = None) -> None:
-            super().record(key, value + iterations if key == "time/iterations" else value, exclude)
-
-    return RunLogger(folder, formats)
-
-
 def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
     """Start from an agent's weights and observation statistics (``init_from``: a shipped name or
     a ``.zip`` path, relative paths from the repository root;
@@ -390,6 +378,7 @@ def train(args: argparse.Namespace) -> Any:
     from stable_baselines3.common.logger import make_output_format
 
     from .checkpoints import RunRecorder, resumable_csv
+    from .run_state import restore, run_logger
     from .safe_io import write_checksums
 
     torch.set_num_threads(args.threads)
@@ -417,11 +406,8 @@ def train(args: argparse.Namespace) -> Any:
     formats = [resumable_csv(out / "progress.csv") if resumed else make_output_format("csv", str(out)), make_output_format("log", str(out))]
     if tb_log:
         formats.append(make_output_format("tensorboard", tb_log))
-    on_policy = hasattr(model, "n_steps") and resumed is not None  # PPO, A2C: a rollout is n_steps * n_envs env steps
-    model.set_logger(_run_logger(str(out), formats, model.num_timesteps // (model.n_steps * model.n_envs) if on_policy else 0))
+    model.set_logger(run_logger(str(out), formats, model))
     if state is not None:  # last: loading the model re-seeded the generators and the env
-        from .run_state import restore
-
         restore(model, state.read_bytes(), str(state))
     write_text(out / "config.json", json.dumps({"env_id": env_id, "block": block, "args": vars(args)}, indent=1, default=str))
 
