@@ -288,3 +288,20 @@ def test_leaderboard_checks_every_agent_before_the_first_episode(tmp_path, monke
     assert e.value.code == 2
     line = _one_line(capsys.readouterr().err)
     assert f"policy {pix} on setting benchmark reads the observation keys ['desired_image', 'image']" in line
+
+
+@pytest.mark.slow
+def test_a_run_killed_between_the_temporary_and_the_rename_leaves_nothing_after_the_next_run(tmp_path):
+    import subprocess
+
+    out = tmp_path / "eval.json"
+    argv = ["evaluate", "--policy", "zero", "--episodes", "1", "--max-steps", "2", "--no-progress", "--json", str(out)]
+    # os._exit where the atomic writer renames: what a SIGKILL at that moment leaves (no cleanup runs)
+    killed = ("import os, sys; os.replace = lambda *a: os._exit(9); from vservo_gym.tools import cli; "
+              f"sys.exit(cli.main({argv!r}))")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    assert subprocess.run([sys.executable, "-c", killed], cwd=ROOT, env=env, capture_output=True).returncode == 9
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".eval.json.")]  # the killed run's temporary
+    done = subprocess.run([sys.executable, "-m", "vservo_gym.tools.cli", *argv], cwd=ROOT, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["eval.json"]
