@@ -342,7 +342,7 @@ def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, ep
     envs = _make_envs(env_kwargs, B, max_episode_steps)
     try:  # before any episode: an observation the policy cannot read is refused in one line
         pol, name = _resolve_policy(policy, envs)
-        check_fits(pol, envs, name)
+        check_fits(pol, envs, f"agent {pol.name}" if hasattr(pol, "spec") and isinstance(getattr(pol, "name", None), str) else name)
     except BaseException:
         envs.close()
         raise

@@ -24,9 +24,23 @@ SENSOR_KEYS = ("observation", "image_size", "image_options")  #: an agent's sens
 PIXEL_TRAIN_ID = "vservo/ParkingBenchmark-v1"  #: baselines/pixels.py trained every pixel agent on this id
 
 
+def _short(v: Any) -> str:
+    """A value for one line: an options dataclass by its fields that differ from the defaults."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        try:
+            ref = type(v)()
+        except (TypeError, ValueError):
+            return repr(v)
+        diff = [f"{f.name}={getattr(v, f.name)!r}" for f in dataclasses.fields(v) if getattr(v, f.name) != getattr(ref, f.name)]
+        return f"{type(v).__name__}({', '.join(diff)})"
+    return repr(v) if isinstance(v, str) else str(v)
+
+
 def describe(kwargs: Mapping[str, Any]) -> str:
     """``k=v, ...`` of env kwargs, for headers and warnings."""
-    return ", ".join(f"{k}={v!r}" if isinstance(v, str) else f"{k}={v}" for k, v in kwargs.items()) or "its defaults"
+    return ", ".join(f"{k}={_short(v)}" for k, v in kwargs.items()) or "its defaults"
 
 
 def agent_settings(agent: Any, label: str) -> tuple[str, dict[str, Any], str | None]:
