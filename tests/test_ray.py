@@ -143,7 +143,7 @@ def _crashing_task(marker_dir: str, always: bool):
 def test_a_killed_worker_is_retried_and_the_finished_tasks_kept(tmp_path, local_ray):
     done = []
     out = distributed.map_tasks(_crashing_task(str(tmp_path), always=False), [(0,), (1,), (2,)], local_ray,
-                                on_done=lambda i, r: done.append(i))  # the default retries (0.5.0: none)
+                                on_done=lambda i, r: done.append(i), retries=1)
     assert out == [0, 10, 20] and sorted(done) == [0, 1, 2]
     runs = {i: int((tmp_path / f"attempt_{i}").read_text()) for i in range(3)}
     assert runs == {0: 1, 1: 2, 2: 1}  # only the killed task ran again
@@ -163,11 +163,11 @@ def test_compare_on_ray_names_each_task_by_its_policy_and_cell(monkeypatch):
     seen = {}
 
     def fake_map_tasks(fn, args, address, num_cpus, on_done=None, labels=None, **kw):
-        seen["labels"] = labels
+        seen["labels"], seen["retries"] = labels, kw.get("retries")
         raise distributed.DistributedError(f"{labels[1]}: its Ray worker died 3 times")
 
     monkeypatch.setattr(distributed, "map_tasks", fake_map_tasks)
     cells = compare.grid_cells("small")
     with pytest.raises(distributed.DistributedError, match="policy analytic, cell noise=0.3px dropout=0.3 fov=default"):
         compare_ray.run_distributed(["analytic", "ppo_park"], cells, (1, "random", 4, 10, 0), [], "x", "local", None, False)
-    assert seen["labels"][2] == "policy ppo_park, all 2 cells"
+    assert seen["labels"][2] == "policy ppo_park, all 2 cells" and seen["retries"] == compare_ray.RETRIES >= 1

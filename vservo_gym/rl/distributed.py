@@ -127,16 +127,17 @@ def _system_failures(ray: Any) -> tuple[type, ...]:
 
 def map_tasks(fn: Callable[..., Any], args_list: Sequence[Sequence[Any]], ray_address: str | None = None,
               num_cpus: int | None = None, on_done: Callable[[int, Any], None] | None = None, task_cpus: float = 1,
-              retries: int = 2, labels: Sequence[str] | None = None) -> list[Any]:
+              retries: int = 0, labels: Sequence[str] | None = None) -> list[Any]:
     """``[fn(*args) for args in args_list]``, locally or as Ray tasks (module docstring).
 
     ``on_done(i, result)`` is called as each task finishes (in completion order on Ray); the
     returned list is in the order of ``args_list``.  A failing task re-raises its error (Ray
     wraps it in ``RayTaskError``, which subclasses the original type) and cancels the rest.
     A task whose worker dies (killed, out of memory, node lost) is run again, up to ``retries``
-    times, while the finished ones are kept (the tasks must be deterministic, as the sweeps'
-    are given their seeds); when the retries are spent, :class:`DistributedError` names the
-    task by ``labels[i]`` (default: its index) in one line.
+    times, while the finished ones are kept: give ``retries`` only for tasks that a second run
+    repeats exactly (the comparison's, deterministic given their seeds; a training task would
+    find the killed run's checkpoints).  When the retries are spent, :class:`DistributedError`
+    names the task by ``labels[i]`` (default: its index) in one line.
     """
     args_list = [tuple(a) for a in args_list]
     if ray_address is None:

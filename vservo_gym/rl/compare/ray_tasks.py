@@ -11,7 +11,9 @@ import numpy as np
 
 from vservo_gym.rl.compare.grid import BUILTIN_POLICIES, Cell
 
-__all__ = ["distributed_units", "policy_task", "merge_parts", "run_distributed"]
+__all__ = ["RETRIES", "distributed_units", "policy_task", "merge_parts", "run_distributed"]
+
+RETRIES = 2  #: runs again of a task whose Ray worker died (a task is deterministic given its seeds)
 
 
 def distributed_units(policies: Sequence[str], n_cells: int) -> list[tuple[str, list[int]]]:
@@ -73,7 +75,8 @@ def run_distributed(policies: Sequence[str], cells: Sequence[Cell], setup: tuple
     bar = tqdm(total=len(units), desc="compare (ray)", unit="task", disable=not progress, file=sys.stderr)
     labels = [f"policy {name}, " + (f"cell {cells[ids[0]].label}" if len(ids) == 1 else f"all {len(ids)} cells") for name, ids in units]
     try:  # a killed worker's task runs again (deterministic given its seeds); the finished ones are kept
-        results = map_tasks(policy_task, args, ray_address, num_cpus, on_done=lambda i, r: bar.update(1), labels=labels)
+        results = map_tasks(policy_task, args, ray_address, num_cpus, on_done=lambda i, r: bar.update(1),
+                            retries=RETRIES, labels=labels)
     finally:
         bar.close()
     episodes_by_policy, timing = {}, {}
