@@ -21,6 +21,7 @@ import csv
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -157,12 +158,16 @@ def run_case(name: str, work: Path, kills: int, rng: np.random.Generator, seed: 
     if _start(_command(algo, cfg, work / "ref", total, ev, sv, seed), work / "ref.log").wait() != 0:
         raise SystemExit(f"{name}: the uninterrupted run failed (see {work / 'ref.log'})")
     wall = time.perf_counter() - t0
-    r: dict[str, Any] = {"case": name, "wall": wall, "moments": [], "missed": 0, "starts": 0, "runs": 0, "identical": 0, "diff": []}
+    r: dict[str, Any] = {"case": name, "wall": wall, "moments": [], "missed": 0, "starts": 0, "runs": 0, "identical": 0, "diff": [],
+                      "from": []}
     while len(r["moments"]) < kills:
         out = work / f"run{r['runs']}"
         moments, missed, starts = _chain(_command(algo, cfg, out, total, ev, sv, seed), work / f"run{r['runs']}.log", wall,
                                          kills - len(r["moments"]), rng)
         diff = differences(work / "ref", out)
+        log = (work / f"run{r['runs']}.log").read_text(errors="replace")
+        r["from"] += [int(m) for m in re.findall(r"resumed from the checkpoint at step (\d+)", log)]
+        r["from"] += [0] * log.count("no complete checkpoint")
         r["moments"] += moments
         r["missed"] += missed
         r["starts"] += starts
@@ -175,10 +180,11 @@ def run_case(name: str, work: Path, kills: int, rng: np.random.Generator, seed: 
 
 def table(results: list[dict[str, Any]]) -> str:
     lines = ["| case | kills landed | kills not landed | process starts | uninterrupted wall (s) | kill moments (s) "
-             "| killed runs bit-identical | differing |", "|---|---|---|---|---|---|---|---|"]
+             "| resumed from (env steps) | killed runs bit-identical | differing |", "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         lines.append(f"| {r['case']} | {r['landed']} | {r['missed']} | {r['starts']} | {r['wall']:.1f} | "
-                     f"{', '.join(f'{m:.1f}' for m in r['moments'])} | {r['identical']} of {r['runs']} | {', '.join(r['diff']) or '-'} |")
+                     f"{', '.join(f'{m:.1f}' for m in r['moments'])} | {', '.join(map(str, sorted(r['from'])))} | "
+                     f"{r['identical']} of {r['runs']} | {', '.join(r['diff']) or '-'} |")
     lines += ["", f"{sum(r['landed'] for r in results)} kills landed in all, {sum(r['missed'] for r in results)} did not land; "
               f"{sum(r['identical'] for r in results)} of {sum(r['runs'] for r in results)} killed-and-resumed runs "
               "bit-identical to their uninterrupted run."]
@@ -209,7 +215,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
 
         header = (f"# Resume after real SIGKILLs (`benchmarks/resume_kills.py --kills {a.kills} --seed {a.seed}`)\n\n"
                   "Each kill lands at a moment drawn uniformly over the uninterrupted run's wall time "
-                  "(process start included); bit-identical: final weights and optimizers, `_n_updates`, "
+                  "(process start included; resumed from 0: killed before the first checkpoint, started afresh); "
+                  "bit-identical: final weights and optimizers, `_n_updates`, "
                   "`evaluations.npz`, `progress.csv` rows without `time/fps` and `time/time_elapsed`, best model.\n\n")
         write_text(Path(a.out), header + text + "\n")
     return results
