@@ -149,15 +149,10 @@ def _env_kwargs(parser: argparse.ArgumentParser, args: argparse.Namespace, agent
 
     kwargs: dict[str, Any] = {}
     if agent is not None:
-        from vservo_gym.tools.policy_env import agent_settings, describe, resolve_env_kwargs
+        from vservo_gym.tools.policy_env import agent_env_kwargs
 
-        label = getattr(agent, "name", args.policy)
-        env_id, stored, warning = agent_settings(agent, label)
-        if warning:
-            print(warning, file=sys.stderr)
-        print(f"agent {label}: trained on {env_id} ({describe(stored)})")
         try:
-            kwargs = resolve_env_kwargs(env_id, stored, label)
+            kwargs = agent_env_kwargs(agent, getattr(agent, "name", args.policy))
         except ValueError as exc:
             parser.error(f"--policy {args.policy!r}: {exc}")
     kwargs["scene"] = args.scene or kwargs.get("scene", "paper")

@@ -51,7 +51,7 @@ import numpy as np
 from vservo_gym.tools import rollout
 from vservo_gym.tools.atomic import check_destination, write_text
 from vservo_gym.tools.outputs import check_writable, remove_stale_temps
-from vservo_gym.tools.policy_env import SENSOR_KEYS, agent_settings, check_fits, describe, resolve_env_kwargs
+from vservo_gym.tools.policy_env import agent_env_kwargs, check_fits
 from vservo_gym.tools.stats import wilson_ci
 
 __all__ = [
@@ -468,33 +468,17 @@ def warn_version(name: str, trained: int, evaluated: int) -> None:
               f"v{evaluated} ({SUCCESS_WORDS[evaluated]})", file=sys.stderr)
 
 
-def _agent_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, agent: Any) -> dict[str, Any]:
-    """The agent's own env (its sidecar's id and kwargs, shown on stdout), or under ``--benchmark``
-    the setting's kwargs with the agent's sensor (observation kind, image size and options)."""
-    from vservo_gym.envs.benchmark import SETTINGS
-
-    label = getattr(agent, "name", args.policy)
-    env_id, stored, warning = agent_settings(agent, label)
-    if warning:
-        print(warning, file=sys.stderr)
-    print(f"agent {label}: trained on {env_id} ({describe(stored)})")
-    try:
-        own = resolve_env_kwargs(env_id, stored, label)
-    except ValueError as exc:
-        p.error(f"--policy {args.policy!r}: {exc}")
-    if args.benchmark is None:
-        return own
-    return {**SETTINGS[args.benchmark].kwargs(), **{k: own[k] for k in SENSOR_KEYS if k in own}}
-
-
 def _policy_and_kwargs(p: argparse.ArgumentParser, args: argparse.Namespace, agents: Any) -> tuple[PolicyLike, dict[str, Any], int]:
     """The policy, env kwargs and first seed of the command line (an agent brings its own env kwargs)."""
     from vservo_gym import SUCCESS_RULE_OF_VERSION
     from vservo_gym.envs.benchmark import SETTINGS, TEST_SEED
 
     agent = agent_for(p, args.policy, agents)
-    if agent is not None:
-        env_kwargs = _agent_kwargs(p, args, agent)
+    if agent is not None:  # its own env (shown), or the benchmark's with the agent's sensor
+        try:
+            env_kwargs = agent_env_kwargs(agent, getattr(agent, "name", args.policy), args.benchmark)
+        except ValueError as exc:
+            p.error(f"--policy {args.policy!r}: {exc}")
     else:
         env_kwargs = SETTINGS[args.benchmark].kwargs() if args.benchmark is not None else {"scene": "paper", "noise_px": 0.3, "dropout": 0.0}
     for key, value in (("scene", args.scene), ("noise_px", args.noise_px), ("dropout", args.dropout), ("observation", args.observation)):

@@ -13,10 +13,11 @@ The tools layer does not import :mod:`vservo_gym.rl`: agents are read by their a
 """
 from __future__ import annotations
 
+import sys
 from typing import Any, Mapping
 
-__all__ = ["FEATURE_KEYS", "IMAGE_KEYS", "SENSOR_KEYS", "agent_settings", "resolve_env_kwargs", "required_keys",
-           "check_fits", "describe"]
+__all__ = ["FEATURE_KEYS", "IMAGE_KEYS", "SENSOR_KEYS", "agent_settings", "resolve_env_kwargs", "agent_env_kwargs",
+           "required_keys", "check_fits", "describe"]
 
 FEATURE_KEYS = ("desired", "features", "visible")  #: what the feature policies and agents read
 IMAGE_KEYS = ("desired_image", "image")  #: what the pixel agents read
@@ -78,6 +79,23 @@ def resolve_env_kwargs(env_id: str, kwargs: Mapping[str, Any], label: str) -> di
     if spec.entry_point == "vservo_gym.envs.parking:ParkingEnv":
         return merged
     raise ValueError(f"agent {label}: its env_id {env_id!r} is not a vservo/Parking env (a goal env's agent takes another observation)")
+
+
+def agent_env_kwargs(agent: Any, label: str, benchmark: str | None = None) -> dict[str, Any]:
+    """The ``vservo/Parking-v1`` kwargs ``agent`` runs on in ``evaluate`` and ``demo``: its own env
+    (a header line on stdout; the warning of :func:`agent_settings` on stderr), or with ``benchmark``
+    that setting's kwargs and the agent's sensor (:data:`SENSOR_KEYS`).  ``ValueError`` as
+    :func:`resolve_env_kwargs`."""
+    env_id, stored, warning = agent_settings(agent, label)
+    if warning:
+        print(warning, file=sys.stderr)
+    print(f"agent {label}: trained on {env_id} ({describe(stored)})")
+    own = resolve_env_kwargs(env_id, stored, label)
+    if benchmark is None:
+        return own
+    from vservo_gym.envs.benchmark import SETTINGS
+
+    return {**SETTINGS[benchmark].kwargs(), **{k: own[k] for k in SENSOR_KEYS if k in own}}
 
 
 def required_keys(policy: Any) -> tuple[str, ...]:
