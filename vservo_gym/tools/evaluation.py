@@ -409,7 +409,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p.add_argument("--benchmark", default=None, choices=sorted(SETTINGS),
                    help="a named benchmark setting (vservo_gym.envs.benchmark): its env kwargs replace --scene, "
-                        "--noise-px and --dropout, and the default --seed becomes its test seed 20,000,000")
+                        "--noise-px and --dropout (an agent keeps its sensor: observation kind, image size), and the "
+                        "default --seed becomes its test seed 20,000,000")
     p.add_argument("--scene", default=None, choices=SCENE_NAMES, help="scene (default: paper; an agent's own scene for an agent)")
     p.add_argument("--episodes", type=_positive_int, default=100, help="number of episodes (default: 100)")
     p.add_argument("--noise-px", type=_float_in(0.0, None), default=None, help="pixel noise std (default: 0.3; an agent's own)")
@@ -432,7 +433,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_nonneg_int, default=None,
                    help="seed of episode 0; episode k uses seed+k (default: 0, or the test seed 20,000,000 with --benchmark or an agent)")
     p.add_argument("--num-envs", type=_positive_int, default=32, help="robots simulated at once (default: 32)")
-    p.add_argument("--json", metavar="PATH", default=None, help="also write the summary and per-episode records here")
+    p.add_argument("--json", metavar="PATH", default=None,
+                   help="also write the summary and per-episode records here (its folder is created and probed before the episodes)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
