@@ -38,6 +38,8 @@ _WALK = ("vservo_gym.", "baselines.", "stable_baselines3.common.vec_env", "stabl
 _MODEL_ATTRS = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer",
                 "num_timesteps", "_episode_num", "_n_updates", "_n_calls")
 
+_BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")  # numpy's; a file names one, nothing else is called
+
 
 class _Skip(Exception):
     """A value that is not run state (see the module docstring)."""
@@ -82,6 +84,8 @@ def _dec(e: Any, arrays: dict[str, np.ndarray], cur: Any = None) -> Any:
         return np.dtype(e["@n"]).type(e["v"])
     if "@g" in e:
         name = e["@g"]["bit_generator"]
+        if name not in _BIT_GENERATORS:
+            raise ValueError(f"run state: bit generator {name!r} is not one of {_BIT_GENERATORS}")
         g = cur if isinstance(cur, np.random.Generator) and type(cur.bit_generator).__name__ == name else \
             np.random.Generator(getattr(np.random, name)())
         g.bit_generator.state = e["@g"]

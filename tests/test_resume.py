@@ -428,3 +428,25 @@ def test_resume_with_other_n_envs_is_refused_in_one_line(tmp_path, cfg):
     with pytest.raises(ValueError, match=r"model_runstate_512_steps\.npz: it was saved with 8 training envs, this run has 4") as exc:
         train.train(train.parse_args(argv))
     assert "\n" not in str(exc.value)
+
+
+def test_run_state_values_keep_their_types_and_run_nothing():
+    """float32 stays float32 (its CSV text differs from a float's), generators continue, arrays
+    are restored into the env's own (shared) arrays; a file cannot name a callable."""
+    from collections import deque
+
+    from baselines.run_state import _dec, _enc
+
+    arrays: dict = {}
+    shared = np.zeros(3)
+    g = np.random.default_rng(5)
+    g.random(7)
+    value = {"r": np.float32(0.1), "q": deque([np.int32(3)], maxlen=4), "g": g, "a": np.arange(3.0), "t": (1, 2.5)}
+    enc = json.loads(json.dumps(_enc(value, arrays, "x")))
+    out = _dec(enc, arrays, {"a": shared})
+    assert type(out["r"]) is np.float32 and str(out["r"]) == "0.1" and out["q"] == deque([3], maxlen=4)
+    assert out["a"] is shared and shared.tolist() == [0.0, 1.0, 2.0] and out["t"] == (1, 2.5)
+    assert out["g"].random() == g.random()
+    bad = {"@g": {**g.bit_generator.state, "bit_generator": "seed"}}
+    with pytest.raises(ValueError, match="bit generator 'seed' is not one of"):
+        _dec(bad, arrays)
