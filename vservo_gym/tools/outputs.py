@@ -58,8 +58,9 @@ def check_folder(folder: str | os.PathLike, flag: str, names: tuple[str, ...] = 
 
 
 def remove_stale_temps(path: str | os.PathLike, before: float | None = None) -> list[Path]:
-    """Delete the atomic writer's temporaries of ``path`` (``.<name>.<8 random>.tmp`` in its folder)
-    last modified before ``before`` (default: this process's start, :data:`STARTED`).  A live
+    """Delete the atomic writer's temporaries of ``path`` (``.<name>.<8 random>.tmp`` in its folder,
+    :func:`vservo_gym.tools.atomic.temp_name`) last modified before ``before`` (default: this
+    process's start, :data:`STARTED`).  A live
     writer's temporary exists for one write (milliseconds) and is fresher than that; an older
     one is left by a killed process.  Returns the deleted paths."""
     try:
@@ -67,16 +68,28 @@ def remove_stale_temps(path: str | os.PathLike, before: float | None = None) -> 
     except ValueError:
         return []
     before = STARTED if before is None else before
-    # tempfile.mkstemp's names: the prefix, 8 of [a-z0-9_], the suffix (".tmp" or the target's extension)
+    # the atomic writer's names (tempfile.mkstemp's pattern): "." + the name, cut where the whole would pass
+    # the folder's NAME_MAX, "." + 8 of [a-z0-9_], the suffix (".tmp" or the target's extension)
     ext = "|".join(re.escape(s) for s in dict.fromkeys((".tmp", real.suffix)) if s)
-    pattern = re.compile(r"\." + re.escape(real.name) + r"\.[a-z0-9_]{8}(" + ext + r")$")
+    pattern = re.compile(r"\.(?P<stem>.+)\.[a-z0-9_]{8}(" + ext + r")$")
+    try:
+        name_max = int(os.pathconf(real.parent, "PC_NAME_MAX"))
+    except (OSError, ValueError, AttributeError):
+        name_max = 255
+
+    def ours(entry: str) -> bool:
+        m = pattern.match(entry)
+        if m is None:
+            return False
+        stem = m.group("stem")  # the whole name, or a prefix of it that filled NAME_MAX (less a cut UTF-8 char)
+        return stem == real.name or (real.name.startswith(stem) and len(entry.encode()) >= name_max - 3)
     removed: list[Path] = []
     try:
         entries = list(os.scandir(real.parent))
     except OSError:
         return []
     for e in entries:
-        if not pattern.match(e.name) or not e.is_file(follow_symlinks=False):
+        if not ours(e.name) or not e.is_file(follow_symlinks=False):
             continue
         try:
             if e.stat(follow_symlinks=False).st_mtime < before:
