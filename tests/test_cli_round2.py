@@ -44,9 +44,7 @@ def test_evaluate_json_that_cannot_be_written_is_refused_before_any_episode(monk
 @pytest.mark.parametrize("argv", [["--out", f"{UNWRITABLE}/d", "--steps", "3"],
                                   ["--policy", "planner", "--observation", "image", "--steps", "3"]])
 def test_demo_bad_out_or_planner_on_images_is_one_line_before_the_episode(tmp_path, monkeypatch, capsys, argv):
-    import gymnasium as gym
-
-    monkeypatch.setattr(gym.Env, "step", lambda *a, **k: pytest.fail("stepped before the check"), raising=False)
+    monkeypatch.setattr(demo, "write_png", lambda *a, **k: pytest.fail("a frame was written before the check"))
     argv = argv if "--out" in argv else argv + ["--out", str(tmp_path / "d")]
     try:
         rc = demo.main(argv)
