@@ -12,7 +12,9 @@ extra (``pip install "vservo-gym[ray]"``); every worker needs the same install a
 repository's scripts (``baselines``), the repository on its ``PYTHONPATH`` (``--ray local`` puts
 the package's root and the current folder there) (``fn`` is sent by reference: a top-level function of an
 importable module, with picklable arguments).  Each task reserves ``task_cpus`` CPUs (Ray sets
-``OMP_NUM_THREADS`` to match; the task functions here also set torch to one thread).
+``OMP_NUM_THREADS`` to match; the task functions here also set torch to one thread).  ``retries``
+runs a task again when its worker dies (for tasks that a rerun repeats exactly); spent retries
+are one :class:`DistributedError` line naming the task.
 """
 from __future__ import annotations
 

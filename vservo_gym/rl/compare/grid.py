@@ -15,7 +15,11 @@
 
 and writes to ``--out``: ``summary.csv`` (one row per policy x cell; every metric with
 ``_ci_low``/``_ci_high``), ``summary.md`` (tables and auto-generated findings), and PNG
-plots (:mod:`vservo_gym.rl.compare.report`).
+plots (:mod:`vservo_gym.rl.compare.report`).  Before the grid runs, :func:`check_inputs` builds
+every policy (agents loaded), checks that each can read the cells' observation (an agent's
+feature count against the scene's) and probes ``--out`` with a write: a bad name or folder is
+one line, not a traceback after the whole grid.  On Ray, a task whose worker dies runs again
+(:data:`~vservo_gym.rl.compare.ray_tasks.RETRIES` times; the finished tasks are kept).
 
 Episodes and seeds
 ------------------
