@@ -126,8 +126,19 @@ def test_a_policy_given_an_observation_without_its_keys_names_them():
     from vservo_gym.policies import AnalyticPolicy
 
     pol = AnalyticPolicy(dt=0.1)
-    with pytest.raises(ValueError, match=r"missing \['visible', 'desired'\] in the keys given \['features'\]"):
+    with pytest.raises(ValueError, match=r"missing \['desired', 'visible'\] in the keys given \['features'\]"):
         pol.predict({"features": np.zeros((3, 2), np.float32)})
+
+
+def test_an_agent_given_a_wrong_observation_names_the_keys_or_the_feature_count():
+    from vservo_gym.rl.zoo import load
+
+    agent = load("ppo_motion", ROOT / "baselines" / "init")
+    with pytest.raises(ValueError, match=r"agent 'ppo_motion' reads .*missing \['desired', 'visible'\]"):
+        agent.predict({"features": np.zeros((4, 2), np.float32)})
+    three = {"features": np.zeros((3, 2), np.float32), "visible": np.ones(3, np.float32), "desired": np.zeros((3, 2), np.float32)}
+    with pytest.raises(ValueError, match=r"takes n_features=4, but the observation's features have shape \(3, 2\)"):
+        agent.predict(three)
 
 
 # ----------------------------------------------------------------------------- an agent's own env

@@ -19,6 +19,18 @@ __all__ = ["BatchEstimate", "select_point", "refine_known_structure"]
 _GOOD = ("ok", "two_point")
 
 
+
+FEATURE_KEYS = ("desired", "features", "visible")
+
+
+def require_feature_keys(obs: Mapping[str, Any], who: str) -> None:
+    """One line naming both sides when ``obs`` lacks a key of the feature observation
+    (e.g. ``observation="image"``), instead of a bare ``KeyError``."""
+    missing = [k for k in FEATURE_KEYS if k not in obs]
+    if missing:
+        raise ValueError(f"{who} reads the observation keys {list(FEATURE_KEYS)}; missing {missing} in the keys given "
+                         f"{sorted(map(str, obs))} (it needs the feature observation)")
+
 class BatchEstimate:
     """Batched view of the estimator's output: ``theta`` ``(B,)``, ``t_scaled`` ``(B, 2)``,
     ``ref_index`` ``(B,)``, ``depth_ratios`` ``(B, N)`` (``X_ref*/X_j*``, NaN if unknown),
@@ -99,10 +111,7 @@ class _ServoBase:
         self._need_start = np.ones(B, dtype=bool)
 
     def _batch(self, obs: Mapping[str, np.ndarray], episode_start: Any) -> tuple[dict[str, np.ndarray], bool]:
-        missing = [k for k in ("features", "visible", "desired") if k not in obs]
-        if missing:  # e.g. observation="image": one line naming both sides, not a bare KeyError
-            raise ValueError(f"{type(self).__name__} reads the observation keys ['desired', 'features', 'visible']; "
-                             f"missing {missing} in the keys given {sorted(map(str, obs))} (it needs the feature observation)")
+        require_feature_keys(obs, type(self).__name__)
         f = np.asarray(obs["features"], dtype=float)
         single = f.ndim == 2
         o = {k: np.asarray(obs[k])[None] if single else np.asarray(obs[k]) for k in ("features", "visible", "desired")}

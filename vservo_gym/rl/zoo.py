@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from vservo_gym.envs.benchmark import TEST_SEED
+from vservo_gym.policies.base import require_feature_keys
 from vservo_gym.rl.obs import AgentInputs, ObsSpec
 
 __all__ = ["Agent", "load", "load_agent", "save_sidecar", "evaluate", "AGENTS_DIR", "shipped_agents", "shipped_bc_agents"]
@@ -116,7 +117,11 @@ class Agent:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         """``(action, state)``: ``action`` ``(2,)`` or ``(B, 2)`` float32 ``(v, w)`` in env units."""
+        require_feature_keys(obs, f"agent {self.name!r}")
         feats = np.asarray(obs["features"])
+        if feats.shape[-2:] != (self.spec.n_features, 2):
+            raise ValueError(f"agent {self.name!r}'s network takes n_features={self.spec.n_features}, but the observation's "
+                             f"features have shape {feats.shape} (expected (..., {self.spec.n_features}, 2))")
         single = feats.ndim == 2
         batch = {k: (np.asarray(v)[None] if single else np.asarray(v)) for k, v in obs.items() if k in ("features", "visible", "desired")}
         B = batch["features"].shape[0]
