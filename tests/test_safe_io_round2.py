@@ -186,6 +186,17 @@ def test_bad_json_in_a_sidecar_is_one_line_naming_the_file(tmp_path, text):
 
 
 @pytest.mark.parametrize("text", [_DEEP, _HUGE_INT], ids=["deep", "5000_digits"])
+def test_bad_json_in_a_pixel_agents_sidecar_is_one_line_naming_the_file(tmp_path, text):
+    from vservo_gym.rl.pixels import load_pixel_agent
+
+    path = _agent(tmp_path)
+    path.with_suffix(".json").write_text(text)
+    with pytest.raises(ValueError, match="not valid JSON") as exc:
+        load_pixel_agent(path)
+    assert str(path.with_suffix(".json")) in str(exc.value) and "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("text", [_DEEP, _HUGE_INT], ids=["deep", "5000_digits"])
 def test_bad_json_in_the_data_entry_is_one_line_naming_the_file(tmp_path, text):
     path = _agent(tmp_path, entries={"data": lambda z, name: z.writestr(name, text)})
     with pytest.raises(ValueError, match="'data' entry: not valid JSON") as exc:

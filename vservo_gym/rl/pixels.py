@@ -21,7 +21,6 @@ Example::
 """
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -127,6 +126,7 @@ def load_pixel_agent(path: str | Path, device: str = "cpu", trust: bool = False)
 
     from vservo_gym.rl import zoo
     from vservo_gym.rl.safe_io import load_model, verify_checksum
+    from vservo_gym.rl.safe_zip import read_json
 
     zip_path = Path(path).with_suffix(".zip")
     meta_path = zip_path.with_suffix(".json")
@@ -135,7 +135,7 @@ def load_pixel_agent(path: str | Path, device: str = "cpu", trust: bool = False)
     for p in (zip_path, meta_path):
         verify_checksum(p, required=zip_path.resolve().parent == zoo.AGENTS_DIR.resolve())
     try:
-        meta = json.loads(meta_path.read_text())
+        meta = read_json(meta_path.read_bytes(), str(meta_path))
         spec = PixelSpec(**meta["obs_spec"])
     except (ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{meta_path}: not a pixel agent's sidecar ({type(exc).__name__}: {exc})") from None
