@@ -72,7 +72,7 @@ def _command(algo: str, cfg: Path, out: Path, total: int, ev: int, sv: int, seed
 
 
 def _start(cmd: list[str], log: Path) -> subprocess.Popen:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}  # a killed process's output is all in its log
     with open(log, "ab") as f:
         return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
 
@@ -119,33 +119,46 @@ def differences(ref: Path, out: Path) -> list[str]:
     return bad
 
 
-def _chain(cmd: list[str], log: Path, wall: float, kills: int, rng: np.random.Generator) -> tuple[list[float], int, int]:
-    """Start, kill, resume until ``kills`` kills landed, then resume to the end; returns the
-    kill moments, the kills that did not land and the process starts.  A run that finishes
-    before its kills landed ends the chain early."""
-    moments: list[float] = []
-    missed = starts = 0
+def _phase(log: str) -> str:
+    """Where a killed process was, from its output: importing and loading, training, or
+    after training (writing the final checkpoint and model)."""
+    if "trained to " in log or "nothing to train" in log:
+        return "after"
+    return "training" if "env steps" in log else "startup"
+
+
+def _chain(cmd: list[str], logs: Path, wall: float, kills: int, rng: np.random.Generator) -> dict[str, Any]:
+    """Start, kill, resume until ``kills`` kills landed, then resume to the end (one log per
+    process in ``logs``); returns the kills (moment, phase), the kills that did not land, the
+    process starts and the steps each resume continued from.  A run that finishes before
+    its kills landed ends the chain early."""
+    c: dict[str, Any] = {"kills": [], "missed": 0, "starts": 0, "from": []}
+    logs.mkdir()
     while True:
-        proc = _start(cmd + (["--resume"] if starts else []), log)
-        starts += 1
-        if len(moments) >= kills:
-            if proc.wait() != 0:
-                raise SystemExit(f"the last resume failed (see {log})")
-            return moments, missed, starts
+        log = logs / f"{c['starts']}.log"
+        proc = _start(cmd + (["--resume"] if c["starts"] else []), log)
+        c["starts"] += 1
+        done = len(c["kills"]) >= kills
         at = float(rng.uniform(0.0, wall))
         try:
-            proc.wait(timeout=at)
+            proc.wait(timeout=None if done else at)
         except subprocess.TimeoutExpired:
             pass
+        landed = False
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
-            if proc.wait() == -signal.SIGKILL:
-                moments.append(at)
-                continue
-        missed += 1  # it had exited, or exited between the check and the signal
-        if proc.wait() != 0:
+            landed = proc.wait() == -signal.SIGKILL
+        text = log.read_text(errors="replace")
+        c["from"] += [int(m) for m in re.findall(r"resumed from the checkpoint at step (\d+)", text)]
+        c["from"] += [0] * text.count("no complete checkpoint")
+        if landed:
+            c["kills"].append((at, _phase(text)))
+            continue
+        if proc.returncode != 0:
             raise SystemExit(f"a run exited with {proc.returncode} (see {log})")
-        return moments, missed, starts
+        if not done:
+            c["missed"] += 1  # it had exited, or exited between the check and the signal
+        return c
 
 
 def run_case(name: str, work: Path, kills: int, rng: np.random.Generator, seed: int) -> dict[str, Any]:
@@ -157,35 +170,29 @@ def run_case(name: str, work: Path, kills: int, rng: np.random.Generator, seed: 
     t0 = time.perf_counter()
     if _start(_command(algo, cfg, work / "ref", total, ev, sv, seed), work / "ref.log").wait() != 0:
         raise SystemExit(f"{name}: the uninterrupted run failed (see {work / 'ref.log'})")
-    wall = time.perf_counter() - t0
-    r: dict[str, Any] = {"case": name, "wall": wall, "moments": [], "missed": 0, "starts": 0, "runs": 0, "identical": 0, "diff": [],
-                      "from": []}
-    while len(r["moments"]) < kills:
+    r: dict[str, Any] = {"case": name, "wall": time.perf_counter() - t0, "kills": [], "missed": 0, "starts": 0, "from": [],
+                         "runs": 0, "identical": 0, "diff": []}
+    while len(r["kills"]) < kills:
         out = work / f"run{r['runs']}"
-        moments, missed, starts = _chain(_command(algo, cfg, out, total, ev, sv, seed), work / f"run{r['runs']}.log", wall,
-                                         kills - len(r["moments"]), rng)
+        c = _chain(_command(algo, cfg, out, total, ev, sv, seed), work / f"logs{r['runs']}", r["wall"], kills - len(r["kills"]), rng)
+        for k in ("kills", "missed", "starts", "from"):
+            r[k] += c[k]
         diff = differences(work / "ref", out)
-        log = (work / f"run{r['runs']}.log").read_text(errors="replace")
-        r["from"] += [int(m) for m in re.findall(r"resumed from the checkpoint at step (\d+)", log)]
-        r["from"] += [0] * log.count("no complete checkpoint")
-        r["moments"] += moments
-        r["missed"] += missed
-        r["starts"] += starts
         r["runs"] += 1
         r["identical"] += not diff
         r["diff"] += [d for d in diff if d not in r["diff"]]
-    r["landed"] = len(r["moments"])
     return r
 
 
 def table(results: list[dict[str, Any]]) -> str:
-    lines = ["| case | kills landed | kills not landed | process starts | uninterrupted wall (s) | kill moments (s) "
-             "| resumed from (env steps) | killed runs bit-identical | differing |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| case | kills landed (startup / training / after) | kills not landed | process starts | uninterrupted wall (s) "
+             "| resumed from (env steps) | killed runs bit-identical | differing |", "|---|---|---|---|---|---|---|---|"]
     for r in results:
-        lines.append(f"| {r['case']} | {r['landed']} | {r['missed']} | {r['starts']} | {r['wall']:.1f} | "
-                     f"{', '.join(f'{m:.1f}' for m in r['moments'])} | {', '.join(map(str, sorted(r['from'])))} | "
+        ph = [p for _, p in r["kills"]]
+        lines.append(f"| {r['case']} | {len(ph)} ({ph.count('startup')} / {ph.count('training')} / {ph.count('after')}) | "
+                     f"{r['missed']} | {r['starts']} | {r['wall']:.1f} | {', '.join(map(str, sorted(r['from'])))} | "
                      f"{r['identical']} of {r['runs']} | {', '.join(r['diff']) or '-'} |")
-    lines += ["", f"{sum(r['landed'] for r in results)} kills landed in all, {sum(r['missed'] for r in results)} did not land; "
+    lines += ["", f"{sum(len(r['kills']) for r in results)} kills landed in all, {sum(r['missed'] for r in results)} did not land; "
               f"{sum(r['identical'] for r in results)} of {sum(r['runs'] for r in results)} killed-and-resumed runs "
               "bit-identical to their uninterrupted run."]
     return "\n".join(lines)
@@ -215,7 +222,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
 
         header = (f"# Resume after real SIGKILLs (`benchmarks/resume_kills.py --kills {a.kills} --seed {a.seed}`)\n\n"
                   "Each kill lands at a moment drawn uniformly over the uninterrupted run's wall time "
-                  "(process start included; resumed from 0: killed before the first checkpoint, started afresh); "
+                  "(process start included). Phases, from each killed process's output: startup (imports, loading), training, "
+                  "after (final checkpoint and model); resumed from 0: no complete checkpoint yet, started afresh. "
                   "bit-identical: final weights and optimizers, `_n_updates`, "
                   "`evaluations.npz`, `progress.csv` rows without `time/fps` and `time/time_elapsed`, best model.\n\n")
         write_text(Path(a.out), header + text + "\n")
