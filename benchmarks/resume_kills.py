@@ -3,7 +3,8 @@
 For each case (PPO and SAC, with ``--save-freq`` < ``--eval-freq`` and >), the uninterrupted
 run is trained once; then the same command is started, SIGKILLed at a moment drawn uniformly
 over the uninterrupted run's wall time, restarted with ``--resume``, and so on until
-``--kills`` kills have landed, then resumed to the end.  A kill *lands* when the process was
+``--kills`` kills have landed while it trained (kills during the startup -- imports, loading
+-- or after training land too and are counted by phase), then resumed to the end.  A kill *lands* when the process was
 alive before the signal (``proc.poll() is None``) and its return code is ``-SIGKILL`` after;
 one that finds the process already gone is counted apart (not landed).  The finished run is
 bit-identical when every tensor of its final model zip (policy and optimizers, SAC's
@@ -128,7 +129,7 @@ def _phase(log: str) -> str:
 
 
 def _chain(cmd: list[str], logs: Path, wall: float, kills: int, rng: np.random.Generator) -> dict[str, Any]:
-    """Start, kill, resume until ``kills`` kills landed, then resume to the end (one log per
+    """Start, kill, resume until ``kills`` kills landed during training, then resume to the end (one log per
     process in ``logs``); returns the kills (moment, phase), the kills that did not land, the
     process starts and the steps each resume continued from.  A run that finishes before
     its kills landed ends the chain early."""
@@ -138,7 +139,7 @@ def _chain(cmd: list[str], logs: Path, wall: float, kills: int, rng: np.random.G
         log = logs / f"{c['starts']}.log"
         proc = _start(cmd + (["--resume"] if c["starts"] else []), log)
         c["starts"] += 1
-        done = len(c["kills"]) >= kills
+        done = sum(p == "training" for _, p in c["kills"]) >= kills
         at = float(rng.uniform(0.0, wall))
         try:
             proc.wait(timeout=None if done else at)
@@ -162,7 +163,8 @@ def _chain(cmd: list[str], logs: Path, wall: float, kills: int, rng: np.random.G
 
 
 def run_case(name: str, work: Path, kills: int, rng: np.random.Generator, seed: int) -> dict[str, Any]:
-    """The uninterrupted run, then chains of killed runs until ``kills`` kills landed."""
+    """The uninterrupted run, then chains of killed runs until ``kills`` kills landed during training
+    (kills during the startup or after training land too and are counted, but not towards ``kills``)."""
     algo, config, total, ev, sv = CASES[name]
     work.mkdir(parents=True)
     cfg = work / f"{algo}.yml"
@@ -172,9 +174,9 @@ def run_case(name: str, work: Path, kills: int, rng: np.random.Generator, seed: 
         raise SystemExit(f"{name}: the uninterrupted run failed (see {work / 'ref.log'})")
     r: dict[str, Any] = {"case": name, "wall": time.perf_counter() - t0, "kills": [], "missed": 0, "starts": 0, "from": [],
                          "runs": 0, "identical": 0, "diff": []}
-    while len(r["kills"]) < kills:
+    while (trained := sum(p == "training" for _, p in r["kills"])) < kills:
         out = work / f"run{r['runs']}"
-        c = _chain(_command(algo, cfg, out, total, ev, sv, seed), work / f"logs{r['runs']}", r["wall"], kills - len(r["kills"]), rng)
+        c = _chain(_command(algo, cfg, out, total, ev, sv, seed), work / f"logs{r['runs']}", r["wall"], kills - trained, rng)
         for k in ("kills", "missed", "starts", "from"):
             r[k] += c[k]
         diff = differences(work / "ref", out)
@@ -200,7 +202,7 @@ def table(results: list[dict[str, Any]]) -> str:
 
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--kills", type=int, default=6, help="kills that must land per case before the last resume (default 6)")
+    ap.add_argument("--kills", type=int, default=6, help="kills that must land during training per case (default 6)")
     ap.add_argument("--seed", type=int, default=0, help="training seed and kill-moment seed (default 0)")
     ap.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES), metavar="CASE", help=f"default: all of {list(CASES)}")
     ap.add_argument("--out", default=None, help="also write the table (markdown) to this file")
