@@ -252,8 +252,8 @@ def test_infeasible_random_scene_spec_is_refused_when_the_env_is_made(spec_kw):
     """Was: accepted, then "no draw in 1000 tries" at the first reset."""
     from vservo_gym.sim.scenes import RandomSceneSpec
 
-    with pytest.raises(ValueError, match="^random_spec: no draw in 1000 tries"):
+    with pytest.raises(ValueError, match=r"^random_spec RandomSceneSpec\(.*\): about 100 % of seeds give no valid scene"):
         gym.make("vservo/Parking-v1", scene="random", random_spec=RandomSceneSpec(**spec_kw))
-    with pytest.raises(ValueError, match="^random_spec: no draw"):
+    with pytest.raises(ValueError, match="^random_spec RandomSceneSpec"):
         gym.make_vec("vservo/Parking-v1", num_envs=2, vectorization_mode="vector_entry_point", scene="random",
                      random_spec=RandomSceneSpec(**spec_kw))

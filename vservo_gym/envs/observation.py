@@ -47,7 +47,7 @@ from numba import njit
 from vservo_gym.sim import kernel as K
 from vservo_gym.vision import checks
 from vservo_gym.vision.camera import points_in_camera
-from vservo_gym.vision.pixels import FrontendOptions, ImageOptions, extract, feature_colours, render, render_batch
+from vservo_gym.vision.pixels import FrontendOptions, ImageOptions, check_colours, extract, feature_colours, render, render_batch
 
 __all__ = ["OBSERVATION_MODES", "ObservationConfig", "Observer"]
 
@@ -110,6 +110,8 @@ class Observer:
         self.sim = sim
         if config.pixels and sim.cfg.latency_steps:
             raise ValueError(f"latency_steps=1 is not supported with observation={config.observation!r}")
+        if config.frontend:
+            _check_palette(config, sim.N, sim.cfg.scene == "random")
         self.colours = feature_colours(config.image_options, sim.N)
         B = sim.B
         w, h = config.image_size
@@ -254,6 +256,23 @@ class Observer:
             if ok:
                 cv2.drawMarker(img, (int(round(u)), int(round(v))), (255, 255, 255), cv2.MARKER_CROSS, 9, 1)
         return img
+
+
+def _check_palette(config: ObservationConfig, n: int, random_scene: bool) -> None:
+    """At make time, what the front-end would refuse at the first reset: it tells the ``n``
+    features apart by colour only, so they need ``n`` distinct palette colours (the palette
+    cycles), and those must pass :func:`~vservo_gym.vision.pixels.frontend.check_colours`."""
+    pal, tol = config.image_options.colours, config.frontend_options.hue_tolerance
+    if n > len(pal):
+        what = f"n_features={n}: {n} features" if random_scene else f"the scene's {n} features"
+        most = int(np.pi // np.arctan(tol))  # colours at least 2 atan(tol) apart in hue
+        fix = (f"pass image_options=ImageOptions(colours=...) with {n} colours at least {np.degrees(2 * np.arctan(tol)):.0f} deg "
+               "apart in hue" if n <= most else f"at most {most} colours fit at frontend_options.hue_tolerance={tol:g}: use fewer "
+               "features or a smaller hue_tolerance")
+        raise ValueError(f"observation={config.observation!r}: {what} need {n} distinct colours (the front-end tells features "
+                         f"apart by colour only), but image_options.colours has {len(pal)} (feature {len(pal)} would share "
+                         f"colour {pal[0]} with feature 0); {fix}")
+    check_colours(pal[:n], tol, "image_options.colours")
 
 
 @njit(cache=True)

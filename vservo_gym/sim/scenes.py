@@ -26,7 +26,7 @@ Example::
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -108,7 +108,10 @@ class RandomSceneSpec:
     range a pair ``(low, high)`` of reals with ``low <= high``, within [-1000, 1000] m
     (``start_h`` within [-pi, pi] rad); ``x_range`` in front of the goal (low > 0);
     ``min_abs_height`` in [0, max|z_range|); ``max_tries`` an int in [1, 1000000].
-    Ranges are stored as tuples of floats."""
+    Ranges are stored as tuples of floats.  When the env is made, a spec whose seeds would
+    find no scene in ``max_tries`` more often than once in a million is refused, with the
+    estimated fraction and the ranges to widen (:func:`vservo_gym.sim.simulator.feasibility`:
+    the kernel's own sampler on fixed keys; ``y_range=(1, 2)`` fails about 27 % of seeds)."""
 
     x_range: tuple[float, float] = (2.0, 3.0)
     y_range: tuple[float, float] = (-0.6, 0.6)
@@ -129,6 +132,16 @@ class RandomSceneSpec:
         low = checks.real(self.min_abs_height, "random scene min_abs_height", 0.0, top, high_open=True, unit="metres, < max|z_range|")
         checks.put(self, "min_abs_height", low)
         checks.put(self, "max_tries", checks.integer(self.max_tries, "random scene max_tries", 1, 1_000_000))
+
+    def short(self) -> str:
+        """The spec with only the fields that differ from the defaults, for messages.
+
+        >>> RandomSceneSpec(y_range=(1, 2)).short()
+        'RandomSceneSpec(y_range=(1.0, 2.0))'
+        """
+        base = RandomSceneSpec()
+        changed = [f"{f.name}={getattr(self, f.name)!r}" for f in fields(self) if getattr(self, f.name) != getattr(base, f.name)]
+        return f"RandomSceneSpec({', '.join(changed)})"
 
 
 SCENE_NAMES = ("paper", "experiment", "floor", "random", "vertical_wall", "vertical_line")

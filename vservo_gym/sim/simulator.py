@@ -8,6 +8,7 @@ Both envs call the same kernel, so their physics, measurement and reward are one
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -16,7 +17,7 @@ from vservo_gym.sim import kernel as K
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.sim.kinematics import RobotLimits
 from vservo_gym.sim.noise import draw_key
-from vservo_gym.sim.scenes import MAX_FEATURES, PAPER_CAMERA, SCENE_NAMES, RandomSceneSpec, Scene, make_scene
+from vservo_gym.sim.scenes import MAX_FEATURES, PAPER_CAMERA, SCENE_NAMES, RandomSceneSpec, Scene, _visible_from, make_scene
 from vservo_gym.vision import checks
 
 __all__ = ["ParkingConfig", "ParkingSim", "wrap_angle", "as_actions", "FAILURE_NAMES", "SUCCESS_RULES"]
@@ -193,6 +194,45 @@ class ParkingConfig:
         return scene.n_features if scene is not None else self.n_features
 
 
+#: a RandomSceneSpec whose seeds fail more often than this is refused at make time
+PROBE_MAX_FAIL = 1e-6
+_PROBE_CALL = K.PARALLEL_MIN_ENVS - 1  # keys per kernel call: the serial build (no thread pool start-up)
+
+
+def feasibility(params: np.ndarray, width: int, N: int, camera: CameraIntrinsics, min_depth: float,
+                hits_wanted: int = 100, keys_min: int = 16384) -> tuple[float, int, int, float]:
+    """How often the kernel's own scene sampler fails for a random-scene ``params``: it draws
+    ``SCENE_BATCH`` candidates per batch, up to ``max_tries`` of them, so with ``q`` the chance
+    that one batch holds a valid scene a seed fails with chance ``(1 - q)^batches``.  ``q`` is
+    estimated from one batch per fixed key (the same verdict every time): until 30 hits show
+    the spec clearly feasible (one kernel call of 63 keys for the default spec, ~30 us), else
+    until ``hits_wanted`` hits or ``max(batches, keys_min)`` keys.  Returns (failure chance,
+    hits, keys, the fraction of failed keys whose last candidate had a point out of view at
+    the goal)."""
+    batches = int(params[K.P_SPEC + 13])
+    p = params.copy()
+    p[K.P_SPEC + 13] = 1.0  # one batch per key
+    S, idx = np.zeros((_PROBE_CALL, width)), np.arange(_PROBE_CALL)
+    outs = (np.empty((len(K.OUT_F), _PROBE_CALL)), np.empty((len(K.OUT_B), _PROBE_CALL), dtype=bool),
+            np.empty((len(K.OUT_I), _PROBE_CALL), dtype=np.int64), np.empty((_PROBE_CALL, 5)),
+            np.empty((_PROBE_CALL, N, 2), dtype=np.float32), np.empty((_PROBE_CALL, N), dtype=np.int8),
+            np.empty((_PROBE_CALL, N, 2), dtype=np.float32))
+    o_pts = K.layout(N)[0]
+    hits = keys = misses = goal = 0
+    fail = 1.0
+    while hits < hits_wanted and keys < max(batches, keys_min) and not (hits >= 30 and fail <= PROBE_MAX_FAIL * 1e-3):
+        S[:] = 0.0
+        S[:, K.S0], S[:, K.S1], S[:, K.K0] = 12345.0 + keys + idx, 67890.0, -1.0  # K0 stays -1 where no scene was found
+        K.reset_batch(idx, p, S, *outs)
+        bad = S[:, K.K0] < 0
+        hits, keys, misses = hits + int((~bad).sum()), keys + _PROBE_CALL, misses + int(bad.sum())
+        if bad.any():  # why: the failed keys' last candidates at the goal (for the message only)
+            pts = S[bad, o_pts:o_pts + 3 * N].reshape(-1, N, 3)
+            goal += int((~_visible_from(pts, np.zeros(3), camera, min_depth).all(axis=1)).sum())
+        fail = (1.0 - hits / keys) ** batches
+    return fail, hits, keys, goal / max(misses, 1)
+
+
 class ParkingSim:
     """State of ``num_envs`` robots, advanced by :mod:`vservo_gym.sim.kernel`.
 
@@ -248,17 +288,25 @@ class ParkingSim:
             self._probe_random_scene()
 
     def _probe_random_scene(self) -> None:
-        """Draw one scene with a fixed key, so that a ``RandomSceneSpec`` with no feasible
-        draw (all points in view at the goal and at the start) is refused when the env is
-        made, naming the spec, instead of at the first reset."""
+        """Refuse at make time, naming the spec, a ``RandomSceneSpec`` whose seeds would fail at
+        a reset (no draw of ``max_tries`` with every point in view at the goal and at the
+        start): :func:`feasibility` estimates how often."""
         key = (self._cfg.random_spec, self._cfg.min_depth, self._cfg.n_features)
         if getattr(self, "_probed", None) == key:
             return
-        S = np.zeros((1, self.S.shape[1]))
-        S[0, K.S0], S[0, K.S1] = 12345.0, 67890.0
-        if K.reset_batch(np.zeros(1, dtype=np.intp), self.params, S, *self._outputs(1)) == K.NO_SCENE:
-            raise ValueError(f"random_spec: no draw in {self._cfg.random_spec.max_tries} tries had all {self.N} points "
-                             f"visible at the goal and at the start with this camera; widen the ranges or the image ({self._cfg.random_spec})")
+        fail, hits, keys, at_goal = feasibility(self.params, self.S.shape[1], self.N, self.camera, self._cfg.min_depth)
+        if fail > PROBE_MAX_FAIL:
+            spec, batches = self._cfg.random_spec, int(self.params[K.P_SPEC + 13])
+            why = ("a point outside the image at the goal: widen x_range / y_range / z_range toward the camera's field of view"
+                   if at_goal >= 0.5 else "a point out of view from the start: widen or move start_x / start_y / start_h")
+            q = hits / keys
+            tries = K.SCENE_BATCH * math.ceil(math.log(PROBE_MAX_FAIL) / math.log1p(-q)) if 0 < q < 1 else 0
+            more = f", or raise max_tries to {tries}" if 0 < tries <= 1_000_000 else ""
+            pct = np.format_float_positional(100 * fail, precision=2, fractional=False, trim="-")
+            raise ValueError(f"random_spec {spec.short()}: about {pct} % of seeds give no valid scene "
+                             f"({hits} of {keys} fixed-seed draws of {K.SCENE_BATCH} candidates held one with all {self.N} "
+                             f"points in view at the goal and at the start, a seed gets {batches} draws; most candidates have "
+                             f"{why}{more})")
         self._probed = key
 
     # ----------------------------------------------------------------- views

@@ -12,10 +12,11 @@ Colours are RGB throughout.  Imports only numpy, scipy, OpenCV, numba and ``vser
 (The function :func:`render` shadows its module as an attribute of this package: import the
 module as ``from vservo_gym.vision.pixels.render import ...``.)
 """
-from vservo_gym.vision.pixels.frontend import FrontendOptions, extract
+from vservo_gym.vision.pixels.frontend import FrontendOptions, check_colours, extract
 from vservo_gym.vision.pixels.render import (DEFAULT_COLOURS, ImageOptions, disc_ellipses, facing_normals, feature_colours,
                                              image_motion, render, render_batch, render_small, scaled_camera)
 from vservo_gym.vision.pixels.tracker import LKTracker
 
-__all__ = ["DEFAULT_COLOURS", "ImageOptions", "FrontendOptions", "LKTracker", "disc_ellipses", "extract", "facing_normals",
+__all__ = ["DEFAULT_COLOURS", "ImageOptions", "FrontendOptions", "LKTracker", "check_colours", "disc_ellipses", "extract",
+           "facing_normals",
            "feature_colours", "image_motion", "render", "render_batch", "render_small", "scaled_camera"]

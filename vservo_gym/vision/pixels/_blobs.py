@@ -213,10 +213,11 @@ def _background_level(alpha, labels, comp, ring, other, mask):
 
 
 @njit(cache=True, error_model="numpy")
-def _moments(alpha, labels, comp, ring, other, bg, top, subpixel, x0, y0, W, H, col, row):
+def _moments(alpha, labels, comp, ring, other, bg, top, subpixel, x0, y0, W, H, col, row, wts):
     """Weights over ``ring``: ``min((alpha - bg) / level, 1)`` (floored), ``level`` the blob's
     plateau (the mean of ``alpha - bg`` over its pixels above 0.8 of ``top``), or 1 on the
-    blob itself (not ``subpixel``).  Adds them to ``col``/``row`` (image indices); returns
+    blob itself (not ``subpixel``).  Adds them to ``col``/``row`` (image indices) and writes
+    them to ``wts`` (box indices, 0 elsewhere); returns
     ``(m00, m10, m01, level, cut_left, cut_right, cut_top, cut_bottom, touches_other)``."""
     h, w = alpha.shape
     b0, b1, b2 = bg
@@ -231,6 +232,7 @@ def _moments(alpha, labels, comp, ring, other, bg, top, subpixel, x0, y0, W, H, 
     cl = cr = ct = cb = touch = False
     for y in range(h):
         for x in range(w):
+            wts[y, x] = 0.0
             if not ring[y, x]:
                 continue
             touch |= other[y, x]
@@ -244,6 +246,7 @@ def _moments(alpha, labels, comp, ring, other, bg, top, subpixel, x0, y0, W, H, 
             else:
                 continue
             u, v = x + x0, y + y0
+            wts[y, x] = q
             m00 += q
             m10 += q * u
             m01 += q * v
@@ -257,14 +260,70 @@ def _moments(alpha, labels, comp, ring, other, bg, top, subpixel, x0, y0, W, H, 
     return m00, m10, m01, level, cl, cr, ct, cb, touch
 
 
+_LOBE_ELONGATION = 1.5  # variance ratio below which a blob is round: one disc (two would lie nearly on top)
+_LOBE_MIN_AREA = 40.0  # px: smaller blobs have too few chords to tell (two discs of 3 px radius)
+_LOBE_BIN = 2.0  # px: profile bins; 1 px bins alias along slanted axes (pixel centres project unevenly)
+
+
+@njit(cache=True, error_model="numpy")
+def _waist(wts, m00, cx, cy):
+    """How far the weights ``wts`` (centroid ``(cx, cy)``, box indices) dip between two lobes, as
+    a fraction of the peak of their chord profile along the major axis (0: none).  The
+    image of one disc is an ellipse, convex also where the border clips it, so its chord
+    profile is concave along any direction (never below the smaller of its maxima on either
+    side; blur and motion smear keep it unimodal).  Two touching or overlapping same-colour
+    discs merge into one blob whose profile along its major axis dips between their centres
+    (to nearly 0 where they touch).  Blobs below ``_LOBE_MIN_AREA`` px or elongated less than
+    ``_LOBE_ELONGATION`` give 0.  Each weight is split between its two nearest ``_LOBE_BIN``
+    bins, then smoothed by [1, 2, 1]."""
+    h, w = wts.shape
+    s20 = s11 = s02 = 0.0
+    for y in range(h):
+        for x in range(w):
+            q = wts[y, x]
+            if q > 0.0:
+                dx, dy = x - cx, y - cy
+                s20 += q * dx * dx
+                s11 += q * dx * dy
+                s02 += q * dy * dy
+    half, diff = 0.5 * (s20 + s02), math.sqrt(0.25 * (s20 - s02) ** 2 + s11 * s11)
+    if not m00 >= _LOBE_MIN_AREA or not half + diff > _LOBE_ELONGATION * (half - diff):
+        return 0.0
+    ang = 0.5 * math.atan2(2.0 * s11, s20 - s02)
+    ux, uy = math.cos(ang) / _LOBE_BIN, math.sin(ang) / _LOBE_BIN
+    off = 0.5 * (h + w) / _LOBE_BIN + 3.0
+    raw = np.zeros(int(2.0 * off) + 4)
+    for y in range(h):
+        for x in range(w):
+            q = wts[y, x]
+            if q > 0.0:
+                t = (x - cx) * ux + (y - cy) * uy + off
+                i = int(math.floor(t))
+                f = t - i
+                raw[i] += q * (1.0 - f)
+                raw[i + 1] += q * f
+    n = raw.shape[0]
+    prof = np.zeros(n)
+    for i in range(1, n - 1):
+        prof[i] = 0.25 * raw[i - 1] + 0.5 * raw[i] + 0.25 * raw[i + 1]
+    right = np.zeros(n + 1)  # right[i] = max(prof[i:])
+    for i in range(n - 1, -1, -1):
+        right[i] = max(right[i + 1], prof[i])
+    left, dip = 0.0, 0.0
+    for i in range(1, n - 1):
+        left = max(left, prof[i - 1])
+        dip = max(dip, min(left, right[i + 1]) - prof[i])
+    return dip / right[0] if right[0] > 0.0 else 0.0
+
+
 @njit(cache=True, error_model="numpy")
 def measure_all(img, pal, stats, alpha_min, hue_tol, ring_r, pad, subpixel, res, cols, rows):
     """Per colour ``k`` with hits in ``stats`` (from :func:`scan`): classify its widened box,
     take the largest 8-connected blob, weight its dilation by ``ring_r`` px after removing
     the background's tint (:func:`_background_level`, :func:`_moments`).  ``res[k]`` =
     (m00, m10, m01, level, cut_left, cut_right, cut_top, cut_bottom, touches_other, n_blobs,
-    area_1, area_2, x0, y0, x1, y1); ``cols[k]``/``rows[k]`` get the column/row sums of the
-    weights (image indices)."""
+    area_1, area_2, x0, y0, x1, y1, waist (:func:`_waist`));
+    ``cols[k]``/``rows[k]`` get the column/row sums of the weights (image indices)."""
     H, W = img.shape[0], img.shape[1]
     res[:, :] = 0.0
     cols[:, :] = 0.0
@@ -282,13 +341,14 @@ def measure_all(img, pal, stats, alpha_min, hue_tol, ring_r, pad, subpixel, res,
         res[k, 9], res[k, 10], res[k, 11], res[k, 12], res[k, 13], res[k, 14], res[k, 15] = count, a1, a2, x0, y0, x1, y1
         if comp == 0:
             continue
-        ring, tmp = np.empty((h, w), np.bool_), np.empty((h, w), np.int64)
+        ring, tmp, wts = np.empty((h, w), np.bool_), np.empty((h, w), np.int64), np.empty((h, w))
         _dilate(labels, comp, ring_r, tmp, ring)
         b0, b1, b2, top = _background_level(alpha, labels, comp, ring, other, mask)
         m00, m10, m01, level, cl, cr, ct, cb, touch = _moments(alpha, labels, comp, ring, other, (b0, b1, b2), top, subpixel,
-                                                               x0, y0, W, H, cols[k], rows[k])
+                                                               x0, y0, W, H, cols[k], rows[k], wts)
         res[k, 0], res[k, 1], res[k, 2], res[k, 3] = m00, m10, m01, level
         res[k, 4], res[k, 5], res[k, 6], res[k, 7], res[k, 8] = cl, cr, ct, cb, touch
+        res[k, 16] = _waist(wts, m00, m10 / m00 - x0, m01 / m00 - y0) if m00 > 0.0 else 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -375,13 +435,14 @@ def fractions(res, cols, rows, out):
 
 
 @njit(cache=True, error_model="numpy")
-def decide(res, fraction, min_area, min_fraction, ambiguity, mu, mv, W, H, uv, code, flags):
+def decide(res, fraction, min_area, min_fraction, ambiguity, merge_dip, mu, mv, W, H, uv, code, flags):
     """Per feature: ``uv`` (0 unless visible), ``code`` (0 ok, 1 missing, 2 ambiguous, 3
     small, 4 cut, 5 outside the margins; the first that applies), ``flags`` = (cut,
     occluded, ambiguous)."""
     for k in range(res.shape[0]):
         m00, found = res[k, 0], res[k, 10] > 0
-        amb = found and res[k, 9] > 1 and res[k, 11] >= ambiguity * res[k, 10]
+        # a second blob as large, or two discs merged into one (a waist): which is the feature is unknown
+        amb = found and (res[k, 9] > 1 and res[k, 11] >= ambiguity * res[k, 10] or res[k, 16] > merge_dip)
         flags[k, 0] = found and (res[k, 4] + res[k, 5] + res[k, 6] + res[k, 7] + res[k, 8]) > 0
         flags[k, 1] = found and res[k, 8] > 0
         flags[k, 2] = amb

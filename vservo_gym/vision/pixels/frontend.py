@@ -21,7 +21,14 @@
    second blob of at least ``ambiguity_ratio`` of its area is a mis-association risk: the
    feature is reported not visible (``reason 'ambiguous'``), since a wrong point hurts the
    estimator more than a missing one; smaller ones are ignored as specks (counted in
-   ``info['n_blobs']``);
+   ``info['n_blobs']``).  So is a blob of two touching or overlapping discs of one colour
+   (merged into one, its centroid between them): one disc's image is convex, so its chord
+   profile along the major axis is unimodal, and a dip between two lobes of more than
+   ``merge_dip`` (0.15) of the peak (``info['waist']``) is two discs.  Measured: single discs
+   (any tilt, blur, noise, texture, motion blur) dip at most 0.06; touching pairs of radius
+   >= 6 px at least 0.25; pairs overlapping by a quarter radius (centres 1.75 r apart) mostly
+   above 0.15; heavier overlaps (centroid within about r/2 of a disc) and discs below ~4 px
+   radius can pass;
 4. **sub-pixel centroid** -- intensity weighting over the anti-aliased or blurred edge:
    weights ``min((alpha - bg) / level, 1)`` over the blob dilated by ``ring`` px, where
    ``level`` is the blob's plateau and ``bg`` a plane fitted to the box's background (a
@@ -75,7 +82,7 @@ from vservo_gym.vision import checks
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.vision.pixels import _blobs
 
-__all__ = ["FrontendOptions", "extract"]
+__all__ = ["FrontendOptions", "check_colours", "extract"]
 
 
 @dataclass(frozen=True)
@@ -90,7 +97,9 @@ class FrontendOptions:
     of the thresholded pixels); ``scan_stride`` int in [1, 4] (discs of radius below
     ``stride / sqrt 2`` px may be missed); ``ring`` int in [0, 4] px (how far beyond the
     threshold the edge weights reach, and the reach of the occlusion test; 2 covers a
-    blur of sigma 1; a wider blur only loses symmetric tails).
+    blur of sigma 1; a wider blur only loses symmetric tails); ``merge_dip`` in (0, 1] (step 3:
+    a blob whose chord profile dips between two lobes by more than this fraction of its peak
+    is two merged same-colour discs; 1 turns the test off).
     """
 
     alpha_min: float = 0.55
@@ -101,6 +110,7 @@ class FrontendOptions:
     subpixel: bool = True
     scan_stride: int = 3
     ring: int = 2
+    merge_dip: float = 0.15
 
     def __post_init__(self) -> None:
         put, real = checks.put, checks.real
@@ -112,6 +122,7 @@ class FrontendOptions:
         put(self, "subpixel", checks.boolean(self.subpixel, "frontend subpixel"))
         put(self, "scan_stride", checks.integer(self.scan_stride, "frontend scan_stride", 1, 4, "pixels"))
         put(self, "ring", checks.integer(self.ring, "frontend ring", 0, 4, "pixels"))
+        put(self, "merge_dip", real(self.merge_dip, "frontend merge_dip", 0.0, 1.0, low_open=True))
 
 
 @dataclass(frozen=True)
@@ -131,22 +142,48 @@ def _palette_key(colours) -> tuple:
     raise ValueError(f"extract colours must be an (N, 3) array of RGB values, got {checks._got(colours)}")
 
 
-@functools.lru_cache(maxsize=16)
-def _palette(key: tuple, alpha_min: float, hue_tol: float) -> _Palette:
-    a = checks.real_array(key, "extract colours", (None, 3), 0, 255, "RGB")
+_MIN_CHROMA = 20.0  # RGB units: below it a colour is (nearly) grey
+
+
+def check_colours(colours, hue_tolerance: float = FrontendOptions.hue_tolerance, name: str = "extract colours") -> np.ndarray:
+    """The palette rule of :func:`extract` (one home: the extractor and the env's make-time
+    check both call it): ``colours`` (N, 3) RGB, 1 to 255 of them, each saturated (chroma >=
+    20: a grey one cannot be separated from the grey background and ground) and every two
+    at least ``2 atan(hue_tolerance)`` apart in hue (53 deg at the default 0.5: features are
+    told apart by colour only).  Returns them as float64; a one-line ``ValueError`` naming
+    ``name[i]`` (and ``name[j]``) otherwise.
+
+    >>> check_colours([(234, 22, 128), (230, 30, 120)], name="image_options.colours")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: image_options.colours[0] (234, 22, 128) and image_options.colours[1] (230, 30, 120) are too similar: they ...
+    """
+    a = checks.real_array(colours, name, (None, 3), 0, 255, "RGB")
     if not 1 <= len(a) <= 255:
-        raise ValueError(f"extract colours must hold 1 to 255 colours, got {len(a)}")
+        raise ValueError(f"{name} must hold 1 to 255 colours, got {len(a)}")
+    rgb = [tuple(int(v) if v == int(v) else float(v) for v in row) for row in a.tolist()]
     c = _blobs.chroma(a)
     norm = np.hypot(c[:, 0], c[:, 1])
-    if (norm < 20).any():
-        raise ValueError(f"extract colours {np.flatnonzero(norm < 20).tolist()} are (nearly) grey: colour thresholding needs "
-                         "saturated colours (chroma >= 20)")
+    if (norm < _MIN_CHROMA).any():
+        i = int(np.flatnonzero(norm < _MIN_CHROMA)[0])
+        raise ValueError(f"{name}[{i}] {rgb[i]} is (nearly) grey (chroma {norm[i]:.0f} < {_MIN_CHROMA:.0f}): the front-end "
+                         "thresholds colour against the grey background and ground and cannot separate it from them; "
+                         "use saturated colours")
     ang = np.arctan2(c[:, 1], c[:, 0])
     gap = np.abs((ang[:, None] - ang[None] + np.pi) % (2 * np.pi) - np.pi) + np.eye(len(a)) * 10
-    if (gap < 2 * math.atan(hue_tol)).any():
-        i, j = np.unravel_index(gap.argmin(), gap.shape)
-        raise ValueError(f"extract colours {i} and {j} differ in hue by {np.degrees(gap[i, j]):.0f} deg, less than twice the hue "
-                         f"tolerance ({np.degrees(2 * math.atan(hue_tol)):.0f} deg): features are told apart by colour only")
+    least = 2 * math.atan(hue_tolerance)
+    if (gap < least).any():
+        i, j = sorted(np.unravel_index(gap.argmin(), gap.shape))
+        same = "are the same colour: they" if rgb[i] == rgb[j] else "are too similar: they"
+        raise ValueError(f"{name}[{i}] {rgb[i]} and {name}[{j}] {rgb[j]} {same} differ in hue by {np.degrees(gap[i, j]):.0f} deg, "
+                         f"less than the minimum {np.degrees(least):.0f} deg (twice the front-end's hue_tolerance {hue_tolerance:g}): "
+                         "features are told apart by colour only")
+    return a
+
+
+@functools.lru_cache(maxsize=16)
+def _palette(key: tuple, alpha_min: float, hue_tol: float) -> _Palette:
+    c = _blobs.chroma(check_colours(key, hue_tol))
     return _Palette(c, _blobs.lookup_table(c, alpha_min, hue_tol))
 
 
@@ -166,15 +203,15 @@ def extract(image: np.ndarray, cam: CameraIntrinsics, colours, options: Frontend
     Returns ``(uv, visible, info)``: ``uv`` (N, 2) float64 pixels (0 where not visible),
     ``visible`` (N,) bool, ``info`` a dict of (N,) arrays -- ``area`` (weighted px),
     ``fraction`` (estimated visible fraction, 1 if not cut), ``cut`` (touches the border or
-    another colour), ``occluded`` (touches another colour), ``ambiguous``, ``n_blobs`` -- and
-    ``reason``, a list of ``'ok'``, ``'missing'``, ``'small'``, ``'ambiguous'``, ``'cut'``,
+    another colour), ``occluded`` (touches another colour), ``ambiguous``, ``n_blobs``, ``waist``
+    (the dip between two lobes, ``merge_dip``) -- and ``reason``, a list of ``'ok'``, ``'missing'``, ``'small'``, ``'ambiguous'``, ``'cut'``,
     ``'margin'``.
     """
     checks.instance(options, "extract options", FrontendOptions)
     img = _check_image(image, cam)
     pal = _palette(_palette_key(colours), options.alpha_min, options.hue_tolerance)
     N, W, H = len(pal.chroma), cam.width, cam.height
-    stats, res = np.empty((N, 5), np.int64), np.empty((N, 16))
+    stats, res = np.empty((N, 5), np.int64), np.empty((N, 17))
     cols, rows = np.empty((N, W)), np.empty((N, H))
     _blobs.scan(img, pal.lut, options.scan_stride, stats)
     _blobs.measure_all(img, pal.chroma, stats, options.alpha_min, options.hue_tolerance, options.ring,
@@ -185,10 +222,10 @@ def extract(image: np.ndarray, cam: CameraIntrinsics, colours, options: Frontend
         area = _ellipse_area(img, int(k), pal, options, cam, res[k, 12:16].astype(int))
         fraction[k] = min(res[k, 0] / area, 1.0) if area > 0 else 0.0
     uv, code, flags = np.empty((N, 2)), np.empty(N, np.int64), np.empty((N, 3), bool)
-    _blobs.decide(res, fraction, options.min_area, options.min_visible_fraction, options.ambiguity_ratio, *cam.margin_px, W, H,
-                  uv, code, flags)
+    _blobs.decide(res, fraction, options.min_area, options.min_visible_fraction, options.ambiguity_ratio, options.merge_dip,
+                  *cam.margin_px, W, H, uv, code, flags)
     info = {"area": res[:, 0], "fraction": fraction, "cut": flags[:, 0], "occluded": flags[:, 1], "ambiguous": flags[:, 2],
-            "n_blobs": res[:, 9].astype(np.int64), "reason": [_REASONS[c] for c in code.tolist()]}
+            "n_blobs": res[:, 9].astype(np.int64), "waist": res[:, 16], "reason": [_REASONS[c] for c in code.tolist()]}
     return uv, code == 0, info
 
 
