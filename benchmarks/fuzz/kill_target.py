@@ -76,6 +76,15 @@ def kill_at(p: subprocess.Popen, delay: float) -> bool:
     return p.returncode == -signal.SIGKILL
 
 
+def kill_when(p: subprocess.Popen, appeared, limit: float) -> bool:
+    """SIGKILL ``p`` as soon as ``appeared()`` is true (a targeted moment: a temporary file, a new checkpoint), or
+    after ``limit`` s; True when the kill landed."""
+    t0 = time.time()
+    while p.poll() is None and not appeared() and time.time() - t0 < limit:
+        time.sleep(0.002)
+    return kill_at(p, 0.0)
+
+
 def _json_ok(path: Path, n: int) -> bool:
     try:
         d = json.loads(path.read_text())
@@ -98,24 +107,27 @@ def _kill_evaluate(rng, n: int, tmp: Path, add) -> None:
     if not ok:
         return
     ref = out.read_text()
-    for k in range(n):
-        pre = k % 2 == 1
+    for k in range(n + 2):
+        pre, targeted = k % 2 == 1, k >= n  # the last two: the moment the temporary --json file appears
         for _draw in range(3):  # re-draw a moment when the process ended first
             out.write_text(ref) if pre else out.unlink(missing_ok=True)
-            for t in tmp.glob(".eval.json.*"):
-                t.unlink()
             frac = float(rng.uniform(0.05, 0.95))
             p = _popen(cmd, tmp / "eval.log", tmp)
-            if kill_at(p, frac * T):
+            if kill_when(p, lambda: any(tmp.glob(".eval.json.*")), 2 * T) if targeted else kill_at(p, frac * T):
                 break
-        what = f"at {frac:.2f} x {T:.1f} s" + (" over an earlier result" if pre else "")
+        what = ("when the temporary file appeared" if targeted else f"at {frac:.2f} x {T:.1f} s") + (" over an earlier result" if pre else "")
         if p.returncode != -signal.SIGKILL:
             add("not_landed", "evaluate SIGKILL", what, f"the process ended first 3 times (rc {p.returncode})")
             continue
         state = "absent" if not out.exists() else "valid" if _json_ok(out, 64) else "damaged"
         left = len(list(tmp.glob(".eval.json.*")))
-        bad = state == "damaged" or (pre and state == "absent") or left
-        add("silent_bad" if bad else "ok", "evaluate SIGKILL", what, f"--json {state}; {left} temporary file(s) left")
+        bad = state == "damaged" or (pre and state == "absent")
+        add("silent_bad" if bad else "ok", "evaluate SIGKILL", what, f"--json {state}; {left} temporary file(s) present")
+    # a killed writer cannot delete its temporary file: the next run must (they are stray files otherwise)
+    rc = _popen(cmd, tmp / "eval1.log", tmp).wait(600)
+    left = sorted(q.name for q in tmp.glob(".eval.json.*"))
+    add("crash" if rc else "silent_bad" if left else "ok", "evaluate after the kills", "one more run, not killed",
+        f"rc {rc}; " + (f"{len(left)} stray temporary file(s) of killed runs remain: {left[:3]}" if left else "no temporary files left"))
 
 
 # --------------------------------------------------------------------------- training
@@ -144,13 +156,13 @@ def compare_runs(ref: Path, run: Path) -> str | None:
         if diff:
             dmax = max((float((a[k].double() - b[k].double()).abs().max()) for k in diff if k in a and k in b and a[k].shape == b[k].shape),
                        default=math.nan)
-            probs.append(f"final weights differ in {len(diff)} tensors ({diff[0]}, ...; max |d| {dmax:.3g})")
+            probs.append(f"final weights differ in {len(diff)} tensors (max |d| {dmax:.3g})")
         with np.load(ref / "evaluations.npz") as za, np.load(run / "evaluations.npz") as zb:
             bad = [k for k in sorted(set(za.files) | set(zb.files)) if k not in za.files or k not in zb.files or not np.array_equal(za[k], zb[k])]
-            probs += [f"evaluations.npz differs in {bad} (timesteps {zb['timesteps'].tolist()} vs {za['timesteps'].tolist()})"] if bad else []
+            probs += [f"evaluations.npz differs in {bad} ({len(zb['timesteps'])} vs {len(za['timesteps'])} evaluations)"] if bad else []
         best = [json.loads((d / "best" / "best_model.json").read_text()) for d in (ref, run)]
         ba, bb = ((b.get("best_mean_reward"), b.get("eval_timestep")) for b in best)
-        probs += [] if ba == bb else [f"best model: reward {bb[0]} at step {bb[1]}, uninterrupted {ba[0]} at step {ba[1]}"]
+        probs += [] if ba == bb else [f"best model {bb[0]} at step {bb[1]}, uninterrupted {ba[0]} at step {ba[1]}"]
         wa, wb = _policy_tensors(ref / "best" / "best_model.zip"), _policy_tensors(run / "best" / "best_model.zip")
         probs += [] if set(wa) == set(wb) and all(torch.equal(wa[k], wb[k]) for k in wa) else ["best/best_model.zip weights differ"]
         ra, rb = _progress_rows(ref / "progress.csv"), _progress_rows(run / "progress.csv")
@@ -187,24 +199,34 @@ def _kill_train(rng, n: int, tmp: Path, run_spec: tuple, add) -> None:
     p = _popen(base + ["--out", str(ref)], tmp / "ref.log", tmp)
     start = _train_started(p, ref / "config.json", t0)
     p.wait(600)
-    T = max(time.time() - t0 - start, 0.2)  # the training part of the warm run
     if p.returncode:
         add("crash", f"train {tag} (no kill)", "uninterrupted run", f"rc {p.returncode}: {(tmp / 'ref.log').read_text()[-240:]}")
         return
-    kills = 0
-    for attempt in range(n + 4):
+    # the training part of the warm run: from its config to its last checkpoint (not the final save and exit)
+    last = max((q.stat().st_mtime for q in (ref / "checkpoints").iterdir()), default=time.time())
+    T = max(last - (t0 + start), 0.2)
+    kills, redraws = 0, 0
+    for attempt in range(n + 8):
         t0, log = time.time(), tmp / f"train{attempt}.log"
         left = 1 - _newest_step(out) / total
-        p = _popen(base + ["--out", str(out)] + (["--resume"] if attempt else []), log, tmp)
+        p = _popen(base + ["--out", str(out)] + (["--resume"] if out.exists() else []), log, tmp)
         if kills < n:
             _train_started(p, out / "config.json", t0)
-            delay = float(rng.uniform(0.0, T * max(left, 0.1)))
-            if kill_at(p, delay):
+            delay = float(rng.uniform(0.0, T * max(left, 0.05)))
+            before = set((out / "checkpoints").glob("checkpoint_*.json"))
+            # the first kill: when the first new checkpoint's manifest appears (before its first evaluation when
+            # save < eval; between the manifest and the CSV row); the others at random moments
+            if kill_when(p, lambda: set((out / "checkpoints").glob("checkpoint_*.json")) - before, 2 * T) if kills == 0 else kill_at(p, delay):
                 kills += 1
-                add("ok", f"train {tag} SIGKILL", f"kill {kills}: {delay:.2f} s into training (checkpoint {_newest_step(out)})", "landed")
+                moment = "at the first new checkpoint manifest" if kills == 1 else f"{delay:.2f} s into training"
+                add("ok", f"train {tag} SIGKILL", f"kill {kills}: {moment} (checkpoint {_newest_step(out)})", "landed")
                 continue
-            if p.returncode is not None and p.returncode == 0:
+            if p.returncode == 0:
                 add("not_landed", f"train {tag} SIGKILL", f"{delay:.2f} s into training", "the run ended first")
+                if kills == 0 and redraws < 3:  # re-draw: the same run again from scratch
+                    redraws += 1
+                    shutil.rmtree(out, ignore_errors=True)
+                    continue
         p.wait(600)
         if p.returncode:
             add("crash", f"train {tag} --resume", f"attempt {attempt} after {kills} kills", f"rc {p.returncode}: {log.read_text()[-240:]}")
