@@ -1,8 +1,9 @@
 """Real SIGKILLs of ``python -m baselines.train``, resumed until done, compared with an uninterrupted run.
 
 For each case (PPO and SAC, with ``--save-freq`` < ``--eval-freq`` and >), the uninterrupted
-run is trained once; then the same command is started, SIGKILLed at a moment drawn uniformly
-over the uninterrupted run's wall time, restarted with ``--resume``, and so on until
+run is trained once; then the same command is started, SIGKILLed at a random moment (a
+quarter uniformly over the uninterrupted run's wall time, the others uniformly over its
+training span once the process trains), restarted with ``--resume``, and so on until
 ``--kills`` kills have landed while it trained (kills during the startup -- imports, loading
 -- or after training land too and are counted by phase), then resumed to the end.  A kill *lands* when the process was
 alive before the signal (``proc.poll() is None``) and its return code is ``-SIGKILL`` after;
@@ -128,7 +129,31 @@ def _phase(log: str) -> str:
     return "training" if "env steps" in log else "startup"
 
 
-def _chain(cmd: list[str], logs: Path, wall: float, kills: int, rng: np.random.Generator) -> dict[str, Any]:
+def _until_training(proc: subprocess.Popen, log: Path, limit: float = 300.0) -> None:
+    """Wait until the process's progress bar (training) has started, or it has exited."""
+    t0 = time.perf_counter()
+    while proc.poll() is None and time.perf_counter() - t0 < limit and "env steps" not in log.read_text(errors="replace"):
+        time.sleep(0.05)
+
+
+def _kill_moment(proc: subprocess.Popen, log: Path, wall: float, train_s: float, rng: np.random.Generator) -> float:
+    """Wait for a random moment: a quarter of the kills uniformly over the whole run's wall
+    time (startup included), the others uniformly over the training span once training began.
+    Returns the seconds since the start."""
+    t0 = time.perf_counter()
+    if rng.random() >= 0.25:
+        _until_training(proc, log)
+        delay = float(rng.uniform(0.0, train_s))
+    else:
+        delay = float(rng.uniform(0.0, wall))
+    try:
+        proc.wait(timeout=delay)
+    except subprocess.TimeoutExpired:
+        pass
+    return time.perf_counter() - t0
+
+
+def _chain(cmd: list[str], logs: Path, wall: tuple[float, float], kills: int, rng: np.random.Generator) -> dict[str, Any]:
     """Start, kill, resume until ``kills`` kills landed during training, then resume to the end (one log per
     process in ``logs``); returns the kills (moment, phase), the kills that did not land, the
     process starts and the steps each resume continued from.  A run that finishes before
@@ -140,11 +165,7 @@ def _chain(cmd: list[str], logs: Path, wall: float, kills: int, rng: np.random.G
         proc = _start(cmd + (["--resume"] if c["starts"] else []), log)
         c["starts"] += 1
         done = sum(p == "training" for _, p in c["kills"]) >= kills
-        at = float(rng.uniform(0.0, wall))
-        try:
-            proc.wait(timeout=None if done else at)
-        except subprocess.TimeoutExpired:
-            pass
+        at = proc.wait() if done else _kill_moment(proc, log, *wall, rng)
         landed = False
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
@@ -172,11 +193,12 @@ def run_case(name: str, work: Path, kills: int, rng: np.random.Generator, seed: 
     t0 = time.perf_counter()
     if _start(_command(algo, cfg, work / "ref", total, ev, sv, seed), work / "ref.log").wait() != 0:
         raise SystemExit(f"{name}: the uninterrupted run failed (see {work / 'ref.log'})")
-    r: dict[str, Any] = {"case": name, "wall": time.perf_counter() - t0, "kills": [], "missed": 0, "starts": 0, "from": [],
-                         "runs": 0, "identical": 0, "diff": []}
+    m = re.search(r"trained to \d+ steps.* in (\d+) s", (work / "ref.log").read_text(errors="replace"))
+    r: dict[str, Any] = {"case": name, "wall": time.perf_counter() - t0, "train_s": max(float(m.group(1)) if m else 1.0, 1.0),
+                         "kills": [], "missed": 0, "starts": 0, "from": [], "runs": 0, "identical": 0, "diff": []}
     while (trained := sum(p == "training" for _, p in r["kills"])) < kills:
         out = work / f"run{r['runs']}"
-        c = _chain(_command(algo, cfg, out, total, ev, sv, seed), work / f"logs{r['runs']}", r["wall"], kills - trained, rng)
+        c = _chain(_command(algo, cfg, out, total, ev, sv, seed), work / f"logs{r['runs']}", (r["wall"], r["train_s"]), kills - trained, rng)
         for k in ("kills", "missed", "starts", "from"):
             r[k] += c[k]
         diff = differences(work / "ref", out)
@@ -187,12 +209,12 @@ def run_case(name: str, work: Path, kills: int, rng: np.random.Generator, seed: 
 
 
 def table(results: list[dict[str, Any]]) -> str:
-    lines = ["| case | kills landed (startup / training / after) | kills not landed | process starts | uninterrupted wall (s) "
+    lines = ["| case | kills landed (startup / training / after) | kills not landed | process starts | uninterrupted wall / training (s) "
              "| resumed from (env steps) | killed runs bit-identical | differing |", "|---|---|---|---|---|---|---|---|"]
     for r in results:
         ph = [p for _, p in r["kills"]]
         lines.append(f"| {r['case']} | {len(ph)} ({ph.count('startup')} / {ph.count('training')} / {ph.count('after')}) | "
-                     f"{r['missed']} | {r['starts']} | {r['wall']:.1f} | {', '.join(map(str, sorted(r['from'])))} | "
+                     f"{r['missed']} | {r['starts']} | {r['wall']:.1f} / {r['train_s']:.0f} | {', '.join(map(str, sorted(r['from'])))} | "
                      f"{r['identical']} of {r['runs']} | {', '.join(r['diff']) or '-'} |")
     lines += ["", f"{sum(len(r['kills']) for r in results)} kills landed in all, {sum(r['missed'] for r in results)} did not land; "
               f"{sum(r['identical'] for r in results)} of {sum(r['runs'] for r in results)} killed-and-resumed runs "
@@ -223,10 +245,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         from vservo_gym.tools.atomic import write_text
 
         header = (f"# Resume after real SIGKILLs (`benchmarks/resume_kills.py --kills {a.kills} --seed {a.seed}`)\n\n"
-                  "Each kill lands at a moment drawn uniformly over the uninterrupted run's wall time "
-                  "(process start included). Phases, from each killed process's output: startup (imports, loading), training, "
-                  "after (final checkpoint and model); resumed from 0: no complete checkpoint yet, started afresh. "
-                  "bit-identical: final weights and optimizers, `_n_updates`, "
+                  "A quarter of the kills come at a moment drawn uniformly over the uninterrupted run's wall time "
+                  "(process start included), the others uniformly over its training span once the process trains; "
+                  "each case goes on until --kills kills landed during training. Phases, from each killed process's output: "
+                  "startup (imports, loading), training, after (final checkpoint and model); resumed from 0: no complete "
+                  "checkpoint yet, started afresh. Bit-identical: final weights and optimizers, `_n_updates`, "
                   "`evaluations.npz`, `progress.csv` rows without `time/fps` and `time/time_elapsed`, best model.\n\n")
         write_text(Path(a.out), header + text + "\n")
     return results
