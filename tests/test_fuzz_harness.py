@@ -223,10 +223,11 @@ def test_literal_and_atomic(monkeypatch, sctx):
     assert state_targets.run_atomic(("name", 255), sctx)["cat"] == "ok"
     import vservo_gym.tools.atomic as atomic
 
-    def naive(path, text):  # a new file renamed over the old one: the mode is lost; and the umask is read by setting it
+    def naive(path, text):  # a new file renamed over the old one: the mode is lost; the umask read by setting it; '/' dropped
         os.umask(os.umask(0))
-        Path(str(path) + ".t").write_text(text)
-        os.replace(str(path) + ".t", path)
+        path = str(path).rstrip("/")
+        Path(path + ".t").write_text(text)
+        os.replace(path + ".t", path)
     monkeypatch.setattr(atomic, "write_text", naive)
     assert state_targets.run_atomic(("mode", 0o600), sctx)["cat"] == "silent_bad"
     assert state_targets.run_atomic(("umask", 0), sctx)["cat"] == "silent_bad"

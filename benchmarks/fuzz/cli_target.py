@@ -1,4 +1,4 @@
-"""Target ``cli``: long commands given a bad output or option (``evaluate``, ``demo``, ``python -m baselines.compare``)
+"""Target ``cli``: long commands given a bad output or option (``vservo-gym evaluate``, ``demo``, ``compare``, run as ``python -m vservo_gym.cli``)
 must fail with one line before their work; also a policy given an observation without a key.
 
 Each command gets a workload that would take much longer than the start-up (``STARTUP_S``): a failure after that is
@@ -17,19 +17,19 @@ from . import harness
 from .harness import exc_text, record
 
 STARTUP_S = 25.0  # imports and compiled kernels of a cold start on a loaded machine; the workloads take minutes
-_EVAL = ["-m", "vservo_gym.tools.cli", "evaluate", "--policy", "analytic", "--scene", "random", "--episodes", "5000", "--no-progress"]
-_CMP = ["-m", "baselines.compare", "--grid", "small", "--episodes", "200", "--no-plots", "--no-progress"]
+_EVAL = ["-m", "vservo_gym.cli", "evaluate", "--policy", "analytic", "--scene", "random", "--episodes", "5000", "--no-progress"]
+_CMP = ["-m", "vservo_gym.cli", "compare", "--grid", "small", "--episodes", "200", "--no-plots", "--no-progress"]
 #: label -> (argv after the interpreter, words one of which the one-line error must name)
 CASES = {"evaluate --json /proc/nope/x.json": (_EVAL + ["--json", "/proc/nope/x.json"], ["--json", "/proc/nope"]),
          "evaluate --json <a folder>": (_EVAL + ["--json", "{tmp}"], ["--json", "folder"]),
          "compare --out /proc/c": (_CMP + ["--out", "/proc/c", "--policies", "analytic"], ["--out", "/proc/c"]),
          "compare --policies nosuch": (_CMP + ["--out", "{tmp}/c", "--policies", "nosuch"], ["--policies", "nosuch"]),
-         "demo --out /proc/x": (["-m", "vservo_gym.tools.cli", "demo", "--out", "/proc/x", "--steps", "1000"], ["--out", "/proc/x"]),
-         "demo --video (no moviepy)": (["-m", "vservo_gym.tools.cli", "demo", "--video", "--out", "{tmp}/v", "--steps", "1000"],
+         "demo --out /proc/x": (["-m", "vservo_gym.cli", "demo", "--out", "/proc/x", "--steps", "1000"], ["--out", "/proc/x"]),
+         "demo --video (no moviepy)": (["-m", "vservo_gym.cli", "demo", "--video", "--out", "{tmp}/v", "--steps", "1000"],
                                        ["video", "moviepy"]),
-         "demo --policy planner --observation image": (["-m", "vservo_gym.tools.cli", "demo", "--policy", "planner", "--observation", "image",
+         "demo --policy planner --observation image": (["-m", "vservo_gym.cli", "demo", "--policy", "planner", "--observation", "image",
                                                         "--out", "{tmp}/d", "--steps", "1000"], ["planner", "--observation", "image"]),
-         "evaluate --policy ppo_motion.zip --scene paper": (["-m", "vservo_gym.tools.cli", "evaluate", "--policy", "{agent}", "--scene", "paper",
+         "evaluate --policy ppo_motion.zip --scene paper": (["-m", "vservo_gym.cli", "evaluate", "--policy", "{agent}", "--scene", "paper",
                                                              "--episodes", "2000", "--no-progress"], ["--scene", "n_features", "features"])}
 
 
@@ -91,9 +91,10 @@ def run_cli(label, ctx):
     at = f"cli {label.split()[0]}"
     if p.returncode == 0:
         return record("silent_bad", at, label, f"exit status 0 after {wall:.0f} s: {(p.stdout or '').strip()[-120:]}")
+    if wall > STARTUP_S:
+        tb = " with a traceback" if "Traceback" in err else ""
+        return record("silent_bad", at, label, f"failed only after {wall:.0f} s (the work ran first){tb}: {last[:200]}")
     if "Traceback" in err:
         return record("unclear", at, label, f"traceback after {wall:.0f} s: {last[:200]}")
-    if wall > STARTUP_S:
-        return record("silent_bad", at, label, f"failed only after {wall:.0f} s (the work ran first): {last[:200]}")
     clear = any(n.lower() in last.lower() for n in names)
     return record("clear" if clear else "unclear", at, label, f"{wall:.0f} s: {last[:220]}")

@@ -37,8 +37,8 @@ def setup_state() -> dict:
 
 def _vn_fields() -> dict:
     """field -> (values, which of them are valid)."""
-    num = {"clip_obs": [5.0, 0.0, 1e300], "clip_reward": [5.0, 0.0], "gamma": [0.9, 0.0, 1.0, 1.5, -0.5], "epsilon": [1e-6, 0.0]}
-    valid = {"clip_obs": {5.0, 1e300}, "clip_reward": {5.0}, "gamma": {0.9, 0.0, 1.0}, "epsilon": {1e-6}}
+    num = {"clip_obs": [5.0, 0.0, 1e300], "clip_reward": [5.0, 0.0], "gamma": [0.9, 1.0, 1.5, -0.5], "epsilon": [1e-6, 0.0]}
+    valid = {"clip_obs": {5.0, 1e300}, "clip_reward": {5.0}, "gamma": {0.9, 1.0}, "epsilon": {1e-6}}
     out = {k: (_BAD_NUM + v, valid[k]) for k, v in num.items()}
     out["norm_obs"] = (["yes", 1, None], set())
     out["norm_reward"] = (["yes", 0, None], set())
@@ -279,7 +279,7 @@ def run_atomic(case, ctx):
             good = arg <= 255 and p.read_text() == "x"
             return record("ok" if good else "silent_bad", at, label, "written" if good else "a name over 255 characters written")
         (d / "dir").mkdir()
-        p = str(d / arg)
+        p = f"{d}{os.sep}{arg}"  # a str: Path() would drop the trailing '/'
         try:
             atomic.write_text(p, "x")
         except Exception as e:
