@@ -18,7 +18,7 @@ from .harness import exc_text, record
 
 STARTUP_S = 25.0  # imports and compiled kernels of a cold start on a loaded machine; the workloads take minutes
 _EVAL = ["-m", "vservo_gym.cli", "evaluate", "--policy", "analytic", "--scene", "random", "--episodes", "5000", "--no-progress"]
-_CMP = ["-m", "vservo_gym.cli", "compare", "--grid", "small", "--episodes", "200", "--no-plots", "--no-progress"]
+_CMP = ["-m", "vservo_gym.cli", "compare", "--grid", "small", "--episodes", "2000", "--no-plots", "--no-progress"]
 #: label -> (argv after the interpreter, words one of which the one-line error must name)
 CASES = {"evaluate --json /proc/nope/x.json": (_EVAL + ["--json", "/proc/nope/x.json"], ["--json", "/proc/nope"]),
          "evaluate --json <a folder>": (_EVAL + ["--json", "{tmp}"], ["--json", "folder"]),
