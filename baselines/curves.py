@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from vservo_gym.rl.compare.stats import wilson_ci
+from vservo_gym.tools.outputs import check_folder
 
 __all__ = ["load_run", "write_curves", "main"]
 
@@ -101,6 +102,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", default=None, help="output folder for curves.md/png (default: --dir)")
     p.add_argument("--no-plots", action="store_true", help="write curves.md only")
     a = p.parse_args(argv)
+    try:
+        check_folder(a.out or a.dir, "--out", ("curves.md",))
+    except ValueError as exc:
+        p.error(str(exc))
     res = write_curves(a.dir, a.out, plots=not a.no_plots)
     print("wrote " + ", ".join(str(f) for f in res["files"]))
 

@@ -45,6 +45,8 @@ import numpy as np
 import gymnasium as gym
 import vservo_gym  # noqa: F401
 from vservo_gym.envs.benchmark import BENCHMARK
+from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int
+from vservo_gym.tools.outputs import check_writable
 from vservo_gym.tools.rollout import Recorder, run
 
 from vservo_gym.rl.bc import BCAgent, load_bc, make_net
@@ -196,21 +198,32 @@ def main(argv: list[str] | None = None) -> BCAgent:
                                 description="Behaviour cloning / DAgger of a reference policy into an MLP agent")
     p.add_argument("--out", default="vservo_gym/rl/agents/dagger_planner.pt", help="the agent file (default: %(default)s)")
     p.add_argument("--teacher", default="planner", choices=TEACHERS, help="the reference policy imitated (default: planner)")
-    p.add_argument("--envs", type=int, default=64, help="envs collecting data at once (default: 64)")
-    p.add_argument("--steps", type=int, default=1000, help="steps per data round (per env)")
-    p.add_argument("--dagger", type=int, default=2, help="DAgger rounds after BC (0 = plain BC)")
-    p.add_argument("--epochs", type=int, default=40, help="training epochs per round (default: 40)")
+    p.add_argument("--envs", type=positive_int, default=64, help="envs collecting data at once (default: 64)")
+    p.add_argument("--steps", type=positive_int, default=1000, help="steps per data round (per env)")
+    p.add_argument("--dagger", type=nonneg_int, default=2, help="DAgger rounds after BC (0 = plain BC)")
+    p.add_argument("--epochs", type=positive_int, default=40, help="training epochs per round (default: 40)")
     p.add_argument("--hidden", default="128,128", help="hidden layer sizes, comma separated (default: 128,128)")
-    p.add_argument("--noise-px", type=float, default=DEFAULT_ENV_KWARGS["noise_px"], help="pixel noise of the data (default: the benchmark's)")
-    p.add_argument("--dropout", type=float, default=DEFAULT_ENV_KWARGS["dropout"], help="feature dropout of the data (default: 0.1)")
-    p.add_argument("--seed", type=int, default=BC_SEED, help="seed of the data envs and the network (default: %(default)s)")
+    p.add_argument("--noise-px", type=float_in(0.0, None), default=DEFAULT_ENV_KWARGS["noise_px"],
+                   help="pixel noise of the data (default: the benchmark's)")
+    p.add_argument("--dropout", type=float_in(0.0, 1.0), default=DEFAULT_ENV_KWARGS["dropout"], help="feature dropout of the data (default: 0.1)")
+    p.add_argument("--seed", type=nonneg_int, default=BC_SEED, help="seed of the data envs and the network (default: %(default)s)")
     p.add_argument("--clock", action="store_true", help="also feed the episode clock t/100 s (not in the env observation)")
     p.add_argument("--no-motion", action="store_true", help="without the 4 motion-estimate inputs")
     a = p.parse_args(argv)
+    try:  # before any data is collected
+        hidden = tuple(int(h) for h in a.hidden.split(","))
+        if min(hidden) < 1:
+            raise ValueError
+    except ValueError:
+        p.error(f"--hidden {a.hidden!r}: expected positive integers separated by commas, e.g. 128,128")
+    try:
+        check_writable(a.out, "--out")
+    except ValueError as exc:
+        p.error(str(exc))
     kw = {**DEFAULT_ENV_KWARGS, "noise_px": a.noise_px, "dropout": a.dropout}
     from pathlib import Path
 
-    agent = train_bc(kw, a.envs, a.steps, a.dagger, a.epochs, tuple(int(h) for h in a.hidden.split(",")), a.seed,
+    agent = train_bc(kw, a.envs, a.steps, a.dagger, a.epochs, hidden, a.seed,
                      clock=a.clock, teacher=a.teacher, motion=not a.no_motion, name=Path(a.out).stem)
     path = agent.save(a.out)
     print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB) in {agent.meta['train_time_s']:.0f} s")

@@ -22,6 +22,7 @@ from typing import Any
 from vservo_gym.envs.benchmark import BENCHMARK, TRAIN_SEED, VALIDATION_SEED
 from vservo_gym.rl.pixels import PIXEL_ENV_ID, PIXEL_ENV_KWARGS, load_pixel_agent, pixel_vec_env, sidecar
 from vservo_gym.tools.atomic import write_text
+from vservo_gym.tools.outputs import check_folder
 
 
 def evaluate_success(agent: Any, env_kwargs: dict[str, Any], episodes: int, seed: int) -> float:
@@ -106,6 +107,10 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if min(a.timesteps, a.n_envs, a.checkpoint, a.eval_episodes) < 1 or not 36 <= a.size <= 256:
         p.error("--timesteps, --n-envs, --checkpoint, --eval-episodes must be >= 1; --size in [36, 256]")
+    try:
+        check_folder(a.out, "--out", ("history.json",))
+    except ValueError as exc:
+        p.error(str(exc))
     res = train(a.timesteps, Path(a.out), a.n_envs, a.size, a.checkpoint, a.eval_episodes, a.seed, a.ship, a.radius)
     print(json.dumps(res["history"][-3:]), f"{res['wall_s']:.0f} s")
     return 0

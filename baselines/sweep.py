@@ -27,6 +27,7 @@ import numpy as np
 
 from vservo_gym.rl.distributed import DistributedError, add_ray_arguments, cli_check, map_tasks
 from vservo_gym.tools.atomic import write_text
+from vservo_gym.tools.outputs import check_folder
 
 __all__ = ["seed_argv", "train_seed", "mean_ci", "summarize", "run_sweep", "main"]
 
@@ -161,6 +162,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     bad = [x for x in extra if x.split("=")[0] in _FORBIDDEN]
     if bad:
         p.error(f"after --: {' '.join(bad)} is set by the sweep itself")
+    try:
+        check_folder(a.out, "--out", ("summary.json",))
+    except ValueError as exc:
+        p.error(str(exc))
     cli_check(a, p.prog)
     try:
         res = run_sweep(a.config, a.seeds, a.timesteps, a.out, a.algo, extra, a.ray, a.workers)

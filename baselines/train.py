@@ -55,7 +55,9 @@ import numpy as np
 import yaml
 
 from vservo_gym import PARKING_IDS
+from vservo_gym.tools.argtypes import int_at_least
 from vservo_gym.tools.atomic import write_bytes, write_text
+from vservo_gym.tools.outputs import check_folder
 
 from .common import EVAL_SEED, ObsSpec, make_eval_env, make_train_env
 from vservo_gym.rl.safe_io import parse_literal
@@ -444,19 +446,6 @@ def _tqdm_write(msg: str) -> None:
     tqdm.write(msg)
 
 
-def _int_at_least(low: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
-        return value
-
-    return parse
-
-
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m baselines.train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -464,15 +453,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--config", default=None, help="YAML hyperparameters (default: baselines/configs/ppo_park_ft.yml for ppo, "
                                                   "else baselines/configs/<algo>.yml)")
     p.add_argument("--env", default=None, help="env id (a top key of the config; default its first)")
-    p.add_argument("--timesteps", type=_int_at_least(1), default=None, help="total env steps (default n_timesteps of the config)")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="training envs are seeded seed + i (default: 0)")
-    p.add_argument("--n-envs", type=_int_at_least(1), default=None, help="override n_envs")
+    p.add_argument("--timesteps", type=int_at_least(1), default=None, help="total env steps (default n_timesteps of the config)")
+    p.add_argument("--seed", type=int_at_least(0), default=0, help="training envs are seeded seed + i (default: 0)")
+    p.add_argument("--n-envs", type=int_at_least(1), default=None, help="override n_envs")
     p.add_argument("--out", default=None, help="run folder (default runs/<algo>)")
     p.add_argument("--resume", action="store_true", help="continue from the newest complete checkpoint in --out")
-    p.add_argument("--eval-freq", type=_int_at_least(1), default=100_000, help="evaluate every this many env steps (default: 100000)")
-    p.add_argument("--eval-episodes", type=_int_at_least(1), default=100, help="held-out episodes per evaluation (default: 100)")
-    p.add_argument("--save-freq", type=_int_at_least(1), default=200_000, help="checkpoint every this many env steps (default: 200000)")
-    p.add_argument("--threads", type=_int_at_least(1), default=1, help="torch threads (default: 1)")
+    p.add_argument("--eval-freq", type=int_at_least(1), default=100_000, help="evaluate every this many env steps (default: 100000)")
+    p.add_argument("--eval-episodes", type=int_at_least(1), default=100, help="held-out episodes per evaluation (default: 100)")
+    p.add_argument("--save-freq", type=int_at_least(1), default=200_000, help="checkpoint every this many env steps (default: 200000)")
+    p.add_argument("--threads", type=int_at_least(1), default=1, help="torch threads (default: 1)")
     p.add_argument("--ship", default=None, help="copy the final agent to vservo_gym/rl/agents/<NAME>.zip")
     a = p.parse_args(argv)
     if a.config is None:
@@ -482,8 +471,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--config {a.config!r}: no such file")
     if a.ship is not None and not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", a.ship):
         p.error(f"--ship {a.ship!r}: use letters, digits, '_', '-', '.' (a file name in vservo_gym/rl/agents/)")
-    if a.out is not None and Path(a.out).exists() and not Path(a.out).is_dir():
-        p.error(f"--out {a.out!r} exists and is not a folder")
+    try:  # the run folder, probed before any env is built
+        check_folder(a.out or f"runs/{a.algo}", "--out", ("progress.csv",))
+    except ValueError as exc:
+        p.error(str(exc))
     try:
         load_config(a.config, a.env)
     except (ValueError, KeyError) as exc:

@@ -87,6 +87,35 @@ def test_leaderboard_and_reproduce_probe_their_out_before_any_episode(monkeypatc
         assert "--out" in line and UNWRITABLE in line
 
 
+@pytest.mark.parametrize("module, work, argv", [
+    ("baselines.train", "train", ["--timesteps", "64"]),
+    ("baselines.imitation", "train_bc", []),
+    ("baselines.pixels", "train", []),
+    ("baselines.sweep", "run_sweep", ["--config", "baselines/configs/ppo_park_ft.yml", "--seeds", "1"]),
+    ("baselines.curves", "write_curves", []),
+])
+def test_training_scripts_probe_their_out_before_any_work(monkeypatch, capsys, module, work, argv):
+    import importlib
+
+    mod = importlib.import_module(module)
+    monkeypatch.setattr(mod, work, lambda *a, **k: pytest.fail(f"{module}.{work} ran"))
+    with pytest.raises(SystemExit) as e:
+        mod.main([*argv, "--out", f"{UNWRITABLE}/x"])
+    assert e.value.code == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "--out" in line and UNWRITABLE in line and "cannot write" in line
+
+
+def test_imitation_refuses_bad_sizes_before_any_data(monkeypatch, capsys):
+    from baselines import imitation
+
+    monkeypatch.setattr(imitation, "train_bc", lambda *a, **k: pytest.fail("train_bc ran"))
+    for argv, what in ((["--hidden", "64,x"], "--hidden"), (["--envs", "0"], "--envs"), (["--dropout", "nan"], "--dropout")):
+        with pytest.raises(SystemExit):
+            imitation.main(argv)
+        assert what in _one_line(capsys.readouterr().err)
+
+
 def test_compare_checks_policies_and_out_before_the_grid(tmp_path, monkeypatch, capsys):
     pytest.importorskip("torch")
     from vservo_gym.rl.compare import grid

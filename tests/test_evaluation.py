@@ -86,7 +86,7 @@ def test_cli_json(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, msg", [
-    (["--episodes", "0"], "positive integer"),
+    (["--episodes", "0"], "expected an integer >= 1, got '0'"),
     (["--dropout", "1.5"], "in [0.0, 1.0]"),
     (["--policy", "magic"], "--policy 'magic': choose one of analytic"),
     (["--noise-px", "abc"], "expected a number"),

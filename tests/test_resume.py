@@ -201,8 +201,8 @@ def test_random_sigkills_then_resume(tmp_path, cfg):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--timesteps", "-1"], "--timesteps: must be >= 1"),
-    (["--eval-freq", "0"], "--eval-freq: must be >= 1"),
+    (["--timesteps", "-1"], "--timesteps: expected an integer >= 1, got '-1'"),
+    (["--eval-freq", "0"], "--eval-freq: expected an integer >= 1, got '0'"),
     (["--seed", "1.5"], "expected an integer"),
     (["--config", "/no/such.yml"], "no such file"),
     (["--env", "vservo/Nope-v0"], "'vservo/Nope-v0' not in"),

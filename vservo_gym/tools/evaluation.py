@@ -50,6 +50,7 @@ import numpy as np
 
 from vservo_gym.tools import rollout
 from vservo_gym.tools.atomic import check_destination, write_text
+from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int
 from vservo_gym.tools.outputs import check_writable, remove_stale_temps
 from vservo_gym.tools.policy_env import agent_env_kwargs, check_fits
 from vservo_gym.tools.stats import wilson_ci
@@ -366,37 +367,6 @@ def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, ep
 
 
 # --------------------------------------------------------------------------- CLI
-def _int_at_least(lo: int, what: str) -> Callable[[str], int]:
-    def parse(s: str) -> int:
-        try:
-            v = int(s)
-        except ValueError:
-            v = lo - 1
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"expected a {what} integer, got {s!r}")
-        return v
-
-    return parse
-
-
-_positive_int = _int_at_least(1, "positive")
-_nonneg_int = _int_at_least(0, "non-negative")
-
-
-def _float_in(lo: float, hi: float | None) -> Callable[[str], float]:
-    def parse(s: str) -> float:
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
-        if not math.isfinite(v) or v < lo or (hi is not None and v > hi):
-            rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
-            raise argparse.ArgumentTypeError(f"expected a number {rng}, got {s!r}")
-        return v
-
-    return parse
-
-
 def build_parser() -> argparse.ArgumentParser:
     from vservo_gym.sim.scenes import SCENE_NAMES
 
@@ -412,27 +382,27 @@ def build_parser() -> argparse.ArgumentParser:
                         "--noise-px and --dropout (an agent keeps its sensor: observation kind, image size), and the "
                         "default --seed becomes its test seed 20,000,000")
     p.add_argument("--scene", default=None, choices=SCENE_NAMES, help="scene (default: paper; an agent's own scene for an agent)")
-    p.add_argument("--episodes", type=_positive_int, default=100, help="number of episodes (default: 100)")
-    p.add_argument("--noise-px", type=_float_in(0.0, None), default=None, help="pixel noise std (default: 0.3; an agent's own)")
+    p.add_argument("--episodes", type=positive_int, default=100, help="number of episodes (default: 100)")
+    p.add_argument("--noise-px", type=float_in(0.0, None), default=None, help="pixel noise std (default: 0.3; an agent's own)")
     p.add_argument("--observation", default=None, choices=("features", "frontend"),
                    help="what the policy sees: 'features' (exact projections + noise, the default) or 'frontend' "
                         "(measured on rendered camera images by the colour-threshold front-end)")
-    p.add_argument("--image-noise", type=_float_in(0.0, 64.0), default=None,
+    p.add_argument("--image-noise", type=float_in(0.0, 64.0), default=None,
                    help="with --observation frontend: the camera's pixel noise std in grey levels (default: 0)")
-    p.add_argument("--blur", type=_float_in(0.0, 20.0), default=None,
+    p.add_argument("--blur", type=float_in(0.0, 20.0), default=None,
                    help="with --observation frontend: Gaussian blur sigma of the camera image in px (default: 0)")
-    p.add_argument("--dropout", type=_float_in(0.0, 1.0), default=None,
+    p.add_argument("--dropout", type=float_in(0.0, 1.0), default=None,
                    help="per-feature, per-frame dropout probability (default: 0; an agent's own)")
     p.add_argument("--env-version", type=int, choices=(0, 1), default=1,
                    help="the env version: 1 (default) succeeds when parked (inside the tolerance and stopped for 1 s), "
                         "0 at any one step inside the tolerance (the published v0 numbers)")
     p.add_argument("--no-terminate-on-success", action="store_true",
                    help="run every episode to the time limit instead of ending it on success")
-    p.add_argument("--max-steps", type=_positive_int, default=None,
+    p.add_argument("--max-steps", type=positive_int, default=None,
                    help="truncate episodes after this many steps (default: the env's 1000 = 100 s)")
-    p.add_argument("--seed", type=_nonneg_int, default=None,
+    p.add_argument("--seed", type=nonneg_int, default=None,
                    help="seed of episode 0; episode k uses seed+k (default: 0, or the test seed 20,000,000 with --benchmark or an agent)")
-    p.add_argument("--num-envs", type=_positive_int, default=32, help="robots simulated at once (default: 32)")
+    p.add_argument("--num-envs", type=positive_int, default=32, help="robots simulated at once (default: 32)")
     p.add_argument("--json", metavar="PATH", default=None,
                    help="also write the summary and per-episode records here (its folder is created and probed before the episodes)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")

@@ -391,14 +391,14 @@ def reproduce(out: str = "outputs/paper", seeds: int = 100, quick: bool = False,
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from vservo_gym.tools.evaluation import _positive_int
+    from vservo_gym.tools.argtypes import positive_int
 
     ap = argparse.ArgumentParser(prog="vservo-gym reproduce",
                                  description="Reproduce the figures and numbers of Section VI of the paper.")
     ap.add_argument("--out", default="outputs/paper", help="output folder (default: outputs/paper)")
-    ap.add_argument("--seeds", type=_positive_int, default=100, help="noise seeds for the statistics (default: 100)")
+    ap.add_argument("--seeds", type=positive_int, default=100, help="noise seeds for the statistics (default: 100)")
     ap.add_argument("--quick", action="store_true", help="5 seeds only (tests/CI; under a minute)")
-    ap.add_argument("--num-envs", type=_positive_int, default=32, help="robots simulated at once (default: 32)")
+    ap.add_argument("--num-envs", type=positive_int, default=32, help="robots simulated at once (default: 32)")
     ap.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return ap
 
