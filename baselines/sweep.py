@@ -8,7 +8,9 @@ one torch thread; options after ``--`` go to every run (e.g. ``--eval-episodes 2
 --n-envs 8``; not ``--seed``/``--out``).  Without ``--eval-freq`` there, each run evaluates
 every ``min(100000, timesteps)`` steps, so it has at least its final evaluation.  The runs
 are the tasks of :func:`vservo_gym.rl.distributed.map_tasks`: a plain loop by default, Ray tasks
-with ``--ray`` (each run is the same given its seed either way).  Then ``OUT/summary.csv``,
+with ``--ray`` (each run is the same given its seed either way); a run whose Ray worker dies
+is run again (:data:`RETRIES`), resuming its newest checkpoint, and a sweep on folders that
+hold an earlier run's checkpoints is refused unless ``-- --resume`` continues it.  Then ``OUT/summary.csv``,
 ``OUT/summary.md`` and ``OUT/summary.json`` (written atomically): per seed the final and the
 best evaluation of ``evaluations.npz`` (mean return, success rate, the step), and the mean
 across seeds with a 95 % Student-t interval.
@@ -48,6 +50,26 @@ def seed_argv(seed: int, config: str, algo: str, timesteps: int | None, out: str
     return argv + list(extra)
 
 
+#: reruns of a seed whose Ray worker died (each resumes from the run's newest checkpoint)
+RETRIES = 2
+
+
+def _has_checkpoints(out: str | Path) -> bool:
+    return any((Path(out) / "checkpoints").glob("checkpoint_*.json"))
+
+
+def check_runs(argvs: Sequence[list[str]]) -> None:
+    """Before any run starts: each seed's options, and no earlier run's checkpoints in its folder
+    (``ValueError``, one line) unless the sweep continues with ``-- --resume``."""
+    from baselines import train
+
+    for a in argvs:
+        args = train.parse_args(a)
+        if not args.resume and _has_checkpoints(args.out):
+            raise ValueError(f"--out: {args.out} holds checkpoints of an earlier run: pass -- --resume to continue the sweep, "
+                             "or choose another --out")
+
+
 def train_seed(argv: list[str]) -> dict[str, Any]:
     """Train one run (a Ray task: top level, picklable argument) and read its evaluations."""
     import torch
@@ -56,6 +78,8 @@ def train_seed(argv: list[str]) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     args = train.parse_args(argv)
+    if not args.resume and _has_checkpoints(args.out):  # a retry after a dead worker: continue (exact) instead of refusing
+        args = train.parse_args([*argv, "--resume"])
     t0 = time.perf_counter()
     model = train.train(args)
     row: dict[str, Any] = {"seed": int(args.seed), "num_timesteps": int(model.num_timesteps), "wall_s": time.perf_counter() - t0}
@@ -129,13 +153,12 @@ def run_sweep(config: str, seeds: Sequence[int], timesteps: int | None, out: str
               extra: Sequence[str] = (), ray_address: str | None = None, num_cpus: int | None = None) -> dict[str, Any]:
     """Train every seed (:func:`train_seed`, by :func:`~vservo_gym.rl.distributed.map_tasks`) and write
     the summary; returns ``{"rows", "files", "runtime_s"}``."""
-    from baselines import train
 
     argvs = [seed_argv(s, config, algo, timesteps, out, extra) for s in seeds]
-    for a in argvs:  # fail here, before any run starts, on a bad option
-        train.parse_args(a)
+    check_runs(argvs)
     t0 = time.perf_counter()
-    rows = map_tasks(train_seed, [(a,) for a in argvs], ray_address, num_cpus,
+    # a task whose worker died is run again: its retry resumes from the run's last checkpoint, and resume is exact
+    rows = map_tasks(train_seed, [(a,) for a in argvs], ray_address, num_cpus, retries=RETRIES, labels=[f"seed {s}" for s in seeds],
                      on_done=lambda i, r: print(f"[sweep] seed {r['seed']} done: final return {_fmt(r['final_mean_return'])}"))
     settings = {"config": str(config), "algo": algo, "seeds": [int(s) for s in seeds], "timesteps": timesteps, "train_options": list(extra),
                 "ray": ray_address}
@@ -162,11 +185,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     bad = [x for x in extra if x.split("=")[0] in _FORBIDDEN]
     if bad:
         p.error(f"after --: {' '.join(bad)} is set by the sweep itself")
+    cli_check(a, p.prog)
     try:
         check_folder(a.out, "--out", ("summary.json",))
+        check_runs([seed_argv(s, a.config, a.algo, a.timesteps, a.out, extra) for s in a.seeds])
     except ValueError as exc:
         p.error(str(exc))
-    cli_check(a, p.prog)
     try:
         res = run_sweep(a.config, a.seeds, a.timesteps, a.out, a.algo, extra, a.ray, a.workers)
     except DistributedError as exc:

@@ -450,3 +450,19 @@ def test_run_state_values_keep_their_types_and_run_nothing():
     bad = {"@g": {**g.bit_generator.state, "bit_generator": "seed"}}
     with pytest.raises(ValueError, match="bit generator 'seed' is not one of"):
         _dec(bad, arrays)
+
+
+def test_a_retried_sweep_seed_resumes_and_a_used_folder_is_refused_before_any_run(cfg, tmp_path):
+    """A sweep task rerun after its Ray worker died finds its own checkpoints: it continues
+    them (resume is exact) instead of stopping at "pass --resume"; a sweep started on an earlier
+    sweep's folders is refused before any run."""
+    from baselines import sweep
+
+    argv = sweep.seed_argv(0, str(cfg), "ppo", 512, tmp_path / "s", ["--eval-freq", "256", "--save-freq", "256", "--eval-episodes", "2"])
+    first = sweep.train_seed(argv)
+    again = sweep.train_seed(argv)  # what the retry runs
+    assert first["num_timesteps"] == again["num_timesteps"] == 512
+    assert again["final_mean_return"] == first["final_mean_return"]
+    with pytest.raises(ValueError, match=r"holds checkpoints of an earlier run: pass -- --resume"):
+        sweep.run_sweep(str(cfg), [0], 512, tmp_path / "s", extra=["--eval-freq", "256"])
+    assert sweep.RETRIES >= 1

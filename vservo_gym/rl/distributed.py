@@ -137,8 +137,8 @@ def map_tasks(fn: Callable[..., Any], args_list: Sequence[Sequence[Any]], ray_ad
     wraps it in ``RayTaskError``, which subclasses the original type) and cancels the rest.
     A task whose worker dies (killed, out of memory, node lost) is run again, up to ``retries``
     times, while the finished ones are kept: give ``retries`` only for tasks that a second run
-    repeats exactly (the comparison's, deterministic given their seeds; a training task would
-    find the killed run's checkpoints).  When the retries are spent, :class:`DistributedError`
+    repeats exactly (the comparison's, deterministic given their seeds; the sweep's training
+    runs, which resume their checkpoints exactly).  When the retries are spent, :class:`DistributedError`
     names the task by ``labels[i]`` (default: its index) in one line.
     """
     args_list = [tuple(a) for a in args_list]
