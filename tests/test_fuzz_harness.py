@@ -127,14 +127,21 @@ def test_agent_valid_file_ok_and_shared_class_data_is_silent_bad(agent_ctx):
 def test_outlier_case_classification(monkeypatch):
     import vservo_gym.vision.estimation as est
 
-    m, ms, truth, _ = estimator_target._outlier_case(3)
-    assert np.abs(np.r_[m, ms]).max() >= 10  # one wild row
+    m, ms, truth, i, _ = estimator_target._outlier_case(3)
+    assert np.abs(np.r_[m[i], ms[i]]).max() >= 10  # the wild row
     answer = {}
-    monkeypatch.setattr(est, "estimate_motion", lambda m, ms: SimpleNamespace(ok=True, status="ok", theta=answer["theta"]))
-    answer["theta"] = truth + np.deg2rad(20)
-    assert estimator_target.run_outlier(3)["cat"] == "silent_bad"
-    answer["theta"] = truth + np.deg2rad(0.5)
+
+    def stand_in(m, ms):  # answer["theta"] with the wild row, answer["inliers"] without it
+        wild = np.abs(np.r_[m, ms]).max() >= 10
+        return SimpleNamespace(ok=True, status="ok", theta=answer["theta" if wild else "inliers"])
+    monkeypatch.setattr(est, "estimate_motion", stand_in)
+    answer.update(theta=truth + np.deg2rad(20), inliers=truth)
+    assert estimator_target.run_outlier(3)["cat"] == "silent_bad"  # the outlier spoiled a good answer
+    answer.update(theta=truth + np.deg2rad(0.5))
     assert estimator_target.run_outlier(3)["cat"] == "ok"
+    answer.update(theta=truth + np.deg2rad(20), inliers=truth + np.deg2rad(20))
+    rec = estimator_target.run_outlier(3)  # an ill-conditioned scene: the inliers alone are as far off
+    assert rec["cat"] == "ok" and "ill-conditioned" in rec["detail"]
 
 
 # --------------------------------------------------------------------------- frontend, spec

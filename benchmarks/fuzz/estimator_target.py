@@ -115,22 +115,33 @@ def _outlier_case(s: int):
     if r.random() < 0.3:
         row[int(r.integers(2))] = img[1][i, 0]  # only one coordinate wild
     img[1][i] = row
-    return m, ms, -pose[2], f"N={N}, {img[0]} row {i} = ({row[0]:.3g}, {row[1]:.3g})"
+    return m, ms, -pose[2], i, f"N={N}, {img[0]} row {i} = ({row[0]:.3g}, {row[1]:.3g})"
 
 
 def run_outlier(s: int):
     from vservo_gym.vision.estimation import estimate_motion
 
-    m, ms, truth, label = _outlier_case(s)
+    m, ms, truth, i, label = _outlier_case(s)
     at = "estimate_motion(outlier row)"
     try:
         e = estimate_motion(m, ms)
     except Exception as exc:
         return record("clear" if clear_error(exc, ["m", "m_star", "outlier"]) else "unclear", at, label, exc_text(exc))
-    err = abs(math.degrees(math.atan2(math.sin(e.theta - truth), math.cos(e.theta - truth))))
-    if e.ok and not err <= MAX_DEG:
-        return record("silent_bad", at, label, f"status {e.status} with heading error {err:.1f} deg (theta {e.theta:.3f}, true {truth:.3f})")
-    return record("ok" if e.ok else "clear", at, label, f"status {e.status}, heading error {err:.2f} deg")
+    err = _deg(e.theta - truth)
+    if not e.ok or err <= MAX_DEG:
+        return record("ok" if e.ok else "clear", at, label, f"status {e.status}, heading error {err:.2f} deg")
+    # status ok and off: the outlier's fault only where the inliers alone answer better (a 3-point scene can be
+    # ill-conditioned by itself: then the answer must be the inliers' one, i.e. the outlier was left out)
+    keep = np.arange(len(m)) != i
+    ref = estimate_motion(m[keep], ms[keep])
+    if ref.ok and _deg(e.theta - ref.theta) <= 0.1:
+        return record("ok", at, label, f"outlier left out: the inliers alone give the same {err:.1f} deg (ill-conditioned scene)")
+    return record("silent_bad", at, label, f"status {e.status} with heading error {err:.1f} deg (theta {e.theta:.3f}, true {truth:.3f}; "
+                                           f"inliers alone: {ref.status}, {_deg(ref.theta - truth):.1f} deg)")
+
+
+def _deg(dtheta: float) -> float:
+    return abs(math.degrees(math.atan2(math.sin(dtheta), math.cos(dtheta))))
 
 
 def run_estimator(s, ctx):
