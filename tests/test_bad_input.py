@@ -45,6 +45,12 @@ def test_bad_scenes():
         make_scene(Scene("behind", np.array([[2.0, 0.0, -0.3], [-1.0, 0.0, 0.2]]), start))
     with pytest.raises(ValueError, match="outside the image at the goal"):
         make_scene(Scene("wide", np.array([[2.0, 0.0, -0.3], [1.0, 3.0, 0.2]]), start))
+    import gymnasium as gym
+
+    from vservo_gym.vision.camera import CameraIntrinsics
+
+    with pytest.raises(ValueError, match=r"outside the image at the goal .*width=680, height=40 px"):  # names the fields
+        gym.make("vservo/Parking-v1", scene="paper", camera=CameraIntrinsics(fu=700, fv=700, u0=340, v0=20, width=680, height=40))
     with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
         make_scene(Scene("shape", pts[:, :2], start))
     with pytest.raises(ValueError, match="start_pose"):

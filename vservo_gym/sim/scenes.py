@@ -196,7 +196,7 @@ def validate_scene(scene: Scene, min_depth: float = 0.2) -> Scene:
     if outside.any():
         c = scene.camera
         raise ValueError(f"scene points / camera: features {np.flatnonzero(outside).tolist()} are outside the image at the goal "
-                         f"(camera fu={c.fu:g}, fv={c.fv:g}, u0={c.u0:g}, v0={c.v0:g}, {c.width}x{c.height} px); "
+                         f"(camera fu={c.fu:g}, fv={c.fv:g}, u0={c.u0:g}, v0={c.v0:g}, width={c.width}, height={c.height} px); "
                          "the desired image must show every feature")
     return scene
 
