@@ -93,3 +93,27 @@ def test_actions_are_checked_by_shape_not_size():
         with pytest.raises(ValueError, match=r"shape \(2,\) = \(v, w\)"):
             env.step(np.zeros(bad, np.float32))
     env.step([0.1, 0.0])  # a list of two numbers is an action
+
+
+@pytest.mark.parametrize("env_id", ["vservo/Parking-v1", "vservo/ParkingGoal-v1", "vservo/ParkingBenchmark-v1", "vservo/Parking-v0"])
+def test_a_render_mode_of_the_wrong_type_is_one_line_naming_it(env_id):
+    """Gymnasium calls ``render_mode.endswith`` on a class entry point's modes (AttributeError on 5);
+    the ids' entry points are functions, so the env's own check answers, and the render wrappers remain."""
+    import gymnasium as gym
+    from gymnasium.wrappers import HumanRendering, RenderCollection
+
+    with pytest.raises(TypeError, match=r"render_mode must be one of \('rgb_array',\), got int 5") as exc:
+        gym.make(env_id, render_mode=5)
+    assert "\n" not in str(exc.value)
+    with pytest.raises(ValueError, match="render_mode must be one of"):
+        gym.make(env_id, render_mode="nope")
+
+    def chain(env):
+        while True:
+            yield type(env)
+            if not hasattr(env, "env"):
+                return
+            env = env.env
+    assert HumanRendering in chain(gym.make(env_id, render_mode="human"))
+    env = gym.make(env_id, render_mode="rgb_array_list")
+    assert RenderCollection in chain(env) and env.unwrapped.render_mode == "rgb_array"

@@ -56,9 +56,9 @@ def _register(env_id: str, entry_point: str, vector_entry_point: str | None, **k
 
 
 for _v, _rule in SUCCESS_RULE_OF_VERSION.items():
-    _register(f"vservo/Parking-v{_v}", "vservo_gym.envs.parking:ParkingEnv", "vservo_gym.envs.vector:ParkingVectorEnv",
+    _register(f"vservo/Parking-v{_v}", "vservo_gym.envs.parking:make_parking_env", "vservo_gym.envs.vector:ParkingVectorEnv",
               success_rule=_rule)
-    _register(f"vservo/ParkingGoal-v{_v}", "vservo_gym.envs.parking:ParkingGoalEnv", None, success_rule=_rule)
+    _register(f"vservo/ParkingGoal-v{_v}", "vservo_gym.envs.parking:make_parking_goal_env", None, success_rule=_rule)
     for _setting, _base in _SETTING_IDS.items():
         _register(f"{_base}-v{_v}", "vservo_gym.envs.benchmark:make_env", "vservo_gym.envs.benchmark:make_vector_env",
                   setting=_setting, success_rule=_rule)

@@ -144,16 +144,16 @@ def _setting(setting: str) -> Benchmark:
 
 def make_env(setting: str = "benchmark", **overrides: Any):
     """Entry point of the registered ids: :class:`~vservo_gym.envs.ParkingEnv` of a setting."""
-    from vservo_gym.envs.parking import ParkingEnv
+    from vservo_gym.envs.parking import ParkingEnv, made
 
-    return ParkingEnv(**_setting(setting).kwargs(**overrides))
+    return made(ParkingEnv, **_setting(setting).kwargs(**overrides))
 
 
 def make_goal_env(setting: str = "benchmark", **overrides: Any):
     """Entry point of the goal-env ids: :class:`~vservo_gym.envs.ParkingGoalEnv` of a setting."""
-    from vservo_gym.envs.parking import ParkingGoalEnv
+    from vservo_gym.envs.parking import ParkingGoalEnv, made
 
-    return ParkingGoalEnv(**_setting(setting).kwargs(**overrides))
+    return made(ParkingGoalEnv, **_setting(setting).kwargs(**overrides))
 
 
 def make_vector_env(num_envs: int = 1, setting: str = "benchmark", **overrides: Any):

@@ -342,3 +342,33 @@ class ParkingGoalEnv(ParkingEnv):
         info["penalty"] = cfg.failure_penalty * (info["failure"] != "none") + cfg.dt * cfg.effort_weight * info["effort"]
         reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
         return obs, reward, terminated, truncated, info
+
+
+# --------------------------------------------------------------------------- gym.make entry points
+def made(cls: type[ParkingEnv], **kwargs: Any) -> gym.Env:
+    """``cls(**kwargs)`` as ``gym.make`` builds it, for the registered ids (entry points are
+    functions, not the classes: for a class, Gymnasium reads its ``metadata`` and calls
+    ``render_mode.endswith`` before the env can check the value, so ``render_mode=5`` was an
+    ``AttributeError``; for a function it skips that, and the env names ``render_mode`` in one line).
+    The render wrappers ``gym.make`` adds for a class are added here: ``"human"`` is
+    ``HumanRendering`` over ``"rgb_array"`` and ``"rgb_array_list"`` is ``RenderCollection``."""
+    mode, native = kwargs.get("render_mode"), cls.metadata["render_modes"]
+    if mode == "human" and "human" not in native:
+        from gymnasium.wrappers import HumanRendering
+
+        return HumanRendering(cls(**{**kwargs, "render_mode": "rgb_array"}))
+    if isinstance(mode, str) and mode.endswith("_list") and mode not in native and mode[:-5] in native:
+        from gymnasium.wrappers import RenderCollection
+
+        return RenderCollection(cls(**{**kwargs, "render_mode": mode[:-5]}))
+    return cls(**kwargs)
+
+
+def make_parking_env(**kwargs: Any) -> gym.Env:
+    """Entry point of ``vservo/Parking-v*``: :class:`ParkingEnv` (see :func:`made`)."""
+    return made(ParkingEnv, **kwargs)
+
+
+def make_parking_goal_env(**kwargs: Any) -> gym.Env:
+    """Entry point of ``vservo/ParkingGoal-v*``: :class:`ParkingGoalEnv` (see :func:`made`)."""
+    return made(ParkingGoalEnv, **kwargs)

@@ -76,7 +76,7 @@ def resolve_env_kwargs(env_id: str, kwargs: Mapping[str, Any], label: str) -> di
         from vservo_gym.envs.benchmark import SETTINGS
 
         return SETTINGS[merged.pop("setting", "benchmark")].kwargs(**merged)
-    if spec.entry_point == "vservo_gym.envs.parking:ParkingEnv":
+    if spec.entry_point == "vservo_gym.envs.parking:make_parking_env":
         return merged
     raise ValueError(f"agent {label}: its env_id {env_id!r} is not a vservo/Parking env (a goal env's agent takes another observation)")
 
