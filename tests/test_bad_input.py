@@ -105,6 +105,8 @@ def test_a_render_mode_of_the_wrong_type_is_one_line_naming_it(env_id):
     with pytest.raises(TypeError, match=r"render_mode must be one of \('rgb_array',\), got int 5") as exc:
         gym.make(env_id, render_mode=5)
     assert "\n" not in str(exc.value)
+    with pytest.raises(TypeError, match=r"render_mode must be one of .*got ndarray"):
+        gym.make(env_id, render_mode=np.array(["a", "b"]))
     with pytest.raises(ValueError, match="render_mode must be one of"):
         gym.make(env_id, render_mode="nope")
 

@@ -353,11 +353,13 @@ def made(cls: type[ParkingEnv], **kwargs: Any) -> gym.Env:
     The render wrappers ``gym.make`` adds for a class are added here: ``"human"`` is
     ``HumanRendering`` over ``"rgb_array"`` and ``"rgb_array_list"`` is ``RenderCollection``."""
     mode, native = kwargs.get("render_mode"), cls.metadata["render_modes"]
+    if not isinstance(mode, str):  # None, or a wrong type that the env names
+        return cls(**kwargs)
     if mode == "human" and "human" not in native:
         from gymnasium.wrappers import HumanRendering
 
         return HumanRendering(cls(**{**kwargs, "render_mode": "rgb_array"}))
-    if isinstance(mode, str) and mode.endswith("_list") and mode not in native and mode[:-5] in native:
+    if mode.endswith("_list") and mode not in native and mode[:-5] in native:
         from gymnasium.wrappers import RenderCollection
 
         return RenderCollection(cls(**{**kwargs, "render_mode": mode[:-5]}))
