@@ -39,7 +39,7 @@ from vservo_gym.tools.atomic import write_bytes, write_text
 
 from .safe_io import sha256
 
-__all__ = ["EvalHistory", "RunRecorder", "model_bytes", "latest_complete", "restore_run", "resumable_csv"]
+__all__ = ["EvalHistory", "RunRecorder", "model_bytes", "latest_complete", "remove_temporaries", "restore_run", "resumable_csv"]
 
 _MANIFEST = re.compile(r"checkpoint_(\d+)\.json")
 
@@ -223,13 +223,22 @@ def latest_complete(out: Path, log: Callable[[str], None] = print) -> dict[str, 
     return None
 
 
+def remove_temporaries(out: Path) -> list[Path]:
+    """Delete the atomic writer's temporaries (``.<name>.<8 random>.tmp``) that a killed run left
+    anywhere in its folder (the run folder, ``best/``, ``checkpoints/``): a resumed run is the
+    folder's only writer, so none of them is live."""
+    gone = [p for p in Path(out).rglob(".*.tmp") if p.is_file() and re.fullmatch(r"\..+\.[a-z0-9_]{8}\.tmp", p.name)]
+    for p in gone:
+        p.unlink()
+    return gone
+
+
 def restore_run(out: Path, manifest: dict[str, Any]) -> EvalHistory:
     """Rewind ``out`` to the checkpoint of ``manifest``: evaluations, best model and
     ``progress.csv`` rows after its step are dropped; returns its evaluation history."""
     out, N = Path(out), int(manifest["num_timesteps"])
     history = EvalHistory.from_json(manifest["history"])
-    for p in (out / "checkpoints").glob(".*.tmp"):  # temporaries of an interrupted save
-        p.unlink()
+    remove_temporaries(out)
     for p in (out / "checkpoints").glob("best_model_at_*"):  # bests of the steps trained again: found again, saved anew
         if (m := re.fullmatch(r"best_model_at_(\d+)\.(zip|json)", p.name)) and int(m.group(1)) > N:
             p.unlink()

@@ -379,7 +379,7 @@ def train(args: argparse.Namespace) -> Any:
     import torch
     from stable_baselines3.common.logger import make_output_format
 
-    from .checkpoints import RunRecorder, resumable_csv
+    from .checkpoints import RunRecorder, remove_temporaries, resumable_csv
     from .run_state import restore, run_logger
     from .safe_io import write_checksums
 
@@ -397,6 +397,7 @@ def train(args: argparse.Namespace) -> Any:
 
     resumed = _resume(out, args.algo, block, train_env, tb_log) if args.resume else None
     if args.resume and resumed is None:
+        remove_temporaries(out)  # of a first attempt killed before its first checkpoint
         print(f"--resume: no complete checkpoint in {out / 'checkpoints'}, starting fresh")
     state = None
     if resumed is not None:

@@ -466,3 +466,24 @@ def test_a_retried_sweep_seed_resumes_and_a_used_folder_is_refused_before_any_ru
     with pytest.raises(ValueError, match=r"holds checkpoints of an earlier run: pass -- --resume"):
         sweep.run_sweep(str(cfg), [0], 512, tmp_path / "s", extra=["--eval-freq", "256"])
     assert sweep.RETRIES >= 1
+
+
+def test_a_resume_removes_the_temporaries_a_kill_left_anywhere_in_the_run(cfg, tmp_path):
+    """A kill inside an atomic write leaves ``.<name>.<8 random>.tmp`` beside the target: in the
+    run folder (progress.csv, evaluations.npz), in best/ or in checkpoints/; the resume, the
+    folder's only writer, removes them, with or without a checkpoint to resume from."""
+    out = tmp_path / "run"
+    train.train(_args(cfg, out, 512, save=256))
+    left = [out / ".progress.csv.abcd1234.tmp", out / "best" / ".best_model.zip.x1y2z3w4.tmp",
+            out / "checkpoints" / ".model_768_steps.zip.qqqqqqqq.tmp"]
+    for p in left:
+        p.write_bytes(b"partial")
+    keep = out / "notes.tmp"  # not the writer's pattern: the user's
+    keep.write_text("mine")
+    train.train(_args(cfg, out, 768, resume=True, save=256))
+    assert not any(p.exists() for p in left) and keep.exists()
+    fresh = tmp_path / "fresh"  # killed before its first checkpoint
+    fresh.mkdir()
+    (fresh / ".evaluations.npz.abcdefgh.tmp").write_bytes(b"partial")
+    train.train(_args(cfg, fresh, 256, resume=True, save=256))
+    assert not list(fresh.rglob(".*.tmp"))
