@@ -224,10 +224,10 @@ def latest_complete(out: Path, log: Callable[[str], None] = print) -> dict[str, 
 
 
 def remove_temporaries(out: Path) -> list[Path]:
-    """Delete the atomic writer's temporaries (``.<name>.<8 random>.tmp``) that a killed run left
+    """Delete the atomic writer's temporaries (``.<name>.<random>.tmp``) that a killed run left
     anywhere in its folder (the run folder, ``best/``, ``checkpoints/``): a resumed run is the
     folder's only writer, so none of them is live."""
-    gone = [p for p in Path(out).rglob(".*.tmp") if p.is_file() and re.fullmatch(r"\..+\.[a-z0-9_]{8}\.tmp", p.name)]
+    gone = [p for p in Path(out).rglob(".*.tmp") if p.is_file()]
     for p in gone:
         p.unlink()
     return gone
