@@ -19,9 +19,6 @@ uninterrupted run's.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
-import json
 import os
 import re
 import signal
@@ -29,7 +26,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -65,7 +61,6 @@ SAC = """vservo/Parking-v1:
 #: name: (algo, config, total steps, eval every, save every)
 CASES = {"PPO, save < eval": ("ppo", PPO, 6144, 1024, 512), "PPO, save > eval": ("ppo", PPO, 6144, 512, 1024),
          "SAC, save < eval": ("sac", SAC, 1200, 200, 100), "SAC, save > eval": ("sac", SAC, 1200, 100, 200)}
-WALL = ("time/fps", "time/time_elapsed")
 
 
 def _command(algo: str, cfg: Path, out: Path, total: int, ev: int, sv: int, seed: int) -> list[str]:
@@ -79,46 +74,16 @@ def _start(cmd: list[str], log: Path) -> subprocess.Popen:
         return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
 
 
-def _zip_tensors(path: Path) -> dict[str, Any]:
-    import torch
-
-    with zipfile.ZipFile(path) as z:
-        out = {n: torch.load(io.BytesIO(z.read(n)), weights_only=True) for n in z.namelist() if n.endswith(".pth")}
-        out["_n_updates"] = json.loads(z.read("data"))["_n_updates"]
-    return out
-
-
-def _same(a: Any, b: Any) -> bool:
-    if isinstance(a, dict):
-        return isinstance(b, dict) and set(a) == set(b) and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if hasattr(a, "shape") and hasattr(a, "dtype"):
-        return hasattr(b, "shape") and a.dtype == b.dtype and a.shape == b.shape and bool((a == b).all())
-    return a == b
-
-
-def _rows(out: Path) -> list[dict[str, str]]:
-    with open(out / "progress.csv", newline="") as f:
-        return [{k: v for k, v in r.items() if k not in WALL} for r in csv.DictReader(f)]
-
-
 def differences(ref: Path, out: Path) -> list[str]:
-    """The artefacts of ``out`` that differ from the uninterrupted run ``ref`` (empty: bit-identical)."""
-    bad = []
-    if not _same(_zip_tensors(ref / "final.zip"), _zip_tensors(out / "final.zip")):
-        bad.append("final weights/optimizers/_n_updates")
-    with np.load(ref / "evaluations.npz") as a, np.load(out / "evaluations.npz") as b:
-        if set(a.files) != set(b.files) or not all(np.array_equal(a[k], b[k]) for k in a.files):
-            bad.append("evaluations.npz")
-    if _rows(ref) != _rows(out):
-        bad.append("progress.csv")
-    best = [json.loads((o / "best" / "best_model.json").read_text()) for o in (ref, out)]
-    if [(b["best_mean_reward"], b["eval_timestep"]) for b in best] != [(best[0]["best_mean_reward"], best[0]["eval_timestep"])] * 2:
-        bad.append("best record")
-    if not _same(_zip_tensors(ref / "best" / "best_model.zip"), _zip_tensors(out / "best" / "best_model.zip")):
-        bad.append("best weights")
-    return bad
+    """The artefacts of ``out`` that differ from the uninterrupted run ``ref`` (empty: bit-identical), by the
+    fuzzer's comparison (:func:`benchmarks.fuzz.kill_target.compare_runs`: weights, optimizers and update count
+    of the final and the best model, the best record, ``evaluations.npz``, ``progress.csv`` without wall time)."""
+    if str(ROOT) not in sys.path:  # run as a script: benchmarks/ itself is on the path, not the repository
+        sys.path.insert(0, str(ROOT))
+    from benchmarks.fuzz.kill_target import compare_runs
+
+    found = compare_runs(ref, out)
+    return [] if found is None else found.split("; ")
 
 
 def _phase(log: str) -> str:

@@ -81,7 +81,7 @@ def test_compare_runs_ignores_wall_time_and_reports_every_difference(tmp_path):
     assert kill_target.compare_runs(ref, same) is None
     bad = _fake_run(tmp_path / "bad", 1.0 + 1e-7, rows + rows, [0.1], best=0.9)
     msg = kill_target.compare_runs(ref, bad)
-    for part in ("final weights differ", "evaluations.npz differs", "best model", "progress.csv: 2 rows vs 1"):
+    for part in ("final weights, optimizers or update count differ", "evaluations.npz differs", "best model", "progress.csv: 2 rows vs 1"):
         assert part in msg, (part, msg)
 
 

@@ -131,11 +131,47 @@ def _kill_evaluate(rng, n: int, tmp: Path, add) -> None:
 
 
 # --------------------------------------------------------------------------- training
-def _policy_tensors(path: Path) -> dict:
+def _zip_state(path: Path) -> dict:
+    """Every ``.pth`` state dict of a model zip (weights and optimizers) and its ``_n_updates``, as flat
+    ``{"entry/key/...": leaf}`` (an optimizer's state is nested)."""
     import torch
 
+    def flat(obj, key: str, out: dict) -> dict:
+        if isinstance(obj, dict):
+            for k, v in obj.items():
+                flat(v, f"{key}/{k}", out)
+        elif isinstance(obj, (list, tuple)):
+            for i, v in enumerate(obj):
+                flat(v, f"{key}/{i}", out)
+        else:
+            out[key] = obj
+        return out
+
+    out: dict = {}
     with zipfile.ZipFile(path) as z:
-        return torch.load(io.BytesIO(z.read("policy.pth")), weights_only=True, map_location="cpu")
+        for name in z.namelist():
+            if name.endswith(".pth"):
+                flat(torch.load(io.BytesIO(z.read(name)), weights_only=True, map_location="cpu"), name, out)
+        if "data" in z.namelist():
+            out["data/_n_updates"] = json.loads(z.read("data")).get("_n_updates")
+    return out
+
+
+def _state_diff(a: dict, b: dict) -> str | None:
+    """``None`` when the two :func:`_zip_state` are bit-identical, else how many leaves differ and by how much."""
+    import torch
+
+    def same(x, y) -> bool:
+        if isinstance(x, torch.Tensor):
+            return isinstance(y, torch.Tensor) and x.dtype == y.dtype and torch.equal(x, y)
+        return x == y
+    diff = sorted(k for k in set(a) | set(b) if k not in a or k not in b or not same(a[k], b[k]))
+    if not diff:
+        return None
+    dmax = max((float((a[k].double() - b[k].double()).abs().max()) for k in diff
+                if isinstance(a.get(k), torch.Tensor) and isinstance(b.get(k), torch.Tensor) and a[k].shape == b[k].shape),
+               default=math.nan)
+    return f"differ in {len(diff)} tensors or counters (first {diff[0]}; max |d| {dmax:.3g})"
 
 
 def _progress_rows(path: Path) -> list[dict]:
@@ -144,27 +180,21 @@ def _progress_rows(path: Path) -> list[dict]:
 
 
 def compare_runs(ref: Path, run: Path) -> str | None:
-    """How the resumed run in ``run`` differs from the uninterrupted one in ``ref`` (None: bit-identical weights of
-    ``final.zip``, ``evaluations.npz``, the best model (its reward, step and weights) and ``progress.csv`` without
+    """How the resumed run in ``run`` differs from the uninterrupted one in ``ref`` (None: bit-identical weights,
+    optimizers and update count of ``final.zip``, ``evaluations.npz``, the best model (its reward, step and weights) and ``progress.csv`` without
     its wall-time columns)."""
-    import torch
-
     probs = []
     try:
-        a, b = _policy_tensors(ref / "final.zip"), _policy_tensors(run / "final.zip")
-        diff = sorted(k for k in set(a) | set(b) if k not in a or k not in b or not torch.equal(a[k], b[k]))
-        if diff:
-            dmax = max((float((a[k].double() - b[k].double()).abs().max()) for k in diff if k in a and k in b and a[k].shape == b[k].shape),
-                       default=math.nan)
-            probs.append(f"final weights differ in {len(diff)} tensors (max |d| {dmax:.3g})")
+        final = _state_diff(_zip_state(ref / "final.zip"), _zip_state(run / "final.zip"))
+        probs += [f"final weights, optimizers or update count {final}"] if final else []
         with np.load(ref / "evaluations.npz") as za, np.load(run / "evaluations.npz") as zb:
             bad = [k for k in sorted(set(za.files) | set(zb.files)) if k not in za.files or k not in zb.files or not np.array_equal(za[k], zb[k])]
             probs += [f"evaluations.npz differs in {bad} ({len(zb['timesteps'])} vs {len(za['timesteps'])} evaluations)"] if bad else []
         best = [json.loads((d / "best" / "best_model.json").read_text()) for d in (ref, run)]
         ba, bb = ((b.get("best_mean_reward"), b.get("eval_timestep")) for b in best)
         probs += [] if ba == bb else [f"best model {bb[0]} at step {bb[1]}, uninterrupted {ba[0]} at step {ba[1]}"]
-        wa, wb = _policy_tensors(ref / "best" / "best_model.zip"), _policy_tensors(run / "best" / "best_model.zip")
-        probs += [] if set(wa) == set(wb) and all(torch.equal(wa[k], wb[k]) for k in wa) else ["best/best_model.zip weights differ"]
+        best_diff = _state_diff(_zip_state(ref / "best" / "best_model.zip"), _zip_state(run / "best" / "best_model.zip"))
+        probs += [f"best/best_model.zip weights {best_diff}"] if best_diff else []
         ra, rb = _progress_rows(ref / "progress.csv"), _progress_rows(run / "progress.csv")
         if ra != rb:
             first = next((i for i, (x, y) in enumerate(zip(ra, rb)) if x != y), min(len(ra), len(rb)))
