@@ -39,7 +39,7 @@ from vservo_gym.tools.atomic import write_bytes, write_text
 
 from .safe_io import sha256
 
-__all__ = ["EvalHistory", "RunRecorder", "model_bytes", "latest_complete", "remove_temporaries", "restore_run", "resumable_csv"]
+__all__ = ["EvalHistory", "RunRecorder", "model_bytes", "has_checkpoints", "latest_complete", "remove_temporaries", "restore_run", "resumable_csv"]
 
 _MANIFEST = re.compile(r"checkpoint_(\d+)\.json")
 
@@ -204,6 +204,11 @@ def _check_manifest(ck: Path, path: Path) -> dict[str, Any]:
             raise ValueError(f"{name} does not match its checksum")
     EvalHistory.from_json(m["history"])
     return m
+
+
+def has_checkpoints(out: str | Path) -> bool:
+    """Whether the run folder ``out`` holds a checkpoint manifest (an earlier run to resume, or to refuse)."""
+    return any((Path(out) / "checkpoints").glob("checkpoint_*.json"))
 
 
 def latest_complete(out: Path, log: Callable[[str], None] = print) -> dict[str, Any] | None:

@@ -31,6 +31,8 @@ from vservo_gym.rl.distributed import DistributedError, add_ray_arguments, cli_c
 from vservo_gym.tools.atomic import write_text
 from vservo_gym.tools.outputs import check_folder
 
+from .checkpoints import has_checkpoints
+
 __all__ = ["seed_argv", "train_seed", "mean_ci", "summarize", "run_sweep", "main"]
 
 #: the per-seed columns of the summary (``final_*``: the last evaluation, ``best_*``: the best mean return)
@@ -54,10 +56,6 @@ def seed_argv(seed: int, config: str, algo: str, timesteps: int | None, out: str
 RETRIES = 2
 
 
-def _has_checkpoints(out: str | Path) -> bool:
-    return any((Path(out) / "checkpoints").glob("checkpoint_*.json"))
-
-
 def check_runs(argvs: Sequence[list[str]]) -> None:
     """Before any run starts: each seed's options, and no earlier run's checkpoints in its folder
     (``ValueError``, one line) unless the sweep continues with ``-- --resume``."""
@@ -65,7 +63,7 @@ def check_runs(argvs: Sequence[list[str]]) -> None:
 
     for a in argvs:
         args = train.parse_args(a)
-        if not args.resume and _has_checkpoints(args.out):
+        if not args.resume and has_checkpoints(args.out):
             raise ValueError(f"--out: {args.out} holds checkpoints of an earlier run: pass -- --resume to continue the sweep, "
                              "or choose another --out")
 
@@ -78,7 +76,7 @@ def train_seed(argv: list[str]) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     args = train.parse_args(argv)
-    if not args.resume and _has_checkpoints(args.out):  # a retry after a dead worker: continue (exact) instead of refusing
+    if not args.resume and has_checkpoints(args.out):  # a retry after a dead worker: continue (exact) instead of refusing
         args = train.parse_args([*argv, "--resume"])
     t0 = time.perf_counter()
     model = train.train(args)

@@ -379,7 +379,7 @@ def train(args: argparse.Namespace) -> Any:
     import torch
     from stable_baselines3.common.logger import make_output_format
 
-    from .checkpoints import RunRecorder, remove_temporaries, resumable_csv
+    from .checkpoints import RunRecorder, has_checkpoints, remove_temporaries, resumable_csv
     from .run_state import restore, run_logger
     from .safe_io import write_checksums
 
@@ -389,7 +389,7 @@ def train(args: argparse.Namespace) -> Any:
         block["n_envs"] = args.n_envs
     total = int(args.timesteps or block.get("n_timesteps", 1_000_000))
     out = Path(args.out or f"runs/{args.algo}")
-    if not args.resume and any((out / "checkpoints").glob("checkpoint_*.json")):
+    if not args.resume and has_checkpoints(out):
         raise SystemExit(f"{out} holds checkpoints of an earlier run: pass --resume to continue it, or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     train_env, eval_env = make_envs(env_id, block, args.seed)

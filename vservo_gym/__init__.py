@@ -49,6 +49,11 @@ def env_version(env_id: str) -> int | None:
     return None
 
 
+#: the entry points of the feature-observation ids (tools.policy_env resolves an agent's id by them)
+PARKING_ENTRY_POINT = "vservo_gym.envs.parking:make_parking_env"
+BENCHMARK_ENTRY_POINT = "vservo_gym.envs.benchmark:make_env"
+
+
 def _register(env_id: str, entry_point: str, vector_entry_point: str | None, **kwargs) -> None:
     if env_id not in registry:
         register(id=env_id, entry_point=entry_point, vector_entry_point=vector_entry_point,
@@ -56,14 +61,14 @@ def _register(env_id: str, entry_point: str, vector_entry_point: str | None, **k
 
 
 for _v, _rule in SUCCESS_RULE_OF_VERSION.items():
-    _register(f"vservo/Parking-v{_v}", "vservo_gym.envs.parking:make_parking_env", "vservo_gym.envs.vector:ParkingVectorEnv",
+    _register(f"vservo/Parking-v{_v}", PARKING_ENTRY_POINT, "vservo_gym.envs.vector:ParkingVectorEnv",
               success_rule=_rule)
     _register(f"vservo/ParkingGoal-v{_v}", "vservo_gym.envs.parking:make_parking_goal_env", None, success_rule=_rule)
     for _setting, _base in _SETTING_IDS.items():
-        _register(f"{_base}-v{_v}", "vservo_gym.envs.benchmark:make_env", "vservo_gym.envs.benchmark:make_vector_env",
+        _register(f"{_base}-v{_v}", BENCHMARK_ENTRY_POINT, "vservo_gym.envs.benchmark:make_vector_env",
                   setting=_setting, success_rule=_rule)
         _register(f"{_base.replace('ParkingBenchmark', 'ParkingGoalBenchmark')}-v{_v}", "vservo_gym.envs.benchmark:make_goal_env",
                   None, setting=_setting, success_rule=_rule)
     for _mode, _base in _PIXEL_IDS.items():
-        _register(f"{_base}-v{_v}", "vservo_gym.envs.benchmark:make_env", "vservo_gym.envs.benchmark:make_vector_env",
+        _register(f"{_base}-v{_v}", BENCHMARK_ENTRY_POINT, "vservo_gym.envs.benchmark:make_vector_env",
                   setting="benchmark", observation=_mode, success_rule=_rule)

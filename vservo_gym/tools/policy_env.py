@@ -65,18 +65,18 @@ def resolve_env_kwargs(env_id: str, kwargs: Mapping[str, Any], label: str) -> di
     dropped).  Only this package's parking ids are looked up (in the registry, importing nothing)."""
     import gymnasium as gym
 
-    import vservo_gym  # noqa: F401  (registers the ids)
+    import vservo_gym  # registers the ids
 
     spec = gym.registry.get(env_id) if env_id.startswith("vservo/") else None
     if spec is None:
         raise ValueError(f"agent {label}: its env_id {env_id!r} is not one of vservo_gym's envs")
     merged = {**kwargs, **{k: v for k, v in spec.kwargs.items() if k not in kwargs}}  # the stored ones first (headers)
     merged.pop("max_episode_steps", None)
-    if spec.entry_point == "vservo_gym.envs.benchmark:make_env":
+    if spec.entry_point == vservo_gym.BENCHMARK_ENTRY_POINT:
         from vservo_gym.envs.benchmark import SETTINGS
 
         return SETTINGS[merged.pop("setting", "benchmark")].kwargs(**merged)
-    if spec.entry_point == "vservo_gym.envs.parking:make_parking_env":
+    if spec.entry_point == vservo_gym.PARKING_ENTRY_POINT:
         return merged
     raise ValueError(f"agent {label}: its env_id {env_id!r} is not a vservo/Parking env (a goal env's agent takes another observation)")
 
