@@ -347,11 +347,12 @@ def test_a_run_killed_between_the_temporary_and_the_rename_leaves_nothing_after_
 
 def test_stale_temporaries_of_a_long_name_are_found_too(tmp_path):
     from vservo_gym.tools.atomic import temp_name
-    from vservo_gym.tools.outputs import remove_stale_temps
+    from vservo_gym.tools.outputs import STARTED, remove_stale_temps
 
     target = tmp_path / ("r" * 250 + ".json")  # the writer cuts the name part to fit NAME_MAX
     stale = tmp_path / temp_name(target)
     stale.write_text("{")
-    os.utime(stale, (time.time() - 60, time.time() - 60))
+    # older than this process's start (not "60 s ago": a test worker may have imported outputs long before)
+    os.utime(stale, (STARTED - 60, STARTED - 60))
     assert len(stale.name.encode()) <= 255 and not stale.name.startswith("." + target.name)
     assert remove_stale_temps(target) == [stale] and not stale.exists()
