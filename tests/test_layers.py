@@ -7,15 +7,16 @@ import pytest
 PKG = pathlib.Path(__file__).resolve().parents[1] / "vservo_gym"
 # each layer may import the layers listed after it (and itself); rl (the RL glue and the
 # shipped agents, optional extra) sits on top and is imported by no other layer
-ORDER = ["rl", "tools", "envs", "policies", "control", "sim", "vision"]
+ORDER = ["rl", "tools", "envs", "policies", "control", "sim", "vision", "core"]
 ALLOWED = {
-    "rl": {"rl", "tools", "envs", "policies", "control", "sim", "vision", "root"},
-    "tools": {"tools", "envs", "policies", "control", "sim", "vision", "root"},
-    "envs": {"envs", "sim", "vision", "root"},
-    "policies": {"policies", "control", "vision", "sim"},
-    "control": {"control", "vision"},
-    "sim": {"sim", "vision"},
-    "vision": {"vision"},
+    "rl": {"rl", "tools", "envs", "policies", "control", "sim", "vision", "root", "core"},
+    "tools": {"tools", "envs", "policies", "control", "sim", "vision", "root", "core"},
+    "envs": {"envs", "sim", "vision", "root", "core"},
+    "policies": {"policies", "control", "vision", "sim", "core"},
+    "control": {"control", "vision", "core"},
+    "sim": {"sim", "vision", "core"},
+    "vision": {"vision", "core"},
+    "core": {"core"},  # geometry, named parameter layouts, field specs: numpy/numba only
 }
 
 
