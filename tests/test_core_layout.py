@@ -6,6 +6,7 @@ from numba import njit
 from vservo_gym.core.layout import Layout
 
 P = Layout("dt", ("start", 3), "v_max")
+I = P.at  # numba freezes a global namedtuple, not the Layout object's attribute
 
 
 def test_indices_follow_the_declared_order_and_widths():
@@ -27,7 +28,7 @@ def test_pack_fills_rows_of_a_matrix():
 def test_numba_reads_the_indices_as_constants():
     @njit
     def f(p):
-        return p[P.at.v_max] - p[P.at.start + 2]
+        return p[I.v_max] - p[I.start + 2]
 
     assert f(P.pack(dt=0.0, start=(0, 0, 3), v_max=5)) == 2.0
 

@@ -4,7 +4,8 @@ A numba kernel takes its parameters as one float64 vector (one argument, cheap t
 and a ``(B, P)`` matrix for per-env parameters), but a reader wants names.  A
 :class:`Layout` is the one ordered field list from which both come: ``layout.at`` is a
 namedtuple of the fields' start indices, which numba freezes as compile-time constants
-(``p[P.dt]`` compiles to the same load as ``p[0]``), and :meth:`Layout.pack` /
+(bound to a module global, ``I = P.at``, ``p[I.dt]`` compiles to the same load as
+``p[0]``; numba cannot read the attribute of a :class:`Layout` object itself), and :meth:`Layout.pack` /
 :meth:`Layout.unpack` fill and read a vector by name, so that no index is written twice.
 
 Example::
