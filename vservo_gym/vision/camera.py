@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vservo_gym.core import geometry
 from vservo_gym.vision import checks
 
 __all__ = [
@@ -100,11 +101,16 @@ class CameraIntrinsics:
         out[..., 1] = (self.v0 - uv[..., 1]) / self.fv
         return out
 
+    def image_box(self, margin: bool = True) -> np.ndarray:
+        """``(y_lo, y_hi, z_lo, z_hi)``: the normalized coordinates of the image less
+        ``margin_px`` (the whole image with ``margin=False``), :func:`~vservo_gym.core.geometry.image_box`."""
+        return geometry.image_box(self.fu, self.fv, self.u0, self.v0, self.width, self.height,
+                                  self.margin_px if margin else (0.0, 0.0))
+
     def normalized_bounds(self, slack: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
         """Box ``(low, high)`` of the normalized ``(y, z)`` that the whole image covers,
         widened by ``slack`` (a fraction) so that pixel noise at the border stays inside."""
-        y_hi, y_lo = self.u0 / self.fu, (self.u0 - self.width) / self.fu
-        z_hi, z_lo = self.v0 / self.fv, (self.v0 - self.height) / self.fv
+        y_lo, y_hi, z_lo, z_hi = self.image_box(margin=False).tolist()
         low = np.array([y_lo, z_lo]) - slack * np.array([y_hi - y_lo, z_hi - z_lo])
         high = np.array([y_hi, z_hi]) + slack * np.array([y_hi - y_lo, z_hi - z_lo])
         return low, high

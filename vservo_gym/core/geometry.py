@@ -1,0 +1,128 @@
+"""The camera geometry every layer shares: angle wrap, projection, image box, field of view.
+
+One home for each, in two forms that give bit-identical results: a compiled scalar form
+(numba ``@njit(inline="always")``, for the kernels: :func:`wrap`, :func:`project_one`,
+:func:`in_view_one`) and a numpy batch form (:func:`wrap_angle`, :func:`project`,
+:func:`in_view`) written with the same operations in the same order.
+
+Frames (see :mod:`vservo_gym.vision.camera`): a point ``P* = (X*, Y*, Z*)`` of ``F*`` seen
+from the camera pose ``(x, y, h)`` (position and heading of ``F`` in ``F*``) has depth
+``X = c dx + s dy`` and normalized coordinates (Eq. (4)) ``y = (c dy - s dx) / X``,
+``z = Z* / X``, with ``c, s = cos h, sin h`` and ``dx, dy = X* - x, Y* - y`` (Eqs. (6)-(8)
+with ``theta = -h``); pixels follow by Eq. (3), ``u = u0 - fu y``, ``v = v0 - fv z``.
+A point is in the field of view when it lies in front (``X > min_depth``) and inside the
+image box: the normalized bounds of the image less ``margin_px`` on each side, bounds
+inclusive (:func:`image_box`).
+
+Example::
+
+    >>> import numpy as np
+    >>> X, m = project(np.array([[2.0, 0.0, -0.4]]), np.zeros(3))
+    >>> X.tolist(), m.tolist()
+    ([2.0], [[0.0, -0.2]])
+    >>> box = image_box(700.0, 700.0, 340.0, 210.0, 680, 420)
+    >>> in_view(X, m, box, 0.2).tolist()
+    [True]
+    >>> float(wrap_angle(3 * np.pi / 2))
+    -1.5707963267948966
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from numba import njit
+
+__all__ = ["wrap_angle", "wrap", "project", "project_one", "image_box", "in_view", "in_view_one"]
+
+
+# --------------------------------------------------------------------------- angle wrap
+def wrap_angle(a: np.ndarray | float) -> np.ndarray:
+    """Angle(s) wrapped to [-pi, pi): ``(a + pi) % (2 pi) - pi``.
+
+    ``+-pi`` map to ``-pi``; an angle a rounding error below ``-pi`` can give ``+pi``
+    (``(a + pi) % (2 pi)`` rounds up to ``2 pi``).  Scalars give a numpy float64 scalar.
+    """
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+@njit(cache=True, inline="always")
+def wrap(a: float) -> float:
+    """Compiled scalar :func:`wrap_angle`: the angle ``a`` wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# --------------------------------------------------------------------------- projection
+def project(P_star: np.ndarray, pose: np.ndarray, min_depth: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Depth ``X`` and normalized ``(y, z)`` of static points of ``F*`` seen from ``pose``,
+    Eqs. (4), (6)-(8): ``X = c dx + s dy``, ``(y, z) = (c dy - s dx, Z*) / X``.
+
+    Args:
+        P_star: ``(N, 3)`` points in ``F*`` (or ``(B, N, 3)``, one scene per pose).
+        pose: ``(3,)`` or ``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``.
+        min_depth: points with ``X <= min_depth`` get ``(y, z) = (0, 0)``.
+
+    Returns:
+        ``X`` ``(N,)`` or ``(B, N)`` and ``m`` of that shape plus a trailing axis of 2.
+    """
+    pose = np.asarray(pose, dtype=float)
+    P_star = np.asarray(P_star, dtype=float)
+    if pose.shape[-1:] != (3,) or P_star.shape[-1:] != (3,):
+        raise ValueError(f"project: pose must be (..., 3) and P_star (..., 3), got {pose.shape} and {P_star.shape}")
+    x, y, h = pose[..., 0, None], pose[..., 1, None], pose[..., 2, None]
+    c, s = np.cos(h), np.sin(h)
+    dx, dy = P_star[..., 0] - x, P_star[..., 1] - y
+    X = c * dx + s * dy
+    front = X > min_depth
+    inv = np.divide(1.0, X, out=np.zeros_like(X), where=front)
+    m = np.zeros(X.shape + (2,))  # +0.0 where not in front, as the compiled form
+    m[..., 0] = np.where(front, (c * dy - s * dx) * inv, 0.0)
+    m[..., 1] = np.where(front, P_star[..., 2] * inv, 0.0)
+    return X, m
+
+
+@njit(cache=True, inline="always")
+def project_one(px: float, py: float, pz: float, x: float, y: float, c: float, s: float,
+                min_depth: float) -> tuple[float, float, float]:
+    """Compiled scalar :func:`project` of the point ``(px, py, pz)`` from the pose
+    ``(x, y, h)`` given as ``x, y, c = cos h, s = sin h`` (computed once per pose):
+    returns ``(X, y, z)``, with ``(y, z) = (0, 0)`` where ``X <= min_depth``."""
+    dx, dy = px - x, py - y
+    X = c * dx + s * dy
+    if X > min_depth:
+        inv = 1.0 / X
+        return X, (c * dy - s * dx) * inv, pz * inv
+    return X, 0.0, 0.0
+
+
+# --------------------------------------------------------------------------- image box, field of view
+def image_box(fu: float, fv: float, u0: float, v0: float, width: float, height: float,
+              margin_px: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+    """``(y_lo, y_hi, z_lo, z_hi)``: the normalized coordinates (Eq. (5)) of the image less
+    ``margin_px = (mu, mv)`` pixels on each side; ``y_hi = (u0 - mu) / fu``,
+    ``y_lo = (u0 - width + mu) / fu`` and the same in ``z`` with ``v0, height, mv, fv``.
+
+    :raises ValueError: a focal length that is not positive, or a margin that is not two values.
+    """
+    if not (fu > 0 and fv > 0):
+        raise ValueError(f"image_box: focal lengths must be positive, got fu={fu!r}, fv={fv!r}")
+    if len(margin_px) != 2:
+        raise ValueError(f"image_box: margin_px must be two values (mu, mv), got {margin_px!r}")
+    mu, mv = margin_px
+    return np.array([(u0 - width + mu) / fu, (u0 - mu) / fu, (v0 - height + mv) / fv, (v0 - mv) / fv])
+
+
+def in_view(X: np.ndarray, m: np.ndarray, box: Sequence[float], min_depth: float) -> np.ndarray:
+    """Boolean field of view of points with depth ``X`` and normalized ``m`` (``(..., 2)``):
+    in front (``X > min_depth``) and inside ``box`` (:func:`image_box`), bounds inclusive."""
+    y_lo, y_hi, z_lo, z_hi = box
+    y, z = m[..., 0], m[..., 1]
+    return (X > min_depth) & (y_lo <= y) & (y <= y_hi) & (z_lo <= z) & (z <= z_hi)
+
+
+@njit(cache=True, inline="always")
+def in_view_one(X: float, y: float, z: float, min_depth: float, y_lo: float, y_hi: float, z_lo: float,
+                z_hi: float) -> bool:
+    """Compiled scalar :func:`in_view` of one point."""
+    return X > min_depth and y_lo <= y <= y_hi and z_lo <= z <= z_hi
