@@ -16,7 +16,8 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
 
 import vservo_gym  # noqa: E402,F401
-from baselines.common import EVAL_SEED, DomainRandomization, ObsSpec, SB3VecEnv, make_vec_env  # noqa: E402
+from baselines.common import EVAL_SEED, DomainRandomization, SB3VecEnv, make_vec_env  # noqa: E402
+from vservo_gym.rl.obs import ObsSpec  # noqa: E402
 from vservo_gym.sim.scenes import RandomSceneSpec  # noqa: E402
 
 SHORT = {"scene": "random", "max_episode_steps": 40}
@@ -116,7 +117,7 @@ def _tiny_config(tmp_path: Path, algo: str) -> Path:
 @pytest.mark.parametrize("algo,first,total,freq", [("ppo", 1024, 2048, 512), ("sac", 300, 500, 200)])
 def test_resume_continues_step_count(tmp_path, algo, first, total, freq):
     from baselines import train
-    from baselines.zoo import load
+    from vservo_gym.rl.zoo import load
 
     cfg, out = _tiny_config(tmp_path, algo), tmp_path / "run"
     common = ["--algo", algo, "--config", str(cfg), "--out", str(out), "--save-freq", str(freq),
@@ -139,7 +140,7 @@ def test_resume_continues_step_count(tmp_path, algo, first, total, freq):
 
 
 def test_shipped_ppo_agent_loads_and_runs():
-    from baselines.zoo import evaluate, load
+    from vservo_gym.rl.zoo import evaluate, load
 
     from pathlib import Path
 
@@ -160,7 +161,7 @@ def test_shipped_ppo_agent_loads_and_runs():
 
 
 def test_obs_spec_log_diff_and_sidecar_roundtrip(tmp_path):
-    from baselines.zoo import Agent, save_sidecar
+    from vservo_gym.rl.zoo import Agent, save_sidecar
 
     spec = ObsSpec.from_env_kwargs({"scene": "random", "n_features": 3}, log_diff=0.01)
     assert spec.dim == 9 * 3 + 2
@@ -225,7 +226,8 @@ def test_reward_shaping_swaps_potential_only():
 def test_mirror_policy_is_equivariant_and_roundtrips(tmp_path):
     """``policy: MirrorPolicy``: the action mean of the mirrored observation is the mirrored
     action mean (``w`` negated), the value is invariant, and save/load keeps the policy."""
-    from baselines.common import MirrorPolicy, make_train_env
+    from baselines.common import make_train_env
+    from vservo_gym.rl.sb3 import MirrorPolicy
     from baselines.train import build_model
 
     block = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy": "MirrorPolicy",
@@ -250,7 +252,7 @@ def test_mirror_policy_is_equivariant_and_roundtrips(tmp_path):
 
 
 def test_zoo_evaluate_counts_timeouts_as_a_failure_kind_and_successes_as_none():
-    from baselines.zoo import evaluate
+    from vservo_gym.rl.zoo import evaluate
 
     class Zero:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
