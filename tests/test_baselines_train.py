@@ -157,7 +157,9 @@ def test_shipped_ppo_agent_loads_and_runs():
     a1, _ = agent.predict(obs, episode_start=True)
     np.testing.assert_allclose(a1, ab[0], atol=1e-6)  # batched row 0 == single env with the same seed
     res = evaluate(agent, n_episodes=4, n_envs=4)
-    assert res["n_episodes"] == 4 and 0.0 <= res["success_rate"] <= 1.0 and len(res["is_success"]) == 4
+    # the shipped agent parks all 4 evaluation episodes (5 cm / 2 deg), and the rate is their mean
+    assert res["n_episodes"] == 4 and res["is_success"] == [True] * 4 and res["success_rate"] == 1.0
+    assert max(res["position_error"]) < 0.05 and max(res["heading_error_deg"]) < 2.0
 
 
 def test_obs_spec_log_diff_and_sidecar_roundtrip(tmp_path):
