@@ -104,8 +104,7 @@ def test_baselines_command_lines_have_help_for_every_option():
     pytest.importorskip("stable_baselines3")
     import argparse
 
-    from baselines import curves, imitation, notebook, sweep, train
-    from vservo_gym.rl.compare import study
+    from baselines import compare, curves, imitation, sweep, train, zoo
 
     parsers = []
     real_parse = argparse.ArgumentParser.parse_args
@@ -116,7 +115,7 @@ def test_baselines_command_lines_have_help_for_every_option():
 
     argparse.ArgumentParser.parse_args = capture
     try:
-        for main in (study.main, train.parse_args, sweep.main, imitation.main, curves.main, notebook.main):
+        for main in (compare.main, train.parse_args, zoo.main, sweep.main, imitation.main, curves.main):
             with pytest.raises(SystemExit):
                 main([])
     finally:

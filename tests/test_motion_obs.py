@@ -1,8 +1,7 @@
 """The motion-estimate inputs of the RL agents (vservo_gym.rl.motion.MotionTracker, ObsSpec.motion)."""
 import numpy as np
 
-from vservo_gym.rl.motion import MotionTracker
-from vservo_gym.rl.obs import ObsSpec
+from baselines.common import MotionTracker, ObsSpec
 from vservo_gym.vision.camera import normalize, points_in_camera
 
 
@@ -61,7 +60,7 @@ def test_ppo_park_parks_and_its_single_env_path_agrees():
     per env and reset at episode starts)."""
     import gymnasium as gym
 
-    from vservo_gym.rl.zoo import evaluate, load
+    from baselines.zoo import evaluate, load
     from vservo_gym.envs.benchmark import BENCHMARK, TEST_SEED
 
     from pathlib import Path

@@ -1,13 +1,13 @@
 """Closed-loop tests of the reference policies on ``vservo/Parking-v1``."""
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
-import vservo_gym  # noqa: F401  (registers the envs)
-from vservo_gym.control import PAPER_GAINS
-from vservo_gym.policies import AnalyticPolicy, OraclePolicy, PolarPBVSPolicy, select_point
+gym = pytest.importorskip("gymnasium")
+import vservo_gym  # noqa: F401,E402  (registers the envs)
+from vservo_gym.control import PAPER_GAINS  # noqa: E402
+from vservo_gym.policies import AnalyticPolicy, OraclePolicy, PolarPBVSPolicy, select_point  # noqa: E402
 
 
 def make_env(noise_px=0.3, **kw):

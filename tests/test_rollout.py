@@ -53,7 +53,7 @@ def test_imitation_teacher_labels_match_single_envs():
     """Regression: imitation.collect passed episode_start = done under NEXT_STEP, and
     the teacher's labels differed by up to 1.06 from its own single-env actions."""
     imitation = pytest.importorskip("baselines.imitation")
-    from vservo_gym.rl.obs import ObsSpec
+    from baselines.common import ObsSpec
 
     B, T, seed = 4, 120, 3
     kw = {**imitation.DEFAULT_ENV_KWARGS, **RANDOM, "max_episode_steps": 40}

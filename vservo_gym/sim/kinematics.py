@@ -23,11 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vservo_gym.vision import checks
+from vservo_gym.core import fields as F
 
 __all__ = ["RobotLimits", "integrate_arc", "limit_command", "arc_step", "clip_command", "min_steps_to_cover", "park_time_bound"]
 
 
+@F.specified()
 @dataclass(frozen=True)
 class RobotLimits:
     """Speed and acceleration limits.  Defaults lie within a Pioneer 3-DX's (1.2 m/s,
@@ -36,23 +37,19 @@ class RobotLimits:
     ``[-1, 1]^2`` in physical units, the range RL libraries expect.  An acceleration of
     ``inf`` disables that limit.
 
-    Allowed (``TypeError`` for a non-number, ``ValueError`` outside): ``v_max`` in
-    (0, 10] m/s, ``w_max`` in (0, 20] rad/s, ``a_v_max`` in (0, 1000] m/s^2 or inf,
-    ``a_w_max`` in (0, 1000] rad/s^2 or inf."""
+    Allowed (``TypeError`` for a non-number, ``ValueError`` outside; from the field specs):
 
-    v_max: float = 1.0
-    w_max: float = 1.0
-    a_v_max: float = 0.5
-    a_w_max: float = float(np.deg2rad(100.0))
+    {spec_table}
+    """
+
+    v_max: float = F.real(1.0, 0.0, 10.0, low_open=True, unit="m/s")
+    w_max: float = F.real(1.0, 0.0, 20.0, low_open=True, unit="rad/s")
+    a_v_max: float = F.real(0.5, 0.0, 1e3, low_open=True, unit="m/s^2", inf_ok=True, doc="inf: no limit")
+    a_w_max: float = F.real(float(np.deg2rad(100.0)), 0.0, 1e3, low_open=True, unit="rad/s^2", inf_ok=True,
+                            doc="100 deg/s^2; inf: no limit")
 
     def __post_init__(self) -> None:
-        for name, high, unit, inf_ok in _LIMITS:
-            checks.put(self, name, checks.real(getattr(self, name), name, 0.0, high, low_open=True, unit=unit, inf_ok=inf_ok))
-
-
-# name, upper bound, unit, inf allowed (no acceleration limit)
-_LIMITS = (("v_max", 10.0, "m/s", False), ("w_max", 20.0, "rad/s", False),
-           ("a_v_max", 1e3, "m/s^2", True), ("a_w_max", 1e3, "rad/s^2", True))
+        F.validate(self)
 
 
 @njit(cache=True, inline="always")

@@ -30,6 +30,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from vservo_gym.core import fields as F
 from vservo_gym.vision import checks
 from vservo_gym.vision.camera import CameraIntrinsics, in_field_of_view, normalize, points_in_camera
 
@@ -94,9 +95,10 @@ class Scene:
         return int(self.points.shape[0])
 
 
-_SPEC_RANGES = ("x_range", "y_range", "z_range", "start_x", "start_y", "start_h")
+_M = {"low": -COORD_MAX, "high": COORD_MAX, "unit": "metres"}
 
 
+@F.specified(prefix="random scene ")
 @dataclass(frozen=True)
 class RandomSceneSpec:
     """Region of the ``random`` scene: points uniform in the box ``x_range x y_range x
@@ -104,34 +106,31 @@ class RandomSceneSpec:
     make ``z_i`` vanish, see the conventions note); start uniform in ``start_x x start_y
     x start_h``, redrawn until every point is visible from it (and at the goal).
 
-    Checked on construction (``TypeError`` for a wrong type, ``ValueError`` outside): each
-    range a pair ``(low, high)`` of reals with ``low <= high``, within [-1000, 1000] m
-    (``start_h`` within [-pi, pi] rad); ``x_range`` in front of the goal (low > 0);
-    ``min_abs_height`` in [0, max|z_range|); ``max_tries`` an int in [1, 1000000].
-    Ranges are stored as tuples of floats.  When the env is made, a spec whose seeds would
-    find no scene in ``max_tries`` more often than once in a million is refused, with the
-    estimated fraction and the ranges to widen (:func:`vservo_gym.sim.simulator.feasibility`:
+    Checked on construction (``TypeError`` for a wrong type, ``ValueError`` outside; from
+    the field specs); ranges are stored as tuples of floats:
+
+    {spec_table}
+
+    When the env is made, a spec whose seeds would find no scene in ``max_tries`` more
+    often than once in a million is refused, with the estimated fraction and the ranges to widen (:func:`vservo_gym.sim.simulator.feasibility`:
     the kernel's own sampler on fixed keys; ``y_range=(1, 2)`` fails about 27 % of seeds)."""
 
-    x_range: tuple[float, float] = (2.0, 3.0)
-    y_range: tuple[float, float] = (-0.6, 0.6)
-    z_range: tuple[float, float] = (-0.6, 0.6)
-    min_abs_height: float = 0.15
-    start_x: tuple[float, float] = (-2.0, 0.5)
-    start_y: tuple[float, float] = (-0.5, 0.5)
-    start_h: tuple[float, float] = (-0.4, 0.4)
-    max_tries: int = 1000
+    x_range: tuple[float, float] = F.pair((2.0, 3.0), doc="in front of the goal (low > 0)", **_M)
+    y_range: tuple[float, float] = F.pair((-0.6, 0.6), **_M)
+    z_range: tuple[float, float] = F.pair((-0.6, 0.6), **_M)
+    min_abs_height: float = F.custom(0.15, "[0, max|z_range|) metres")
+    start_x: tuple[float, float] = F.pair((-2.0, 0.5), **_M)
+    start_y: tuple[float, float] = F.pair((-0.5, 0.5), **_M)
+    start_h: tuple[float, float] = F.pair((-0.4, 0.4), -np.pi, np.pi, unit="radians")
+    max_tries: int = F.integer(1000, 1, 1_000_000)
 
     def __post_init__(self) -> None:
-        for name in _SPEC_RANGES:
-            bound, unit = (np.pi, "radians") if name == "start_h" else (COORD_MAX, "metres")
-            checks.put(self, name, checks.real_pair(getattr(self, name), f"random scene {name}", -bound, bound, unit))
+        F.validate(self)
         if self.x_range[0] <= 0:
             raise ValueError(f"random scene x_range must be in front of the goal (> 0), got {self.x_range!r}")
         top = max(abs(self.z_range[0]), abs(self.z_range[1]))
         low = checks.real(self.min_abs_height, "random scene min_abs_height", 0.0, top, high_open=True, unit="metres, < max|z_range|")
         checks.put(self, "min_abs_height", low)
-        checks.put(self, "max_tries", checks.integer(self.max_tries, "random scene max_tries", 1, 1_000_000))
 
     def short(self) -> str:
         """The spec with only the fields that differ from the defaults, for messages.

@@ -9,10 +9,11 @@ Both envs call the same kernel, so their physics, measurement and reward are one
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from vservo_gym.core import fields as F
 from vservo_gym.sim import kernel as K
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.sim.kinematics import RobotLimits
@@ -48,106 +49,60 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-# Allowed ranges of the real-valued fields: name -> (low, high, low open, unit).
-_REAL = {
-    "noise_px": (0.0, 100.0, False, "pixels"),
-    "dropout": (0.0, 1.0, False, ""),
-    "dt": (0.0, 1.0, True, "seconds"),
-    "camera_offset": (-1.0, 1.0, False, "metres"),
-    "min_depth": (0.0, 10.0, True, "metres"),
-    "position_tol": (0.0, 10.0, True, "metres"),
-    "heading_tol": (0.0, float(np.pi), True, "radians"),
-    "min_distance": (0.0, 10.0, False, "metres"),
-    "stop_speed": (0.0, 10.0, False, "m/s"),
-    "stop_yaw_rate": (0.0, 20.0, False, "rad/s"),
-    **{w: (0.0, 1e6, False, "") for w in ("heading_weight", "effort_weight", "visibility_weight", "success_bonus",
-                                            "failure_penalty")},
-}
-_INT = {"n_features": (2, MAX_FEATURES), "latency_steps": (0, 1), "lost_steps": (1, 1_000_000), "park_steps": (1, 1_000_000)}
 SUCCESS_RULES = ("parked", "reached")  #: v1's and v0's meaning of ``is_success``
+_WEIGHT = {"low": 0.0, "high": 1e6}  # the reward weights
 
 
+@F.specified()
 @dataclass(frozen=True)
 class ParkingConfig:
     """Every parameter of the simulation, checked on construction: ``TypeError`` for a
     value of the wrong type, ``ValueError`` outside its range, both naming the parameter
-    and what it allows.  See the env docstring for their meaning.
+    and what it allows.  See the env docstring for their meaning.  The table comes from the
+    field specs (:mod:`vservo_gym.core.fields`), the one place each range is declared:
 
-    ======================================================  ============================================
-    ``scene``                                               a name of ``SCENE_NAMES`` or a Scene
-    ``n_features``                                          int in [2, 64]
-    ``random_spec``, ``limits``                             a RandomSceneSpec, a RobotLimits
-    ``camera``                                              a CameraIntrinsics or None
-    ``noise_px``, ``desired_noise_px``                      [0, 100] px (``desired_noise_px`` also None)
-    ``dropout``                                             [0, 1]
-    ``latency_steps``                                       int, 0 or 1
-    ``dt``                                                  (0, 1] s
-    ``camera_offset``                                       [-1, 1] m
-    ``min_depth``                                           (0, 10] m, and below the random scene's
-                                                            ``x_range`` high end / the fixed scene's X*
-    ``position_tol``                                        (0, 10] m
-    ``heading_tol``                                         (0, pi] rad
-    ``terminate_on_success``                                bool (numpy bool too; not 0/1, not a string)
-    ``success_rule``                                        ``"parked"`` (v1) or ``"reached"`` (v0)
-    ``park_steps``                                          int in [1, 1000000] steps
-    ``stop_speed``                                          [0, 10] m/s
-    ``stop_yaw_rate``                                       [0, 20] rad/s
-    ``min_visible``                                         int in [0, number of features]
-    ``lost_steps``                                          int in [1, 1000000]
-    ``min_distance``                                        [0, 10] m
-    ``reward_mode``                                         ``"dense"`` or ``"sparse"``
-    ``*_weight``, ``success_bonus``, ``failure_penalty``    [0, 1e6]
-    ======================================================  ============================================
+    {spec_table}
 
     Reals are ints, floats or numpy scalars (not bools, strings or arrays), ints are ints
     or numpy ints (not bools, not ``2.0``); they are stored as Python floats and ints.
     """
 
-    scene: str | Scene = "paper"
-    n_features: int = 4
-    random_spec: RandomSceneSpec = field(default_factory=RandomSceneSpec)
-    camera: CameraIntrinsics | None = None
-    noise_px: float = 0.3
-    desired_noise_px: float | None = None
-    dropout: float = 0.0
-    latency_steps: int = 0
-    dt: float = 0.1
-    limits: RobotLimits = field(default_factory=RobotLimits)
-    camera_offset: float = 0.0
-    min_depth: float = 0.2
-    position_tol: float = 0.05
-    heading_tol: float = float(np.deg2rad(2.0))
-    terminate_on_success: bool = True
-    success_rule: str = "parked"
-    park_steps: int = 10
-    stop_speed: float = 0.02
-    stop_yaw_rate: float = float(np.deg2rad(2.0))
-    min_visible: int = 2
-    lost_steps: int = 10
-    min_distance: float = 0.2
-    reward_mode: str = "dense"
-    heading_weight: float = 0.5
-    effort_weight: float = 0.05
-    visibility_weight: float = 0.5
-    success_bonus: float = 10.0
-    failure_penalty: float = 10.0
+    scene: str | Scene = F.custom("paper", f"a name of {SCENE_NAMES} or a Scene")
+    n_features: int = F.integer(4, 2, MAX_FEATURES, doc="random scenes")
+    random_spec: RandomSceneSpec = F.instance(None, RandomSceneSpec, factory=RandomSceneSpec,
+                                              doc="point and start ranges of random scenes")
+    camera: CameraIntrinsics | None = F.instance(None, CameraIntrinsics, none_ok=True, doc="None: the scene's")
+    noise_px: float = F.real(0.3, 0.0, 100.0, unit="pixels", doc="Gaussian pixel noise")
+    desired_noise_px: float | None = F.real(None, 0.0, 100.0, unit="pixels, or None", none_ok=True, none_said=False,
+                                            doc="the desired image's; None: ``noise_px``")
+    dropout: float = F.real(0.0, 0.0, 1.0, doc="per feature and frame")
+    latency_steps: int = F.integer(0, 0, 1, doc="frames")
+    dt: float = F.real(0.1, 0.0, 1.0, low_open=True, unit="seconds")
+    limits: RobotLimits = F.instance(None, RobotLimits, factory=RobotLimits, doc="``v_max``, ``w_max``, ``a_v_max``, ``a_w_max``")
+    camera_offset: float = F.real(0.0, -1.0, 1.0, unit="metres", doc="camera ahead of the wheel axis")
+    min_depth: float = F.real(0.2, 0.0, 10.0, low_open=True, unit="metres",
+                              doc="a feature nearer than this is not seen; below the random scene's ``x_range`` high end")
+    position_tol: float = F.real(0.05, 0.0, 10.0, low_open=True, unit="metres")
+    heading_tol: float = F.real(float(np.deg2rad(2.0)), 0.0, float(np.pi), low_open=True, unit="radians", doc="2 deg")
+    terminate_on_success: bool = F.boolean(True)
+    success_rule: str = F.choice("parked", SUCCESS_RULES, doc="v1 or v0")
+    park_steps: int = F.integer(10, 1, 1_000_000, doc="steps (the dwell: 1 s at 10 Hz)")
+    stop_speed: float = F.real(0.02, 0.0, 10.0, unit="m/s")
+    stop_yaw_rate: float = F.real(float(np.deg2rad(2.0)), 0.0, 20.0, unit="rad/s", doc="2 deg/s")
+    min_visible: int = F.custom(2, "int in [0, number of features]")
+    lost_steps: int = F.integer(10, 1, 1_000_000, doc="steps")
+    min_distance: float = F.real(0.2, 0.0, 10.0, unit="metres", doc="nearer to a feature is a collision")
+    reward_mode: str = F.choice("dense", ("dense", "sparse"))
+    heading_weight: float = F.real(0.5, **_WEIGHT)
+    effort_weight: float = F.real(0.05, **_WEIGHT)
+    visibility_weight: float = F.real(0.5, **_WEIGHT)
+    success_bonus: float = F.real(10.0, **_WEIGHT)
+    failure_penalty: float = F.real(10.0, **_WEIGHT)
 
     def __post_init__(self) -> None:
         if not isinstance(self.scene, (str, Scene)):
             raise TypeError(f"scene must be a name in {SCENE_NAMES} or a Scene, got {type(self.scene).__name__}")
-        for name, (low, high, low_open, unit) in _REAL.items():
-            checks.put(self, name, checks.real(getattr(self, name), name, low, high, low_open=low_open, unit=unit))
-        if self.desired_noise_px is not None:
-            low, high, _, unit = _REAL["noise_px"]
-            checks.put(self, "desired_noise_px", checks.real(self.desired_noise_px, "desired_noise_px", low, high, unit=unit + ", or None"))
-        for name, (low, high) in _INT.items():
-            checks.put(self, name, checks.integer(getattr(self, name), name, low, high))
-        checks.put(self, "terminate_on_success", checks.boolean(self.terminate_on_success, "terminate_on_success"))
-        checks.put(self, "reward_mode", checks.choice(self.reward_mode, "reward_mode", ("dense", "sparse")))
-        checks.put(self, "success_rule", checks.choice(self.success_rule, "success_rule", SUCCESS_RULES))
-        checks.instance(self.limits, "limits", RobotLimits)
-        checks.instance(self.camera, "camera", CameraIntrinsics, none_ok=True)
-        checks.instance(self.random_spec, "random_spec", RandomSceneSpec)
+        F.validate(self)
         scene = self.fixed_scene()  # raises on an unknown name or a bad scene
         if self.scene == "random" and self.random_spec.x_range[1] <= self.min_depth:  # no draw could ever be seen
             raise ValueError(f"min_depth must be below random_spec.x_range's high end {self.random_spec.x_range[1]} m, "

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import io
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vservo_gym.tools.atomic import write_bytes
-from vservo_gym.tools.paper_trace import Trace
+
+if TYPE_CHECKING:
+    from vservo_gym.tools.reproduce import Trace
 
 #: the paper's targets, drawn on the figures and checked by :mod:`vservo_gym.tools.reproduce`
 POSITION_TARGET_M = 0.01  #: statistics target: final position error <= 1 cm ...

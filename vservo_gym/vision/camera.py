@@ -28,11 +28,13 @@ Example::
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from vservo_gym.core import geometry
+from vservo_gym.core import fields as F
 from vservo_gym.vision import checks
 
 __all__ = [
@@ -44,6 +46,7 @@ __all__ = [
 ]
 
 
+@F.specified(prefix="camera ")
 @dataclass(frozen=True)
 class CameraIntrinsics:
     """Pinhole intrinsics of Eq. (3): focal lengths and principal point in pixels.
@@ -52,25 +55,23 @@ class CameraIntrinsics:
     (Sec. VI-B) counts a feature as lost when ``u > 750`` or ``u < 30`` on a 780 px wide
     image, i.e. ``margin_px = (30, 0)``.
 
-    Allowed (``TypeError`` for a wrong type, ``ValueError`` outside): ``fu``, ``fv`` real
-    in [1, 1e5] px; ``width``, ``height`` int in [1, 100000] px; ``u0`` in [0, width],
-    ``v0`` in [0, height]; ``margin_px`` two reals in [0, width/2) x [0, height/2).
-    Numbers are stored as Python floats and ints.
+    Allowed (``TypeError`` for a wrong type, ``ValueError`` outside; from the field specs);
+    numbers are stored as Python floats and ints:
+
+    {spec_table}
     """
 
-    fu: float
-    fv: float
-    u0: float
-    v0: float
-    width: int
-    height: int
-    margin_px: tuple[float, float] = (0.0, 0.0)
+    # below 1 px the features blow up to inf (observation_space.contains still passes)
+    fu: float = F.real(dataclasses.MISSING, 1.0, 1e5, unit="pixels")
+    fv: float = F.real(dataclasses.MISSING, 1.0, 1e5, unit="pixels")
+    u0: float = F.custom(dataclasses.MISSING, "[0, width] pixels")
+    v0: float = F.custom(dataclasses.MISSING, "[0, height] pixels")
+    width: int = F.integer(dataclasses.MISSING, 1, 100_000, unit="pixels")
+    height: int = F.integer(dataclasses.MISSING, 1, 100_000, unit="pixels")
+    margin_px: tuple[float, float] = F.custom((0.0, 0.0), "two reals in [0, width/2) x [0, height/2) pixels")
 
     def __post_init__(self) -> None:
-        for name in ("fu", "fv"):  # below 1 px the features blow up to inf (observation_space.contains still passes)
-            checks.put(self, name, checks.real(getattr(self, name), f"camera {name}", 1.0, 1e5, unit="pixels"))
-        for name in ("width", "height"):
-            checks.put(self, name, checks.integer(getattr(self, name), f"camera {name}", 1, 100_000, unit="pixels"))
+        F.validate(self)
         checks.put(self, "u0", checks.real(self.u0, "camera u0", 0.0, self.width, unit="pixels, from 0 to the width"))
         checks.put(self, "v0", checks.real(self.v0, "camera v0", 0.0, self.height, unit="pixels, from 0 to the height"))
         mu, mv = checks.real_pair(self.margin_px, "camera margin_px", 0.0, max(self.width, self.height), "pixels", ordered=False)
