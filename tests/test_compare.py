@@ -1,4 +1,4 @@
-"""The comparison study (vservo_gym.rl.compare; the notebook from baselines/report.py) on a tiny grid."""
+"""The comparison study (vservo_gym.rl.compare; the notebook from baselines/notebook.py) on a tiny grid."""
 from __future__ import annotations
 
 import csv
@@ -14,8 +14,8 @@ pytest.importorskip("matplotlib")
 torch = pytest.importorskip("torch")
 torch.set_num_threads(1)
 
-from baselines import report as notebook_report  # noqa: E402
-from vservo_gym.rl.compare import grid as compare, report  # noqa: E402
+from baselines import notebook as notebook_report  # noqa: E402
+from vservo_gym.rl.compare import grid as compare, report, study  # noqa: E402
 
 
 class DummyAgent:
@@ -90,7 +90,7 @@ def test_compare_end_to_end(tmp_path, monkeypatch):
     orig = compare.make_policy
     monkeypatch.setattr(compare, "make_policy",
                         lambda name, batch, agents_dir=compare.AGENTS_DIR: DummyAgent() if name == "dummy" else orig(name, batch, agents_dir))
-    res = compare.run_comparison(["analytic", "oracle", "dummy"], grid="small", episodes=3, max_steps=120,
+    res = study.run_comparison(["analytic", "oracle", "dummy"], grid="small", episodes=3, max_steps=120,
                                  out=tmp_path, n_boot=100, progress=False)
     for name in ("summary.csv", "summary.md", "meta.json", "success_vs_noise.png", "success_vs_dropout.png",
                  "precision_vs_noise.png", "trajectories.png"):
@@ -107,7 +107,16 @@ def test_compare_end_to_end(tmp_path, monkeypatch):
             v, lo, hi = (float(r[c]) for c in (col, f"{col}_ci_low", f"{col}_ci_high"))
             if not math.isnan(v):
                 assert lo <= v <= hi, (r["policy"], col, lo, v, hi)
-        assert 0 <= float(r["success_rate"]) <= 1 and 0 <= float(r["frac_lt3_visible"]) <= 1
+    # each row is the mean over its own cell's episodes (a row written for the wrong cell or
+    # policy fails: the two cells differ in dropout, so in the measured-feature counts)
+    cells = compare.grid_cells("small")
+    for r in rows:
+        ep = res["episodes"][r["policy"]]
+        sel = ep["cell"] == cells.index(compare.Cell(float(r["noise_px"]), float(r["dropout"]), r["fov"]))
+        assert float(r["success_rate"]) == pytest.approx(np.mean(ep["success"][sel]), abs=1e-6), r
+        assert float(r["frac_lt3_visible"]) == pytest.approx(np.mean(ep["frac_lt3"][sel]), abs=1e-6), r  # the CSV keeps 6 digits
+    # the dummy creeps forward at 0.1 for 12 s: it never parks
+    assert [float(r["success_rate"]) for r in rows if r["policy"] == "dummy"] == [0.0, 0.0]
     md = (tmp_path / "summary.md").read_text()
     assert "| noise px | dropout | FOV | analytic | oracle | dummy |" in md
     assert "**dummy** (learned agent) vs **analytic**" in md
@@ -132,7 +141,7 @@ def test_available_agents(tmp_path):
 @pytest.mark.slow
 def test_notebook_executes_small(tmp_path, monkeypatch):
     """notebooks/02_rl_vs_analytic.ipynb runs with VSERVO_NOTEBOOK_SMALL=1 (a 2-cell grid,
-    a few short episodes), and the committed notebook is what baselines.report builds."""
+    a few short episodes), and the committed notebook is what baselines.notebook builds."""
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")
     from pathlib import Path
@@ -140,7 +149,7 @@ def test_notebook_executes_small(tmp_path, monkeypatch):
     root = Path(__file__).resolve().parents[1]
     committed = root / "notebooks" / "02_rl_vs_analytic.ipynb"
     built = notebook_report.build_notebook(tmp_path / "nb.ipynb")
-    assert committed.read_text() == built.read_text(), "rebuild with: python -m baselines.report --notebook notebooks/02_rl_vs_analytic.ipynb"
+    assert committed.read_text() == built.read_text(), "rebuild with: python -m baselines.notebook --notebook notebooks/02_rl_vs_analytic.ipynb"
     try:
         from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
 

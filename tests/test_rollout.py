@@ -52,8 +52,9 @@ def test_runner_episode_starts_match_single_envs(mode):
 def test_imitation_teacher_labels_match_single_envs():
     """Regression: imitation.collect passed episode_start = done under NEXT_STEP, and
     the teacher's labels differed by up to 1.06 from its own single-env actions."""
-    imitation = pytest.importorskip("baselines.imitation")
-    from baselines.common import ObsSpec
+    pytest.importorskip("torch")  # the collector's agents need the rl extra; our own module is imported plainly
+    from baselines import imitation
+    from vservo_gym.rl.obs import ObsSpec
 
     B, T, seed = 4, 120, 3
     kw = {**imitation.DEFAULT_ENV_KWARGS, **RANDOM, "max_episode_steps": 40}
