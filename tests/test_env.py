@@ -7,6 +7,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import rollout
 
 import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.vision.camera import normalize, points_in_camera
@@ -14,16 +15,11 @@ from vservo_gym.envs import ParkingEnv, ParkingGoalEnv
 from vservo_gym.sim.scenes import make_scene
 
 
-def rollout(env, seed, n=60, action_seed=0):
-    rng = np.random.default_rng(action_seed)
-    obs, _ = env.reset(seed=seed)
-    traj = [obs["features"].copy()]
-    for _ in range(n):
-        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
-        traj.append(np.concatenate([obs["features"].ravel(), [r], info["pose"]]))
-        if term or trunc:
-            obs, _ = env.reset()
-    return traj
+def random_run(env, seed, n=60, action_seed=0):
+    """Features, rewards and poses of ``n`` random actions (episodes restart)."""
+    actions = np.random.default_rng(action_seed).uniform(-1, 1, (n, 2)).astype(np.float32)
+    ro = rollout(env, actions=actions, seed=seed, restart=True)
+    return ro.obs["features"], ro.rewards, ro.stacked("pose")
 
 
 def test_gymnasium_check_env_without_warnings():
@@ -68,9 +64,9 @@ def test_spaces_and_observation_contents():
 
 @pytest.mark.parametrize("scene", ["paper", "random"])
 def test_same_seed_same_trajectory(scene):
-    a = rollout(gym.make("vservo/Parking-v1", scene=scene, dropout=0.2), seed=7)
-    b = rollout(gym.make("vservo/Parking-v1", scene=scene, dropout=0.2), seed=7)
-    c = rollout(gym.make("vservo/Parking-v1", scene=scene, dropout=0.2), seed=8)
+    a = random_run(gym.make("vservo/Parking-v1", scene=scene, dropout=0.2), seed=7)
+    b = random_run(gym.make("vservo/Parking-v1", scene=scene, dropout=0.2), seed=7)
+    c = random_run(gym.make("vservo/Parking-v1", scene=scene, dropout=0.2), seed=8)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
     assert not all(np.array_equal(x, y) for x, y in zip(a, c))
 
@@ -88,28 +84,17 @@ def test_pixel_noise_has_the_configured_sigma():
 
 
 def test_dropout_rate_and_zeroed_features():
-    env = ParkingEnv(dropout=0.3, scene="floor")
-    env.reset(seed=0)
-    vis = []
-    for _ in range(300):
-        obs, *_ = env.step(np.zeros(2, np.float32))
-        vis.append(obs["visible"])
-        assert (obs["features"][obs["visible"] == 0] == 0).all()
+    ro = rollout(ParkingEnv(dropout=0.3, scene="floor"), action=np.zeros(2, np.float32), steps=300, seed=0)
+    vis, features = ro.obs["visible"][1:], ro.obs["features"][1:]
+    assert (features[vis == 0] == 0).all()
     assert abs(1 - np.mean(vis) - 0.3) < 0.04
 
 
 def test_one_frame_latency():
-    env0, env1 = ParkingEnv(latency_steps=0), ParkingEnv(latency_steps=1)
-    o0, _ = env0.reset(seed=3)
-    o1, _ = env1.reset(seed=3)
-    np.testing.assert_array_equal(o0["features"], o1["features"])
-    prev = o0["features"]
-    for _ in range(5):
-        a = np.array([0.5, 0.2], np.float32)
-        o0, *_ = env0.step(a)
-        o1, *_ = env1.step(a)
-        np.testing.assert_array_equal(o1["features"], prev)
-        prev = o0["features"]
+    a = np.array([0.5, 0.2], np.float32)
+    f0, f1 = (rollout(ParkingEnv(latency_steps=n), action=a, steps=5, seed=3).obs["features"] for n in (0, 1))
+    np.testing.assert_array_equal(f0[0], f1[0])
+    np.testing.assert_array_equal(f1[1:], f0[:-1])  # the frame of step k is the latency-free frame of step k - 1
 
 
 def test_action_clipping_and_nan_rejected():
@@ -130,38 +115,28 @@ def test_success_termination_and_precision_mode():
     _, r, term, trunc, info = env.step(np.zeros(2, np.float32))
     assert term and info["is_success"] and r > 5
     env2 = ParkingEnv(terminate_on_success=False, noise_px=0.0, scene=at_goal)  # v1: parked after the 1 s dwell
-    env2.reset(seed=0)
-    for k in range(12):
-        _, _, term, _, info = env2.step(np.zeros(2, np.float32))
-        assert not term and info["is_success"] == (k >= 9) == info["parked"] and info["reached"]
+    ro = rollout(env2, action=np.zeros(2, np.float32), steps=12, seed=0)
+    assert not ro.terminated.any() and ro.stacked("reached").all()
+    np.testing.assert_array_equal(ro.stacked("is_success"), np.arange(12) >= 9)
+    np.testing.assert_array_equal(ro.stacked("parked"), np.arange(12) >= 9)
 
 
 def test_failure_when_features_lost():
-    env = ParkingEnv(lost_steps=5, a_w_max=np.inf)
-    env.reset(seed=0)
-    for k in range(200):  # spin in place: the features leave the image
-        _, r, term, _, info = env.step(np.array([0.0, 1.0], np.float32))
-        if term:
-            break
-    assert term and info["failure"] == "features_lost" and not info["is_success"] and r < -5
+    # spin in place: the features leave the image
+    ro = rollout(ParkingEnv(lost_steps=5, a_w_max=np.inf), action=np.array([0.0, 1.0], np.float32), steps=200, seed=0, until_done=True)
+    info = ro.info
+    assert ro.terminated[-1] and info["failure"] == "features_lost" and not info["is_success"] and ro.rewards[-1] < -5
 
 
 def test_failure_on_collision():
-    env = ParkingEnv(a_v_max=np.inf, noise_px=0.0)
-    env.reset(seed=0)
-    for _ in range(200):  # drive straight through the landmarks
-        _, _, term, _, info = env.step(np.array([1.0, 0.0], np.float32))
-        if term:
-            break
-    assert term and info["failure"] == "collision"
+    # drive straight through the landmarks
+    ro = rollout(ParkingEnv(a_v_max=np.inf, noise_px=0.0), action=np.array([1.0, 0.0], np.float32), steps=200, seed=0, until_done=True)
+    assert ro.terminated[-1] and ro.info["failure"] == "collision"
 
 
 def test_truncation_by_time_limit():
-    env = gym.make("vservo/Parking-v1", max_episode_steps=7)
-    env.reset(seed=0)
-    for k in range(7):
-        _, _, term, trunc, _ = env.step(np.zeros(2, np.float32))
-    assert trunc and not term
+    ro = rollout(gym.make("vservo/Parking-v1", max_episode_steps=7), action=np.zeros(2, np.float32), steps=7, seed=0)
+    assert ro.truncated.tolist() == [False] * 6 + [True] and not ro.terminated.any()
 
 
 def test_dense_reward_is_progress():
@@ -178,28 +153,21 @@ def test_dense_reward_is_progress():
 def test_goal_env_compute_reward_equals_step_reward():
     for mode in ("sparse", "dense"):
         env = gym.make("vservo/ParkingGoal-v1", reward_mode=mode, lost_steps=3, dropout=0.3)
-        obs, _ = env.reset(seed=1)
-        rng = np.random.default_rng(0)
-        ach, des, infos, rewards = [], [], [], []
-        for _ in range(80):
-            obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
-            ach.append(obs["achieved_goal"]), des.append(obs["desired_goal"]), infos.append(info), rewards.append(r)
-            assert env.unwrapped.compute_reward(obs["achieved_goal"], obs["desired_goal"], info) == r
-            if term or trunc:
-                break
-        batched = env.unwrapped.compute_reward(np.array(ach), np.array(des), infos)
-        np.testing.assert_array_equal(batched, rewards)
+        actions = np.random.default_rng(0).uniform(-1, 1, (80, 2)).astype(np.float32)
+        ro = rollout(env, actions=actions, seed=1, until_done=True)
+        ach, des = ro.obs["achieved_goal"][1:], ro.obs["desired_goal"][1:]
+        for a, d, info, r in zip(ach, des, ro.infos, ro.rewards):
+            assert env.unwrapped.compute_reward(a, d, info) == r
+        batched = env.unwrapped.compute_reward(ach, des, ro.infos)
+        np.testing.assert_array_equal(batched, ro.rewards)
 
 
 def test_goal_env_penalty_included():
     env = ParkingGoalEnv(lost_steps=2, a_w_max=np.inf)
-    env.reset(seed=0)
-    for _ in range(100):
-        obs, r, term, _, info = env.step(np.array([0.0, 1.0], np.float32))
-        if term:
-            break
-    assert info["failure"] == "features_lost" and r <= -10
-    assert env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info) == r
+    ro = rollout(env, action=np.array([0.0, 1.0], np.float32), steps=100, seed=0, until_done=True)
+    r = ro.rewards[-1]
+    assert ro.info["failure"] == "features_lost" and r <= -10
+    assert env.compute_reward(ro.obs["achieved_goal"][-1], ro.obs["desired_goal"][-1], ro.info) == r
 
 
 def test_record_video_writes_a_file(tmp_path):
@@ -207,11 +175,7 @@ def test_record_video_writes_a_file(tmp_path):
     from gymnasium.wrappers import RecordVideo
 
     env = RecordVideo(gym.make("vservo/Parking-v1", render_mode="rgb_array", max_episode_steps=15), str(tmp_path / "videos"), disable_logger=True)
-    env.reset(seed=0)
-    done = False
-    while not done:
-        _, _, term, trunc, _ = env.step(np.array([0.3, 0.1], np.float32))
-        done = term or trunc
+    rollout(env, action=np.array([0.3, 0.1], np.float32), seed=0, until_done=True)
     env.close()
     files = list((tmp_path / "videos").glob("*.mp4"))
     assert files and files[0].stat().st_size > 1000
