@@ -13,9 +13,12 @@ handing SB3 only what this project checked (used by :mod:`vservo_gym.rl.safe_io`
   only the ``.pth`` entries the algorithm defines: SB3 copies every ``data`` key onto the
   model and calls ``gym.make`` on a stored ``"env"``, so a key it was not meant to get
   (``"env": "plantedmod:X-v0"`` imports ``plantedmod``) is refused here.
+* :func:`repoint_policy_class` rewrites the module an SB3 zip's pickled policy class names
+  (a file saved when ``MirrorPolicy`` lived in ``baselines.common``), nothing else.
 """
 from __future__ import annotations
 
+import base64
 import io
 import json
 import math
@@ -25,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["UnsafeEntry", "WrongAlgorithm", "ENTRY_CAPS", "TOTAL_CAP", "MAX_RATIO", "PLAIN_KEYS", "check_zip", "check_torch_file",
-           "read_json", "read_zip_data", "sanitized_model_zip"]
+           "read_json", "read_zip_data", "sanitized_model_zip", "repoint_policy_class"]
 
 MB = 1 << 20
 #: largest uncompressed size of an entry, by name (SB3: ``data`` is ~50 kB, a policy a few MB)
@@ -232,3 +235,50 @@ def sanitized_model_zip(cls: type, path: str | Path, data: dict[str, Any], pickl
         dst.writestr("data", json.dumps(clean))
     out.seek(0)
     return out
+
+
+def _class_reference(module: str, name: str) -> bytes:
+    """A class pickled by reference, as cloudpickle writes it (protocol 5, one frame)."""
+    body = b"".join(b"\x8c" + bytes([len(s)]) + s + b"\x94" for s in (module.encode(), name.encode())) + b"\x93\x94."
+    return b"\x80\x05\x95" + len(body).to_bytes(8, "little") + body
+
+
+def _referenced_name(pickled: bytes, module: str) -> str | None:
+    """The class name of ``pickled`` when it is exactly :func:`_class_reference` into ``module``, else None."""
+    at = 13 + len(module.encode())
+    if len(pickled) < at + 2 or pickled[at + 1] != 0x8C:
+        return None
+    name = pickled[at + 3 : at + 3 + pickled[at + 2]].decode("utf-8", "replace")
+    return name if pickled == _class_reference(module, name) else None
+
+
+def repoint_policy_class(src: str | Path, dst: str | Path, module: str = "vservo_gym.rl.sb3") -> Path:
+    """Write the SB3 zip ``src`` to ``dst`` with its pickled policy class naming ``module`` (the
+    same class name); every other entry is copied byte for byte, zip64 headers kept, so the
+    weights and the rest of ``data`` are unchanged and the reverse call gives back ``src``'s
+    bytes.  Nothing is unpickled; ``dst`` is written atomically."""
+    from vservo_gym.tools.atomic import write_bytes
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(buf, "w") as zout:
+        check_zip(zin, str(src))
+        raw = read_entry(zin, "data", str(src)).decode()
+        entry = read_json(raw, f"{src}: data")["policy_class"]
+        old_module, name = entry["__module__"], _referenced_name(base64.b64decode(entry[":serialized:"]), entry["__module__"])
+        if name is None:
+            raise ValueError(f"{src}: its policy class is not pickled as a plain reference into {old_module}")
+        new_ser = base64.b64encode(_class_reference(module, name)).decode()
+        old_mod_field = f'"__module__": {json.dumps(old_module)}'
+        if raw.count(entry[":serialized:"]) != 1 or raw.count(old_mod_field) != 1:
+            raise ValueError(f"{src}: the policy class entry of data is not where SB3 writes it")
+        data = raw.replace(entry[":serialized:"], new_ser).replace(old_mod_field, f'"__module__": {json.dumps(module)}').encode()
+        for info in zin.infolist():
+            content = data if info.filename == "data" else zin.read(info.filename)
+            if info.extract_version >= 45:  # torch wrote it streaming with zip64 headers: write it the same way
+                out = zipfile.ZipInfo(info.filename, info.date_time)
+                out.compress_type, out.external_attr, out.create_system = info.compress_type, info.external_attr, info.create_system
+                with zout.open(out, "w", force_zip64=True) as fh:
+                    fh.write(content)
+            else:
+                zout.writestr(info, content)
+    return write_bytes(Path(dst), buf.getvalue())
