@@ -1,13 +1,14 @@
 """Closed-loop tests of the reference policies on ``vservo/Parking-v1``."""
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import rollout
 
-gym = pytest.importorskip("gymnasium")
-import vservo_gym  # noqa: F401,E402  (registers the envs)
-from vservo_gym.control import PAPER_GAINS  # noqa: E402
-from vservo_gym.policies import AnalyticPolicy, OraclePolicy, PolarPBVSPolicy, select_point  # noqa: E402
+import vservo_gym  # noqa: F401  (registers the envs)
+from vservo_gym.control import PAPER_GAINS
+from vservo_gym.policies import AnalyticPolicy, OraclePolicy, PolarPBVSPolicy, select_point
 
 
 def make_env(noise_px=0.3, **kw):
@@ -15,24 +16,17 @@ def make_env(noise_px=0.3, **kw):
     return gym.make("vservo/Parking-v1", scene="paper", noise_px=noise_px, dropout=0.0, **kw)
 
 
-def rollout(env, policy, seed=0, steps=1000):
-    obs, info = env.reset(seed=seed)
-    policy.reset()
-    first = None
-    for k in range(steps):
-        a, _ = policy.predict(obs)
-        assert env.action_space.contains(a)
-        obs, _, term, trunc, info = env.step(a)
-        if first is None and info["is_success"]:
-            first = (k + 1) * 0.1
-        if term or trunc:
-            break
-    return info, first
+def closed_loop(env, policy, seed=0, steps=1000):
+    """The last info and the first time (s) with ``is_success`` (None if never)."""
+    ro = rollout(env, policy=policy, seed=seed, steps=steps, until_done=True)
+    assert all(env.action_space.contains(a) for a in ro.actions)
+    success = ro.stacked("is_success")
+    return ro.info, (int(np.argmax(success)) + 1) * 0.1 if success.any() else None
 
 
 def test_analytic_noise_free_converges():
     env = make_env(0.0)
-    info, first = rollout(env, AnalyticPolicy(action_space=env.action_space))
+    info, first = closed_loop(env, AnalyticPolicy(action_space=env.action_space))
     assert info["position_error"] < 0.01 and abs(np.rad2deg(info["heading_error"])) < 0.5
     assert first is not None and first < 80
 
@@ -44,19 +38,19 @@ def test_analytic_with_estimator_under_noise_reaches_goal(seed):
     asserted: with eps = 0.01 below the noise floor of ||e|| the stop can fire late and
     r2 = e1 e^{alpha t} then amplifies noise (Remark 3); see the AnalyticPolicy docstring."""
     env = make_env(0.3)
-    info, first = rollout(env, AnalyticPolicy(action_space=env.action_space), seed=seed)
+    info, first = closed_loop(env, AnalyticPolicy(action_space=env.action_space), seed=seed)
     assert first is not None and first < 100
 
 
 def test_oracle_converges_under_noise():
     env = make_env(0.3)
-    info, _ = rollout(env, OraclePolicy.from_env(env))
+    info, _ = closed_loop(env, OraclePolicy.from_env(env))
     assert info["position_error"] < 0.01 and abs(np.rad2deg(info["heading_error"])) < 0.5
 
 
 def test_polar_pbvs_reaches_goal_under_noise():
     env = make_env(0.3)
-    _, first = rollout(env, PolarPBVSPolicy(action_space=env.action_space))
+    _, first = closed_loop(env, PolarPBVSPolicy(action_space=env.action_space))
     assert first is not None and first < 100
 
 
@@ -110,12 +104,8 @@ def test_sb3_evaluate_policy_runs():
 
 def test_runs_on_the_vector_env():
     env = gym.make_vec("vservo/Parking-v1", num_envs=2, vectorization_mode="vector_entry_point", noise_px=0.3)
-    obs, _ = env.reset(seed=0)
-    pol = AnalyticPolicy(action_space=env.single_action_space)
-    for k in range(30):
-        a, _ = pol.predict(obs, episode_start=np.full(2, k == 0))
-        assert a.shape == (2, 2) and np.all(np.abs(a) <= env.single_action_space.high)
-        obs, *_ = env.step(a)
+    ro = rollout(env, policy=AnalyticPolicy(action_space=env.single_action_space), seed=0, steps=30)
+    assert ro.actions.shape == (30, 2, 2) and np.all(np.abs(ro.actions) <= env.single_action_space.high)
 
 
 # ----------------------------------------------------------------- Remark 3 mechanisms
@@ -218,14 +208,9 @@ def test_next_step_episode_start_convention():
 def test_oracle_on_vector_env():
     env = gym.make_vec("vservo/Parking-v1", num_envs=3, vectorization_mode="vector_entry_point",
                        scene="paper", noise_px=0.3, terminate_on_success=False)
-    pol = OraclePolicy.from_env(env)
-    obs, _ = env.reset(seed=0)
-    start = np.ones(3, dtype=bool)
-    for _ in range(1000):
-        a, _ = pol.predict(obs, episode_start=start)
-        assert a.shape == (3, 2)
-        obs, _, term, trunc, info = env.step(a)
-        start = term | trunc
+    ro = rollout(env, policy=OraclePolicy.from_env(env), seed=0, steps=1000)
+    assert ro.actions.shape == (1000, 3, 2)
+    info = ro.info
     assert np.all(info["position_error"] < 0.01) and np.all(np.rad2deg(np.abs(info["heading_error"])) < 0.5)
 
 
