@@ -2,6 +2,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import autoresetting, rollout
 
 import vservo_gym  # noqa: F401
 from vservo_gym.envs.vector import ParkingVectorEnv
@@ -19,33 +20,21 @@ def test_vector_trajectories_equal_single_env(kwargs):
     B, T, seed = 4, 120, 11
     envs = gym.make_vec("vservo/Parking-v1", num_envs=B, max_episode_steps=40, **kwargs)
     assert isinstance(envs, ParkingVectorEnv)
-    singles = [gym.make("vservo/Parking-v1", max_episode_steps=40, **kwargs) for _ in range(B)]
-    vobs, _ = envs.reset(seed=seed)
-    sobs = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
-    for i, o in enumerate(sobs):
-        for k in o:
-            np.testing.assert_array_equal(vobs[k][i], o[k], err_msg=f"reset {k} env {i}")
-    needs_reset = [False] * B
-    rng = np.random.default_rng(0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (T, B, 2)).astype(np.float32)
+    vec = rollout(envs, actions=actions, seed=seed)
     n_resets = 0
-    for t in range(T):
-        actions = rng.uniform(-1, 1, (B, 2)).astype(np.float32)
-        vobs, vr, vterm, vtrunc, vinfo = envs.step(actions)
-        for i, env in enumerate(singles):
-            if needs_reset[i]:  # next-step autoreset: the vector env resets on this step
-                o, _ = env.reset()
-                r, term, trunc, pose = 0.0, False, False, None
-                needs_reset[i] = False
-                n_resets += 1
-            else:
-                o, r, term, trunc, info = env.step(actions[i])
-                needs_reset[i] = term or trunc
-                pose = info["pose"]
-            for k in o:
-                np.testing.assert_array_equal(vobs[k][i], o[k], err_msg=f"{k} env {i} t {t}")
-            assert vr[i] == r and vterm[i] == term and vtrunc[i] == trunc
-            if pose is not None:
-                np.testing.assert_array_equal(vinfo["pose"][i], pose)
+    for i in range(B):
+        # the single env, autoreset by Gymnasium's SyncVectorEnv as the native env does (next step)
+        single = rollout(autoresetting(gym.make("vservo/Parking-v1", max_episode_steps=40, **kwargs)), actions=actions[:, i:i + 1],
+                         seed=seed + i)
+        for k in single.obs:
+            np.testing.assert_array_equal(vec.obs[k][:, i], single.obs[k][:, 0], err_msg=f"{k} env {i}")
+        np.testing.assert_array_equal(vec.rewards[:, i], single.rewards[:, 0])
+        np.testing.assert_array_equal(vec.terminated[:, i], single.terminated[:, 0])
+        np.testing.assert_array_equal(vec.truncated[:, i], single.truncated[:, 0])
+        stepped = np.r_[True, ~single.done[:-1, 0]]  # not an autoreset step
+        np.testing.assert_array_equal(vec.stacked("pose")[stepped, i], single.stacked("pose")[stepped, 0])
+        n_resets += int(single.done[:-1, 0].sum())
     assert n_resets >= B  # the comparison went through autoresets
 
 
