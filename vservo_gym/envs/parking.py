@@ -11,7 +11,7 @@ from gymnasium.error import ResetNeeded
 
 from vservo_gym.envs.observation import ObservationConfig, Observer
 from vservo_gym.sim import kernel as K
-from vservo_gym.sim.reward import goal_reward
+from vservo_gym.sim.reward import goal_penalty, goal_reward, goal_reward_terms
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 from vservo_gym.vision import checks
 
@@ -152,8 +152,15 @@ class ParkingEnv(gym.Env):
     ``command`` (the applied ``(v, w)`` after the limits), ``reached`` (the tolerance was
     entered at some step of the episode), ``parked`` (parked now, whatever ``success_rule``),
     ``time_to_reach`` and ``time_to_park`` (s from the reset to the first entry / to parking;
-    inf until it happens).  The vector env's ``info``
-    holds the same keys as arrays.
+    inf until it happens), ``reward_terms`` (the reward's signed parts ``progress``,
+    ``effort``, ``visibility``, ``bonus``, ``penalty``, summing to it up to rounding:
+    :mod:`vservo_gym.sim.reward`) and, with ``randomize``, ``params`` (this episode's drawn
+    values).  The vector env's ``info`` holds the same keys as arrays.
+
+    Domain randomization: ``randomize={"noise_px": (0.0, 1.0), "dropout": (0.0, 0.2)}`` draws
+    each listed real-valued field uniformly in ``[low, high]`` at every episode start, from the
+    episode's counter-based key (:mod:`vservo_gym.sim.randomize`): the same seed gives the same
+    draws, and vector env ``i`` draws what the single env seeded ``s + i`` draws.
 
     Debugging: the simulator is numba-compiled (cached on disk after the first run); with
     ``NUMBA_DISABLE_JIT=1`` in the environment the same code runs as plain Python.
@@ -190,11 +197,13 @@ class ParkingEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, render_mode: str | None = None, randomize: dict[str, tuple[float, float]] | None = None,
+                 **kwargs: Any) -> None:
         observation = ObservationConfig.pop_from(kwargs)
         config = ParkingConfig.from_kwargs(**kwargs)
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
-        self.sim = ParkingSim(config, 1, reuse_scalars=True)  # the vector env's kernel, B = 1
+        # the vector env's kernel, B = 1
+        self.sim = ParkingSim(config, 1, reuse_scalars=True, randomize=randomize)
         self.observer = Observer(observation, self.sim)
         self._zero = np.zeros(1, np.intp)
         self._seeded = False  # the episode stream is drawn from np_random at the first or a seeded reset
@@ -232,16 +241,21 @@ class ParkingEnv(gym.Env):
     def _obs(self, last: dict[str, np.ndarray], reset: bool = False) -> dict[str, np.ndarray]:
         return self.observer.observe(last, self._zero, self._zero if reset else None, batched=False)
 
-    @staticmethod
-    def _info(last: dict[str, np.ndarray], success: bool, failure: int, n_visible: int, time: float, effort: float,
-              pos: float, head: float) -> dict[str, Any]:
+    def _info(self, last: dict[str, np.ndarray], success: bool, failure: int, n_visible: int, time: float,
+              effort: float, pos: float, head: float, progress: float, effort_term: float, visibility: float,
+              bonus: float, penalty: float) -> dict[str, Any]:
         """The ``info`` dict (the class docstring's keys): ``pose`` and ``command`` views of
         the kernel's fresh pose row, the rest the kernel's scalars."""
         pose, of, ob = last["pose"][0], last["of"], last["ob"]
-        return {"pose": pose[:3], "position_error": pos, "heading_error": head, "n_visible": n_visible,
+        info = {"pose": pose[:3], "position_error": pos, "heading_error": head, "n_visible": n_visible,
                 "is_success": success, "failure": FAILURE_NAMES[failure], "time": time, "effort": effort,
-                "command": pose[3:], "reached": bool(ob[K.B_REACHED, 0]), "parked": bool(ob[K.B_PARKED, 0]),
-                "time_to_reach": float(of[K.F_TREACH, 0]), "time_to_park": float(of[K.F_TPARK, 0])}
+                "command": pose[3:], "reached": bool(ob[K.B.reached, 0]), "parked": bool(ob[K.B.parked, 0]),
+                "time_to_reach": float(of[K.F.time_to_reach, 0]), "time_to_park": float(of[K.F.time_to_park, 0]),
+                "reward_terms": {"progress": progress, "effort": effort_term, "visibility": visibility, "bonus": bonus,
+                                 "penalty": penalty}}
+        if self.sim.randomize:
+            info["params"] = {k: float(v[0]) for k, v in self.sim.drawn.items()}
+        return info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode; ``seed`` is None or an int >= 0, ``options`` None or ``{}`` (no
@@ -256,8 +270,9 @@ class ParkingEnv(gym.Env):
         self._started = True
         self._trail = [self.pose[:2]]
         f, (failure, n_visible) = last["of"][:, 0].tolist(), last["oi"][:, 0].tolist()
-        info = self._info(last, bool(last["ob"][K.B_SUCC, 0]), failure, n_visible, f[K.F_TIME], f[K.F_EFF], f[K.F_POS],
-                          f[K.F_HEAD])
+        F = K.F
+        info = self._info(last, bool(last["ob"][K.B.is_success, 0]), failure, n_visible, f[F.time], f[F.effort],
+                          f[F.position_error], f[F.heading_error], *f[F.term_progress : F.term_penalty + 1])
         return self._obs(last, reset=True), info
 
     def step(self, action):
@@ -338,9 +353,14 @@ class ParkingGoalEnv(ParkingEnv):
 
     def step(self, action):
         obs, _, terminated, truncated, info = super().step(action)
-        cfg = self.config
-        info["penalty"] = cfg.failure_penalty * (info["failure"] != "none") + cfg.dt * cfg.effort_weight * info["effort"]
+        cfg = self.sim.env_config(0)  # with this episode's randomized values, if any
+        failed = info["failure"] != "none"
+        info["penalty"] = goal_penalty(failed, info["effort"], cfg.dt, cfg.effort_weight, cfg.failure_penalty)
         reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        terms = goal_reward_terms(obs["achieved_goal"], obs["desired_goal"], failed, info["effort"], self.sim.N,
+                                  cfg.reward_mode == "dense", self.image_tol, self.image_scale, cfg.dt,
+                                  cfg.effort_weight, cfg.failure_penalty)
+        info["reward_terms"] = {k: float(v[0]) for k, v in terms.items()}
         return obs, reward, terminated, truncated, info
 
 

@@ -13,6 +13,7 @@ from gymnasium.vector.utils import batch_space
 from vservo_gym import MAX_EPISODE_STEPS
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 from vservo_gym.sim import kernel as K
+from vservo_gym.sim.randomize import check_overrides, config_with
 from vservo_gym.envs.observation import ObservationConfig, Observer
 from vservo_gym.envs.parking import check_options, check_render_mode, make_spaces
 from vservo_gym.vision import checks
@@ -22,7 +23,9 @@ __all__ = ["ParkingVectorEnv", "MAX_ENVS"]
 MAX_ENVS = 100_000  #: the most envs of one vector env (the state alone is 8 (17 + 12 N) bytes per env)
 
 _INFO_KEYS = ("pose", "position_error", "heading_error", "n_visible", "is_success", "failure", "time", "effort", "command",
-              "reached", "parked", "time_to_reach", "time_to_park")
+              "reached", "parked", "time_to_reach", "time_to_park", "reward_terms")
+_TERMS = (("progress", K.F.term_progress), ("effort", K.F.term_effort), ("visibility", K.F.term_visibility),
+          ("bonus", K.F.term_bonus), ("penalty", K.F.term_penalty))
 _FAILURE_STR = np.asarray(FAILURE_NAMES)  # fixed-width str: indexing is 5x cheaper than objects
 
 
@@ -49,6 +52,12 @@ class ParkingVectorEnv(VectorEnv):
     * ``reset(seed=s)`` seeds env ``i`` with ``s + i`` (as ``SyncVectorEnv`` does), and every
       env draws its randomness from its own generator, so env ``i`` reproduces exactly the
       single env reset with seed ``s + i`` under the same actions.
+    * Per-env parameters (gymnax's per-env ``EnvParams``): every env has its own row of
+      kernel parameters; :meth:`set_env_config` sets those of chosen envs from config
+      overrides, and ``randomize={"noise_px": (0.0, 1.0), ...}`` draws each env's values at
+      each episode start from its episode key (:mod:`vservo_gym.sim.randomize`), the draws in
+      ``info["params"]``; env ``i`` then still follows the single env seeded ``s + i`` with the
+      same config or ``randomize``.
     * Truncation after ``max_episode_steps`` (default 1000), counted per env.
     * Checked inputs: ``num_envs`` an int in [1, 100000], ``max_episode_steps`` None or an
       int in [1, 10**9], the single env's keywords (``TypeError``/``ValueError`` naming the
@@ -74,6 +83,7 @@ class ParkingVectorEnv(VectorEnv):
         max_episode_steps: int | None = MAX_EPISODE_STEPS,
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        randomize: dict[str, tuple[float, float]] | None = None,
         **kwargs: Any,
     ) -> None:
         mode = _autoreset_mode(autoreset_mode)
@@ -83,7 +93,8 @@ class ParkingVectorEnv(VectorEnv):
             max_episode_steps, "max_episode_steps", 1, 10**9, unit="or None")
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         observation = ObservationConfig.pop_from(kwargs)
-        self.sim = ParkingSim(ParkingConfig.from_kwargs(**kwargs), self.num_envs, self.max_episode_steps)
+        self.sim = ParkingSim(ParkingConfig.from_kwargs(**kwargs), self.num_envs, self.max_episode_steps,
+                              randomize=randomize)
         self.observer = Observer(observation, self.sim)
         self._pixels = observation.pixels
         self._idx = np.arange(self.num_envs)
@@ -95,6 +106,7 @@ class ParkingVectorEnv(VectorEnv):
         self._seeded = np.zeros(self.num_envs, dtype=bool)
         self._all = np.ones(self.num_envs, dtype=bool)  # info masks: every env reports every key
         self._masks = {f"_{k}": self._all for k in _INFO_KEYS}
+        self._term_masks = {f"_{k}": self._all for k, _ in _TERMS}
         self._no_failure = np.full(self.num_envs, FAILURE_NAMES[0], dtype=_FAILURE_STR.dtype)
         self._next_step = mode == AutoresetMode.NEXT_STEP
         self._started = False  # before the first reset the state is zeros: a step would "collide" at the goal
@@ -122,6 +134,19 @@ class ParkingVectorEnv(VectorEnv):
     def config(self, config: ParkingConfig) -> None:
         self.sim.cfg = config
 
+    def set_env_config(self, indices: Any, **overrides: Any) -> None:
+        """Give the envs ``indices`` their own parameters (gymnax's per-env ``EnvParams``):
+        :attr:`config` with ``overrides`` (config fields, or ``a_v_max``/``a_w_max``), checked
+        as a :class:`~vservo_gym.sim.ParkingConfig`; from their next reset or step.  Fields the
+        envs share (:data:`vservo_gym.sim.randomize.FIXED_PER_ENV`: ``scene``, ``n_features``,
+        ``camera``, ``v_max``, ``w_max``) are refused; ``config = ...`` resets every env to one."""
+        check_overrides(overrides)
+        self.sim.set_env_configs(indices, config_with(self.sim.cfg, **overrides))
+
+    def env_config(self, i: int) -> ParkingConfig:
+        """Env ``i``'s config (its own, with this episode's randomized values)."""
+        return self.sim.env_config(i)
+
     @property
     def observation_config(self) -> ObservationConfig:
         """What the envs observe (:mod:`vservo_gym.envs.observation`)."""
@@ -135,14 +160,21 @@ class ParkingVectorEnv(VectorEnv):
         """The single env's ``info`` keys as per-env arrays (views of the kernel's fresh
         outputs), with Gymnasium's ``_key`` masks."""
         of, ob, oi, pose = last["of"], last["ob"], last["oi"], last["pose"]
-        failure = oi[K.I_FAIL]
-        return {
-            "pose": pose[:, :3], "position_error": of[K.F_POS], "heading_error": of[K.F_HEAD],
-            "n_visible": oi[K.I_NVIS], "is_success": ob[K.B_SUCC],
+        F, B = K.F, K.B
+        failure = oi[K.J.failure]
+        info = {
+            "pose": pose[:, :3], "position_error": of[F.position_error], "heading_error": of[F.heading_error],
+            "n_visible": oi[K.J.n_visible], "is_success": ob[B.is_success],
             "failure": _FAILURE_STR[failure] if failure.any() else self._no_failure.copy(),
-            "time": of[K.F_TIME], "effort": of[K.F_EFF], "command": pose[:, 3:], "reached": ob[K.B_REACHED],
-            "parked": ob[K.B_PARKED], "time_to_reach": of[K.F_TREACH], "time_to_park": of[K.F_TPARK], **self._masks,
+            "time": of[F.time], "effort": of[F.effort], "command": pose[:, 3:], "reached": ob[B.reached],
+            "parked": ob[B.parked], "time_to_reach": of[F.time_to_reach], "time_to_park": of[F.time_to_park],
+            "reward_terms": {**{k: of[r] for k, r in _TERMS}, **self._term_masks}, **self._masks,
         }
+        if self.sim.randomize:
+            info["params"] = {**{k: v.copy() for k, v in self.sim.drawn.items()},
+                              **{f"_{k}": self._all for k in self.sim.drawn}}
+            info["_params"] = self._all
+        return info
 
     def _seeds(self, seed: Any) -> list[int | None]:
         """One seed per env from ``reset``'s ``seed``: None, an int (env ``i`` gets ``seed + i``)
@@ -175,7 +207,7 @@ class ParkingVectorEnv(VectorEnv):
             raise ResetNeeded("Cannot call ParkingVectorEnv.step() before calling reset()")
         restarted = np.flatnonzero(self.sim.needs_reset) if self._pixels else None
         last = self.sim.step(actions)  # checks dtype and exact shape; envs done last step start their next episode
-        reward, terminated, truncated = last["of"][K.F_REW], last["ob"][K.B_TERM], last["ob"][K.B_TRUNC]
+        reward, terminated, truncated = last["of"][K.F.reward], last["ob"][K.B.terminated], last["ob"][K.B.truncated]
         if self._next_step:
             np.logical_or(terminated, truncated, out=self.sim.needs_reset)
             return self._obs(last, restarted), reward, terminated, truncated, self._info(last)
@@ -205,7 +237,8 @@ class ParkingVectorEnv(VectorEnv):
         keys = [k for k in info if not k.startswith("_")]
         for i in idx:
             final_obs[i] = {k: v[i].copy() for k, v in obs.items()}
-            final_info[i] = {k: info[k][i] for k in keys}
+            final_info[i] = {k: ({kk: vv[i] for kk, vv in info[k].items() if not kk.startswith("_")}
+                                 if isinstance(info[k], dict) else info[k][i]) for k in keys}
         info = self._info(self.sim.reset_envs(idx))
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[idx] = True

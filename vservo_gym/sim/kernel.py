@@ -3,7 +3,9 @@
 Every env of :class:`~vservo_gym.sim.ParkingSim` -- the single env (``B = 1``) and the
 vector env (``B = N``) alike -- is advanced by :func:`step_env` and started by
 :func:`reset_env`, numba ``@njit`` functions over the env's rows of the state arrays and
-one float64 parameter vector (:func:`pack_params`).  :func:`step_batch` and
+its row of the ``(B, P)`` parameter matrix (gymnax's per-env ``EnvParams``; the named
+fields of :data:`vservo_gym.sim.params.PARAMS`, filled by :func:`pack_params`, read here as
+``p[I.dt]``; the state row's columns as ``S[i, C.steps]``).  :func:`step_batch` and
 :func:`reset_batch` loop over the envs (``prange`` in their parallel builds, used for
 large batches); an env's result depends only on its own rows and key, so single and
 batched envs cannot drift apart.
@@ -28,42 +30,25 @@ import types
 import numpy as np
 from numba import njit, prange
 
+from vservo_gym.core.layout import Layout
 from vservo_gym.sim import noise
 from vservo_gym.sim.kinematics import arc_step, clip_command
-from vservo_gym.sim.reward import potential, step_reward
+from vservo_gym.sim.params import OUT_B, OUT_F, OUT_I, PARAMS, SCENE_BATCH, STATE, STATE_COLUMNS, pack_params
+from vservo_gym.sim.reward import potential, reward_terms
 
 __all__ = ["pack_params", "reset_batch", "step_batch", "step_one", "state_width", "STATE_COLUMNS", "OUT_F", "OUT_B", "OUT_I",
            "PARALLEL_MIN_ENVS"]
 
-# ---- parameter vector (float64) indices
-(P_DT, P_OFFSET, P_MIN_DEPTH, P_POS_TOL, P_HEAD_TOL, P_TERM_SUCCESS, P_MIN_VISIBLE, P_LOST_STEPS, P_MIN_DIST2,
- P_DENSE, P_HEAD_W, P_EFFORT_W, P_VIS_W, P_BONUS, P_PENALTY, P_VMAX, P_WMAX, P_DV, P_DW, P_SIGMA, P_DSIGMA,
- P_DROPOUT, P_LATENCY, P_FU, P_FV, P_YHI, P_YLO, P_ZHI, P_ZLO, P_LOW_Y, P_LOW_Z, P_HIGH_Y, P_HIGH_Z, P_MAX_STEPS,
- P_RANDOM, P_PARKED_RULE, P_PARK_STEPS, P_STOP_V, P_STOP_W, P_START, P_JITTER, P_SPEC) = (*range(39), 39, 42, 45)
-# random scene spec: lo (3), span (3), min |Z|, start lo (3), start span (3), rounds of 4 candidates
-P_SIZE = P_SPEC + 14
-SCENE_BATCH = 4  # candidates per scene counter
-
-# ---- state: one float64 row per env (a few arrays keep the per-call dispatch cheap)
-#: scalar columns of the state row; then points (3N), features (2N), visible (N),
-#: desired image (2N), in field of view (N), and the latency buffer: features (2N), visible (N)
-#: ``settle``: consecutive steps inside the tolerance and stopped; ``reach_step``/``park_step``:
-#: the step of the first entry into the tolerance / of parking (-1: not yet)
-STATE_COLUMNS = ("x", "y", "h", "v", "w", "potential", "nearest_x", "steps", "lost", "key0", "key1",
-                 "stream0", "stream1", "episode", "settle", "reach_step", "park_step")
-X, Y, H, V, W, POT, NEAR, STEPS, LOST, K0, K1, S0, S1, EPISODE, SETTLE, REACH, PARK = range(17)
-N_SCALARS = len(STATE_COLUMNS)  #: where the per-feature blocks of a state row start
-#: rows of the per-call outputs: float64 (len(OUT_F), B), bool (len(OUT_B), B), int64
-#: (len(OUT_I), B); and ``pose`` (B, 5): x, y, wrapped h, then the applied v, w
-#: ``time_to_reach``/``time_to_park``: s since the reset, inf until it happens (NaN would break
-#: Gymnasium's determinism check: NaN != NaN); ``reached``: the tolerance was entered at some
-#: step of the episode; ``parked``: inside and stopped for ``park_steps``
-OUT_F = ("reward", "effort", "position_error", "heading_error", "time", "time_to_reach", "time_to_park")
-OUT_B = ("terminated", "truncated", "is_success", "reached", "parked")
-OUT_I = ("failure", "n_visible")
-F_REW, F_EFF, F_POS, F_HEAD, F_TIME, F_TREACH, F_TPARK = range(7)
-B_TERM, B_TRUNC, B_SUCC, B_REACHED, B_PARKED = range(5)
-I_FAIL, I_NVIS = range(2)
+I = PARAMS.at  # parameter indices: numba reads a global namedtuple's fields as constants
+C = STATE.at  # state-row columns
+F, B, J = (Layout(*rows).at for rows in (OUT_F, OUT_B, OUT_I))  # rows of the float, bool and int outputs
+N_SCALARS = STATE.size  #: where the per-feature blocks of a state row start
+# the old names of the state columns and output rows, for modules that index the arrays
+X, Y, H, V, W, POT, NEAR, STEPS, LOST, K0, K1, S0, S1, EPISODE, SETTLE, REACH, PARK = C
+F_REW, F_EFF, F_POS, F_HEAD, F_TIME, F_TREACH, F_TPARK = F[:7]
+B_TERM, B_TRUNC, B_SUCC, B_REACHED, B_PARKED = B
+I_FAIL, I_NVIS = J
+P_SIZE = PARAMS.size
 
 
 def state_width(n_features: int) -> int:
@@ -88,37 +73,6 @@ PARALLEL_MIN_ENVS = 64
 OK, BAD_ACTION, NO_SCENE = 0, 1, 2
 
 
-def pack_params(cfg, camera, fixed_scene, max_episode_steps: int | None) -> np.ndarray:
-    """The kernel's parameter vector from a :class:`~vservo_gym.sim.ParkingConfig`."""
-    p = np.zeros(P_SIZE)
-    lim = cfg.limits
-    mu, mv = camera.margin_px
-    low, high = camera.normalized_bounds()
-    p[:P_START] = (
-        cfg.dt, cfg.camera_offset, cfg.min_depth, cfg.position_tol, cfg.heading_tol, cfg.terminate_on_success,
-        cfg.min_visible, cfg.lost_steps, cfg.min_distance**2, cfg.reward_mode == "dense", cfg.heading_weight,
-        cfg.effort_weight, cfg.visibility_weight, cfg.success_bonus, cfg.failure_penalty, lim.v_max, lim.w_max,
-        lim.a_v_max * cfg.dt, lim.a_w_max * cfg.dt, cfg.noise_px, cfg.desired_sigma, cfg.dropout, cfg.latency_steps,
-        camera.fu, camera.fv, (camera.u0 - mu) / camera.fu, (camera.u0 - camera.width + mu) / camera.fu,
-        (camera.v0 - mv) / camera.fv, (camera.v0 - camera.height + mv) / camera.fv, low[0], low[1], high[0], high[1],
-        0 if max_episode_steps is None else max_episode_steps, fixed_scene is None, cfg.success_rule == "parked",
-        cfg.park_steps, cfg.stop_speed, cfg.stop_yaw_rate,
-    )
-    if fixed_scene is not None:
-        p[P_START : P_START + 3] = fixed_scene.start_pose
-        p[P_JITTER : P_JITTER + 3] = fixed_scene.start_jitter
-    s = cfg.random_spec
-    lo = np.array([s.x_range[0], s.y_range[0], s.z_range[0]])
-    slo = np.array([s.start_x[0], s.start_y[0], s.start_h[0]])
-    p[P_SPEC : P_SPEC + 3] = lo
-    p[P_SPEC + 3 : P_SPEC + 6] = np.array([s.x_range[1], s.y_range[1], s.z_range[1]]) - lo
-    p[P_SPEC + 6] = s.min_abs_height
-    p[P_SPEC + 7 : P_SPEC + 10] = slo
-    p[P_SPEC + 10 : P_SPEC + 13] = np.array([s.start_x[1], s.start_y[1], s.start_h[1]]) - slo
-    p[P_SPEC + 13] = max(1, -(-s.max_tries // SCENE_BATCH))
-    return p
-
-
 @njit(cache=True, inline="always")
 def wrap(a):
     """Angle wrapped to [-pi, pi)."""
@@ -135,10 +89,10 @@ def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
     o_pts = layout(N)[0]
     c, s = math.cos(h), math.sin(h)
     noisy, drop = sigma > 0.0, dropout > 0.0
-    sy, sz = sigma / p[P_FU], sigma / p[P_FV]
+    sy, sz = sigma / p[I.fu], sigma / p[I.fv]
     # parameters in locals: the stores into S below would otherwise make LLVM reload them
-    min_depth, y_lo, y_hi, z_lo, z_hi = p[P_MIN_DEPTH], p[P_YLO], p[P_YHI], p[P_ZLO], p[P_ZHI]
-    low_y, high_y, low_z, high_z = p[P_LOW_Y], p[P_HIGH_Y], p[P_LOW_Z], p[P_HIGH_Z]
+    min_depth, y_lo, y_hi, z_lo, z_hi = p[I.min_depth], p[I.y_lo], p[I.y_hi], p[I.z_lo], p[I.z_hi]
+    low_y, high_y, low_z, high_z = p[I.low_y], p[I.high_y], p[I.low_z], p[I.high_z]
     n_fov, d2min = 0, np.inf
     for j in range(N):
         dx, dy = S[i, o_pts + 3 * j] - x, S[i, o_pts + 3 * j + 1] - y
@@ -176,11 +130,11 @@ def _visible_all(S, i, N, x, y, h, p):
     for j in range(N):
         dx, dy = S[i, o_pts + 3 * j] - x, S[i, o_pts + 3 * j + 1] - y
         Xc = c * dx + s * dy
-        if not Xc > p[P_MIN_DEPTH]:
+        if not Xc > p[I.min_depth]:
             return False
         inv = 1.0 / Xc
         yy, zz = (c * dy - s * dx) * inv, S[i, o_pts + 3 * j + 2] * inv
-        if not (p[P_YLO] <= yy <= p[P_YHI] and p[P_ZLO] <= zz <= p[P_ZHI]):
+        if not (p[I.y_lo] <= yy <= p[I.y_hi] and p[I.z_lo] <= zz <= p[I.z_hi]):
             return False
     return True
 
@@ -194,20 +148,19 @@ def sample_scene(S, i, N, k0, k1, p):
     none is found within the spec's ``max_tries``."""
     o_pts = layout(N)[0]
     per = 3 * N + 3
-    q = P_SPEC
-    for k in range(int(p[q + 13])):
+    for k in range(int(p[I.scene_rounds])):
         base = noise.hash_base(k0, k1, noise.SCENE_COUNTER - k)
         for b in range(SCENE_BATCH):
             o = b * per
             for j in range(N):
                 c = o_pts + 3 * j
                 for d in range(3):
-                    S[i, c + d] = p[q + d] + p[q + 3 + d] * noise.uniform64(base, o + 3 * j + d)
-                if abs(S[i, c + 2]) < p[q + 6]:
-                    S[i, c + 2] = p[q + 6] if S[i, c + 2] >= 0 else -p[q + 6]
+                    S[i, c + d] = p[I.scene_lo + d] + p[I.scene_span + d] * noise.uniform64(base, o + 3 * j + d)
+                if abs(S[i, c + 2]) < p[I.min_abs_z]:
+                    S[i, c + 2] = p[I.min_abs_z] if S[i, c + 2] >= 0 else -p[I.min_abs_z]
             for d in range(3):
-                S[i, X + d] = p[q + 7 + d] + p[q + 10 + d] * noise.uniform64(base, o + 3 * N + d)
-            if _visible_all(S, i, N, 0.0, 0.0, 0.0, p) and _visible_all(S, i, N, S[i, X], S[i, Y], S[i, H], p):
+                S[i, C.x + d] = p[I.start_lo + d] + p[I.start_span + d] * noise.uniform64(base, o + 3 * N + d)
+            if _visible_all(S, i, N, 0.0, 0.0, 0.0, p) and _visible_all(S, i, N, S[i, C.x], S[i, C.y], S[i, C.h], p):
                 return True
     return False
 
@@ -218,33 +171,33 @@ def reset_env(S, i, N, p):
     :func:`vservo_gym.sim.noise.episode_key` of the stream key and the episode count.  Returns
     False if no random scene was found (see :func:`sample_scene`)."""
     o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
-    k0, k1 = noise.episode_key(np.uint64(S[i, S0]), np.uint64(S[i, S1]), np.uint64(S[i, EPISODE]))
-    S[i, EPISODE] += 1.0
-    if p[P_RANDOM] != 0.0:
+    k0, k1 = noise.episode_key(np.uint64(S[i, C.stream0]), np.uint64(S[i, C.stream1]), np.uint64(S[i, C.episode]))
+    S[i, C.episode] += 1.0
+    if p[I.random] != 0.0:
         if not sample_scene(S, i, N, k0, k1, p):
             return False
     else:
         jb = noise.hash_base(k0, k1, noise.JITTER_COUNTER)
         for d in range(3):
-            S[i, X + d] = p[P_START + d]
-            if p[P_JITTER + d] != 0.0:
-                S[i, X + d] += (2.0 * noise.uniform64(jb, d) - 1.0) * p[P_JITTER + d]
-    S[i, V] = S[i, W] = 0.0
+            S[i, C.x + d] = p[I.start + d]
+            if p[I.jitter + d] != 0.0:
+                S[i, C.x + d] += (2.0 * noise.uniform64(jb, d) - 1.0) * p[I.jitter + d]
+    S[i, C.v] = S[i, C.w] = 0.0
     near = np.inf
     for j in range(N):
         near = min(near, S[i, o_pts + 3 * j])
-    S[i, NEAR] = near
-    S[i, STEPS] = S[i, LOST] = S[i, SETTLE] = 0.0
-    S[i, REACH] = S[i, PARK] = -1.0
-    S[i, K0], S[i, K1] = k0, k1
-    measure(S, i, N, 0.0, 0.0, 0.0, noise.hash_base(k0, k1, noise.DESIRED_COUNTER), p[P_DSIGMA], 0.0, p,
+    S[i, C.nearest_x] = near
+    S[i, C.steps] = S[i, C.lost] = S[i, C.settle] = 0.0
+    S[i, C.reach_step] = S[i, C.park_step] = -1.0
+    S[i, C.key0], S[i, C.key1] = k0, k1
+    measure(S, i, N, 0.0, 0.0, 0.0, noise.hash_base(k0, k1, noise.DESIRED_COUNTER), p[I.desired_sigma], 0.0, p,
             o_des, o_vis, o_fov)
-    x, y, h = S[i, X], S[i, Y], S[i, H]
-    measure(S, i, N, x, y, h, noise.hash_base(k0, k1, 0), p[P_SIGMA], p[P_DROPOUT], p, o_feat, o_vis, o_fov)
-    if p[P_LATENCY] != 0.0:
+    x, y, h = S[i, C.x], S[i, C.y], S[i, C.h]
+    measure(S, i, N, x, y, h, noise.hash_base(k0, k1, 0), p[I.sigma], p[I.dropout], p, o_feat, o_vis, o_fov)
+    if p[I.latency] != 0.0:
         for c in range(3 * N):  # features then visible: the same order in both places
             S[i, o_pfeat + c] = S[i, o_feat + c]
-    S[i, POT] = potential(math.sqrt(x * x + y * y), wrap(h), p[P_HEAD_W])
+    S[i, C.potential] = potential(math.sqrt(x * x + y * y), wrap(h), p[I.heading_weight])
     return True
 
 
@@ -256,55 +209,57 @@ def _parking(S, i, t, pos, head, v, w, p, ob):
     ``|w|`` at most ``stop_speed``, ``stop_yaw_rate``; parked = inside and stopped for the last
     ``park_steps`` steps in a row.  ``success_rule`` "parked" (v1) succeeds when parked,
     "reached" (v0) at any step inside."""
-    inside = pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
-    if inside and S[i, REACH] < 0.0:
-        S[i, REACH] = t
-    if inside and abs(v) <= p[P_STOP_V] and abs(w) <= p[P_STOP_W]:
-        S[i, SETTLE] += 1.0
+    inside = pos <= p[I.position_tol] and abs(head) <= p[I.heading_tol]
+    if inside and S[i, C.reach_step] < 0.0:
+        S[i, C.reach_step] = t
+    if inside and abs(v) <= p[I.stop_v] and abs(w) <= p[I.stop_w]:
+        S[i, C.settle] += 1.0
     else:
-        S[i, SETTLE] = 0.0
-    parked = S[i, SETTLE] >= p[P_PARK_STEPS]
-    if parked and S[i, PARK] < 0.0:
-        S[i, PARK] = t
-    ob[B_REACHED, i], ob[B_PARKED, i] = S[i, REACH] >= 0.0, parked
-    return parked if p[P_PARKED_RULE] != 0.0 else inside
+        S[i, C.settle] = 0.0
+    parked = S[i, C.settle] >= p[I.park_steps]
+    if parked and S[i, C.park_step] < 0.0:
+        S[i, C.park_step] = t
+    ob[B.reached, i], ob[B.parked, i] = S[i, C.reach_step] >= 0.0, parked
+    return parked if p[I.parked_rule] != 0.0 else inside
 
 
 @njit(cache=True, inline="always")
 def step_env(S, i, N, v, w, p, of, ob, oi):
     """Advance env ``i`` by ``dt`` with the command ``(v, w)``: command limits, exact arc,
-    measurement, termination and :func:`vservo_gym.sim.reward.step_reward`."""
+    measurement, termination and :func:`vservo_gym.sim.reward.reward_terms` (the reward and its terms)."""
     o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
-    v, w = clip_command(v, w, S[i, V], S[i, W], p[P_VMAX], p[P_WMAX], p[P_DV], p[P_DW])
-    S[i, V], S[i, W] = v, w
-    x, y, h = arc_step(S[i, X], S[i, Y], S[i, H], v, w, p[P_DT], p[P_OFFSET])
-    S[i, X], S[i, Y], S[i, H] = x, y, h
-    t = S[i, STEPS] + 1.0
-    S[i, STEPS] = t
-    base = noise.hash_base(np.uint64(S[i, K0]), np.uint64(S[i, K1]), np.uint64(t))
-    if p[P_LATENCY] != 0.0:  # observe the previous frame, keep this one for the next step
+    v, w = clip_command(v, w, S[i, C.v], S[i, C.w], p[I.v_max], p[I.w_max], p[I.dv], p[I.dw])
+    S[i, C.v], S[i, C.w] = v, w
+    x, y, h = arc_step(S[i, C.x], S[i, C.y], S[i, C.h], v, w, p[I.dt], p[I.camera_offset])
+    S[i, C.x], S[i, C.y], S[i, C.h] = x, y, h
+    t = S[i, C.steps] + 1.0
+    S[i, C.steps] = t
+    base = noise.hash_base(np.uint64(S[i, C.key0]), np.uint64(S[i, C.key1]), np.uint64(t))
+    if p[I.latency] != 0.0:  # observe the previous frame, keep this one for the next step
         for c in range(3 * N):
             S[i, o_feat + c] = S[i, o_pfeat + c]
-        n_fov, d2min = measure(S, i, N, x, y, h, base, p[P_SIGMA], p[P_DROPOUT], p, o_pfeat, o_pvis, o_fov)
+        n_fov, d2min = measure(S, i, N, x, y, h, base, p[I.sigma], p[I.dropout], p, o_pfeat, o_pvis, o_fov)
     else:
-        n_fov, d2min = measure(S, i, N, x, y, h, base, p[P_SIGMA], p[P_DROPOUT], p, o_feat, o_vis, o_fov)
+        n_fov, d2min = measure(S, i, N, x, y, h, base, p[I.sigma], p[I.dropout], p, o_feat, o_vis, o_fov)
     pos, head = math.sqrt(x * x + y * y), wrap(h)
     success = _parking(S, i, t, pos, head, v, w, p, ob)
-    lost = S[i, LOST] + 1.0 if n_fov < p[P_MIN_VISIBLE] else 0.0
-    S[i, LOST] = lost
-    failure = 1 if lost >= p[P_LOST_STEPS] else (2 if (d2min < p[P_MIN_DIST2] or x >= S[i, NEAR]) else 0)
+    lost = S[i, C.lost] + 1.0 if n_fov < p[I.min_visible] else 0.0
+    S[i, C.lost] = lost
+    failure = 1 if lost >= p[I.lost_steps] else (2 if (d2min < p[I.min_distance2] or x >= S[i, C.nearest_x]) else 0)
     failed = failure > 0
-    vn, wn = v / p[P_VMAX], w / p[P_WMAX]
+    vn, wn = v / p[I.v_max], w / p[I.w_max]
     effort = vn * vn + wn * wn
-    phi = potential(pos, head, p[P_HEAD_W])
-    of[F_REW, i] = step_reward(S[i, POT], phi, effort, n_fov / N, success, failed, p[P_DT],
-                                p[P_DENSE] != 0.0, p[P_EFFORT_W], p[P_VIS_W], p[P_BONUS], p[P_PENALTY])
-    S[i, POT] = phi
-    of[F_EFF, i], of[F_POS, i], of[F_HEAD, i] = effort, pos, head
-    ob[B_TERM, i] = failed or (success and p[P_TERM_SUCCESS] != 0.0)
-    ob[B_TRUNC, i] = p[P_MAX_STEPS] > 0 and t >= p[P_MAX_STEPS]
-    ob[B_SUCC, i] = success
-    oi[I_FAIL, i] = failure
+    phi = potential(pos, head, p[I.heading_weight])
+    (of[F.reward, i], of[F.term_progress, i], of[F.term_effort, i], of[F.term_visibility, i], of[F.term_bonus, i],
+     of[F.term_penalty, i]) = reward_terms(S[i, C.potential], phi, effort, n_fov / N, success, failed, p[I.dt],
+                                           p[I.dense] != 0.0, p[I.effort_weight], p[I.visibility_weight],
+                                           p[I.success_bonus], p[I.failure_penalty])
+    S[i, C.potential] = phi
+    of[F.effort, i], of[F.position_error, i], of[F.heading_error, i] = effort, pos, head
+    ob[B.terminated, i] = failed or (success and p[I.terminate_on_success] != 0.0)
+    ob[B.truncated, i] = p[I.max_steps] > 0 and t >= p[I.max_steps]
+    ob[B.is_success, i] = success
+    oi[J.failure, i] = failure
 
 
 @njit(cache=True, inline="always")
@@ -317,34 +272,37 @@ def _emit(S, i, N, p, of, oi, pose, feat, vis, des):
         des[i, j, 0], des[i, j, 1] = S[i, o_des + 2 * j], S[i, o_des + 2 * j + 1]
         vis[i, j] = S[i, o_vis + j] != 0.0
         n += vis[i, j]
-    oi[I_NVIS, i] = n
-    pose[i, 0], pose[i, 1], pose[i, 2] = S[i, X], S[i, Y], wrap(S[i, H])
-    pose[i, 3], pose[i, 4] = S[i, V], S[i, W]
-    of[F_TIME, i] = S[i, STEPS] * p[P_DT]
-    of[F_TREACH, i] = S[i, REACH] * p[P_DT] if S[i, REACH] >= 0.0 else np.inf
-    of[F_TPARK, i] = S[i, PARK] * p[P_DT] if S[i, PARK] >= 0.0 else np.inf
+    oi[J.n_visible, i] = n
+    pose[i, 0], pose[i, 1], pose[i, 2] = S[i, C.x], S[i, C.y], wrap(S[i, C.h])
+    pose[i, 3], pose[i, 4] = S[i, C.v], S[i, C.w]
+    of[F.time, i] = S[i, C.steps] * p[I.dt]
+    of[F.time_to_reach, i] = S[i, C.reach_step] * p[I.dt] if S[i, C.reach_step] >= 0.0 else np.inf
+    of[F.time_to_park, i] = S[i, C.park_step] * p[I.dt] if S[i, C.park_step] >= 0.0 else np.inf
 
 
 @njit(cache=True, inline="always")
 def _started(S, i, p, of, ob, oi, at_start_success):
-    x, y = S[i, X], S[i, Y]
-    pos, head = math.sqrt(x * x + y * y), wrap(S[i, H])
-    of[F_REW, i] = of[F_EFF, i] = 0.0
-    ob[B_TERM, i] = ob[B_TRUNC, i] = False
-    oi[I_FAIL, i] = 0
-    of[F_POS, i], of[F_HEAD, i] = pos, head
-    inside = pos <= p[P_POS_TOL] and abs(head) <= p[P_HEAD_TOL]
+    x, y = S[i, C.x], S[i, C.y]
+    pos, head = math.sqrt(x * x + y * y), wrap(S[i, C.h])
+    of[F.reward, i] = of[F.effort, i] = 0.0
+    for r in range(F.term_progress, F.term_penalty + 1):
+        of[r, i] = 0.0
+    ob[B.terminated, i] = ob[B.truncated, i] = False
+    oi[J.failure, i] = 0
+    of[F.position_error, i], of[F.heading_error, i] = pos, head
+    inside = pos <= p[I.position_tol] and abs(head) <= p[I.heading_tol]
     if inside:  # a start inside the tolerance has reached it at t = 0 (parking needs the dwell)
-        S[i, REACH] = 0.0
-    ob[B_REACHED, i], ob[B_PARKED, i] = inside, False
-    ob[B_SUCC, i] = at_start_success and inside and p[P_PARKED_RULE] == 0.0
+        S[i, C.reach_step] = 0.0
+    ob[B.reached, i], ob[B.parked, i] = inside, False
+    ob[B.is_success, i] = at_start_success and inside and p[I.parked_rule] == 0.0
 
 
-def _reset_batch(idx, p, S, of, ob, oi, pose, feat, vis, des):
+def _reset_batch(idx, P, S, of, ob, oi, pose, feat, vis, des):
     N = feat.shape[1]
     bad = 0
     for k in prange(idx.shape[0]):
         i = idx[k]
+        p = P[i]  # env i's parameter row
         if not reset_env(S, i, N, p):
             bad += 1
         _started(S, i, p, of, ob, oi, True)
@@ -352,13 +310,14 @@ def _reset_batch(idx, p, S, of, ob, oi, pose, feat, vis, des):
     return NO_SCENE if bad else OK
 
 
-def _step_batch(act, needs_reset, p, S, of, ob, oi, pose, feat, vis, des):
-    B, N = S.shape[0], feat.shape[1]
-    for i in range(B):  # validate every action before any env moves
+def _step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
+    n_envs, N = S.shape[0], feat.shape[1]
+    for i in range(n_envs):  # validate every action before any env moves
         if not (math.isfinite(act[i, 0]) and math.isfinite(act[i, 1])):
             return BAD_ACTION
     bad = 0
-    for i in prange(B):
+    for i in prange(n_envs):
+        p = P[i]  # env i's parameter row
         if needs_reset[i]:  # next-step autoreset: the action is ignored, the episode restarts
             if not reset_env(S, i, N, p):
                 bad += 1
@@ -370,18 +329,34 @@ def _step_batch(act, needs_reset, p, S, of, ob, oi, pose, feat, vis, des):
 
 
 @njit(cache=True)
-def step_one(v, w, p, S, of, ob, oi, pose, feat, vis, des):
+def step_one(v, w, P, S, of, ob, oi, pose, feat, vis, des):
     """:func:`_step_batch` for a batch of one env (the single env): the same
     :func:`step_env` and output code, the action as two floats and the outputs returned as
     scalars ``(code, reward, terminated, is_success, failure, n_visible, time, effort,
-    position_error, heading_error)``, which saves the single env a dozen numpy calls."""
+    position_error, heading_error)`` and the five reward terms (:data:`REWARD_TERMS` order),
+    which saves the single env a dozen numpy calls."""
     if not (math.isfinite(v) and math.isfinite(w)):
-        return BAD_ACTION, 0.0, False, False, 0, 0, 0.0, 0.0, 0.0, 0.0
-    N = feat.shape[1]
+        return BAD_ACTION, 0.0, False, False, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    N, p = feat.shape[1], P[0]
     step_env(S, 0, N, v, w, p, of, ob, oi)
     _emit(S, 0, N, p, of, oi, pose, feat, vis, des)
-    return (OK, of[F_REW, 0], ob[B_TERM, 0], ob[B_SUCC, 0], oi[I_FAIL, 0], oi[I_NVIS, 0], of[F_TIME, 0],
-            of[F_EFF, 0], of[F_POS, 0], of[F_HEAD, 0])
+    return (OK, of[F.reward, 0], ob[B.terminated, 0], ob[B.is_success, 0], oi[J.failure, 0], oi[J.n_visible, 0],
+            of[F.time, 0], of[F.effort, 0], of[F.position_error, 0], of[F.heading_error, 0], of[F.term_progress, 0],
+            of[F.term_effort, 0], of[F.term_visibility, 0], of[F.term_bonus, 0], of[F.term_penalty, 0])
+
+
+@njit(cache=True)
+def episode_uniforms(S, idx, slots, out):
+    """``out[k, j]``: the uniform of slot ``slots[j]`` under counter
+    :data:`~vservo_gym.sim.noise.RANDOMIZE_COUNTER` of the key of env ``idx[k]``'s *next*
+    episode (the key :func:`reset_env` will derive): the draws of domain randomization."""
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        k0, k1 = noise.episode_key(np.uint64(S[i, C.stream0]), np.uint64(S[i, C.stream1]), np.uint64(S[i, C.episode]))
+        base = noise.hash_base(k0, k1, noise.RANDOMIZE_COUNTER)
+        for j in range(slots.shape[0]):
+            out[k, j] = noise.uniform64(base, slots[j])
+    return out
 
 
 def _build(f, parallel: bool):
@@ -399,14 +374,15 @@ _serial = {f.__name__: _build(f, False) for f in (_reset_batch, _step_batch)}
 _parallel = {f.__name__: _build(f, True) for f in (_reset_batch, _step_batch)}
 
 
-def reset_batch(idx, p, S, of, ob, oi, pose, feat, vis, des):
-    """Start the next episode of the envs ``idx``; returns a code (0 = ok)."""
-    return (_parallel if idx.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_reset_batch"](
-        idx, p, S, of, ob, oi, pose, feat, vis, des)
-
-
-def step_batch(act, needs_reset, p, S, of, ob, oi, pose, feat, vis, des):
-    """Step every env, starting instead the next episode of those flagged ``needs_reset``;
+def reset_batch(idx, P, S, of, ob, oi, pose, feat, vis, des):
+    """Start the next episode of the envs ``idx`` (``P``: one :data:`PARAMS` row per env);
     returns a code (0 = ok)."""
+    return (_parallel if idx.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_reset_batch"](
+        idx, P, S, of, ob, oi, pose, feat, vis, des)
+
+
+def step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
+    """Step every env (``P``: one :data:`PARAMS` row per env), starting instead the next
+    episode of those flagged ``needs_reset``; returns a code (0 = ok)."""
     return (_parallel if act.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_step_batch"](
-        act, needs_reset, p, S, of, ob, oi, pose, feat, vis, des)
+        act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des)

@@ -28,11 +28,13 @@ from numba import njit
 
 from vservo_gym.vision.hashing import GOLD as _GOLD, MASK as _MASK, MC as _MC, fmix32 as _fmix32
 
-__all__ = ["draw_key", "episode_key", "hash_base", "bits", "uniform64", "uniform32", "DESIRED_COUNTER", "JITTER_COUNTER", "SCENE_COUNTER"]
+__all__ = ["draw_key", "episode_key", "hash_base", "bits", "uniform64", "uniform32", "DESIRED_COUNTER", "JITTER_COUNTER", "SCENE_COUNTER",
+           "RANDOMIZE_COUNTER"]
 
 # Counters reserved for the episode's one-off draws (steps count from 0, far below them).
 DESIRED_COUNTER = 0xFFFFFFFF  #: noise of the desired image
 JITTER_COUNTER = 0xFFFFFFFE  #: start jitter of a fixed scene
+RANDOMIZE_COUNTER = 0xFFFFFFFD  #: the episode's domain-randomized parameters (vservo_gym.sim.randomize)
 SCENE_COUNTER = 0xFFFFFFF0  #: random-scene candidates use SCENE_COUNTER - k, k = 0, 1, ...
 
 # uint64 arithmetic on values below 2**32 (vservo_gym.vision.hashing)

@@ -1,8 +1,8 @@
 """The rewards, each in one place.
 
-* :func:`potential` and :func:`step_reward`: the reward of ``vservo/Parking-v1``, called by
-  the compiled simulator kernel for every env step and by training-time shaping
-  (``baselines``), so that the two cannot disagree::
+* :func:`potential` and :func:`reward_terms` (:func:`step_reward`: the reward alone): the
+  reward of ``vservo/Parking-v1``, called by the compiled simulator kernel for every env
+  step; training-time shaping is to call them too, so that the two cannot disagree::
 
       phi = position_error + heading_weight * |heading_error|
       dense:  r = (phi_prev - phi) - dt * (effort_weight * effort
@@ -10,9 +10,13 @@
       sparse: r = is_success - 1
       both:   r += success_bonus * is_success - failure_penalty * failed
 
-  with ``effort = (v / v_max)^2 + (w / w_max)^2`` of the applied command.
-* :func:`goal_reward`: the image-space reward of ``vservo/ParkingGoal-v1``, batched, used
-  by its ``step`` and its ``compute_reward`` (HER relabelling) alike.
+  with ``effort = (v / v_max)^2 + (w / w_max)^2`` of the applied command.  The envs publish
+  the signed terms as ``info["reward_terms"]``: ``progress`` (``phi_prev - phi``; sparse:
+  ``is_success - 1``), ``effort`` and ``visibility`` (the two ``-dt * ...`` costs; sparse: 0),
+  ``bonus`` and ``penalty`` (``-failure_penalty * failed``); they sum to ``r`` up to rounding.
+* :func:`goal_penalty`, :func:`goal_reward` and :func:`goal_reward_terms`: the image-space
+  reward of ``vservo/ParkingGoal-v1``, batched, used by its ``step`` and its
+  ``compute_reward`` (HER relabelling) alike.
 
 Example::
 
@@ -26,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["potential", "step_reward", "goal_reward"]
+__all__ = ["potential", "reward_terms", "step_reward", "goal_penalty", "goal_reward", "goal_reward_terms"]
 
 
 @njit(cache=True, inline="always")
@@ -36,15 +40,37 @@ def potential(position_error, heading_error, heading_weight):
 
 
 @njit(cache=True, inline="always")
-def step_reward(phi_prev, phi, effort, fov_fraction, success, failed, dt, dense,
-                effort_weight, visibility_weight, success_bonus, failure_penalty):
-    """The reward of one env step (module docstring); ``fov_fraction = n_fov / N``."""
+def reward_terms(phi_prev, phi, effort, fov_fraction, success, failed, dt, dense,
+                 effort_weight, visibility_weight, success_bonus, failure_penalty):
+    """The reward of one env step and its terms (module docstring): ``(reward, progress,
+    effort, visibility, bonus, penalty)``; ``fov_fraction = n_fov / N``."""
     s = 1.0 if success else 0.0
     if dense:
-        r = (phi_prev - phi) - dt * (effort_weight * effort + visibility_weight * (1.0 - fov_fraction))
+        progress = phi_prev - phi
+        effort_cost, visibility_cost = effort_weight * effort, visibility_weight * (1.0 - fov_fraction)
+        r = progress - dt * (effort_cost + visibility_cost)
+        effort_term, visibility_term = 0.0 - dt * effort_cost, 0.0 - dt * visibility_cost  # +0.0, not -0.0
     else:
-        r = s - 1.0
-    return r + success_bonus * s - (failure_penalty if failed else 0.0)
+        progress = r = s - 1.0
+        effort_term = visibility_term = 0.0
+    penalty = failure_penalty if failed else 0.0
+    return r + success_bonus * s - penalty, progress, effort_term, visibility_term, success_bonus * s, 0.0 - penalty
+
+
+@njit(cache=True, inline="always")
+def step_reward(phi_prev, phi, effort, fov_fraction, success, failed, dt, dense,
+                effort_weight, visibility_weight, success_bonus, failure_penalty):
+    """The reward of one env step (:func:`reward_terms`' first value)."""
+    return reward_terms(phi_prev, phi, effort, fov_fraction, success, failed, dt, dense,
+                        effort_weight, visibility_weight, success_bonus, failure_penalty)[0]
+
+
+def goal_penalty(failed: np.ndarray | bool, effort: np.ndarray | float, dt: float, effort_weight: float,
+                 failure_penalty: float) -> np.ndarray | float:
+    """The penalty ``ParkingGoal-v1`` subtracts from its image-space reward (``info["penalty"]``):
+    ``failure_penalty * failed + dt * effort_weight * effort``, the failure penalty and the
+    effort cost of :func:`reward_terms`."""
+    return failure_penalty * failed + dt * effort_weight * effort
 
 
 def goal_reward(achieved: np.ndarray, desired: np.ndarray, penalty: np.ndarray, n_features: int,
@@ -57,14 +83,37 @@ def goal_reward(achieved: np.ndarray, desired: np.ndarray, penalty: np.ndarray, 
         dense:  r = -(e / image_scale + missing) - penalty
         sparse: r = -(e > image_tol or missing > 0) - penalty
     """
-    N = n_features
+    err, missing = _image_error(achieved, desired, n_features)
+    if dense:
+        return -(err / image_scale + missing) - penalty
+    return -((err > image_tol) | (missing > 0)).astype(np.float64) - penalty
+
+
+def goal_reward_terms(achieved: np.ndarray, desired: np.ndarray, failed: np.ndarray, effort: np.ndarray,
+                      n_features: int, dense: bool, image_tol: float, image_scale: float, dt: float,
+                      effort_weight: float, failure_penalty: float) -> dict[str, np.ndarray]:
+    """The terms of :func:`goal_reward` with ``penalty =`` :func:`goal_penalty`, by the names
+    of :func:`reward_terms`: ``progress`` (dense ``-e / image_scale``; sparse ``-(e > image_tol
+    or missing > 0)``), ``visibility`` (dense ``-missing``, sparse 0), ``effort``, ``bonus``
+    (0) and ``penalty``; they sum to the reward up to rounding."""
+    err, missing = _image_error(achieved, desired, n_features)
+    zero = np.zeros_like(err)
+    if dense:
+        progress, visibility = 0.0 - err / image_scale, 0.0 - missing
+    else:
+        progress, visibility = 0.0 - ((err > image_tol) | (missing > 0)).astype(np.float64), zero
+    return {"progress": progress, "effort": 0.0 - dt * effort_weight * np.asarray(effort, np.float64) + zero,
+            "visibility": visibility, "bonus": zero.copy(),
+            "penalty": 0.0 - failure_penalty * np.asarray(failed, np.float64) + zero}
+
+
+def _image_error(achieved: np.ndarray, desired: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """The RMS image error over the features visible in both and the fraction of the goal's
+    features missing now, per row of ``(B, 3N)`` flat goals."""
     a, d = np.atleast_2d(np.asarray(achieved, np.float64)), np.atleast_2d(np.asarray(desired, np.float64))
     va, vd = a[:, 2 * N :] > 0.5, d[:, 2 * N :] > 0.5
     both = va & vd
     sq = ((a[:, : 2 * N] - d[:, : 2 * N]).reshape(-1, N, 2) ** 2).sum(-1)
     n_both = both.sum(1)
     err = np.sqrt(np.where(n_both > 0, (sq * both).sum(1) / np.maximum(n_both, 1), 0.0))
-    missing = (vd & ~va).sum(1) / N
-    if dense:
-        return -(err / image_scale + missing) - penalty
-    return -((err > image_tol) | (missing > 0)).astype(np.float64) - penalty
+    return err, (vd & ~va).sum(1) / N

@@ -18,6 +18,7 @@ from vservo_gym.sim import kernel as K
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.sim.kinematics import RobotLimits
 from vservo_gym.sim.noise import draw_key
+from vservo_gym.sim.randomize import check_randomize, config_with, field_value, slot_of
 from vservo_gym.sim.scenes import MAX_FEATURES, PAPER_CAMERA, SCENE_NAMES, RandomSceneSpec, Scene, _visible_from, make_scene
 from vservo_gym.vision import checks
 
@@ -156,17 +157,17 @@ _PROBE_CALL = K.PARALLEL_MIN_ENVS - 1  # keys per kernel call: the serial build 
 
 def feasibility(params: np.ndarray, width: int, N: int, camera: CameraIntrinsics, min_depth: float,
                 hits_wanted: int = 100, keys_min: int = 16384) -> tuple[float, int, int, float]:
-    """How often the kernel's own scene sampler fails for a random-scene ``params``: it draws
-    ``SCENE_BATCH`` candidates per batch, up to ``max_tries`` of them, so with ``q`` the chance
-    that one batch holds a valid scene a seed fails with chance ``(1 - q)^batches``.  ``q`` is
-    estimated from one batch per fixed key (the same verdict every time): until 30 hits show
-    the spec clearly feasible (one kernel call of 63 keys for the default spec, ~30 us), else
-    until ``hits_wanted`` hits or ``max(batches, keys_min)`` keys.  Returns (failure chance,
-    hits, keys, the fraction of failed keys whose last candidate had a point out of view at
-    the goal)."""
-    batches = int(params[K.P_SPEC + 13])
-    p = params.copy()
-    p[K.P_SPEC + 13] = 1.0  # one batch per key
+    """How often the kernel's own scene sampler fails for a random-scene ``params`` (one
+    :data:`~vservo_gym.sim.params.PARAMS` row): it draws ``SCENE_BATCH`` candidates per batch,
+    up to ``max_tries`` of them, so with ``q`` the chance that one batch holds a valid scene a
+    seed fails with chance ``(1 - q)^batches``.  ``q`` is estimated from one batch per fixed
+    key (the same verdict every time): until 30 hits show the spec clearly feasible (one
+    kernel call of 63 keys for the default spec, ~30 us), else until ``hits_wanted`` hits or
+    ``max(batches, keys_min)`` keys.  Returns (failure chance, hits, keys, the fraction of
+    failed keys whose last candidate had a point out of view at the goal)."""
+    batches = int(params[K.I.scene_rounds])
+    P = np.tile(params, (_PROBE_CALL, 1))
+    P[:, K.I.scene_rounds] = 1.0  # one batch per key
     S, idx = np.zeros((_PROBE_CALL, width)), np.arange(_PROBE_CALL)
     outs = (np.empty((len(K.OUT_F), _PROBE_CALL)), np.empty((len(K.OUT_B), _PROBE_CALL), dtype=bool),
             np.empty((len(K.OUT_I), _PROBE_CALL), dtype=np.int64), np.empty((_PROBE_CALL, 5)),
@@ -177,9 +178,10 @@ def feasibility(params: np.ndarray, width: int, N: int, camera: CameraIntrinsics
     fail = 1.0
     while hits < hits_wanted and keys < max(batches, keys_min) and not (hits >= 30 and fail <= PROBE_MAX_FAIL * 1e-3):
         S[:] = 0.0
-        S[:, K.S0], S[:, K.S1], S[:, K.K0] = 12345.0 + keys + idx, 67890.0, -1.0  # K0 stays -1 where no scene was found
-        K.reset_batch(idx, p, S, *outs)
-        bad = S[:, K.K0] < 0
+        # key0 stays -1 where no scene was found
+        S[:, K.C.stream0], S[:, K.C.stream1], S[:, K.C.key0] = 12345.0 + keys + idx, 67890.0, -1.0
+        K.reset_batch(idx, P, S, *outs)
+        bad = S[:, K.C.key0] < 0
         hits, keys, misses = hits + int((~bad).sum()), keys + _PROBE_CALL, misses + int(bad.sum())
         if bad.any():  # why: the failed keys' last candidates at the goal (for the message only)
             pts = S[bad, o_pts:o_pts + 3 * N].reshape(-1, N, 3)
@@ -191,67 +193,145 @@ def feasibility(params: np.ndarray, width: int, N: int, camera: CameraIntrinsics
 class ParkingSim:
     """State of ``num_envs`` robots, advanced by :mod:`vservo_gym.sim.kernel`.
 
-    The state is one float64 row per env (:data:`vservo_gym.sim.kernel.STATE_COLUMNS`, then the
+    The state is one float64 row per env (:data:`vservo_gym.sim.params.STATE_COLUMNS`, then the
     points, the last measurement, the desired image and the latency buffer); the
-    properties below are copies of its parts.
+    properties below are copies of its parts.  The parameters are one row per env too
+    (:attr:`params`, ``(B, P)``, :data:`vservo_gym.sim.params.PARAMS`), each packed from that
+    env's config: :attr:`cfg` (assigning one gives it to every env) or its own
+    (:meth:`set_env_configs`), and, with ``randomize`` (:mod:`vservo_gym.sim.randomize`),
+    the values drawn for its episode (:attr:`drawn`).
 
     Randomness: seeding an env draws one stream key from its generator (its
-    ``np_random``); each episode's random scene, start jitter and measurement noise are
-    then counter-based functions of the stream key and the episode count
-    (:mod:`vservo_gym.sim.noise`), so the result for an env does not depend on the batch it is
-    in.
+    ``np_random``); each episode's random scene, start jitter, measurement noise and
+    randomized parameters are then counter-based functions of the stream key and the
+    episode count (:mod:`vservo_gym.sim.noise`), so the result for an env does not depend on
+    the batch it is in.
 
     ``max_episode_steps`` (vector env only) makes the kernel report truncation.  With
     ``reuse_scalars`` the float, bool and int outputs (``of``, ``ob``, ``oi``) are
     overwritten at every call instead of fresh (the single env turns them into Python
-    scalars at once).  Assigning ``cfg`` (domain randomization, curricula) takes effect at
-    the next reset or step; the scene kind, camera and number of features must stay the same.
+    scalars at once).  Assigning ``cfg`` (curricula) takes effect at the next reset or step;
+    the scene kind, camera and number of features must stay the same.
     """
 
     def __init__(self, config: ParkingConfig, num_envs: int = 1, max_episode_steps: int | None = None,
-                 reuse_scalars: bool = False) -> None:
+                 reuse_scalars: bool = False, randomize: dict[str, tuple[float, float]] | None = None) -> None:
         self.B = B = int(num_envs)
         self._max_steps = max_episode_steps
         self.camera = config.effective_camera
         self.N = N = config.num_features
         self.low, self.high = self.camera.normalized_bounds()
         self.S = np.zeros((B, K.state_width(N)))
+        self.params = np.zeros((B, K.PARAMS.size))
         self._cols = dict(zip(("pts", "feat", "vis", "des", "fov"), K.layout(N)[:5]))
         self.needs_reset = np.zeros(B, dtype=bool)
         self.last: dict[str, np.ndarray] = {}
+        self._probed: set = set()
         self._cfg = None
+        self._randomize: dict[str, tuple[float, float]] | None = None
         self.cfg = config
+        self.randomize = randomize
         self._scalars = self._outputs()[:3] if reuse_scalars else None
         self._obs_shape = (B, N, 2)
 
     @property
     def cfg(self) -> ParkingConfig:
+        """The config shared by the envs (each env's own: :meth:`env_config`)."""
         return self._cfg
 
     @cfg.setter
     def cfg(self, config: ParkingConfig) -> None:
         checks.instance(config, "config", ParkingConfig)
-        if self._cfg is not None and (config.num_features != self.N or config.effective_camera != self.camera or (
-                (config.scene == "random") != (self._cfg.scene == "random"))):
-            raise ValueError("a new cfg must keep the scene kind, the camera and the number of features")
+        self._compatible(config, "a new cfg")
         self._cfg = config
         self._fixed_scene = config.fixed_scene()
         if self._fixed_scene is not None:
             self._block("pts", 3)[:] = self._fixed_scene.points
-        self.params = K.pack_params(config, self.camera, self._fixed_scene, self._max_steps)
-        if config.scene == "random":
-            self._probe_random_scene()
+        K.pack_params(config, self.camera, self._fixed_scene, self._max_steps, out=self.params)
+        self._bases = [config] * self.B  # each env's config before its randomized values
+        self._configs = list(self._bases)  # each env's config as packed in its row
+        self._probe_random_scene(config)
+        if self._randomize:  # this episode's draws, on the new config
+            self._apply_draws(np.arange(self.B))
 
-    def _probe_random_scene(self) -> None:
-        """Refuse at make time, naming the spec, a ``RandomSceneSpec`` whose seeds would fail at
-        a reset (no draw of ``max_tries`` with every point in view at the goal and at the
-        start): :func:`feasibility` estimates how often."""
-        key = (self._cfg.random_spec, self._cfg.min_depth, self._cfg.n_features)
-        if getattr(self, "_probed", None) == key:
+    def _compatible(self, config: ParkingConfig, what: str) -> None:
+        if self._cfg is not None and (config.num_features != self.N or config.effective_camera != self.camera or (
+                (config.scene == "random") != (self._cfg.scene == "random"))):
+            raise ValueError(f"{what} must keep the scene kind, the camera and the number of features")
+
+    def env_config(self, i: int) -> ParkingConfig:
+        """The config env ``i``'s parameter row holds (its own, with this episode's draws)."""
+        return self._configs[self._indices(i)[0]]
+
+    def set_env_configs(self, idx, config: ParkingConfig) -> None:
+        """Give the envs ``idx`` their own ``config`` (gymnax's per-env ``EnvParams``), from
+        their next reset or step.  It must keep what the envs share: the scene kind, its
+        points, the camera, the number of features and ``v_max``/``w_max`` (the action space)."""
+        checks.instance(config, "config", ParkingConfig)
+        self._compatible(config, "a per-env config")
+        scene = config.fixed_scene()
+        if scene is not None and not np.array_equal(scene.points, self._fixed_scene.points):
+            raise ValueError("a per-env config must keep the scene's points (the scene is shared by the envs)")
+        lim, shared = config.limits, self._cfg.limits
+        if (lim.v_max, lim.w_max) != (shared.v_max, shared.w_max):
+            raise ValueError(f"a per-env config must keep v_max {shared.v_max} and w_max {shared.w_max} "
+                             f"(the action space is shared), got {lim.v_max}, {lim.w_max}")
+        idx = self._indices(idx)
+        self._probe_random_scene(config)
+        self.params[idx] = K.pack_params(config, self.camera, scene, self._max_steps)
+        for i in idx.tolist():
+            self._bases[i] = self._configs[i] = config
+        if self._randomize:
+            self._apply_draws(idx)
+
+    def _indices(self, idx) -> np.ndarray:
+        a = np.asarray(idx)
+        if a.dtype.kind not in "iu" or a.ndim > 1 or not ((a >= 0) & (a < self.B)).all():
+            raise ValueError(f"env indices must be ints in [0, {self.B}), got {idx!r}")
+        return a.astype(np.intp).reshape(-1)
+
+    # ----------------------------------------------------------------- domain randomization
+    @property
+    def randomize(self) -> dict[str, tuple[float, float]] | None:
+        """``{field: (low, high)}`` drawn per env at each episode start, or None
+        (:mod:`vservo_gym.sim.randomize`); assigning one takes effect at the next episode."""
+        return self._randomize
+
+    @randomize.setter
+    def randomize(self, spec: dict[str, tuple[float, float]] | None) -> None:
+        spec = None if spec is None or spec == {} else check_randomize(spec, self._cfg)
+        if spec and self._cfg.scene == "random":  # the feasibility probe of both ends
+            for end in (0, 1):
+                self._probe_random_scene(config_with(self._cfg, **{k: b[end] for k, b in spec.items()}))
+        self._randomize = spec
+        self._slots = np.array([slot_of(k) for k in spec or ()], dtype=np.uint64)
+        self.drawn = {k: np.full(self.B, float(field_value(self._cfg, k))) for k in spec or ()}
+
+    def _draw(self, idx: np.ndarray) -> None:
+        """Draw the randomized fields of the envs ``idx`` for their next episode."""
+        u = K.episode_uniforms(self.S, idx, self._slots, np.empty((idx.size, self._slots.size)))
+        for j, (name, (lo, hi)) in enumerate(self._randomize.items()):
+            self.drawn[name][idx] = lo + (hi - lo) * u[:, j]
+        self._apply_draws(idx)
+
+    def _apply_draws(self, idx: np.ndarray) -> None:
+        names = list(self._randomize)
+        for i in idx.tolist():
+            cfg = config_with(self._bases[i], **{k: float(self.drawn[k][i]) for k in names})
+            self._configs[i] = cfg
+            self.params[i] = K.pack_params(cfg, self.camera, self._fixed_scene, self._max_steps)
+
+    def _probe_random_scene(self, config: ParkingConfig) -> None:
+        """Refuse, naming the spec, a ``RandomSceneSpec`` whose seeds would fail at a reset
+        (no draw of ``max_tries`` with every point in view at the goal and at the start):
+        :func:`feasibility` estimates how often."""
+        key = (config.random_spec, config.min_depth, config.n_features)
+        if config.scene != "random" or key in self._probed:
             return
-        fail, hits, keys, at_goal = feasibility(self.params, self.S.shape[1], self.N, self.camera, self._cfg.min_depth)
+        params = K.pack_params(config, self.camera, None, self._max_steps)
+        fail, hits, keys, at_goal = feasibility(params, self.S.shape[1], self.N, self.camera, config.min_depth)
         if fail > PROBE_MAX_FAIL:
-            spec, batches = self._cfg.random_spec, int(self.params[K.P_SPEC + 13])
+            spec, batches = config.random_spec, int(params[K.I.scene_rounds])
             why = ("a point outside the image at the goal: widen x_range / y_range / z_range toward the camera's field of view"
                    if at_goal >= 0.5 else "a point out of view from the start: widen or move start_x / start_y / start_h")
             q = hits / keys
@@ -262,7 +342,7 @@ class ParkingSim:
                              f"({hits} of {keys} fixed-seed draws of {K.SCENE_BATCH} candidates held one with all {self.N} "
                              f"points in view at the goal and at the start, a seed gets {batches} draws; most candidates have "
                              f"{why}{more})")
-        self._probed = key
+        self._probed.add(key)
 
     # ----------------------------------------------------------------- views
     def _block(self, name: str, width: int) -> np.ndarray:
@@ -282,17 +362,17 @@ class ParkingSim:
     @property
     def pose(self) -> np.ndarray:
         """``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``, h not wrapped."""
-        return self.S[:, K.X : K.H + 1].copy()
+        return self.S[:, K.C.x : K.C.h + 1].copy()
 
     @property
     def command(self) -> np.ndarray:
         """``(B, 2)`` applied commands ``(v, w)`` after the limits."""
-        return self.S[:, K.V : K.W + 1].copy()
+        return self.S[:, K.C.v : K.C.w + 1].copy()
 
     @property
     def steps(self) -> np.ndarray:
         """``(B,)`` steps since each env's reset."""
-        return self.S[:, K.STEPS].astype(np.int64)
+        return self.S[:, K.C.steps].astype(np.int64)
 
     @property
     def features(self) -> np.ndarray:
@@ -322,8 +402,8 @@ class ParkingSim:
 
     def errors(self) -> tuple[np.ndarray, np.ndarray]:
         """True position error (m) and wrapped heading error (rad) of every env."""
-        x, y = self.S[:, K.X], self.S[:, K.Y]
-        return np.sqrt(x * x + y * y), wrap_angle(self.S[:, K.H])
+        x, y = self.S[:, K.C.x], self.S[:, K.C.y]
+        return np.sqrt(x * x + y * y), wrap_angle(self.S[:, K.C.h])
 
     # ----------------------------------------------------------------- reset / step
     _OUTPUTS = ("of", "ob", "oi", "pose", "features", "visible", "desired")
@@ -351,14 +431,16 @@ class ParkingSim:
         """Start a new stream in the envs ``idx``: env ``idx[k]`` draws its stream key from
         ``rngs[k]`` (its ``np_random``) and its episode count restarts at 0."""
         idx = np.asarray(idx, dtype=np.intp).reshape(-1)
-        self.S[idx, K.S0 : K.S1 + 1] = np.array([draw_key(r) for r in rngs], dtype=np.float64).reshape(-1, 2)
-        self.S[idx, K.EPISODE] = 0.0
+        self.S[idx, K.C.stream0 : K.C.stream1 + 1] = np.array([draw_key(r) for r in rngs], dtype=np.float64).reshape(-1, 2)
+        self.S[idx, K.C.episode] = 0.0
 
     def reset_envs(self, idx) -> dict[str, np.ndarray]:
         """Start the next episode of each env of ``idx`` (seed them first: :meth:`seed_envs`);
         returns the kernel's outputs (see :meth:`step`), every env's row, those of ``idx``
         fresh and the others as after the last call."""
         idx = np.asarray(idx, dtype=np.intp).reshape(-1)
+        if self._randomize:
+            self._draw(idx)
         out = self._outputs()
         if idx.size < self.B and self.last:
             for dst, key in zip(out, self._OUTPUTS):
@@ -370,8 +452,9 @@ class ParkingSim:
     def step_one(self, action) -> tuple:
         """:meth:`step` of a one-env simulator (``reuse_scalars=True``), by
         :func:`vservo_gym.sim.kernel.step_one`: returns ``(reward, terminated, is_success,
-        failure, n_visible, time, effort, position_error, heading_error)`` as Python
-        scalars; the observation and ``pose`` arrays are in :attr:`last`, fresh."""
+        failure, n_visible, time, effort, position_error, heading_error)`` and the five
+        reward terms (:data:`~vservo_gym.sim.params.REWARD_TERMS`) as Python scalars; the
+        observation and ``pose`` arrays are in :attr:`last`, fresh."""
         if type(action) is np.ndarray and action.shape == (2,) and action.dtype.char in "fd":
             v, w = action.tolist()  # the fast path: float32/64 give Python floats (one numba signature)
         else:  # exact: a (2, 1) or (1, 2) array is refused, not reinterpreted
@@ -394,9 +477,11 @@ class ParkingSim:
         acceleration limits allow.  Returns the kernel's fresh output arrays: ``of``
         (rows :data:`~vservo_gym.sim.kernel.OUT_F`), ``ob`` (``OUT_B``), ``oi`` (``OUT_I``),
         ``pose`` (B, 5: x, y, wrapped h, v, w) and the observation's ``features``,
-        ``visible``, ``desired``.
+        ``visible``, ``desired``; ``of`` ends with the reward's terms (``term_progress`` ...).
         """
         action = as_actions(action, (self.B, 2), ", one (v, w) row per env")
+        if self._randomize and self.needs_reset.any():  # their next episode's draws
+            self._draw(np.flatnonzero(self.needs_reset))
         out = self._outputs()
         code = K.step_batch(action, self.needs_reset, self.params, self.S, *out)
         if code == K.BAD_ACTION:
