@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numba import njit
 
-from vservo_gym.core.geometry import image_box, in_view, in_view_one, project, project_one, wrap, wrap_angle
+from vservo_gym.core.geometry import (image_box, in_view, in_view_one, project, project_one, wrap, wrap_angle,
+                                      wrap_angle_atan2, wrap_atan2)
 from vservo_gym.vision.camera import CameraIntrinsics
 
 CAM = CameraIntrinsics(fu=800.0, fv=790.0, u0=390.0, v0=291.0, width=780, height=582, margin_px=(30.0, 4.0))
@@ -21,6 +22,14 @@ def _wrap_all(a):
     out = np.empty_like(a)
     for i in range(a.size):
         out[i] = wrap(a[i])
+    return out
+
+
+@njit(cache=True)
+def _wrap_atan2_all(a):
+    out = np.empty_like(a)
+    for i in range(a.size):
+        out[i] = wrap_atan2(a[i])
     return out
 
 
@@ -48,6 +57,21 @@ finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 def test_wrap_compiled_equals_numpy_bitwise(angles):
     a = np.array(angles)
     np.testing.assert_array_equal(_bits(_wrap_all(a)), _bits(wrap_angle(a)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(finite, min_size=1, max_size=20))
+def test_wrap_atan2_compiled_equals_numpy_bitwise(angles):
+    a = np.array(angles)
+    got = wrap_angle_atan2(a)
+    np.testing.assert_array_equal(_bits(_wrap_atan2_all(a)), _bits(got))
+    assert np.all(np.abs(wrap_angle(got - wrap_angle(a))) <= 1e-12 * (1 + np.abs(a)))  # the same angle, other rounding
+    assert np.all(np.abs(got) <= math.pi)
+
+
+def test_wrap_conventions_differ_at_pi_and_in_small_angles():
+    assert wrap_angle_atan2(math.pi) == math.pi and wrap_angle(math.pi) == -math.pi
+    assert wrap_angle_atan2(1e-10) == 1e-10 and wrap_angle(1e-10) != 1e-10  # (a + pi) - pi rounds a small angle
 
 
 def test_wrap_edges():

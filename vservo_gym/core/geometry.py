@@ -34,7 +34,7 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-__all__ = ["wrap_angle", "wrap", "project", "project_one", "image_box", "in_view", "in_view_one"]
+__all__ = ["wrap_angle", "wrap", "wrap_angle_atan2", "wrap_atan2", "project", "project_one", "image_box", "in_view", "in_view_one"]
 
 
 # --------------------------------------------------------------------------- angle wrap
@@ -51,6 +51,23 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray:
 def wrap(a: float) -> float:
     """Compiled scalar :func:`wrap_angle`: the angle ``a`` wrapped to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def wrap_angle_atan2(a: np.ndarray | float) -> np.ndarray:
+    """Angle(s) wrapped as ``atan2(sin a, cos a)``, in [-pi, pi] (``+pi`` stays ``pi``).
+
+    The estimator's and the polar law's convention, kept where it defines published
+    numbers: it keeps a small angle to within an ulp or so, where :func:`wrap_angle`'s
+    ``(a + pi) - pi`` rounds it to a multiple of ``2**-51``; the two differ in the last bits
+    of most angles (up to ~5e-14 at ``|a| ~ 1e3``).
+    """
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+@njit(cache=True, inline="always")
+def wrap_atan2(a: float) -> float:
+    """Compiled scalar :func:`wrap_angle_atan2`."""
+    return math.atan2(math.sin(a), math.cos(a))
 
 
 # --------------------------------------------------------------------------- projection

@@ -44,9 +44,9 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
+from vservo_gym.core import geometry
 from vservo_gym.sim import kernel as K
 from vservo_gym.vision import checks
-from vservo_gym.vision.camera import points_in_camera
 from vservo_gym.vision.pixels import FrontendOptions, ImageOptions, check_colours, extract, feature_colours, render, render_batch
 
 __all__ = ["OBSERVATION_MODES", "ObservationConfig", "Observer"]
@@ -246,9 +246,8 @@ class Observer:
             img = self._image0 if self._image0 is not None else np.zeros(self._shape, np.uint8)
             return np.repeat(np.repeat(img, scale, axis=0), scale, axis=1)
         img = self.last_frame.copy()
-        P = points_in_camera(sim.points[0], sim.S[0, :3])
-        front = P[:, 0] > sim.cfg.min_depth
-        uv_true = sim.camera.to_pixels(P[front, 1:] / P[front, :1])
+        X, m = geometry.project(sim.points[0], sim.S[0, :3], sim.cfg.min_depth)
+        uv_true = sim.camera.to_pixels(m[X > sim.cfg.min_depth])
         for u, v in uv_true:
             if abs(u) < 1e4 and abs(v) < 1e4:  # sub-pixel circle (shift 2: quarter pixels)
                 cv2.circle(img, (int(round(u * 4)), int(round(v * 4))), 28, (0, 0, 0), 1, cv2.LINE_AA, shift=2)

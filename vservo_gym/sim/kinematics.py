@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from vservo_gym.core.geometry import wrap_angle
 from vservo_gym.core import fields as F
 
 __all__ = ["RobotLimits", "integrate_arc", "limit_command", "arc_step", "clip_command", "min_steps_to_cover", "park_time_bound"]
@@ -163,7 +164,7 @@ def park_time_bound(pose: np.ndarray, limits: RobotLimits, dt: float, position_t
     longer, then adds the ``park_steps - 1`` steps of the dwell after the first step inside."""
     pose = np.atleast_2d(np.asarray(pose, dtype=float))
     dist = np.maximum(np.hypot(pose[:, 0], pose[:, 1]) - position_tol, 0.0)
-    turn = np.maximum(np.abs((pose[:, 2] + np.pi) % (2 * np.pi) - np.pi) - heading_tol, 0.0)
+    turn = np.maximum(np.abs(wrap_angle(pose[:, 2])) - heading_tol, 0.0)
     o = abs(float(offset))
     n_move = min_steps_to_cover(dist, limits.v_max + o * limits.w_max, (limits.a_v_max + o * limits.a_w_max) * dt,
                                 stop_speed + o * stop_yaw_rate, dt)

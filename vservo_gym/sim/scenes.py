@@ -31,8 +31,9 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from vservo_gym.core import fields as F
+from vservo_gym.core import geometry
 from vservo_gym.vision import checks
-from vservo_gym.vision.camera import CameraIntrinsics, in_field_of_view, normalize, points_in_camera
+from vservo_gym.vision.camera import CameraIntrinsics
 
 __all__ = [
     "Scene",
@@ -176,8 +177,9 @@ def _fixed(name: str) -> Scene:
 
 
 def _visible_from(points: np.ndarray, pose: np.ndarray, cam: CameraIntrinsics, min_depth: float) -> np.ndarray:
-    m, X = normalize(points_in_camera(points, pose))
-    return in_field_of_view(cam.to_pixels(m), X, cam, min_depth)
+    """The field of view of the points from ``pose``: the kernel's test (:mod:`vservo_gym.core.geometry`)."""
+    X, m = geometry.project(points, pose, min_depth)
+    return geometry.in_view(X, m, cam.image_box(), min_depth)
 
 
 def validate_scene(scene: Scene, min_depth: float = 0.2) -> Scene:

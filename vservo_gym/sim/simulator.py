@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from vservo_gym.core.geometry import wrap_angle  # re-exported: vservo_gym.sim.wrap_angle
 from vservo_gym.core import fields as F
 from vservo_gym.sim import kernel as K
 from vservo_gym.vision.camera import CameraIntrinsics
@@ -43,11 +44,6 @@ def as_actions(action, shape: tuple[int, ...], layout: str) -> np.ndarray:
         with np.errstate(over="ignore"):  # beyond float64 it becomes inf: the kernel rejects it as not finite
             return a.astype(np.float64)
     return a.astype(np.float64, copy=False)
-
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Wrap to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 SUCCESS_RULES = ("parked", "reached")  #: v1's and v0's meaning of ``is_success``

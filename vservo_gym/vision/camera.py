@@ -169,14 +169,7 @@ def normalize(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def in_field_of_view(
     uv: np.ndarray, X: np.ndarray, cam: CameraIntrinsics, min_depth: float = 1e-3
 ) -> np.ndarray:
-    """Boolean visibility: in front of the camera (``X > min_depth``) and inside the image
-    shrunk by ``cam.margin_px`` on each side (bounds inclusive)."""
-    mu, mv = cam.margin_px
-    u, v = uv[..., 0], uv[..., 1]
-    return (
-        (X > min_depth)
-        & (u >= mu)
-        & (u <= cam.width - mu)
-        & (v >= mv)
-        & (v <= cam.height - mv)
-    )
+    """Boolean visibility of pixels ``uv``: in front of the camera (``X > min_depth``) and
+    inside the image shrunk by ``cam.margin_px`` on each side (bounds inclusive): the test of
+    :func:`~vservo_gym.core.geometry.in_view` (the simulator's) on the normalized ``uv`` (Eq. (5))."""
+    return geometry.in_view(np.asarray(X), cam.to_normalized(uv), cam.image_box(), min_depth)

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import math
 import types
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
 
+from vservo_gym.core.geometry import wrap_atan2
+from vservo_gym.core.layout import Layout
 from vservo_gym.vision.estimation.core import (
     MODEL_PLANAR, MODEL_ROTATION, REASON_AT_HORIZON, REASON_CURRENT_COLLAPSED, REASON_DESIRED_COLLAPSED,
     REASON_FEW_POINTS, REASON_NO_FIT, REASON_NONFINITE, REASON_OUTLIER, REASON_VERTICAL_LINE, REASON_VERTICAL_PLANE,
@@ -21,22 +24,31 @@ from vservo_gym.vision.estimation.core import (
 )
 from vservo_gym.vision.estimation.lm import _cost, _lm, _rot_lm
 
-__all__ = ["estimate_rows", "estimate_row", "pack_options"]
+__all__ = ["estimate_rows", "estimate_row", "pack_options", "OPTIONS", "RefineStart", "RowPoints"]
 
-(O_ZMIN, O_TOL_RANK, O_TOL_VERT, O_NOISE_TOL, O_MAX_ITER, O_N_REFS, O_DOUBT_DTHETA, O_DOUBT_RATIO, O_MODEL_SEL,
- O_NOISE_SIGMA, O_SELECT_Z, O_MIN_SPREAD, O_MAX_VIEW, O_OUTLIER) = range(14)
+#: the kernel's options vector (:func:`pack_options`): ``noise_sigma`` -1 for None, ``select_z``
+#: the normal quantile of ``select_alpha``, ``min_spread`` the collapse threshold (:func:`spread_threshold`)
+OPTIONS = Layout("z_min", "tol_rank", "tol_vert", "noise_tol", "max_iter", "n_refs", "doubt_dtheta", "doubt_ratio",
+                 "model_selection", "noise_sigma", "select_z", "min_spread", "max_view", "outlier_residual")
+O = OPTIONS.at  # a global namedtuple: numba compiles opt[O.max_iter] as opt[4]
+
+#: what the closed form hands the refinement (:func:`_refine`): its angle ``theta_cf`` and
+#: sigma ratio (28), two usable points (``two``, the far root ``root_far``), the status so far,
+#: the pure-rotation fit (``has_rot``, ``theta_rot``), the minimum-norm angle ``theta_mn``, the
+#: previous estimate (``has_prev``, ``prev``), the usable count ``n_use`` and the reference ``r0``
+RefineStart = namedtuple("RefineStart", ("theta_cf", "ratio", "two", "status", "root_far", "theta_rot", "has_rot",
+                                         "theta_mn", "prev", "has_prev", "n_use", "r0"))
+#: one row's points: current ``(y, z)``, desired ``(ys, zs)``, ``q = zs / z``, usable, visible
+RowPoints = namedtuple("RowPoints", ("y", "z", "ys", "zs", "q", "use", "vis"))
 
 
 def pack_options(o) -> np.ndarray:
-    """:class:`~vservo_gym.vision.estimation.core.EstimatorOptions` as the kernel's vector."""
-    return np.array([o.z_min, o.tol_rank, o.tol_vert, o.noise_tol, o.max_iter, o.n_refs, o.doubt_dtheta,
-                     o.doubt_ratio, o.model_selection, -1.0 if o.noise_sigma is None else o.noise_sigma, _select_z(o),
-                     spread_threshold(o), o.max_view, o.outlier_residual])
-
-
-@njit(cache=True)
-def _wrap1(a):
-    return math.atan2(math.sin(a), math.cos(a))
+    """:class:`~vservo_gym.vision.estimation.core.EstimatorOptions` as the kernel's vector (:data:`OPTIONS`)."""
+    return OPTIONS.pack(z_min=o.z_min, tol_rank=o.tol_rank, tol_vert=o.tol_vert, noise_tol=o.noise_tol,
+                        max_iter=o.max_iter, n_refs=o.n_refs, doubt_dtheta=o.doubt_dtheta, doubt_ratio=o.doubt_ratio,
+                        model_selection=o.model_selection,
+                        noise_sigma=-1.0 if o.noise_sigma is None else o.noise_sigma, select_z=_select_z(o),
+                        min_spread=spread_threshold(o), max_view=o.max_view, outlier_residual=o.outlier_residual)
 
 
 @njit(cache=True)
@@ -126,31 +138,34 @@ def _rot_fit(y, ys, vis):
 @njit(cache=True)
 def _select_rotation(cost_p, cost_r, n, opt):
     """The model selection rule of :class:`EstimatorOptions` (``n >= 3`` visible points)."""
-    sig = opt[O_NOISE_SIGMA]
+    sig = opt[O.noise_sigma]
     s2 = 2.0 * sig * sig if sig >= 0 else 0.0
     est = cost_p / (n - 2)
     if est > s2:
         s2 = est
     k = n + 1
     a = 2.0 / (9.0 * k)  # chi-square quantile by Wilson-Hilferty
-    b = 1.0 - a + opt[O_SELECT_Z] * math.sqrt(a)
+    b = 1.0 - a + opt[O.select_z] * math.sqrt(a)
     return cost_r - cost_p <= k * (b * b * b) * s2
 
 
 @njit(cache=True)
-def _refine(theta_cf, ratio, two, status, root_far, theta_rot, has_rot, theta_mn, prev, has_prev, order, n_use,
-            y, z, ys, zs, q, use, vis, r0, opt, rho, work):
-    """Multi-start LM from the closed form; returns (theta, tx, ty, cost); rho filled."""
+def _refine(start, pts, order, opt, rho, work):
+    """Multi-start LM from the closed form (``start``, a :data:`RefineStart`) on the row's
+    points ``pts`` (:data:`RowPoints`); ``order`` the references, best first; returns
+    (theta, tx, ty, cost); rho filled."""
+    theta_cf, ratio, two, status, root_far, theta_rot, has_rot, theta_mn, prev, has_prev, n_use, r0 = start
+    y, z, ys, zs, q, use, vis = pts
     N = y.shape[0]
-    max_iter = int(opt[O_MAX_ITER])
+    max_iter = int(opt[O.max_iter])
     tx, ty = _init(theta_cf, y, ys, q, use, r0, rho)
     theta, tx, ty, cost, conv = _lm(theta_cf, tx, ty, rho, y, z, ys, zs, vis, r0, max_iter, False, 0.0, 0.0, 0.0, work)
     doubt = status != STATUS_TWO_POINT and (
-        not conv or abs(_wrap1(theta - theta_cf)) > opt[O_DOUBT_DTHETA] or ratio < opt[O_DOUBT_RATIO]
+        not conv or abs(wrap_atan2(theta - theta_cf)) > opt[O.doubt_dtheta] or ratio < opt[O.doubt_ratio]
         or not math.isfinite(cost) or two)
     if not doubt:
         return theta, tx, ty, cost
-    n_refs = int(opt[O_N_REFS])
+    n_refs = int(opt[O.n_refs])
     starts = np.empty(n_refs + 1)
     for k in range(1, n_refs):
         starts[k - 1] = _closed_form(order[min(k, N - 1)], y, ys, q, use)[0] if n_use > k + 1 else theta_cf
@@ -185,13 +200,13 @@ def _two_point(y, ys, use, a2, b2, c2, ref_ang, opt):
         if use[j]:
             ylo, yhi, ylos, yhis = min(ylo, y[j]), max(yhi, y[j]), min(ylos, ys[j]), max(yhis, ys[j])
     rr = math.hypot(a2, b2)
-    if (yhi - ylo < opt[O_TOL_VERT] and yhis - ylos < opt[O_TOL_VERT]) or rr <= 1e-14:
+    if (yhi - ylo < opt[O.tol_vert] and yhis - ylos < opt[O.tol_vert]) or rr <= 1e-14:
         return True, 0.0, 0.0
     phi = math.atan2(a2, b2)
     v = -c2 / (rr if rr > 0 else 1.0)
     dd = math.acos(-1.0 if v < -1.0 else (1.0 if v > 1.0 else v))
-    root_a, root_b = _wrap1(phi + dd), _wrap1(phi - dd)
-    if abs(_wrap1(root_a - ref_ang)) <= abs(_wrap1(root_b - ref_ang)):
+    root_a, root_b = wrap_atan2(phi + dd), wrap_atan2(phi - dd)
+    if abs(wrap_atan2(root_a - ref_ang)) <= abs(wrap_atan2(root_b - ref_ang)):
         return False, root_a, root_b
     return False, root_b, root_a
 
@@ -210,7 +225,7 @@ def _spread(a, b, vis):
 def _screen(y, z, ys, zs, vis, opt, use, q, score):
     """Points usable by the closed form (``use``, ``q = z*/z``, reference ``score``) and the
     failures found before any fit: (n_vis, n_use, status, reason), reason 0 if none."""
-    zmin = opt[O_ZMIN]
+    zmin = opt[O.z_min]
     n_vis = n_use = 0
     for j in range(y.shape[0]):
         use[j] = vis[j] and abs(z[j]) >= zmin and abs(zs[j]) >= zmin
@@ -224,9 +239,9 @@ def _screen(y, z, ys, zs, vis, opt, use, q, score):
     if n_use < 2:
         return n_vis, n_use, STATUS_INSUFFICIENT, REASON_AT_HORIZON
     # an image collapsed to (nearly) one point fixes no geometry, yet LM would fit it "ok"
-    if _spread(ys, zs, vis) < opt[O_MIN_SPREAD]:
+    if _spread(ys, zs, vis) < opt[O.min_spread]:
         return n_vis, n_use, STATUS_DEGENERATE, REASON_DESIRED_COLLAPSED
-    if _spread(y, z, vis) < opt[O_MIN_SPREAD]:
+    if _spread(y, z, vis) < opt[O.min_spread]:
         return n_vis, n_use, STATUS_DEGENERATE, REASON_CURRENT_COLLAPSED
     return n_vis, n_use, STATUS_OK, 0
 
@@ -248,7 +263,7 @@ def _finish(theta, tx, ty, r0, cost, status, model, n_vis, vis, rho, fallback):
     if reason != 0:
         rho[:] = 0.0
         return fallback, 0.0, 0.0, 0, math.inf, STATUS_DEGENERATE, reason, MODEL_PLANAR
-    return _wrap1(theta), tx, ty, r0, residual, status, 0, model
+    return wrap_atan2(theta), tx, ty, r0, residual, status, 0, model
 
 
 @njit(cache=True)
@@ -280,25 +295,25 @@ def _estimate_one(m, ms, visible, prev, refine, opt, rho, work):
             status = STATUS_TWO_POINT
     else:
         theta_cf = theta0
-        if ratio < opt[O_TOL_RANK]:  # n_use >= 3 here
+        if ratio < opt[O.tol_rank]:  # n_use >= 3 here
             theta_rot, has_rot = _rot_fit(y, ys, vis), True
             ones = work[6]
             ones[:] = 1.0
             rot_cost = _cost(theta_rot, 0.0, 0.0, ones, y, z, ys, zs, vis)
-            pure_rot = math.sqrt(rot_cost / max(2 * n_vis, 1)) < opt[O_NOISE_TOL]
+            pure_rot = math.sqrt(rot_cost / max(2 * n_vis, 1)) < opt[O.noise_tol]
             if not pure_rot:
                 return fallback, 0.0, 0.0, 0, math.inf, STATUS_DEGENERATE, REASON_VERTICAL_PLANE, MODEL_PLANAR
             theta_cf = theta_rot
     if refine:
-        theta, tx, ty, cost = _refine(theta_cf, ratio, two, status, root_far, theta_rot, has_rot, theta_mn, prev,
-                                      has_prev, order, n_use, y, z, ys, zs, q, use, vis, r0, opt, rho, work)
+        start = RefineStart(theta_cf, ratio, two, status, root_far, theta_rot, has_rot, theta_mn, prev, has_prev, n_use, r0)
+        theta, tx, ty, cost = _refine(start, RowPoints(y, z, ys, zs, q, use, vis), order, opt, rho, work)
         if not math.isfinite(cost):
             theta = theta_cf
             tx, ty = _init(theta_cf, y, ys, q, use, r0, rho)
             cost = _cost(theta, tx, ty, rho, y, z, ys, zs, vis)
-        if opt[O_MODEL_SEL] != 0 and status == STATUS_OK and n_vis >= 3 and math.isfinite(cost):
+        if opt[O.model_selection] != 0 and status == STATUS_OK and n_vis >= 3 and math.isfinite(cost):
             th_r, cost_r = _rot_lm(theta_rot if has_rot else _rot_fit(y, ys, vis), y, z, ys, zs, vis,
-                                   int(opt[O_MAX_ITER]))
+                                   int(opt[O.max_iter]))
             if math.isfinite(cost_r) and _select_rotation(cost, cost_r, n_vis, opt):
                 theta, tx, ty, cost, model = th_r, 0.0, 0.0, cost_r, MODEL_ROTATION
                 rho[:] = 1.0
@@ -331,13 +346,13 @@ def _fits(ans, rho, m, ms, vis, prev, refine, opt, tmp, work):
     """Whether every visible point lies within ``outlier_residual`` of the answer ``ans`` (rho
     its depth ratios), or, for the rotation model (whose residuals also hold the translation it
     leaves out: 0.01-0.02 near the goal at 2 px of noise), of the planar fit."""
-    lim = opt[O_OUTLIER]
+    lim = opt[O.outlier_residual]
     if not _worst_point(ans[0], ans[1], ans[2], rho, m, ms, vis) > lim:
         return True
     if ans[7] != MODEL_ROTATION:
         return False
     planar = opt.copy()
-    planar[O_MODEL_SEL] = 0.0
+    planar[O.model_selection] = 0.0
     p = _estimate_one(m, ms, vis, prev, refine, planar, tmp, work)
     return p[5] == STATUS_OK and not _worst_point(p[0], p[1], p[2], tmp, m, ms, vis) > lim
 
@@ -380,7 +395,7 @@ def _rows(m, ms, vis, prev, refine, opt, theta, t, ref, rho, residual, status, r
     for b in prange(B):
         work = np.empty((8, N))
         mb, msb, vb = np.empty((N, 2)), np.empty((N, 2)), np.empty(N, np.bool_)
-        lim = opt[O_MAX_VIEW]
+        lim = opt[O.max_view]
         for j in range(N):  # rows not finite or outside any field of view count as not visible; invisible rows enter as 0
             ok = vis[b, j] and abs(m[b, j, 0]) <= lim and abs(m[b, j, 1]) <= lim and \
                 abs(ms[b, j, 0]) <= lim and abs(ms[b, j, 1]) <= lim

@@ -78,6 +78,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vservo_gym.core.geometry import wrap_angle
 from vservo_gym.vision import checks
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.vision.pixels import _blobs
@@ -170,7 +171,7 @@ def check_colours(colours, hue_tolerance: float = FrontendOptions.hue_tolerance,
                          "thresholds colour against the grey background and ground and cannot separate it from them; "
                          "use saturated colours")
     ang = np.arctan2(c[:, 1], c[:, 0])
-    gap = np.abs((ang[:, None] - ang[None] + np.pi) % (2 * np.pi) - np.pi) + np.eye(len(a)) * 10
+    gap = np.abs(wrap_angle(ang[:, None] - ang[None])) + np.eye(len(a)) * 10
     least = 2 * math.atan(hue_tolerance)
     if (gap < least).any():
         i, j = sorted(np.unravel_index(gap.argmin(), gap.shape))
