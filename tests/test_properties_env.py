@@ -19,6 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from helpers import VALID_ENV_KWARGS, autoresetting, rollout
 
 import vservo_gym  # noqa: F401
 from vservo_gym.envs.parking import ParkingEnv
@@ -111,16 +112,7 @@ def test_any_limit_via_the_env_kwargs_is_valid_or_named(name, value):
 
 
 # ---------------------------------------------------------------- valid configs: finite outputs
-VALID = st.fixed_dictionaries(
-    {"scene": st.sampled_from(["paper", "experiment", "floor", "random", "vertical_line"]),
-     "n_features": st.integers(2, 6), "noise_px": st.floats(0, 100), "dropout": st.floats(0, 1),
-     "latency_steps": st.integers(0, 1), "dt": st.floats(1e-3, 1), "camera_offset": st.floats(-1, 1),
-     "position_tol": st.floats(1e-3, 10), "heading_tol": st.floats(1e-3, PI), "min_distance": st.floats(0, 10),
-     "terminate_on_success": st.booleans(), "reward_mode": st.sampled_from(["dense", "sparse"]),
-     "heading_weight": st.floats(0, 1e6), "effort_weight": st.floats(0, 1e6), "visibility_weight": st.floats(0, 1e6),
-     "success_bonus": st.floats(0, 1e6), "failure_penalty": st.floats(0, 1e6), "lost_steps": st.integers(1, 20),
-     "v_max": st.floats(1e-3, 10), "w_max": st.floats(1e-3, 20), "a_v_max": st.one_of(st.floats(1e-3, 1e3), st.just(math.inf)),
-     "a_w_max": st.one_of(st.floats(1e-3, 1e3), st.just(math.inf))})
+VALID = VALID_ENV_KWARGS  # valid env keywords on the documented ranges (tests/helpers.py)
 ACTIONS = arrays(np.float64, (12, 2), elements=st.floats(-1e12, 1e12))
 
 
@@ -137,37 +129,24 @@ def assert_finite_step(env, obs, reward, info) -> None:
 @given(kwargs=VALID, seed=st.integers(0, 2**32), actions=ACTIONS)
 def test_valid_configs_give_finite_steps_in_the_space(kwargs, seed, actions):
     env = ParkingEnv(**kwargs)
-    obs, info = env.reset(seed=seed)
-    assert env.observation_space.contains(obs)
-    for a in actions:  # out-of-bounds actions are clipped
-        obs, reward, terminated, truncated, info = env.step(a)
-        assert_finite_step(env, obs, reward, info)
-        if terminated:
-            obs, info = env.reset()
+    ro = rollout(env, actions=actions, seed=seed, restart=True)  # out-of-bounds actions are clipped
+    assert env.observation_space.contains({k: v[0] for k, v in ro.obs.items()})
+    for t, (reward, info) in enumerate(zip(ro.rewards, ro.infos)):
+        assert_finite_step(env, {k: v[t + 1] for k, v in ro.obs.items()}, reward, info)
 
 
 @settings(max_examples=10, deadline=None)
 @given(kwargs=VALID, seed=st.integers(0, 2**31), B=st.integers(1, 3), actions=arrays(np.float32, (25, 3, 2), elements=st.floats(-2, 2, width=32)))
 def test_vector_env_equals_single_envs_seeded_s_plus_i(kwargs, seed, B, actions):
     kwargs = {**kwargs, "lost_steps": 3}  # short episodes: the comparison goes through autoresets
-    envs = ParkingVectorEnv(num_envs=B, max_episode_steps=10, **kwargs)
-    singles = [gym.make("vservo/Parking-v1", max_episode_steps=10, **kwargs) for _ in range(B)]
-    vobs, _ = envs.reset(seed=seed)
-    sobs = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
-    done = [False] * B
-    for t in range(actions.shape[0]):
-        for i, o in enumerate(sobs):
-            for k in o:
-                np.testing.assert_array_equal(vobs[k][i], o[k], err_msg=f"{k} env {i} t {t}")
-        act = actions[t, :B]
-        vobs, vr, vterm, vtrunc, _ = envs.step(act)
-        for i, env in enumerate(singles):
-            if done[i]:  # next-step autoreset
-                sobs[i], (r, term, trunc) = env.reset()[0], (0.0, False, False)
-            else:
-                sobs[i], r, term, trunc, _ = env.step(act[i])
-            done[i] = term or trunc
-            assert (vr[i], vterm[i], vtrunc[i]) == (r, term, trunc), (i, t)
+    vec = rollout(ParkingVectorEnv(num_envs=B, max_episode_steps=10, **kwargs), actions=actions[:, :B], seed=seed)
+    for i in range(B):  # the single env, autoreset (next step) by Gymnasium's SyncVectorEnv
+        single = rollout(autoresetting(gym.make("vservo/Parking-v1", max_episode_steps=10, **kwargs)), actions=actions[:, i:i + 1],
+                         seed=seed + i)
+        for k in single.obs:
+            np.testing.assert_array_equal(vec.obs[k][:, i], single.obs[k][:, 0], err_msg=f"{k} env {i}")
+        for got, want in ((vec.rewards, single.rewards), (vec.terminated, single.terminated), (vec.truncated, single.truncated)):
+            np.testing.assert_array_equal(got[:, i], want[:, 0], err_msg=f"env {i}")
 
 
 # ---------------------------------------------------------------- step / reset input fuzz
