@@ -7,6 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from helpers import rollout
 
 import vservo_gym  # noqa: F401
 from vservo_gym.envs.observation import OBSERVATION_MODES, ObservationConfig
@@ -39,28 +40,15 @@ def test_observation_is_in_its_space_single_and_vector(mode):
 def test_vector_env_i_equals_single_env_seeded_s_plus_i(mode):
     kw = dict(observation=mode, image_options=ImageOptions(noise_std=4.0, blur_sigma=0.7), dropout=0.2)
     envs = gym.make_vec(BENCH, num_envs=3, vectorization_mode="vector_entry_point", **kw)
-    vobs, _ = envs.reset(seed=40)
     acts = _actions(12)
-    singles = []
+    vseq = rollout(envs, actions=acts, seed=40).obs  # every env gets the same actions
     for i in range(3):
-        env = gym.make(BENCH, **kw)
-        o, _ = env.reset(seed=40 + i)
-        seq = [o]
-        for a in acts:
-            o, *_ = env.step(a)
-            seq.append(o)
-        singles.append(seq)
-    vseq = [vobs]
-    for a in acts:
-        vobs, *_ = envs.step(np.repeat(a[None], 3, 0))
-        vseq.append(vobs)
-    for t in range(len(acts) + 1):
-        for i in range(3):
-            for k in vseq[t]:
-                np.testing.assert_array_equal(vseq[t][k][i], singles[i][t][k], err_msg=f"{mode} {k} step {t} env {i}")
+        single = rollout(gym.make(BENCH, **kw), actions=acts, seed=40 + i).obs
+        for k in vseq:
+            np.testing.assert_array_equal(vseq[k][:, i], single[k], err_msg=f"{mode} {k} env {i}")
     # and the noise does change from frame to frame
     key = "image" if mode == "image" else "features"
-    assert not np.array_equal(vseq[1][key], vseq[2][key])
+    assert not np.array_equal(vseq[key][1], vseq[key][2])
 
 
 def test_frontend_features_match_the_exact_projections():
@@ -68,16 +56,13 @@ def test_frontend_features_match_the_exact_projections():
     the points to a fraction of a pixel (normalized units x focal length)."""
     exact = gym.make("vservo/Parking-v1", scene="paper", noise_px=0.0)
     front = gym.make("vservo/Parking-v1", scene="paper", noise_px=0.0, observation="frontend")
-    (a, _), (b, _) = exact.reset(seed=0), front.reset(seed=0)
+    act = np.array([-0.3, 0.05], np.float32)
+    a, b = (rollout(e, action=act, steps=29, seed=0).obs for e in (exact, front))  # 30 frames
     f = exact.unwrapped.sim.camera.fu
-    for _ in range(30):
-        assert (b["visible"] == a["visible"]).all()
-        err_px = np.abs(a["features"] - b["features"]).max() * f
-        assert err_px < 0.3, err_px
-        assert np.abs(a["desired"] - b["desired"]).max() * f < 0.3
-        act = np.array([-0.3, 0.05], np.float32)
-        a, *_ = exact.step(act)
-        b, *_ = front.step(act)
+    np.testing.assert_array_equal(b["visible"], a["visible"])
+    err_px = np.abs(a["features"] - b["features"]).max() * f
+    assert err_px < 0.3, err_px
+    assert np.abs(a["desired"] - b["desired"]).max() * f < 0.3
 
 
 def test_desired_image_is_the_goal_view_and_noise_free_with_desired_noise_zero():
@@ -96,20 +81,15 @@ def test_desired_image_is_the_goal_view_and_noise_free_with_desired_noise_zero()
 
 
 def test_dropout_one_leaves_no_frontend_feature_visible():
-    env = gym.make(BENCH, observation="frontend", dropout=1.0)
-    env.reset(seed=0)
-    for _ in range(3):
-        obs, *_ = env.step(np.zeros(2, np.float32))
-        assert obs["visible"].sum() == 0 and not obs["features"].any()
+    obs = rollout(gym.make(BENCH, observation="frontend", dropout=1.0), action=np.zeros(2, np.float32), steps=3, seed=0).obs
+    assert obs["visible"][1:].sum() == 0 and not obs["features"][1:].any()
 
 
 def test_same_step_autoreset_keeps_the_last_image_and_restarts_like_a_single_env():
     kw = dict(observation="image", max_episode_steps=3)
     envs = gym.make_vec(BENCH, num_envs=2, vectorization_mode="vector_entry_point", autoreset_mode=AutoresetMode.SAME_STEP, **kw)
-    envs.reset(seed=5)
-    for _ in range(2):
-        before, *_ = envs.step(np.zeros((2, 2), np.float32))
-    obs, _, _, trunc, info = envs.step(np.zeros((2, 2), np.float32))
+    ro = rollout(envs, action=np.zeros((2, 2), np.float32), steps=3, seed=5)
+    obs, trunc, info = {k: v[-1] for k, v in ro.obs.items()}, ro.truncated[-1], ro.info
     assert trunc.all() and info["_final_obs"].all()
     last = info["final_obs"][0]["image"]
     assert last.shape == (84, 84, 3) and not np.array_equal(last, obs["image"][0])
