@@ -133,13 +133,15 @@ def rollout(env: Any, *, policy: Any = None, action: Any = None, actions: Any = 
         raise ValueError("give steps= or until_done=True")
     vector = hasattr(env, "num_envs")
     predicts = policy is not None and hasattr(policy, "predict")
-    if vector and predicts and reset and options is None and _native_vector(env) and (steps is not None or env.max_episode_steps):
+    # run() does either a fixed number of steps or every env's first episode (under the env's time limit)
+    fits_run = (steps is None and getattr(env, "max_episode_steps", None)) if until_done else steps is not None
+    if vector and predicts and reset and options is None and _native_vector(env) and fits_run:
         from vservo_gym.tools.rollout import run
 
         n = env.num_envs
         seeds = list(seed) if isinstance(seed, (list, tuple, np.ndarray)) else [(0 if seed is None else seed) + i for i in range(n)]
         rec = _Collect()
-        run(policy, env, seeds, [rec], steps=steps)
+        run(policy, env, seeds, [rec], steps=None if until_done else steps)
         return rec.result()
     return _loop(env, policy, predicts, action, actions, steps, seed, options, reset, until_done, restart, vector)
 

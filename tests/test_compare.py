@@ -7,6 +7,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import rollout
 
 from vservo_gym.policies import OraclePolicy
 
@@ -67,19 +68,10 @@ def test_single_pass_matches_terminate_on_success():
     kw = cell.env_kwargs(max_steps=T)
     kw["terminate_on_success"] = True
     envs = gym.make_vec("vservo/Parking-v1", num_envs=E, vectorization_mode="vector_entry_point", **kw)
-    obs, _ = envs.reset(seed=compare.SEED_BASE)
-    pol = OraclePolicy.from_env(envs)
-    done, succ, t = np.zeros(E, bool), np.zeros(E, bool), np.zeros(E)
-    es = np.ones(E, bool)
-    for k in range(T):
-        a, _ = pol.predict(obs, episode_start=es)
-        obs, _, term, trunc, info = envs.step(a)
-        new = (term | trunc) & ~done
-        succ[new], t[new] = info["is_success"][new], (k + 1) * 0.1
-        done |= new
-        es = term | trunc
-        if done.all():
-            break
+    ro = rollout(envs, policy=OraclePolicy.from_env(envs), seed=compare.SEED_BASE, steps=T, until_done=True)
+    end = np.argmax(ro.done, axis=0)  # the step that ended each env's first episode
+    succ = ro.stacked("is_success")[end, np.arange(E)]
+    t = (end + 1) * 0.1
     assert succ.any(), "the oracle should park some episodes within 60 s"
     np.testing.assert_array_equal(ep["success"].astype(bool), succ)
     np.testing.assert_allclose(ep["t_success"][succ], t[succ])

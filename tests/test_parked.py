@@ -7,6 +7,7 @@ import dataclasses
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import rollout
 
 import vservo_gym
 from vservo_gym.envs import ParkingEnv, ParkingGoalEnv
@@ -94,18 +95,11 @@ def test_registered_versions():
 
 def test_v0_ids_give_the_published_trajectories():
     """Scenes, noise and dynamics do not depend on the version: the same seed, the same steps."""
-    a = gym.make("vservo/ParkingBenchmark-v0")
-    b = gym.make("vservo/ParkingBenchmark-v1")
-    oa, _ = a.reset(seed=5)
-    ob, _ = b.reset(seed=5)
-    rng = np.random.default_rng(0)
-    for _ in range(50):
-        act = rng.uniform(-1, 1, 2).astype(np.float32)
-        oa, ra, *_ , ia = a.step(act)
-        ob, rb, *_, ib = b.step(act)
-        np.testing.assert_array_equal(oa["features"], ob["features"])
-        np.testing.assert_array_equal(ia["pose"], ib["pose"])
-        assert ra == rb  # nothing reached: the rewards are the same too
+    actions = np.random.default_rng(0).uniform(-1, 1, (50, 2)).astype(np.float32)
+    a, b = (rollout(gym.make(f"vservo/ParkingBenchmark-v{v}"), actions=actions, seed=5) for v in (0, 1))
+    np.testing.assert_array_equal(a.obs["features"], b.obs["features"])
+    np.testing.assert_array_equal(a.stacked("pose"), b.stacked("pose"))
+    np.testing.assert_array_equal(a.rewards, b.rewards)  # nothing reached: the rewards are the same too
 
 
 def test_vector_env_reports_the_same_as_the_single_env():
