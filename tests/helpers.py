@@ -90,7 +90,8 @@ class _Collect:
 
     def result(self) -> Rollout:
         a, r, te, tr, infos = zip(*self.rows) if self.rows else ((),) * 5
-        return Rollout(_stack(self.obs), np.array(a), np.array(r), np.array(te, bool), np.array(tr, bool), list(infos),
+        obs = self.obs if self.obs[0] is not None else self.obs[1:]  # not reset: no first observation
+        return Rollout(_stack(obs), np.array(a), np.array(r), np.array(te, bool), np.array(tr, bool), list(infos),
                        self.reset_info)
 
 
@@ -118,8 +119,8 @@ def rollout(env: Any, *, policy: Any = None, action: Any = None, actions: Any = 
         unless ``until_done``).
     :param seed: the reset seed (a vector env also takes one seed per env).
     :param options: the reset options.
-    :param reset: reset first (False: continue from the env's current state; ``obs[0]`` is
-        then ``None``).
+    :param reset: reset first (False: continue from the env's current state; ``obs`` then
+        holds only the ``T`` observations the steps returned).
     :param until_done: stop after the step that ends the episode (a vector env: once every
         env's first episode has ended).
     :param restart: a single env is reset after an episode ends (and the rollout goes on).

@@ -23,14 +23,8 @@ NEAR = dataclasses.replace(make_scene("paper", 0.2), start_pose=(-0.3, 0.0, 0.0)
 
 def _drive(env, speeds):
     """Step ``env`` with forward speeds ``speeds`` (w = 0); returns the infos and termination flags."""
-    infos, terms = [], []
-    for v in speeds:
-        _, _, term, _, info = env.step(np.array([v, 0.0], np.float32))
-        infos.append(info)
-        terms.append(term)
-        if term:
-            break
-    return infos, terms
+    ro = rollout(env, actions=np.c_[speeds, np.zeros(len(speeds))].astype(np.float32), reset=False, until_done=True)
+    return ro.infos, ro.terminated.tolist()
 
 
 def _speeds_through_goal():
@@ -105,19 +99,15 @@ def test_v0_ids_give_the_published_trajectories():
 def test_vector_env_reports_the_same_as_the_single_env():
     single = ParkingEnv(scene=NEAR, noise_px=0.0)
     envs = ParkingVectorEnv(num_envs=2, scene=NEAR, noise_px=0.0)
-    single.reset(seed=3)
-    envs.reset(seed=3)
     plan = [0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.3, 0.3, 0.3, 0.25, 0.2, 0.15, 0.1, 0.05] + [0.0] * 12
-    for v in plan:
-        _, _, term, _, info = single.step(np.array([v, 0.0], np.float32))
-        _, _, vterm, _, vinfo = envs.step(np.array([[v, 0.0], [v, 0.0]], np.float32))
-        for k in ("reached", "parked", "is_success"):
-            assert bool(vinfo[k][0]) == info[k], k
-        for k in ("time_to_reach", "time_to_park"):
-            np.testing.assert_equal(vinfo[k][0], info[k])
-        if term:
-            break
-    assert info["parked"] and vterm[0]
+    actions = np.c_[plan, np.zeros(len(plan))].astype(np.float32)
+    one = rollout(single, actions=actions, seed=3, until_done=True)
+    vec = rollout(envs, actions=actions, steps=len(one), seed=3)  # every env gets the same actions
+    for k in ("reached", "parked", "is_success"):
+        np.testing.assert_array_equal(vec.stacked(k)[:, 0], one.stacked(k), err_msg=k)
+    for k in ("time_to_reach", "time_to_park"):
+        np.testing.assert_equal(vec.stacked(k)[:, 0], one.stacked(k))
+    assert one.info["parked"] and vec.terminated[-1, 0]
 
 
 @pytest.mark.parametrize("field,value,error", [

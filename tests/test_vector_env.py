@@ -62,14 +62,11 @@ def test_same_step_autoreset_keeps_final_obs():
     nxt = gym.make_vec("vservo/Parking-v1", **kw)
     same = gym.make_vec("vservo/Parking-v1", autoreset_mode="same_step", **kw)
     assert same.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
-    nxt.reset(seed=0), same.reset(seed=0)
     a = np.full((3, 2), 0.2, np.float32)
-    for _ in range(4):
-        np.testing.assert_array_equal(nxt.step(a)[0]["features"], same.step(a)[0]["features"])
-    o_n, _, _, trunc_n, _ = nxt.step(a)
-    o_s, _, _, trunc_s, info = same.step(a)
-    assert trunc_n.all() and trunc_s.all() and info["_final_obs"].all()
-    np.testing.assert_array_equal(np.stack([f["features"] for f in info["final_obs"]]), o_n["features"])
-    o_n2 = nxt.step(a)[0]  # next-step mode resets now
-    np.testing.assert_array_equal(o_s["features"], o_n2["features"])
+    n, s = rollout(nxt, action=a, steps=6, seed=0), rollout(same, action=a, steps=5, seed=0)
+    np.testing.assert_array_equal(n.obs["features"][1:5], s.obs["features"][1:5])
+    assert n.truncated[4].all() and s.truncated[4].all() and not s.truncated[:4].any() and s.info["_final_obs"].all()
+    info = s.info
+    np.testing.assert_array_equal(np.stack([f["features"] for f in info["final_obs"]]), n.obs["features"][5])
+    np.testing.assert_array_equal(s.obs["features"][5], n.obs["features"][6])  # next-step mode resets one step later
     assert info["final_info"][0]["pose"].shape == (3,)
