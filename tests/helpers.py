@@ -214,14 +214,16 @@ VALID_ENV_KWARGS = _strategy()  #: hypothesis strategy of valid env keywords
 
 
 def sample_env_kwargs(n: int, seed: int = 0, scenes: tuple[str, ...] = VALID_SCENES) -> list[tuple[dict, int]]:
-    """``n`` draws of (valid env keywords, reset seed) without hypothesis: a scene, a feature
-    count, noise and dropout on their documented ranges (moderate values, so that episodes
+    """``n`` draws of (valid env keywords, reset seed) without hypothesis: a scene (a feature
+    count for ``random``), noise, latency and dropout on their documented ranges (moderate values, so that episodes
     are not all lost at once), for tests that loop over random valid scenes."""
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
-        kw = {"scene": str(rng.choice(scenes)), "n_features": int(rng.integers(2, 7)), "noise_px": float(rng.uniform(0, 1)),
-              "dropout": float(rng.uniform(0, 0.3)), "latency_steps": int(rng.integers(0, 2))}
+        kw = {"scene": str(rng.choice(scenes)), "noise_px": float(rng.uniform(0, 1)), "dropout": float(rng.uniform(0, 0.3)),
+              "latency_steps": int(rng.integers(0, 2))}
+        if kw["scene"] == "random":  # the named scenes have their own points
+            kw["n_features"] = int(rng.integers(2, 7))
         out.append((kw, int(rng.integers(0, 2**31))))
     return out
 
