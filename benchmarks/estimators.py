@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from vservo_gym.vision.camera import CameraIntrinsics, normalize, points_in_camera  # noqa: E402
+from vservo_gym.core.geometry import in_view, project, wrap_angle_atan2  # noqa: E402
+from vservo_gym.vision.camera import CameraIntrinsics  # noqa: E402
 from vservo_gym.vision.crlb import heading_crlb_batch  # noqa: E402
 from vservo_gym.vision.estimation import estimate_motion, estimate_motion_batch  # noqa: E402
 from vservo_gym.vision.estimators_cv import (estimate_essential, estimate_homography,  # noqa: E402
@@ -42,13 +43,8 @@ def _points(rng, kind, n):
 
 
 def _visible(P_star, pose):
-    ok = True
-    for P in (P_star, points_in_camera(P_star, pose)):
-        m, X = normalize(P)
-        uv = CAM.to_pixels(m)
-        ok &= bool((X > 0.3).all() and (uv[:, 0] >= 0).all() and (uv[:, 0] <= CAM.width).all()
-                   and (uv[:, 1] >= 0).all() and (uv[:, 1] <= CAM.height).all())
-    return ok
+    """Every point in the whole image, 0.3 m ahead at least, from the goal and from ``pose``."""
+    return all(bool(in_view(*project(P_star, q), CAM.image_box(margin=False), 0.3).all()) for q in (np.zeros(3), pose))
 
 
 def make_trials(rng, kind, n, trials):
@@ -63,8 +59,7 @@ def make_trials(rng, kind, n, trials):
 
 
 def observe(rng, Ps, poses, sigma):
-    m, _ = normalize(points_in_camera(Ps, poses))
-    ms, _ = normalize(Ps)
+    m, ms = project(Ps, poses)[1], project(Ps, np.zeros((len(Ps), 3)))[1]
     m = m + rng.normal(0, sigma, m.shape) / CAM.fu
     ms = ms + rng.normal(0, sigma, ms.shape) / CAM.fu
     return m, ms
@@ -108,14 +103,14 @@ def main(argv=None) -> None:
                 t0 = time.perf_counter()
                 b = estimate_motion_batch(m, ms, None, prev, refine=refine)
                 dt = (time.perf_counter() - t0) / trials
-                err = np.degrees(np.abs(np.angle(np.exp(1j * (b.theta - truth)))))
+                err = np.degrees(np.abs(wrap_angle_atan2(b.theta - truth)))
                 rows.append((label, sigma, name + " [batch]", *stats(err, b.status <= 1), f"{1e6 * dt:.0f}"))
             for name, f in cv_methods:
                 err, ok = np.empty(cv_trials), np.empty(cv_trials, bool)
                 t0 = time.perf_counter()
                 for k in range(cv_trials):
                     e = f(m[k], ms[k], None, None if prev is None else prev[k])
-                    err[k] = np.degrees(abs(np.angle(np.exp(1j * (e.theta - truth[k])))))
+                    err[k] = np.degrees(abs(wrap_angle_atan2(e.theta - truth[k])))
                     ok[k] = e.status == "ok"
                 dt = (time.perf_counter() - t0) / cv_trials
                 rows.append((label, sigma, name, *stats(err, ok), f"{1e6 * dt:.0f}"))

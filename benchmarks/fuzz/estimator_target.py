@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from vservo_gym.core.geometry import wrap_angle_atan2
+
 from .harness import INF, NAN, clear_error, exc_text, record, show
 
 
@@ -141,7 +143,7 @@ def run_outlier(s: int):
 
 
 def _deg(dtheta: float) -> float:
-    return abs(math.degrees(math.atan2(math.sin(dtheta), math.cos(dtheta))))
+    return abs(math.degrees(float(wrap_angle_atan2(dtheta))))
 
 
 def run_estimator(s, ctx):

@@ -34,7 +34,8 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-__all__ = ["wrap_angle", "wrap", "wrap_angle_atan2", "wrap_atan2", "project", "project_one", "image_box", "in_view", "in_view_one"]
+__all__ = ["wrap_angle", "wrap", "wrap_angle_atan2", "wrap_atan2", "points_in_camera", "normalize", "project", "project_one",
+           "image_box", "in_view", "in_view_one"]
 
 
 # --------------------------------------------------------------------------- angle wrap
@@ -71,32 +72,62 @@ def wrap_atan2(a: float) -> float:
 
 
 # --------------------------------------------------------------------------- projection
-def project(P_star: np.ndarray, pose: np.ndarray, min_depth: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Depth ``X`` and normalized ``(y, z)`` of static points of ``F*`` seen from ``pose``,
-    Eqs. (4), (6)-(8): ``X = c dx + s dy``, ``(y, z) = (c dy - s dx, Z*) / X``.
+def points_in_camera(P_star: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Static points of ``F*`` in the camera frame ``F`` at ``pose``, Eqs. (7)-(8) with
+    ``theta = -h``: ``P = R(h)^T (P* - [x, y, 0])``, i.e. ``X = c dx + s dy``, ``Y = c dy - s dx``.
 
     Args:
         P_star: ``(N, 3)`` points in ``F*`` (or ``(B, N, 3)``, one scene per pose).
         pose: ``(3,)`` or ``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``.
-        min_depth: points with ``X <= min_depth`` get ``(y, z) = (0, 0)``.
 
     Returns:
-        ``X`` ``(N,)`` or ``(B, N)`` and ``m`` of that shape plus a trailing axis of 2.
+        ``(N, 3)`` for a single pose, ``(B, N, 3)`` for a batch.
     """
     pose = np.asarray(pose, dtype=float)
     P_star = np.asarray(P_star, dtype=float)
     if pose.shape[-1:] != (3,) or P_star.shape[-1:] != (3,):
-        raise ValueError(f"project: pose must be (..., 3) and P_star (..., 3), got {pose.shape} and {P_star.shape}")
+        raise ValueError(f"pose must be (..., 3) and P_star (..., 3), got shapes {pose.shape} and {P_star.shape}")
     x, y, h = pose[..., 0, None], pose[..., 1, None], pose[..., 2, None]
     c, s = np.cos(h), np.sin(h)
     dx, dy = P_star[..., 0] - x, P_star[..., 1] - y
-    X = c * dx + s * dy
+    out = np.empty(np.broadcast_shapes(dx.shape) + (3,))
+    out[..., 0] = c * dx + s * dy
+    out[..., 1] = -s * dx + c * dy  # = c dy - s dx bit for bit (IEEE addition commutes, negation is exact)
+    out[..., 2] = np.broadcast_to(P_star[..., 2], dx.shape)
+    return out
+
+
+def normalize(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normalized coordinates of Eq. (4) of points ``P`` of the camera frame: ``(y, z) = (Y/X, Z/X)``
+    (as ``Y * (1/X)``, the kernel's order) and the depth ``X``.
+
+    Points with ``X <= 0`` (behind the camera) get ``(y, z) = (0, 0)`` (signed zeros): check
+    the depth (or :func:`in_view`) before using them.
+    """
+    P = np.asarray(P, dtype=float)
+    X = P[..., 0]
+    inv = np.divide(1.0, X, out=np.zeros_like(X), where=X > 0)
+    return P[..., 1:3] * inv[..., None], X
+
+
+def project(P_star: np.ndarray, pose: np.ndarray, min_depth: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Depth ``X`` and normalized ``(y, z)`` of static points of ``F*`` seen from ``pose``,
+    Eqs. (4), (7)-(8): ``X = c dx + s dy``, ``(y, z) = (c dy - s dx, Z*) / X``
+    (:func:`points_in_camera`, then :func:`normalize`).
+
+    Args:
+        P_star: ``(N, 3)`` points in ``F*`` (or ``(B, N, 3)``, one scene per pose).
+        pose: ``(3,)`` or ``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``.
+        min_depth: points with ``X <= min_depth`` get ``(y, z) = (+0, +0)``, as in :func:`project_one`.
+
+    Returns:
+        ``X`` ``(N,)`` or ``(B, N)`` and ``m`` of that shape plus a trailing axis of 2.
+    """
+    P = points_in_camera(P_star, pose)
+    X = P[..., 0]
     front = X > min_depth
     inv = np.divide(1.0, X, out=np.zeros_like(X), where=front)
-    m = np.zeros(X.shape + (2,))  # +0.0 where not in front, as the compiled form
-    m[..., 0] = np.where(front, (c * dy - s * dx) * inv, 0.0)
-    m[..., 1] = np.where(front, P_star[..., 2] * inv, 0.0)
-    return X, m
+    return X, np.where(front[..., None], P[..., 1:3] * inv[..., None], 0.0)
 
 
 @njit(cache=True, inline="always")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vservo_gym.core.geometry import wrap_angle_atan2
+
 __all__ = ["MotionTracker"]
 
 class MotionTracker:
@@ -38,7 +40,7 @@ class MotionTracker:
         h, c = pose_from_motion(est.theta, est.t_scaled)
         n = np.hypot(c[:, 0], c[:, 1])
         direction = np.where(n[:, None] > 1e-9, c / np.maximum(n, 1e-9)[:, None], 0.0)
-        new = np.column_stack([np.arctan2(np.sin(h), np.cos(h)), direction, np.ones(B)])
+        new = np.column_stack([wrap_angle_atan2(h), direction, np.ones(B)])
         out = np.where(good[:, None], new, value * np.array([1.0, 1.0, 1.0, 0.0]))
         return np.where(good, est.theta, prev), np.nan_to_num(out)
 

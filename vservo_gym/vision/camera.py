@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vservo_gym.core import geometry
+from vservo_gym.core.geometry import normalize, points_in_camera  # their home; re-exported here
 from vservo_gym.core import fields as F
 from vservo_gym.vision import checks
 
@@ -126,44 +127,6 @@ def rot_z(angle: np.ndarray | float) -> np.ndarray:
     R[..., 1, 0], R[..., 1, 1] = s, c
     R[..., 2, 2] = 1.0
     return R
-
-
-def points_in_camera(P_star: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Static points of ``F*`` expressed in the camera frame ``F`` at ``pose``.
-
-    ``P = R(h)^T (P* - [x, y, 0])``, the paper's Eq. (7)-(8) with ``theta = -h``.
-
-    Args:
-        P_star: ``(N, 3)`` points in ``F*`` (or ``(B, N, 3)``, one scene per pose).
-        pose: ``(3,)`` or ``(B, 3)`` camera poses ``(x, y, h)`` in ``F*``.
-
-    Returns:
-        ``(N, 3)`` for a single pose, ``(B, N, 3)`` for a batch.
-    """
-    pose = np.asarray(pose, dtype=float)
-    P_star = np.asarray(P_star, dtype=float)
-    x, y, h = pose[..., 0, None], pose[..., 1, None], pose[..., 2, None]
-    c, s = np.cos(h), np.sin(h)
-    dx, dy = P_star[..., 0] - x, P_star[..., 1] - y
-    out = np.empty(np.broadcast_shapes(dx.shape) + (3,))
-    out[..., 0] = c * dx + s * dy
-    out[..., 1] = -s * dx + c * dy
-    out[..., 2] = np.broadcast_to(P_star[..., 2], dx.shape)
-    return out
-
-
-def normalize(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Normalized coordinates of Eq. (4): ``(y, z) = (Y/X, Z/X)`` and the depth ``X``.
-
-    Points with ``X <= 0`` (behind the camera) get ``(y, z) = (0, 0)``: check the depth
-    (or :func:`in_field_of_view`) before using them.
-    """
-    P = np.asarray(P, dtype=float)
-    X = P[..., 0]
-    ok = X > 0
-    inv = np.divide(1.0, X, out=np.zeros_like(X), where=ok)
-    m = P[..., 1:3] * inv[..., None]
-    return m, X
 
 
 def in_field_of_view(
