@@ -16,7 +16,8 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
 
 import vservo_gym  # noqa: E402,F401
-from baselines.common import EVAL_SEED, DomainRandomization, ObsSpec, SB3VecEnv, make_vec_env  # noqa: E402
+from baselines.common import EVAL_SEED, DomainRandomization, SB3VecEnv, make_vec_env  # noqa: E402
+from vservo_gym.rl.obs import ObsSpec  # noqa: E402
 from vservo_gym.sim.scenes import RandomSceneSpec  # noqa: E402
 
 SHORT = {"scene": "random", "max_episode_steps": 40}
@@ -116,7 +117,7 @@ def _tiny_config(tmp_path: Path, algo: str) -> Path:
 @pytest.mark.parametrize("algo,first,total,freq", [("ppo", 1024, 2048, 512), ("sac", 300, 500, 200)])
 def test_resume_continues_step_count(tmp_path, algo, first, total, freq):
     from baselines import train
-    from baselines.zoo import load
+    from vservo_gym.rl.zoo import load
 
     cfg, out = _tiny_config(tmp_path, algo), tmp_path / "run"
     common = ["--algo", algo, "--config", str(cfg), "--out", str(out), "--save-freq", str(freq),
@@ -139,7 +140,7 @@ def test_resume_continues_step_count(tmp_path, algo, first, total, freq):
 
 
 def test_shipped_ppo_agent_loads_and_runs():
-    from baselines.zoo import evaluate, load
+    from vservo_gym.rl.zoo import evaluate, load
 
     from pathlib import Path
 
@@ -156,11 +157,13 @@ def test_shipped_ppo_agent_loads_and_runs():
     a1, _ = agent.predict(obs, episode_start=True)
     np.testing.assert_allclose(a1, ab[0], atol=1e-6)  # batched row 0 == single env with the same seed
     res = evaluate(agent, n_episodes=4, n_envs=4)
-    assert res["n_episodes"] == 4 and 0.0 <= res["success_rate"] <= 1.0 and len(res["is_success"]) == 4
+    # the shipped agent parks all 4 evaluation episodes (5 cm / 2 deg), and the rate is their mean
+    assert res["n_episodes"] == 4 and res["is_success"] == [True] * 4 and res["success_rate"] == 1.0
+    assert max(res["position_error"]) < 0.05 and max(res["heading_error_deg"]) < 2.0
 
 
 def test_obs_spec_log_diff_and_sidecar_roundtrip(tmp_path):
-    from baselines.zoo import Agent, save_sidecar
+    from vservo_gym.rl.zoo import Agent, save_sidecar
 
     spec = ObsSpec.from_env_kwargs({"scene": "random", "n_features": 3}, log_diff=0.01)
     assert spec.dim == 9 * 3 + 2
@@ -225,7 +228,8 @@ def test_reward_shaping_swaps_potential_only():
 def test_mirror_policy_is_equivariant_and_roundtrips(tmp_path):
     """``policy: MirrorPolicy``: the action mean of the mirrored observation is the mirrored
     action mean (``w`` negated), the value is invariant, and save/load keeps the policy."""
-    from baselines.common import MirrorPolicy, make_train_env
+    from baselines.common import make_train_env
+    from vservo_gym.rl.sb3 import MirrorPolicy
     from baselines.train import build_model
 
     block = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy": "MirrorPolicy",
@@ -250,7 +254,7 @@ def test_mirror_policy_is_equivariant_and_roundtrips(tmp_path):
 
 
 def test_zoo_evaluate_counts_timeouts_as_a_failure_kind_and_successes_as_none():
-    from baselines.zoo import evaluate
+    from vservo_gym.rl.zoo import evaluate
 
     class Zero:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):

@@ -5,10 +5,10 @@ import json
 import os
 
 import cv2
+import gymnasium as gym
 import pytest
 
-gym = pytest.importorskip("gymnasium")
-demo = pytest.importorskip("vservo_gym.tools.demo")
+from vservo_gym.tools import demo  # our own module: a broken import must fail, not skip
 
 
 def _expected_shape():

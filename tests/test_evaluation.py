@@ -4,9 +4,13 @@ from __future__ import annotations
 import json
 from dataclasses import astuple
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import rollout
 
+import vservo_gym  # noqa: F401  (registers the envs)
+from vservo_gym.policies import OraclePolicy
 from vservo_gym.tools import cli
 from vservo_gym.tools.evaluation import EvaluationResult, evaluate
 
@@ -57,7 +61,13 @@ def test_records_follow_the_episode_and_are_deterministic():
     assert r.success and r.reached and r.failure == "none" and not r.truncated
     assert r.steps == round(r.time_to_success / 0.1)  # terminates at first success
     assert 3.5 < r.path_length < 8.0 and r.control_effort > 0
-    assert 0.0 <= r.low_visibility_fraction <= 1.0
+    # the low-visibility fraction recomputed on the single env under the same policy: on the
+    # paper's scene one feature leaves the image, so part of the episode sees fewer than 3
+    env = gym.make("vservo/Parking-v1", scene="paper", noise_px=0.0)
+    ro = rollout(env, policy=OraclePolicy.from_env(env), seed=r.seed, until_done=True)
+    n_vis = ro.stacked("n_visible")
+    assert len(ro) == r.steps and 0 < (n_vis < 3).sum() < r.steps
+    assert r.low_visibility_fraction == pytest.approx((n_vis < 3).mean(), abs=1e-12)
     s = a.summary()
     assert s["success_rate"] == 1.0 and s["final_position_error_m"]["median"] <= 0.05
 

@@ -34,11 +34,17 @@ def test_reproduce_quick_writes_figures_and_summary(quick_run):
     md = (quick_run / "summary.md").read_text()
     assert "final position error" in md and "/5**" in md and "Max estimation error" in md
     res = json.loads((quick_run / "results.json").read_text())
-    assert res["statistics"]["seeds"] == 5 and 0 <= res["statistics"]["count"] <= 5
+    # the count is the seeds whose final errors are within the paper's 1 cm / 0.5 deg, recomputed
+    # here from the per-seed errors; seeds 0-4 all make it (100/100 on seeds 0-99, noise-free desired)
+    for key in ("statistics", "statistics_noisy_desired"):
+        st = res[key]
+        within = (np.asarray(st["position_error_m"]) <= 0.01) & (np.abs(np.asarray(st["heading_error_deg"])) <= 0.5)
+        assert st["seeds"] == len(within) == 5 and st["needed"] == 5, key
+        assert st["count"] == int(within.sum()) == 5 and st["met"], (key, st["count"], within)
+    assert f"**{res['statistics']['count']}/5**" in md
     # the statistics target uses an off-line (noise-free) desired image, and says why
     assert res["statistics"]["desired_noise_px"] == 0.0 and "goal pose itself moves" in md
     assert res["statistics_noisy_desired"]["desired_noise_px"] is None
-    assert 0 <= res["statistics_noisy_desired"]["count"] <= 5
     assert np.isfinite(res["simulation"]["final_position_error_m"])
     assert not [p for p in quick_run.iterdir() if p.name.startswith(".tmp-")]
 
