@@ -12,7 +12,8 @@ batched envs cannot drift apart.
 
 Measurement model (Sec. II and VI): the scene's points are projected with Eqs. (3)-(4);
 a point is in the field of view when it lies in front of the camera (X > ``min_depth``)
-and inside the image less ``camera.margin_px``; Gaussian pixel noise of ``noise_px`` is
+and inside the image less ``camera.margin_px`` (both by the compiled forms of
+:mod:`vservo_gym.core.geometry`, as is the angle wrap); Gaussian pixel noise of ``noise_px`` is
 added by Box-Muller (float32) from the counter-based uniforms of :mod:`vservo_gym.sim.noise`
 (slots ``0..N-1`` radius, ``N..2N-1`` angle, ``2N..3N-1`` dropout); each visible point is
 then dropped with probability ``dropout``; with ``latency_steps = 1`` the observation is
@@ -30,6 +31,7 @@ import types
 import numpy as np
 from numba import njit, prange
 
+from vservo_gym.core.geometry import in_view_one, project_one, wrap
 from vservo_gym.core.layout import Layout
 from vservo_gym.sim import noise
 from vservo_gym.sim.kinematics import arc_step, clip_command
@@ -74,12 +76,6 @@ OK, BAD_ACTION, NO_SCENE = 0, 1, 2
 
 
 @njit(cache=True, inline="always")
-def wrap(a):
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@njit(cache=True, inline="always")
 def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
     """Measure env ``i``'s points from pose ``(x, y, h)`` with the uniforms of ``base``
     (:func:`vservo_gym.sim.noise.hash_base`): writes features (float32 values, 0 where not
@@ -95,14 +91,9 @@ def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
     low_y, high_y, low_z, high_z = p[I.low_y], p[I.high_y], p[I.low_z], p[I.high_z]
     n_fov, d2min = 0, np.inf
     for j in range(N):
-        dx, dy = S[i, o_pts + 3 * j] - x, S[i, o_pts + 3 * j + 1] - y
-        Xc = c * dx + s * dy
-        yy, zz, f = 0.0, 0.0, False
-        if Xc > min_depth:
-            inv = 1.0 / Xc
-            yy = (c * dy - s * dx) * inv  # Eq. (4)
-            zz = S[i, o_pts + 3 * j + 2] * inv
-            f = y_lo <= yy <= y_hi and z_lo <= zz <= z_hi
+        px, py = S[i, o_pts + 3 * j], S[i, o_pts + 3 * j + 1]
+        Xc, yy, zz = project_one(px, py, S[i, o_pts + 3 * j + 2], x, y, c, s, min_depth)  # Eqs. (3)-(4)
+        f = in_view_one(Xc, yy, zz, min_depth, y_lo, y_hi, z_lo, z_hi)
         S[i, o_fov + j] = f
         v = f
         if f:
@@ -117,6 +108,7 @@ def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
         S[i, o_vis + j] = v
         S[i, o_feat + 2 * j] = np.float32(min(max(yy, low_y), high_y)) if v else 0.0
         S[i, o_feat + 2 * j + 1] = np.float32(min(max(zz, low_z), high_z)) if v else 0.0
+        dx, dy = px - x, py - y
         d2 = dx * dx + dy * dy
         if d2 < d2min:
             d2min = d2
@@ -128,13 +120,9 @@ def _visible_all(S, i, N, x, y, h, p):
     o_pts = layout(N)[0]
     c, s = math.cos(h), math.sin(h)
     for j in range(N):
-        dx, dy = S[i, o_pts + 3 * j] - x, S[i, o_pts + 3 * j + 1] - y
-        Xc = c * dx + s * dy
-        if not Xc > p[I.min_depth]:
-            return False
-        inv = 1.0 / Xc
-        yy, zz = (c * dy - s * dx) * inv, S[i, o_pts + 3 * j + 2] * inv
-        if not (p[I.y_lo] <= yy <= p[I.y_hi] and p[I.z_lo] <= zz <= p[I.z_hi]):
+        Xc, yy, zz = project_one(S[i, o_pts + 3 * j], S[i, o_pts + 3 * j + 1], S[i, o_pts + 3 * j + 2], x, y, c, s,
+                                 p[I.min_depth])
+        if not in_view_one(Xc, yy, zz, p[I.min_depth], p[I.y_lo], p[I.y_hi], p[I.z_lo], p[I.z_hi]):
             return False
     return True
 

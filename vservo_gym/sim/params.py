@@ -64,7 +64,7 @@ def params_of(cfg: Any, camera: Any, fixed_scene: Any, max_episode_steps: int | 
     """The kernel's parameters by name from a :class:`~vservo_gym.sim.ParkingConfig`, its
     camera, its fixed scene (None: ``random``) and the truncation step (None: none)."""
     lim, s = cfg.limits, cfg.random_spec
-    mu, mv = camera.margin_px
+    y_lo, y_hi, z_lo, z_hi = camera.image_box().tolist()  # the field of view (vservo_gym.core.geometry)
     low, high = camera.normalized_bounds()
     scene_lo = np.array([s.x_range[0], s.y_range[0], s.z_range[0]])
     start_lo = np.array([s.start_x[0], s.start_y[0], s.start_h[0]])
@@ -76,8 +76,7 @@ def params_of(cfg: Any, camera: Any, fixed_scene: Any, max_episode_steps: int | 
         success_bonus=cfg.success_bonus, failure_penalty=cfg.failure_penalty, v_max=lim.v_max, w_max=lim.w_max,
         dv=lim.a_v_max * cfg.dt, dw=lim.a_w_max * cfg.dt, sigma=cfg.noise_px, desired_sigma=cfg.desired_sigma,
         dropout=cfg.dropout, latency=cfg.latency_steps, fu=camera.fu, fv=camera.fv,
-        y_hi=(camera.u0 - mu) / camera.fu, y_lo=(camera.u0 - camera.width + mu) / camera.fu,
-        z_hi=(camera.v0 - mv) / camera.fv, z_lo=(camera.v0 - camera.height + mv) / camera.fv,
+        y_hi=y_hi, y_lo=y_lo, z_hi=z_hi, z_lo=z_lo,
         low_y=low[0], low_z=low[1], high_y=high[0], high_z=high[1],
         max_steps=0 if max_episode_steps is None else max_episode_steps, random=fixed_scene is None,
         parked_rule=cfg.success_rule == "parked", park_steps=cfg.park_steps, stop_v=cfg.stop_speed,
