@@ -1,7 +1,10 @@
 """The checks of the policies' settings, shared by every policy and options class.
 
 Each check is ``check(value, name) -> canonical value`` and raises ``TypeError`` /
-``ValueError`` starting with ``name``, in the wording of :mod:`vservo_gym.vision.checks`.
+``ValueError`` starting with ``name``, in the wording of :mod:`vservo_gym.core.checks`.  The
+options dataclasses declare their fields as specs (:mod:`vservo_gym.core.fields`); the
+policies' shared arguments (``dt``, the speed limits) read the env's specs
+(:class:`~vservo_gym.sim.ParkingConfig`, :class:`~vservo_gym.sim.kinematics.RobotLimits`).
 """
 from __future__ import annotations
 
@@ -11,52 +14,34 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from vservo_gym.control import Gains
-from vservo_gym.vision.checks import _got, boolean, instance, integer, interval, put, real
+from vservo_gym.core import fields as F
+from vservo_gym.core.checks import _got, boolean, instance, put
+from vservo_gym.sim.kinematics import RobotLimits
+from vservo_gym.sim.simulator import ParkingConfig
 
 Check = Callable[[Any, str], Any]  #: ``check(value, name)``: the canonical value, or TypeError / ValueError naming ``name``
+
+
+def _spec(spec: F.Spec) -> Check:
+    """The check of a field spec, as ``check(value, name)``."""
+    return lambda value, name: F.check(spec, value, name)
 
 
 def _real(low: float, high: float, flags: str = "", unit: str = "") -> Check:
     """A check of a real number in ``[low, high]`` (a float); ``flags``: ``(`` the low end
     open, ``N`` None allowed, ``i`` inf allowed."""
-    def check(value: Any, name: str) -> float | None:
-        if value is None and "N" in flags:
-            return None
-        try:
-            return real(value, name, low, high, low_open="(" in flags, unit=unit, inf_ok="i" in flags)
-        except (TypeError, ValueError) as err:
-            if "N" not in flags:
-                raise
-            raise type(err)(str(err).replace(" must be ", " must be None or ", 1)) from None
-    return check
+    return _spec(F.Spec("real", low, high, low_open="(" in flags, none_ok="N" in flags, inf_ok="i" in flags, unit=unit))
 
 
 def _int(low: int, high: int, unit: str = "") -> Check:
     """A check of an int in ``[low, high]``."""
-    return lambda value, name: integer(value, name, low, high, unit)
+    return _spec(F.Spec("int", low, high, unit=unit))
 
 
 def _reals(low: float, high: float, sizes: tuple[int, int], flags: str = "", unit: str = "") -> Check:
     """A check of a tuple, list or 1-d array of ``sizes[0]`` to ``sizes[1]`` real numbers in
     ``[low, high]`` (each as :func:`_real`; ``flags`` as there), stored as a tuple of floats."""
-    n = f"{sizes[0]}" if sizes[0] == sizes[1] else f"{sizes[0]} to {sizes[1]}"
-    what = f"{'None or ' if 'N' in flags else ''}a sequence of {n} reals {interval(low, high, '(' in flags)}{f' ({unit})' if unit else ''}"
-    each = _real(low, high, flags.replace("N", ""), unit)
-
-    def check(value: Any, name: str) -> tuple[float, ...] | None:
-        if value is None and "N" in flags:
-            return None
-        if isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype.kind in "iuf":
-            value = tuple(value.tolist())
-        if not isinstance(value, (tuple, list)):
-            raise TypeError(f"{name} must be {what}, got {_got(value)}")
-        if not sizes[0] <= len(value) <= sizes[1]:
-            raise ValueError(f"{name} must be {what}, got {_got(value)} ({len(value)} entries)")
-        try:
-            return tuple(each(x, name) for x in value)
-        except (TypeError, ValueError) as err:
-            raise type(err)(f"{name} must be {what}, got {_got(value)}") from None
-    return check
+    return _spec(F.Spec("reals", low, high, low_open="(" in flags, none_ok="N" in flags, sizes=sizes, unit=unit))
 
 
 def _callable(value: Any, name: str) -> Any:
@@ -80,9 +65,14 @@ def _box(space: Any, name: str) -> Any:
     return space
 
 
+def _limit(name: str) -> Check:
+    """The env's speed limit ``name``, or None or inf (no limit)."""
+    return _spec(dataclasses.replace(F.spec_of(RobotLimits, name), none_ok=True, inf_ok=True))
+
+
 #: the checks of the policies' shared arguments: dt and the limits as the env's (ParkingConfig, RobotLimits)
-_ARGS: dict[str, Check] = {"dt": _real(0.0, 1.0, "(", "seconds"), "v_max": _real(0.0, 10.0, "(Ni", "m/s"),
-                           "w_max": _real(0.0, 20.0, "(Ni", "rad/s"), "action_space": _box, "eps": _real(0.0, 1.0),
+_ARGS: dict[str, Check] = {"dt": _spec(F.spec_of(ParkingConfig, "dt")), "v_max": _limit("v_max"),
+                           "w_max": _limit("w_max"), "action_space": _box, "eps": _real(0.0, 1.0),
                            "gains": lambda v, n: instance(v, n, Gains, none_ok=True), "estimator": _callable,
                            "magnitudes": lambda v, n: instance(v, n, Gains, none_ok=True), "paper_plain": boolean}
 

@@ -6,12 +6,16 @@ import math
 
 import numpy as np
 
-from vservo_gym.policies._checks import _check_fields, _int, _real, _reals
-from vservo_gym.vision.checks import boolean
+from vservo_gym.core import fields as F
 
 __all__ = ["AnalyticOptions"]
 
 
+_GAIN = {"low": 0.0, "high": 1.0, "low_open": True}  # filter gains: 1 = no filtering
+_WINDOW = {"low": 1, "high": 10_000, "unit": "frames"}
+
+
+@F.specified()
 @dataclasses.dataclass(frozen=True)
 class AnalyticOptions:
     """Settings of :class:`AnalyticPolicy`'s mechanisms 1-10 (its class docstring); ``None``
@@ -31,39 +35,38 @@ class AnalyticOptions:
     :param depth_weight_min: weight ``sum |T/X*|^2`` before the averaged depth ratios are used.
 
     Every field is checked on construction (``TypeError`` for a wrong type, ``ValueError`` out of range, naming
-    the field; numpy values are stored as float, int, bool, tuple): the five switches bools; the gains in (0, 1];
-    the windows ints in [1, 10000] frames; ``pos_hold``, ``dock_lateral`` None or in (0, 1] m; ``stop_heading``
-    None or in (0, pi] rad, ``dock_heading`` in (0, pi] rad; ``release_factor`` in (1, 1000], ``dock_restart``
-    None or in (1, 1000]; ``accel_limits`` None or two in (0, 1000] (m/s^2, rad/s^2); ``freeze_band`` None or in
-    (0, 1000]; ``clock_cap`` None or in (0, 1e6] s; ``scale_min`` (m^2), ``depth_weight_min`` in [0, 1000].
+    the field; numpy values are stored as float, int, bool, tuple), from the field specs:
+
+    {spec_table}
     """
 
-    error_from_motion: bool = True
-    structure_refine: bool = True
-    theta_gain: float = 0.05
-    t_gain: float = 0.03
-    rho_gain: float = 0.5
-    latch_stop: bool = True
-    pos_hold: float | None = 0.002
-    hold_window: int = 3
-    stop_heading: float | None = 0.003
-    stop_window: int = 5
-    release_factor: float = 3.0
-    release_window: int = 10
-    hold_excitation: bool = False
-    accel_limits: tuple[float, float] | None = (0.5, float(np.deg2rad(100.0)))
-    freeze_band: float | None = 3.0
-    dock_lateral: float | None = 0.003
-    dock_heading: float = 0.02
-    dock_window: int = 3
-    dock_lever: bool = True
-    dock_restart: float | None = 10.0
-    clock_cap: float | None = None
-    scale_min: float = 1e-3
-    depth_weight_min: float = 0.5
+    error_from_motion: bool = F.boolean(True)
+    structure_refine: bool = F.boolean(True)
+    theta_gain: float = F.real(0.05, **_GAIN)
+    t_gain: float = F.real(0.03, **_GAIN)
+    rho_gain: float = F.real(0.5, **_GAIN)
+    latch_stop: bool = F.boolean(True)
+    pos_hold: float | None = F.real(0.002, 0.0, 1.0, low_open=True, none_ok=True, unit="m")
+    hold_window: int = F.integer(3, **_WINDOW)
+    stop_heading: float | None = F.real(0.003, 0.0, math.pi, low_open=True, none_ok=True, unit="rad")
+    stop_window: int = F.integer(5, **_WINDOW)
+    release_factor: float = F.real(3.0, 1.0, 1e3, low_open=True)
+    release_window: int = F.integer(10, **_WINDOW)
+    hold_excitation: bool = F.boolean(False)
+    accel_limits: tuple[float, float] | None = F.reals((0.5, float(np.deg2rad(100.0))), 0.0, 1e3, (2, 2), low_open=True,
+                                                       none_ok=True, unit="m/s^2, rad/s^2")
+    freeze_band: float | None = F.real(3.0, 0.0, 1e3, low_open=True, none_ok=True)
+    dock_lateral: float | None = F.real(0.003, 0.0, 1.0, low_open=True, none_ok=True, unit="m")
+    dock_heading: float = F.real(0.02, 0.0, math.pi, low_open=True, unit="rad")
+    dock_window: int = F.integer(3, **_WINDOW)
+    dock_lever: bool = F.boolean(True)
+    dock_restart: float | None = F.real(10.0, 1.0, 1e3, low_open=True, none_ok=True)
+    clock_cap: float | None = F.real(None, 0.0, 1e6, low_open=True, none_ok=True, unit="s")
+    scale_min: float = F.real(1e-3, 0.0, 1e3, unit="m^2")
+    depth_weight_min: float = F.real(0.5, 0.0, 1e3)
 
     def __post_init__(self) -> None:
-        _check_fields(self, _OPTION_CHECKS)
+        F.validate(self)
 
     @classmethod
     def paper(cls) -> "AnalyticOptions":
@@ -71,14 +74,3 @@ class AnalyticOptions:
         return cls(error_from_motion=False, structure_refine=False, latch_stop=False, hold_excitation=False,
                    theta_gain=1.0, t_gain=1.0, rho_gain=1.0, pos_hold=None, stop_heading=None, accel_limits=None,
                    freeze_band=None, dock_lateral=None, clock_cap=None)
-
-
-#: the check of each :class:`AnalyticOptions` field (its docstring); flags: ``(`` low end open, ``N`` None allowed
-_OPTION_CHECKS = {
-    **dict.fromkeys(("error_from_motion", "structure_refine", "latch_stop", "hold_excitation", "dock_lever"), boolean),
-    **dict.fromkeys(("theta_gain", "t_gain", "rho_gain"), _real(0.0, 1.0, "(")), "release_factor": _real(1.0, 1e3, "("),
-    **dict.fromkeys(("hold_window", "stop_window", "release_window", "dock_window"), _int(1, 10_000, "frames")),
-    "pos_hold": _real(0.0, 1.0, "(N", "m"), "dock_lateral": _real(0.0, 1.0, "(N", "m"), "dock_restart": _real(1.0, 1e3, "(N"),
-    "stop_heading": _real(0.0, math.pi, "(N", "rad"), "dock_heading": _real(0.0, math.pi, "(", "rad"), "freeze_band": _real(0.0, 1e3, "(N"),
-    "accel_limits": _reals(0.0, 1e3, (2, 2), "(N", "m/s^2, rad/s^2"), "clock_cap": _real(0.0, 1e6, "(N", "s"),
-    "scale_min": _real(0.0, 1e3, "", "m^2"), "depth_weight_min": _real(0.0, 1e3)}

@@ -70,7 +70,8 @@ from numba import njit, prange
 
 from vservo_gym.policies.analytic import AnalyticPolicy
 from vservo_gym.policies.base import _ServoBase
-from vservo_gym.policies._checks import _check_fields, _checked, _got, _int, _real, _reals
+from vservo_gym.core import fields as F
+from vservo_gym.policies._checks import _checked, _got, _real
 from vservo_gym.sim.kinematics import RobotLimits, arc_step, clip_command
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.vision.checks import instance
@@ -78,52 +79,59 @@ from vservo_gym.vision.checks import instance
 __all__ = ["PlannerOptions", "VisibilityPlanner", "PlannerOracle", "plan_batch", "image_box"]
 
 
+_TAIL = {"low": 0.0, "high": 100.0, "low_open": True}  # the tail law's gains
+_COST = {"low": 0.0, "high": 1e6}  # cost weights: >= 0 for the rollout's early exit
+_LEVELS = {"low": -1.0, "high": 1.0, "sizes": (1, 21), "unit": "fractions of the limits"}
+
+
+@F.specified()
 @dataclasses.dataclass(frozen=True)
 class PlannerOptions:
     """Settings of the planner (module docstring, steps 2-4).  Times in s, lengths in m.
 
     Every field is checked on construction (``TypeError`` for a wrong type, ``ValueError`` out
-    of range, naming the field; stored as float, int, tuples of floats): ``horizon_s`` in
-    (0, 600]; ``step_s`` in [horizon_s / 10000, horizon_s] (at most 10000 rollout steps);
-    ``segments_s`` 1-8 durations in (0, horizon_s]; ``v_levels``, ``w_levels`` 1-21 fractions in
-    [-1, 1]; ``gamma``, ``near_gamma``, ``k``, ``h_gain`` in (0, 100] (the tail law's conditions); the weights
-    and ``switch_cost`` in [0, 1e6] (the rollout's early exit needs every cost term >= 0);
-    ``need_visible`` an int in [0, 64]; ``lost_grace_s`` in [0, 600]; ``fov_shrink``,
-    ``band_rate`` in (0, 1]; ``collision_distance``, ``near_radius`` in [0, 10]; ``goal_radius``
-    in (0, 1] and ``band_max`` in [goal_radius, 1]; ``band_gain`` in [0, 100]; ``goal_heading``
-    in (0, pi] rad; ``depth_prior`` in (0, 1000] m; ``prior_weight`` in (0, 1000] m^2.
+    of range, naming the field; stored as float, int, tuples of floats), from the field specs;
+    the tail law's gains keep its conditions, and the rollout's early exit needs every cost term
+    >= 0; ``step_s`` in [horizon_s / 10000, horizon_s] (at most 10000 rollout steps),
+    ``segments_s`` in (0, horizon_s] and ``band_max`` in [goal_radius, 1] are checked after:
+
+    {spec_table}
     """
 
-    horizon_s: float = 12.0
-    segments_s: tuple[float, ...] = (1.0, 3.0)  #: durations of the constant first segment
-    step_s: float = 0.2  #: rollout time step (the commands are recomputed every control period)
-    v_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
-    w_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
-    gamma: float = 0.5  #: tail law: v = gamma cos(a) e
-    near_gamma: float = 2.0  #: the tail law's gamma within near_radius: the final approach, all points in view, no search
-    k: float = 1.0  #: tail law: bearing gain
-    h_gain: float = 1.5  #: tail law: approach-direction gain
-    heading_weight: float = 0.5
-    final_weight: float = 5.0
-    need_visible: int = 3
-    visibility_weight: float = 2.0
-    lost_weight: float = 50.0
-    lost_grace_s: float = 0.5  #: fewer than 2 points costs lost_weight only after this long in a row (the env allows 1 s)
-    fov_shrink: float = 0.9
-    collision_distance: float = 0.3
-    collision_weight: float = 100.0
-    switch_cost: float = 0.3
-    goal_radius: float = 0.003
-    near_radius: float = 0.1  #: within this distance (and 0.2 rad) no search: the tail law chosen last
-    band_gain: float = 0.5  #: terminal band = band_gain x RMS position innovation (image-based planner)
-    band_rate: float = 0.05  #: its running-average rate per frame
-    band_max: float = 0.03
-    goal_heading: float = 0.003
-    depth_prior: float = 2.5  #: prior depth X_i* (m) until the online scale is known
-    prior_weight: float = 0.02  #: weight of the prior, in m^2 of commanded motion
+    horizon_s: float = F.real(12.0, 0.0, 600.0, low_open=True, unit="s")
+    segments_s: tuple[float, ...] = F.reals((1.0, 3.0), 0.0, 600.0, (1, 8), low_open=True, unit="s",
+                                            doc="durations of the constant first segment")
+    step_s: float = F.real(0.2, 0.0, 10.0, low_open=True, unit="s",
+                           doc="rollout time step (the commands are recomputed every control period)")
+    v_levels: tuple[float, ...] = F.reals((-1.0, -0.5, 0.0, 0.5, 1.0), **_LEVELS)
+    w_levels: tuple[float, ...] = F.reals((-1.0, -0.5, 0.0, 0.5, 1.0), **_LEVELS)
+    gamma: float = F.real(0.5, doc="tail law: v = gamma cos(a) e", **_TAIL)
+    near_gamma: float = F.real(2.0, doc="the tail law's gamma within near_radius: the final approach, all points in view, "
+                                        "no search", **_TAIL)
+    k: float = F.real(1.0, doc="tail law: bearing gain", **_TAIL)
+    h_gain: float = F.real(1.5, doc="tail law: approach-direction gain", **_TAIL)
+    heading_weight: float = F.real(0.5, **_COST)
+    final_weight: float = F.real(5.0, **_COST)
+    need_visible: int = F.integer(3, 0, 64, unit="points")
+    visibility_weight: float = F.real(2.0, **_COST)
+    lost_weight: float = F.real(50.0, **_COST)
+    lost_grace_s: float = F.real(0.5, 0.0, 600.0, unit="s", doc="fewer than 2 points costs lost_weight only after this "
+                                                                "long in a row (the env allows 1 s)")
+    fov_shrink: float = F.real(0.9, 0.0, 1.0, low_open=True)
+    collision_distance: float = F.real(0.3, 0.0, 10.0, unit="m")
+    collision_weight: float = F.real(100.0, **_COST)
+    switch_cost: float = F.real(0.3, **_COST)
+    goal_radius: float = F.real(0.003, 0.0, 1.0, low_open=True, unit="m")
+    near_radius: float = F.real(0.1, 0.0, 10.0, unit="m", doc="within this distance (and 0.2 rad) no search: the tail law chosen last")
+    band_gain: float = F.real(0.5, 0.0, 100.0, doc="terminal band = band_gain x RMS position innovation (image-based planner)")
+    band_rate: float = F.real(0.05, 0.0, 1.0, low_open=True, doc="its running-average rate per frame")
+    band_max: float = F.real(0.03, 0.0, 1.0, low_open=True, unit="m")
+    goal_heading: float = F.real(0.003, 0.0, math.pi, low_open=True, unit="rad")
+    depth_prior: float = F.real(2.5, 0.0, 1e3, low_open=True, unit="m", doc="prior depth X_i* until the online scale is known")
+    prior_weight: float = F.real(0.02, 0.0, 1e3, low_open=True, unit="m^2", doc="weight of the prior, in m^2 of commanded motion")
 
     def __post_init__(self) -> None:
-        _check_fields(self, _OPTION_CHECKS)
+        F.validate(self)
         if not self.horizon_s / 10_000 <= self.step_s <= self.horizon_s:
             raise ValueError(f"step_s must be in [horizon_s / 10000, horizon_s] = [{self.horizon_s / 10_000:g}, {self.horizon_s:g}] s, "
                              f"got {self.step_s!r}")
@@ -142,20 +150,6 @@ class PlannerOptions:
     def grid(self) -> np.ndarray:
         """``(K, 3)`` first segments: commands as fractions of ``(v_max, w_max)`` and durations (s)."""
         return np.array([(v, w, d) for d in self.segments_s for v in self.v_levels for w in self.w_levels], dtype=np.float64)
-
-
-#: the check of each :class:`PlannerOptions` field (its docstring); flags: ``(`` low end open
-_OPTION_CHECKS = {
-    "horizon_s": _real(0.0, 600.0, "(", "s"), "segments_s": _reals(0.0, 600.0, (1, 8), "(", "s"), "step_s": _real(0.0, 10.0, "(", "s"),
-    **dict.fromkeys(("v_levels", "w_levels"), _reals(-1.0, 1.0, (1, 21), "", "fractions of the limits")),
-    **dict.fromkeys(("gamma", "near_gamma", "k", "h_gain"), _real(0.0, 100.0, "(")),
-    **dict.fromkeys(("heading_weight", "final_weight", "visibility_weight", "lost_weight", "collision_weight", "switch_cost"),
-                    _real(0.0, 1e6)),
-    "need_visible": _int(0, 64, "points"), "lost_grace_s": _real(0.0, 600.0, "", "s"), "fov_shrink": _real(0.0, 1.0, "("),
-    "collision_distance": _real(0.0, 10.0, "", "m"), "goal_radius": _real(0.0, 1.0, "(", "m"), "near_radius": _real(0.0, 10.0, "", "m"),
-    "band_gain": _real(0.0, 100.0), "band_rate": _real(0.0, 1.0, "("), "band_max": _real(0.0, 1.0, "(", "m"),
-    "goal_heading": _real(0.0, math.pi, "(", "rad"), "depth_prior": _real(0.0, 1e3, "(", "m"), "prior_weight": _real(0.0, 1e3, "(", "m^2"),
-}
 
 
 def image_box(camera: Any, shrink: float = 1.0) -> np.ndarray:

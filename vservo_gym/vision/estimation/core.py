@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from statistics import NormalDist
 
 import numpy as np
 
-from vservo_gym.core.geometry import wrap_angle_atan2
-from vservo_gym.vision import checks
+from vservo_gym.core import fields as F
 
 
 STATUS_OK, STATUS_TWO_POINT, STATUS_DEGENERATE, STATUS_INSUFFICIENT = 0, 1, 2, 3
@@ -39,6 +38,7 @@ MODEL_PLANAR, MODEL_ROTATION = 0, 1
 MODEL_NAMES: tuple[str, ...] = ("planar", "rotation")
 
 
+@F.specified()
 @dataclass(frozen=True)
 class EstimatorOptions:
     """Thresholds (normalized units unless said otherwise).
@@ -105,13 +105,9 @@ class EstimatorOptions:
         policy's episodes at 0.3-2 px); raise it for noisier images; ``inf`` turns it off.
 
     Every field is checked on construction (TypeError for a wrong type, ValueError out of
-    range; a bool is not a number): ``z_min`` in (0, 1] (``z*/z`` is divided by it);
-    ``tol_rank``, ``tol_vert``, ``noise_tol``, ``doubt_ratio`` in [0, 1]; ``doubt_dtheta`` in
-    [0, pi]; ``max_iter`` an int in [1, 300] (more LM iterations can underflow the damping);
-    ``n_refs`` an int in [1, 64]; ``model_selection`` a bool; ``noise_sigma`` None or in
-    (0, 1); ``select_alpha`` in [1e-15, 1) (``1 - select_alpha`` must stay below 1 in
-    float64 for the quantile); ``min_spread`` finite and >= 0; ``max_view`` in (0, 1e6]
-    (:data:`MAX_COORD`); ``outlier_residual`` in (0, inf].
+    range; a bool is not a number), from the field specs:
+
+    {spec_table}
 
     >>> EstimatorOptions(select_alpha=0.0)
     Traceback (most recent call last):
@@ -119,51 +115,24 @@ class EstimatorOptions:
     ValueError: select_alpha must be in [1e-15, 1), got 0.0
     """
 
-    z_min: float = 0.01
-    tol_rank: float = 1e-9
-    tol_vert: float = 1e-3
-    noise_tol: float = 3e-3
-    max_iter: int = 25
-    n_refs: int = 3
-    doubt_dtheta: float = 0.01
-    doubt_ratio: float = 0.05
-    model_selection: bool = True
-    noise_sigma: float | None = 4e-4
-    select_alpha: float = 1e-4
-    min_spread: float = 3.0
-    max_view: float = 5.0
-    outlier_residual: float = 0.02
+    z_min: float = F.real(0.01, 0.0, 1.0, low_open=True, doc="``z*/z`` is divided by it")
+    tol_rank: float = F.real(1e-9, 0.0, 1.0)
+    tol_vert: float = F.real(1e-3, 0.0, 1.0)
+    noise_tol: float = F.real(3e-3, 0.0, 1.0)
+    max_iter: int = F.integer(25, 1, 300, doc="more LM iterations can underflow the damping")
+    n_refs: int = F.integer(3, 1, 64)
+    doubt_dtheta: float = F.real(0.01, 0.0, math.pi)
+    doubt_ratio: float = F.real(0.05, 0.0, 1.0)
+    model_selection: bool = F.boolean(True)
+    noise_sigma: float | None = F.real(4e-4, 0.0, 1.0, low_open=True, high_open=True, none_ok=True, none_said=False)
+    select_alpha: float = F.real(1e-4, 1e-15, 1.0, high_open=True,
+                                 doc="``1 - select_alpha`` must stay below 1 in float64 for the quantile")
+    min_spread: float = F.real(3.0, 0.0, math.inf)
+    max_view: float = F.real(5.0, 0.0, MAX_COORD, low_open=True, doc=":data:`MAX_COORD`")
+    outlier_residual: float = F.real(0.02, 0.0, math.inf, low_open=True, high_open=True, inf_ok=True, doc="inf: the test off")
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in _INT_FIELDS:
-                v = checks.integer(v, f.name, *_INT_FIELDS[f.name])
-            elif f.name == "model_selection":
-                v = checks.boolean(v, f.name)
-            elif not (f.name == "noise_sigma" and v is None):
-                low, high, low_open, high_open = _REAL_FIELDS[f.name]
-                v = checks.real(v, f.name, low, high, low_open=low_open, high_open=high_open,
-                                inf_ok=f.name == "outlier_residual")  # inf: the test off
-            checks.put(self, f.name, v)  # normalised (numpy scalars -> float/int/bool): one hash per value
-
-
-#: int fields: (lowest, highest)
-_INT_FIELDS = {"max_iter": (1, 300), "n_refs": (1, 64)}
-#: float fields: (low, high, low open, high open)
-_REAL_FIELDS = {
-    "z_min": (0.0, 1.0, True, False),
-    "tol_rank": (0.0, 1.0, False, False),
-    "tol_vert": (0.0, 1.0, False, False),
-    "noise_tol": (0.0, 1.0, False, False),
-    "doubt_dtheta": (0.0, math.pi, False, False),
-    "doubt_ratio": (0.0, 1.0, False, False),
-    "noise_sigma": (0.0, 1.0, True, True),  # or None
-    "select_alpha": (1e-15, 1.0, False, True),
-    "min_spread": (0.0, math.inf, False, False),
-    "max_view": (0.0, MAX_COORD, True, False),
-    "outlier_residual": (0.0, math.inf, True, True),  # or inf
-}
+        F.validate(self)  # normalised (numpy scalars -> float/int/bool): one hash per value
 
 
 DEFAULT_OPTIONS = EstimatorOptions()
@@ -220,6 +189,10 @@ class MotionEstimateBatch:
         )
 
 
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
 def pair_coefficients(m: np.ndarray, m_star: np.ndarray, i: int) -> tuple[np.ndarray, ...]:
     """Coefficients ``a_ij, b_ij, c_ij`` of Eqs. (22)-(24) for the pairs ``(i, j)``, all j.
 
@@ -241,7 +214,7 @@ def two_point_roots(a: float, b: float, c: float) -> tuple[float, float]:
     r = np.hypot(a, b)
     phi = np.arctan2(a, b)
     d = np.arccos(np.clip(-c / r, -1.0, 1.0)) if r > 0 else 0.0
-    return float(wrap_angle_atan2(phi + d)), float(wrap_angle_atan2(phi - d))
+    return float(_wrap(phi + d)), float(_wrap(phi - d))
 
 
 def predict_image(theta: np.ndarray, t_scaled: np.ndarray, depth_ratios: np.ndarray,
