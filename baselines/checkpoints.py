@@ -37,7 +37,7 @@ import numpy as np
 
 from vservo_gym.tools.atomic import write_bytes, write_text
 
-from .safe_io import sha256
+from vservo_gym.rl.safe_io import sha256
 
 __all__ = ["EvalHistory", "RunRecorder", "model_bytes", "has_checkpoints", "latest_complete", "remove_temporaries", "restore_run", "resumable_csv"]
 
@@ -168,7 +168,7 @@ class RunRecorder:
         from stable_baselines3.common.vec_env import VecNormalize
 
         from .run_state import capture
-        from .safe_io import save_replay_buffer, vecnormalize_state
+        from vservo_gym.rl.safe_io import save_replay_buffer, vecnormalize_state
 
         N, ck = model.num_timesteps, self.out / "checkpoints"
         files = {f"model_{N}_steps.zip": model_bytes(model), f"model_runstate_{N}_steps.npz": capture(model)}

@@ -1,12 +1,8 @@
 """Training pieces of the RL baselines: domain randomization, the training-only reward
 shaping, the env factories of a training config (:func:`make_train_env`, :func:`make_eval_env`)
-and the seeds.
-
-The reusable pieces moved to the installed package :mod:`vservo_gym.rl` and are re-exported
-here for old imports: :class:`ObsSpec`, :class:`CommandTracker`, :class:`ParkingRLWrapper`
-(:mod:`vservo_gym.rl.obs`, which documents the agents' observation), :class:`MotionTracker`
-(:mod:`vservo_gym.rl.motion`) and :class:`MirrorPolicy` (:mod:`vservo_gym.rl.sb3`).
-:class:`SB3VecEnv` here is :class:`vservo_gym.rl.sb3.SB3VecEnv` plus ``reward_shaping``.
+and the seeds.  The agents' observation, the SB3 adapter and the policy are in the installed
+package (:mod:`vservo_gym.rl.obs`, :mod:`vservo_gym.rl.sb3`); :class:`SB3VecEnv` here is
+:class:`vservo_gym.rl.sb3.SB3VecEnv` plus ``reward_shaping``.
 
 Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
 """
@@ -20,26 +16,20 @@ import numpy as np
 
 import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.envs.benchmark import TEST_SEED, TRAIN_SEED as BENCH_TRAIN_SEED, VALIDATION_SEED
-from vservo_gym.rl.motion import MotionTracker
-from vservo_gym.rl.obs import CommandTracker, ObsSpec, ParkingRLWrapper
+from vservo_gym.rl.obs import ObsSpec
 from vservo_gym.sim import ParkingConfig
+from vservo_gym.sim.reward import potential
 
 try:  # the SB3 pieces need the rl extra; the rest of this module does not
     from vservo_gym.rl import sb3 as _sb3
-    from vservo_gym.rl.sb3 import MirrorPolicy
 
     _AdapterBase = _sb3.SB3VecEnv
 except ImportError:  # pragma: no cover
     _sb3 = None
-    MirrorPolicy = _AdapterBase = object  # type: ignore[assignment,misc]
+    _AdapterBase = object  # type: ignore[assignment,misc]
 
 __all__ = [
-    "ObsSpec",
-    "CommandTracker",
-    "MotionTracker",
-    "ParkingRLWrapper",
     "DomainRandomization",
-    "MirrorPolicy",
     "SB3VecEnv",
     "parking_potential",
     "single_env_fn",
@@ -139,9 +129,8 @@ class SB3VecEnv(_AdapterBase):  # type: ignore[misc,valid-type]
             end_pose[i] = info["final_info"][i]["pose"]
         prev = self._pose if self._pose is not None else end_pose
         if cfg.reward_mode == "dense":
-            def env_phi(p: np.ndarray) -> np.ndarray:
-                h = np.arctan2(np.sin(p[:, 2]), np.cos(p[:, 2]))
-                return np.hypot(p[:, 0], p[:, 1]) + cfg.heading_weight * np.abs(h)
+            def env_phi(p: np.ndarray) -> np.ndarray:  # the kernel's potential (sim.reward; its Python form takes arrays)
+                return potential.py_func(np.hypot(p[:, 0], p[:, 1]), np.arctan2(np.sin(p[:, 2]), np.cos(p[:, 2])), cfg.heading_weight)
 
             k, r0 = float(sh.get("k", 0.5)), float(sh.get("r0", 0.1))
             reward = (reward + (env_phi(end_pose) - env_phi(prev))

@@ -28,7 +28,7 @@ Training seeds: the data envs are reset with seeds from :data:`BC_SEED` (1,000,0
 disjoint from the test seeds (20,000,000 + k) and the validation seeds (10,000,000 + k).
 
 ``python -m baselines.imitation --out vservo_gym/rl/agents/dagger_planner.pt`` writes a ``.pt``
-of ~100 kB that :func:`load_bc` (and ``vservo-gym evaluate``/``compare``, which pick up
+of ~100 kB that :func:`vservo_gym.rl.bc.load_bc` (and ``vservo-gym evaluate``/``compare``, which pick up
 ``vservo_gym/rl/agents/*.pt``) loads as an agent with SB3's ``predict`` on raw observations.
 
 ``--clock`` also feeds the student the episode clock ``t / 100 s`` (the analytic teacher's
@@ -49,10 +49,10 @@ from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int
 from vservo_gym.tools.outputs import check_writable
 from vservo_gym.tools.rollout import Recorder, run
 
-from vservo_gym.rl.bc import BCAgent, load_bc, make_net
+from vservo_gym.rl.bc import BCAgent, make_net
 from vservo_gym.rl.obs import AgentInputs, ObsSpec
 
-__all__ = ["BC_SEED", "DEFAULT_ENV_KWARGS", "TEACHERS", "BCAgent", "make_net", "collect", "fit", "train_bc", "load_bc", "main"]
+__all__ = ["BC_SEED", "DEFAULT_ENV_KWARGS", "TEACHERS", "collect", "fit", "mse", "train_bc", "main"]
 
 BC_SEED = 1_000_000
 #: the benchmark (v1) with 10 % dropout in the data, so that the student sees held inputs

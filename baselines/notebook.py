@@ -1,13 +1,14 @@
 """The comparison notebook ``notebooks/02_rl_vs_analytic.ipynb``, built with nbformat
-(``python -m baselines.report --notebook notebooks/02_rl_vs_analytic.ipynb``): its cells read
+(``python -m baselines.notebook --notebook notebooks/02_rl_vs_analytic.ipynb``): its cells read
 the committed results (``results/benchmark``, ``results/compare``) at run time."""
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from vservo_gym.tools.atomic import write_text
 
-__all__ = ["build_notebook"]
+__all__ = ["build_notebook", "main"]
 
 
 # ----------------------------------------------------------------------------- notebook
@@ -53,17 +54,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from IPython.display import Image, Markdown, display
-from vservo_gym.rl.compare import grid as compare, report
+from vservo_gym.rl.compare import report, study
 
 SMALL = os.environ.get("VSERVO_NOTEBOOK_SMALL", "0") not in ("", "0")
 RESULTS = ROOT / "results" / "compare"
 if SMALL or not (RESULTS / "summary.csv").is_file():
     import tempfile
     RESULTS = Path(tempfile.mkdtemp(prefix="vservo_nb_"))
-    res = compare.run_comparison(["analytic", "oracle"], grid="small",
-                                 episodes=int(os.environ.get("VSERVO_NOTEBOOK_EPISODES", "3")),
-                                 max_steps=int(os.environ.get("VSERVO_NOTEBOOK_STEPS", "150")),
-                                 out=RESULTS, n_boot=200, progress=False)
+    res = study.run_comparison(["analytic", "oracle"], grid="small",
+                               episodes=int(os.environ.get("VSERVO_NOTEBOOK_EPISODES", "3")),
+                               max_steps=int(os.environ.get("VSERVO_NOTEBOOK_STEPS", "150")),
+                               out=RESULTS, n_boot=200, progress=False)
     print(f"small run: {len(res['rows'])} rows in {res['runtime_s']:.1f} s -> {RESULTS}")
 rows = report.read_csv(RESULTS / "summary.csv")
 meta = json.loads((RESULTS / "meta.json").read_text())
@@ -190,3 +191,11 @@ def build_notebook(path: str | Path = "notebooks/02_rl_vs_analytic.ipynb") -> Pa
     return write_text(path, nbformat.writes(nb))
 
 
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="python -m baselines.notebook", description="Build the comparison notebook")
+    p.add_argument("--notebook", default="notebooks/02_rl_vs_analytic.ipynb", help="write the notebook here (default: %(default)s)")
+    print(build_notebook(p.parse_args(argv).notebook))
+
+
+if __name__ == "__main__":
+    main()

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import argparse
 
-from baselines import compare, curves, notebook
+from baselines import curves, notebook
+from vservo_gym.rl.compare.study import run_comparison
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -20,8 +21,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--episodes-benchmark", type=int, default=200)
     p.add_argument("--episodes-grid", type=int, default=100)
     a = p.parse_args(argv)
-    compare.run_comparison(grid="benchmark", episodes=a.episodes_benchmark, out="results/benchmark", progress=False)
-    compare.run_comparison(grid="default", episodes=a.episodes_grid, out="results/compare", progress=False)
+    run_comparison(grid="benchmark", episodes=a.episodes_benchmark, out="results/benchmark", progress=False)
+    run_comparison(grid="default", episodes=a.episodes_grid, out="results/compare", progress=False)
     curves.write_curves("results/training")
     print(notebook.build_notebook("notebooks/02_rl_vs_analytic.ipynb"))
 

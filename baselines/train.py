@@ -59,9 +59,11 @@ from vservo_gym.tools.argtypes import int_at_least
 from vservo_gym.tools.atomic import write_bytes, write_text
 from vservo_gym.tools.outputs import check_folder
 
-from .common import EVAL_SEED, ObsSpec, make_eval_env, make_train_env
+from vservo_gym.rl.obs import ObsSpec
 from vservo_gym.rl.safe_io import parse_literal
 from vservo_gym.rl.zoo import AGENTS_DIR, save_sidecar
+
+from .common import EVAL_SEED, make_eval_env, make_train_env
 
 __all__ = ["load_config", "build_model", "train", "main"]
 
@@ -312,7 +314,7 @@ def _resume(out: Path, algo: str, block: dict[str, Any], train_env: Any, tb_log:
     from stable_baselines3.common.vec_env import VecNormalize
 
     from .checkpoints import latest_complete, restore_run
-    from .safe_io import load_model, load_replay_buffer, vecnormalize_from_state
+    from vservo_gym.rl.safe_io import load_model, load_replay_buffer, vecnormalize_from_state
 
     manifest = latest_complete(out)
     if manifest is None:
@@ -381,7 +383,7 @@ def train(args: argparse.Namespace) -> Any:
 
     from .checkpoints import RunRecorder, has_checkpoints, remove_temporaries, resumable_csv
     from .run_state import restore, run_logger
-    from .safe_io import write_checksums
+    from vservo_gym.rl.safe_io import write_checksums
 
     torch.set_num_threads(args.threads)
     env_id, block = load_config(args.config, args.env)
@@ -428,7 +430,7 @@ def train(args: argparse.Namespace) -> Any:
     save(model, out / "final.zip")
     vn = model.get_vec_normalize_env()
     if vn is not None:
-        from .safe_io import vecnormalize_state
+        from vservo_gym.rl.safe_io import vecnormalize_state
 
         write_text(out / "final_vecnormalize.json", json.dumps(vecnormalize_state(vn)))
     extra = f" ({total} asked; the algorithm collects whole rollouts)" if model.num_timesteps > total else ""

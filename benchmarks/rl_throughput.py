@@ -5,7 +5,7 @@
 Trains PPO with the hyperparameters of ``--config`` (same ``n_envs``, same number of steps,
 same seed, 1 torch thread) twice in this process: on :class:`baselines.common.SB3VecEnv`
 (one compiled simulator) and on ``DummyVecEnv`` of ``n_envs`` single
-``vservo/Parking-v1`` envs (each wrapped in :class:`baselines.common.ParkingRLWrapper`).
+``vservo/Parking-v1`` envs (each wrapped in :class:`vservo_gym.rl.obs.ParkingRLWrapper`).
 The env's share of training time is the time spent in the VecEnv's ``reset``/``step_wait``
 (measured by a wrapper directly around the raw VecEnv, i.e. the simulator plus observation
 flattening and the SB3 info dicts, but not VecMonitor/VecNormalize) over the wall time of
@@ -24,7 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecMonitor, VecNormalize  # noqa: E402
 
-from baselines.common import TRAIN_SEED, ObsSpec, SB3VecEnv, _normalize_kwargs, single_env_fn  # noqa: E402
+from baselines.common import TRAIN_SEED, SB3VecEnv, _normalize_kwargs, single_env_fn  # noqa: E402
+from vservo_gym.rl.obs import ObsSpec  # noqa: E402
 from baselines.train import build_model, load_config  # noqa: E402
 
 

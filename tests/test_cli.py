@@ -104,7 +104,8 @@ def test_baselines_command_lines_have_help_for_every_option():
     pytest.importorskip("stable_baselines3")
     import argparse
 
-    from baselines import compare, curves, imitation, sweep, train, zoo
+    from baselines import curves, imitation, notebook, sweep, train
+    from vservo_gym.rl.compare import study
 
     parsers = []
     real_parse = argparse.ArgumentParser.parse_args
@@ -115,7 +116,7 @@ def test_baselines_command_lines_have_help_for_every_option():
 
     argparse.ArgumentParser.parse_args = capture
     try:
-        for main in (compare.main, train.parse_args, zoo.main, sweep.main, imitation.main, curves.main):
+        for main in (study.main, train.parse_args, sweep.main, imitation.main, curves.main, notebook.main):
             with pytest.raises(SystemExit):
                 main([])
     finally:

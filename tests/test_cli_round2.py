@@ -118,7 +118,7 @@ def test_imitation_refuses_bad_sizes_before_any_data(monkeypatch, capsys):
 
 def test_compare_checks_policies_and_out_before_the_grid(tmp_path, monkeypatch, capsys):
     pytest.importorskip("torch")
-    from vservo_gym.rl.compare import grid
+    from vservo_gym.rl.compare import grid, study
 
     monkeypatch.setattr(grid, "run_policy", lambda *a, **k: pytest.fail("the grid ran before the check"))
     cases = [(["--policies", "nosuch", "--out", str(tmp_path / "c")], "'nosuch'"),
@@ -127,7 +127,7 @@ def test_compare_checks_policies_and_out_before_the_grid(tmp_path, monkeypatch, 
                "--out", str(tmp_path / "c")], "n_features=4")]
     for argv, word in cases:
         with pytest.raises(SystemExit) as e:
-            grid.main(argv + ["--grid", "small", "--episodes", "1", "--no-progress"])
+            study.main(argv + ["--grid", "small", "--episodes", "1", "--no-progress"])
         assert e.value.code == 2
         line = _one_line(capsys.readouterr().err)
         assert word in line and line.startswith("vservo-gym compare: error:"), line

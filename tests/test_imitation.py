@@ -8,7 +8,8 @@ torch = pytest.importorskip("torch")
 torch.set_num_threads(1)
 
 from baselines import imitation  # noqa: E402
-from baselines.common import ObsSpec  # noqa: E402
+from vservo_gym.rl.bc import BCAgent, load_bc, make_net  # noqa: E402
+from vservo_gym.rl.obs import ObsSpec  # noqa: E402
 
 KW = dict(imitation.DEFAULT_ENV_KWARGS)
 SPEC = ObsSpec.from_env_kwargs(KW, log_diff=0.01, motion=True)  # the collector's default student inputs
@@ -28,10 +29,10 @@ def test_bc_improves_over_untrained(data):
     assert np.abs(Y).max() <= 1.0 and np.abs(Y).max() > 0.05  # the teacher moves
     mean, std = X.mean(0), X.std(0) + 1e-3
     torch.manual_seed(0)
-    untrained = imitation.BCAgent(imitation.make_net(spec.dim, (64, 64)), spec, mean, std)
+    untrained = BCAgent(make_net(spec.dim, (64, 64)), spec, mean, std)
     before = imitation.mse(untrained, Xv, Yv)
     net, mean, std, losses = imitation.fit(X, Y, epochs=15, hidden=(64, 64), seed=0)
-    trained = imitation.BCAgent(net, spec, mean, std)
+    trained = BCAgent(net, spec, mean, std)
     after = imitation.mse(trained, Xv, Yv)
     assert losses[-1] < losses[0]
     # measured on held-out episodes: at least halves the action error of the untrained net
@@ -44,10 +45,10 @@ def test_agent_interface_and_roundtrip(data, tmp_path):
     X, Y, _, _ = data
     spec = SPEC
     net, mean, std, _ = imitation.fit(X, Y, epochs=1, hidden=(16,), seed=0)
-    agent = imitation.BCAgent(net, spec, mean, std, {"hidden": [16], "env_kwargs": KW})
+    agent = BCAgent(net, spec, mean, std, {"hidden": [16], "env_kwargs": KW})
     path = agent.save(tmp_path / "bc.pt")
     assert path.stat().st_size < 2_000_000
-    loaded = imitation.load_bc(path)
+    loaded = load_bc(path)
     env = gym.make("vservo/Parking-v1", **KW)
     obs, _ = env.reset(seed=20_000_000)
     a1, _ = agent.predict(obs, episode_start=True)
@@ -74,7 +75,7 @@ def test_student_training_inputs_are_its_evaluation_inputs_step_by_step():
     kw = {**imitation.DEFAULT_ENV_KWARGS, "max_episode_steps": 30}  # several episodes per env
     spec = ObsSpec.from_env_kwargs(kw, log_diff=0.01, motion=True)
     torch.manual_seed(0)
-    student = imitation.BCAgent(imitation.make_net(spec.dim, (16,)), spec, np.zeros(spec.dim), np.ones(spec.dim))
+    student = BCAgent(make_net(spec.dim, (16,)), spec, np.zeros(spec.dim), np.ones(spec.dim))
     seed, n, steps = imitation.BC_SEED + 5, 3, 100
     X, Y, _ = imitation.collect(n, steps, kw, seed, student=student, beta=0.0)
 

@@ -1,7 +1,8 @@
 """The motion-estimate inputs of the RL agents (vservo_gym.rl.motion.MotionTracker, ObsSpec.motion)."""
 import numpy as np
 
-from baselines.common import MotionTracker, ObsSpec
+from vservo_gym.rl.motion import MotionTracker
+from vservo_gym.rl.obs import ObsSpec
 from vservo_gym.vision.camera import normalize, points_in_camera
 
 
@@ -60,7 +61,7 @@ def test_ppo_park_parks_and_its_single_env_path_agrees():
     per env and reset at episode starts)."""
     import gymnasium as gym
 
-    from baselines.zoo import evaluate, load
+    from vservo_gym.rl.zoo import evaluate, load
     from vservo_gym.envs.benchmark import BENCHMARK, TEST_SEED
 
     from pathlib import Path

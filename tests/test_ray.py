@@ -15,7 +15,7 @@ torch.set_num_threads(1)
 
 from baselines import sweep  # noqa: E402
 from vservo_gym.rl import distributed  # noqa: E402
-from vservo_gym.rl.compare import grid as compare, ray_tasks as compare_ray  # noqa: E402
+from vservo_gym.rl.compare import grid as compare, ray_tasks as compare_ray, study  # noqa: E402
 
 TINY_PPO = """vservo/Parking-v1:
   n_timesteps: 1024
@@ -71,8 +71,8 @@ def test_compare_on_ray_equals_local(tmp_path, local_ray):
     pols = ["analytic", "planner", "ppo_park"]
     kw = {"grid": "small", "episodes": 4, "max_steps": 150, "n_boot": 100, "plots": False, "progress": False}
     kw["agents_dir"] = Path(__file__).resolve().parents[1] / "baselines" / "candidates"  # 0.6.0 ships no agent
-    here = compare.run_comparison(pols, out=tmp_path / "local", **kw)
-    there = compare.run_comparison(pols, out=tmp_path / "ray", ray_address=local_ray, **kw)
+    here = study.run_comparison(pols, out=tmp_path / "local", **kw)
+    there = study.run_comparison(pols, out=tmp_path / "ray", ray_address=local_ray, **kw)
     assert repr(here["rows"]) == repr(there["rows"])  # exact floats (repr, as NaN != NaN)
     for name in pols:
         _assert_same_episodes(here["episodes"][name], there["episodes"][name])
@@ -112,7 +112,7 @@ def _refused_port() -> int:
 def test_bad_address_is_one_line_exit_2(tmp_path, capsys, address):
     address = address.format(port=_refused_port())
     with pytest.raises(SystemExit) as e:
-        compare.main(["--ray", address, "--grid", "small", "--episodes", "1", "--out", str(tmp_path / "c"), "--no-progress"])
+        study.main(["--ray", address, "--grid", "small", "--episodes", "1", "--out", str(tmp_path / "c"), "--no-progress"])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--ray" in err and address in err

@@ -150,15 +150,15 @@ def test_safe_loader_maps_both_mirror_policy_modules(tmp_path, module):
     assert isinstance(zoo.load("ppo_park", d).model.policy, MirrorPolicy)
 
 
-def test_old_import_paths_are_the_moved_objects():
+def test_baselines_holds_no_re_export_shims():
+    """issue 18: the pure re-export modules of baselines/ are gone; what is left is training code."""
     import vservo_gym.rl as rl
-    from baselines import common, motion, safe_io, zoo
-    from vservo_gym.rl import safe_io as rl_safe_io
-    from vservo_gym.rl import sb3
+    from baselines import common
+    from vservo_gym.rl import sb3, zoo
 
-    assert common.ObsSpec is rl.ObsSpec and common.CommandTracker is rl.CommandTracker
-    assert common.MotionTracker is motion.MotionTracker is rl.MotionTracker
-    assert common.MirrorPolicy is sb3.MirrorPolicy and issubclass(common.SB3VecEnv, sb3.SB3VecEnv)
+    for shim in ("compare", "compare_ray", "distributed", "motion", "stats", "safe_io", "report", "zoo"):
+        assert not (ROOT / "baselines" / f"{shim}.py").exists(), shim
+    assert not {"ObsSpec", "CommandTracker", "MotionTracker", "ParkingRLWrapper", "MirrorPolicy"} & set(common.__all__)
+    assert issubclass(common.SB3VecEnv, sb3.SB3VecEnv)
     assert zoo.load is rl.load and zoo.AGENTS_DIR == rl.AGENTS_DIR == ROOT / "vservo_gym" / "rl" / "agents"
-    assert safe_io.load_model is rl_safe_io.load_model
     assert rl.shipped_agents() == [] and rl.AGENTS_DIR.is_dir()  # 0.6.0 ships no agent: none parks 90 % on v1

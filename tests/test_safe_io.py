@@ -12,8 +12,10 @@ import pytest
 pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 
-from baselines import imitation, safe_io, train, zoo  # noqa: E402
-from baselines.safe_io import UnsafeFileError, parse_literal  # noqa: E402
+from baselines import train  # noqa: E402
+from vservo_gym.rl import bc, safe_io, zoo  # noqa: E402
+from vservo_gym.rl.obs import ObsSpec  # noqa: E402
+from vservo_gym.rl.safe_io import UnsafeFileError, parse_literal  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CANDIDATES = REPO / "baselines" / "candidates"  # 0.6.0 ships no agent (none parks 90 % on v1): the repo's agent files
@@ -112,9 +114,9 @@ def test_corrupted_and_inconsistent_agent_files_are_named(tmp_path):
 def test_shipped_agents_are_checked_against_their_checksums(tmp_path, monkeypatch):
     shipped = tmp_path / "agents"
     shutil.copytree(CANDIDATES, shipped)  # a shipped folder with its SHA256SUMS
-    from vservo_gym.rl import zoo as rl_zoo
+    from vservo_gym.rl import shipped as rl_shipped
 
-    monkeypatch.setattr(rl_zoo, "AGENTS_DIR", shipped)  # where load looks (baselines.zoo re-exports it)
+    monkeypatch.setattr(rl_shipped, "AGENTS_DIR", shipped)  # where load looks, and what counts as shipped
     assert zoo.load("ppo_park").spec.dim == 42
     data = bytearray((shipped / "ppo_park.zip").read_bytes())
     data[-100] ^= 1
@@ -129,21 +131,21 @@ def test_shipped_agents_are_checked_against_their_checksums(tmp_path, monkeypatc
 
 def test_bc_files_load_weights_only(tmp_path):
     marker = tmp_path / "ran.txt"
-    spec = imitation.ObsSpec(4, log_diff=0.01, motion=True)
-    good = imitation.BCAgent(imitation.make_net(spec.dim, (16,)), spec, np.zeros(spec.dim), np.ones(spec.dim),
+    spec = ObsSpec(4, log_diff=0.01, motion=True)
+    good = bc.BCAgent(bc.make_net(spec.dim, (16,)), spec, np.zeros(spec.dim), np.ones(spec.dim),
                              {"hidden": [16]}).save(tmp_path / "good.pt")
-    agent = imitation.load_bc(good)
+    agent = bc.load_bc(good)
     bad = tmp_path / "bc.pt"
     d = torch.load(good, weights_only=True)
     _Payload.marker = str(marker)
     d["meta"] = _Payload()
     torch.save(d, bad)
     with pytest.raises(ValueError, match="trust=True"):
-        imitation.load_bc(bad)
+        bc.load_bc(bad)
     assert not marker.exists()
     (tmp_path / "cut.pt").write_bytes(good.read_bytes()[:500])
     with pytest.raises(ValueError, match="cut.pt"):
-        imitation.load_bc(tmp_path / "cut.pt")
+        bc.load_bc(tmp_path / "cut.pt")
     assert agent.spec.dim > 0
 
 

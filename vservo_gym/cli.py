@@ -11,7 +11,7 @@ import sys
 
 from vservo_gym.tools import cli as _tools_cli
 
-RL_COMMANDS = {"compare": ("vservo_gym.rl.compare.grid",
+RL_COMMANDS = {"compare": ("vservo_gym.rl.compare.study",
                            "compare policies and agents over a noise x dropout x FOV grid (tables, plots; --ray)"),
                "leaderboard": ("vservo_gym.rl.compare.leaderboard",
                                "the benchmark-v1 leaderboard: parked rates with CIs, paired tests against the planner")}

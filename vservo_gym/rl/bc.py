@@ -14,6 +14,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from vservo_gym.rl.obs import AgentInputs, ObsSpec
+from vservo_gym.rl.shipped import is_shipped
 from vservo_gym.tools.atomic import write_bytes
 
 __all__ = ["BCAgent", "make_net", "load_bc"]
@@ -94,12 +95,11 @@ def load_bc(path: str | Path, trust: bool = False) -> BCAgent:
 
     import torch
 
-    from vservo_gym.rl import zoo
     from vservo_gym.rl.safe_io import verify_checksum
     from vservo_gym.rl.safe_zip import check_torch_file
 
     path = Path(path)
-    verify_checksum(path, required=path.resolve().parent == zoo.AGENTS_DIR.resolve())
+    verify_checksum(path, required=is_shipped(path))
     check_torch_file(path)  # sizes from the zip's directory, before torch allocates them
     try:
         d = torch.load(str(path), map_location="cpu", weights_only=not trust)

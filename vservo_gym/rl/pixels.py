@@ -29,6 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vservo_gym.rl.obs import ObsSpec
+from vservo_gym.rl.shipped import is_shipped
 from vservo_gym.vision import checks
 
 __all__ = ["PixelSpec", "pixel_vec_env", "PixelAgent", "load_pixel_agent", "PIXEL_ENV_ID", "PIXEL_ENV_KWARGS", "sidecar"]
@@ -124,7 +125,6 @@ def load_pixel_agent(path: str | Path, device: str = "cpu", trust: bool = False)
     from stable_baselines3 import PPO
     from stable_baselines3.common.policies import ActorCriticCnnPolicy
 
-    from vservo_gym.rl import zoo
     from vservo_gym.rl.safe_io import load_model, verify_checksum
     from vservo_gym.rl.safe_zip import read_json
 
@@ -133,7 +133,7 @@ def load_pixel_agent(path: str | Path, device: str = "cpu", trust: bool = False)
     if not zip_path.is_file() or not meta_path.is_file():
         raise FileNotFoundError(f"pixel agent: need {zip_path} and {meta_path}")
     for p in (zip_path, meta_path):
-        verify_checksum(p, required=zip_path.resolve().parent == zoo.AGENTS_DIR.resolve())
+        verify_checksum(p, required=is_shipped(zip_path))
     try:
         meta = read_json(meta_path.read_bytes(), str(meta_path))
         spec = PixelSpec(**meta["obs_spec"])

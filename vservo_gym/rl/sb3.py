@@ -69,7 +69,7 @@ class SB3VecEnv(VecEnv):
         self._actions = np.zeros((n, 2), np.float32)
         self.env_step_time = 0.0  #: seconds spent in the native env's step (for benchmarks)
 
-    # hooks for subclasses (training-only reward shaping in baselines.common)
+    # hooks for subclasses (training-only reward shaping: baselines/common.py)
     def _on_reset(self, info: dict[str, Any]) -> None:
         """Called with the native env's reset info."""
 

@@ -24,7 +24,7 @@ it resets that memory where ``episode_start[b]`` is true, when the batch size ch
 :meth:`Agent.reset`.  Without ``episode_start`` a call continues the current episode:
 call :meth:`Agent.reset` (or pass ``episode_start=True``) at the start of each episode.
 
-:func:`evaluate` (``python -m baselines.zoo ppo --episodes 200`` in the repository) runs an
+:func:`evaluate` (``vservo-gym evaluate --policy PATH.zip --benchmark benchmark`` on the command line) runs an
 agent on the benchmark's test seeds (from 20,000,000; :mod:`vservo_gym.envs.benchmark`).
 """
 from __future__ import annotations
@@ -38,21 +38,12 @@ import numpy as np
 from vservo_gym.envs.benchmark import TEST_SEED
 from vservo_gym.policies.base import require_feature_keys
 from vservo_gym.rl.obs import AgentInputs, ObsSpec
+from vservo_gym.rl import shipped as _shipped
+from vservo_gym.rl.shipped import AGENTS_DIR, is_shipped, shipped_agents, shipped_bc_agents
 
 __all__ = ["Agent", "load", "load_agent", "save_sidecar", "evaluate", "AGENTS_DIR", "shipped_agents", "shipped_bc_agents"]
 
-AGENTS_DIR = Path(__file__).resolve().parent / "agents"  #: the shipped agents (package data)
 _ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
-
-
-def shipped_agents() -> list[str]:
-    """Names of the SB3 agents in :data:`AGENTS_DIR` (``<name>.zip`` with its ``<name>.json``)."""
-    return sorted(p.stem for p in AGENTS_DIR.glob("*.zip") if p.with_suffix(".json").is_file()) if AGENTS_DIR.is_dir() else []
-
-
-def shipped_bc_agents() -> list[str]:
-    """Names of the behaviour-cloned agents in :data:`AGENTS_DIR` (``<name>.pt``, :mod:`vservo_gym.rl.bc`)."""
-    return sorted(p.stem for p in AGENTS_DIR.glob("*.pt")) if AGENTS_DIR.is_dir() else []
 
 
 def load_agent(name: str, agents_dir: str | Path | None = None) -> Any:
@@ -68,7 +59,7 @@ def load_agent(name: str, agents_dir: str | Path | None = None) -> Any:
         if (d / f"{name}.zip").is_file():
             return load(name, d)
     if name in shipped_bc_agents():
-        return load_bc(AGENTS_DIR / f"{name}.pt")
+        return load_bc(_shipped.AGENTS_DIR / f"{name}.pt")
     if name.endswith(".pt"):
         return load_bc(name)
     if name in shipped_agents():
@@ -139,7 +130,7 @@ class Agent:
 
 def _resolve(name: str, path: str | Path | None) -> tuple[Path, Path]:
     if path is None:
-        zip_path = AGENTS_DIR / f"{name}.zip"
+        zip_path = _shipped.AGENTS_DIR / f"{name}.zip"
     else:
         p = Path(path)
         zip_path = p if p.suffix == ".zip" else (p / f"{name}.zip" if p.is_dir() else p.with_suffix(".zip"))
@@ -216,7 +207,7 @@ def load(name: str = "ppo", path: str | Path | None = None, device: str = "cpu",
     zip_path, meta_path = _resolve(name, path)
     if not zip_path.is_file() or not meta_path.is_file():
         raise FileNotFoundError(f"agent {name!r}: need {zip_path} and {meta_path}; shipped agents: {shipped_agents()}")
-    shipped = zip_path.resolve().parent == AGENTS_DIR.resolve()
+    shipped = is_shipped(zip_path)
     for p in (zip_path, meta_path):
         verify_checksum(p, required=shipped)
     meta = _read_sidecar(meta_path)

@@ -39,13 +39,13 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from vservo_gym.tools.atomic import write_text
 from vservo_gym.tools.evaluation import _jsonable, evaluate, make_policy
+from vservo_gym.tools.paper_trace import SETTLE_HEAD_DEG, SETTLE_POS_M, Trace
 from vservo_gym.tools.reproduce_figures import (HEADING_TARGET_DEG, POSITION_TARGET_M, ROTATION_TARGET_DEG, fig_controls, fig_errors,
                                 fig_image, fig_rotation, fig_stats, fig_trajectory, fig_u)
 
@@ -64,73 +64,6 @@ __all__ = [
 ROTATION_TARGET = np.array([[1.50, 0.30, -0.18], [1.70, -0.30, -0.32], [1.35, -0.05, 0.20], [1.60, 0.12, -0.26]])
 COUNT_TARGET = 0.95  #: statistics: final errors within POSITION/HEADING_TARGET in >= 95 % of the seeds
 STATS_DESIRED_NOISE_PX = 0.0  #: ... with a noise-free (off-line, averaged) desired image; see statistics()
-SETTLE_POS_M, SETTLE_HEAD_DEG = 0.05, 2.0  #: convergence time: errors stay below these
-
-
-# --------------------------------------------------------------------------- single runs
-@dataclass
-class Trace:
-    """One closed-loop run, sampled at every frame ``k = 0..T`` (``T`` steps).
-
-    ``pose`` (T+1, 3) true camera pose in ``F*``; ``uv`` (T+1, N, 2) measured pixels (NaN
-    where not measured); ``uv_true`` noise-free projections (also outside the image);
-    ``in_fov`` (T+1, N); ``desired_uv`` (N, 2) the desired image; ``command`` (T, 2) the
-    applied (v, w); ``errors`` (T, 3) the policy's ``(e0, e1, e2)`` (NaN if it exposes none).
-    """
-
-    scene: str
-    policy: str
-    seed: int
-    noise_px: float
-    dt: float
-    camera: Any
-    points: np.ndarray
-    time: np.ndarray
-    pose: np.ndarray
-    uv: np.ndarray
-    uv_true: np.ndarray
-    in_fov: np.ndarray
-    desired_uv: np.ndarray
-    command: np.ndarray
-    errors: np.ndarray
-    failure: str = "none"
-
-    @property
-    def position_error(self) -> np.ndarray:
-        return np.hypot(self.pose[:, 0], self.pose[:, 1])
-
-    @property
-    def heading_error_deg(self) -> np.ndarray:
-        return np.rad2deg(np.angle(np.exp(1j * self.pose[:, 2])))
-
-    def convergence_time(self, pos_tol: float = SETTLE_POS_M, head_tol_deg: float = SETTLE_HEAD_DEG) -> float:
-        """First time after which the position and heading errors stay within the
-        tolerances until the end (NaN if they are not within them at the end)."""
-        ok = (self.position_error <= pos_tol) & (np.abs(self.heading_error_deg) <= head_tol_deg)
-        if not ok[-1]:
-            return float("nan")
-        bad = np.flatnonzero(~ok)
-        return float(self.time[bad[-1] + 1]) if bad.size else 0.0
-
-    def features_left(self) -> list[int]:
-        """Indices of the features that left the field of view at some frame."""
-        return [int(j) for j in np.flatnonzero((~self.in_fov).any(axis=0))]
-
-    def numbers(self) -> dict[str, Any]:
-        out = (~self.in_fov).sum(axis=0) * self.dt
-        return {
-            "scene": self.scene, "policy": self.policy, "seed": self.seed, "noise_px": self.noise_px,
-            "duration_s": float(self.time[-1]),
-            "final_position_error_m": float(self.position_error[-1]),
-            "final_heading_error_deg": float(self.heading_error_deg[-1]),
-            "convergence_time_s": self.convergence_time(),
-            "features_left_image": self.features_left(),
-            "time_outside_image_s": [float(x) for x in out],
-            "min_features_in_image": int(self.in_fov.sum(axis=1).min()),
-            "failure": self.failure,
-        }
-
-
 class _FigureTrace:
     """Recorder (:mod:`vservo_gym.tools.rollout`) of what the paper's figures show, env 0: poses,
     pixels, field of view, applied commands and the controller's error ``e``."""

@@ -5,14 +5,12 @@ from __future__ import annotations
 
 import io
 import sys
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from vservo_gym.tools.atomic import write_bytes
-
-if TYPE_CHECKING:
-    from vservo_gym.tools.reproduce import Trace
+from vservo_gym.tools.paper_trace import Trace
 
 #: the paper's targets, drawn on the figures and checked by :mod:`vservo_gym.tools.reproduce`
 POSITION_TARGET_M = 0.01  #: statistics target: final position error <= 1 cm ...

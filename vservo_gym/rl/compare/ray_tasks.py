@@ -1,4 +1,4 @@
-"""The comparison grid (:mod:`vservo_gym.rl.compare.grid`) as Ray tasks (:mod:`vservo_gym.rl.distributed`):
+"""The comparison grid (:mod:`vservo_gym.rl.compare.grid`; run by :mod:`vservo_gym.rl.compare.study`) as Ray tasks (:mod:`vservo_gym.rl.distributed`):
 the same per-episode numbers and output files as the local run, timings aside."""
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vservo_gym.rl.compare.grid import BUILTIN_POLICIES, Cell
+from vservo_gym.rl.compare.grid import BUILTIN_POLICIES, Cell, CellBatch, make_policy, run_policy
 
 __all__ = ["RETRIES", "distributed_units", "policy_task", "merge_parts", "run_distributed"]
 
@@ -32,8 +32,6 @@ def policy_task(name: str, cells: Sequence[Cell], setup: tuple, trace_slots: Seq
     """One policy on ``cells`` as one batch (the body of the local loop): ``(episodes, seconds)``.
     ``setup`` is ``(episodes, scene, n_features, max_steps, seed)``.  A Ray task (top level, picklable)."""
     import torch
-
-    from vservo_gym.rl.compare.grid import CellBatch, make_policy, run_policy
 
     torch.set_num_threads(1)
     tp = time.perf_counter()

@@ -1,7 +1,7 @@
-"""Outputs of :mod:`vservo_gym.rl.compare.grid`: CSV, markdown summary and plots.
+"""Outputs of the comparison study (:mod:`vservo_gym.rl.compare.study`): CSV, markdown summary and plots.
 
 Every file is written atomically (a temporary file in the same folder, then
-``os.replace``).  The comparison notebook is built by ``python -m baselines.report
+``os.replace``).  The comparison notebook is built by ``python -m baselines.notebook
 --notebook notebooks/02_rl_vs_analytic.ipynb`` (repository only).
 """
 from __future__ import annotations
@@ -15,7 +15,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vservo_gym.rl.compare.grid import BUILTIN_POLICIES, METRICS
+from vservo_gym.rl.compare.grid import BUILTIN_POLICIES
+from vservo_gym.rl.compare.stats import METRICS
 from vservo_gym.tools.atomic import save_figure, write_text
 
 __all__ = ["CSV_COLUMNS", "write_all", "rows_to_csv", "read_csv", "markdown_summary", "findings",
