@@ -1,8 +1,9 @@
 """The camera geometry every layer shares: angle wrap, projection, image box, field of view.
 
 One home for each, in two forms that give bit-identical results: a compiled scalar form
-(numba ``@njit(inline="always")``, for the kernels: :func:`wrap`, :func:`project_one`,
-:func:`in_view_one`) and a numpy batch form (:func:`wrap_angle`, :func:`project`,
+(numba ``@njit(inline="always")``, for the kernels: :func:`wrap`, :func:`wrap_atan2`,
+:func:`to_camera_one`, :func:`project_one`, :func:`in_view_one`) and a numpy batch form
+(:func:`wrap_angle`, :func:`wrap_angle_atan2`, :func:`points_in_camera`, :func:`project`,
 :func:`in_view`) written with the same operations in the same order.
 
 Frames (see :mod:`vservo_gym.vision.camera`): a point ``P* = (X*, Y*, Z*)`` of ``F*`` seen
@@ -35,7 +36,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["wrap_angle", "wrap", "wrap_angle_atan2", "wrap_atan2", "points_in_camera", "normalize", "project", "project_one",
-           "image_box", "in_view", "in_view_one"]
+           "to_camera_one", "image_box", "in_view", "in_view_one"]
 
 
 # --------------------------------------------------------------------------- angle wrap
@@ -131,16 +132,23 @@ def project(P_star: np.ndarray, pose: np.ndarray, min_depth: float = 0.0) -> tup
 
 
 @njit(cache=True, inline="always")
+def to_camera_one(px: float, py: float, x: float, y: float, c: float, s: float) -> tuple[float, float]:
+    """Compiled scalar :func:`points_in_camera`: ``(X, Y)`` of the point ``(px, py)`` of ``F*``
+    from the pose ``(x, y, h)`` given as ``x, y, c = cos h, s = sin h`` (a direction: ``x = y = 0``)."""
+    dx, dy = px - x, py - y
+    return c * dx + s * dy, c * dy - s * dx
+
+
+@njit(cache=True, inline="always")
 def project_one(px: float, py: float, pz: float, x: float, y: float, c: float, s: float,
                 min_depth: float) -> tuple[float, float, float]:
     """Compiled scalar :func:`project` of the point ``(px, py, pz)`` from the pose
     ``(x, y, h)`` given as ``x, y, c = cos h, s = sin h`` (computed once per pose):
     returns ``(X, y, z)``, with ``(y, z) = (0, 0)`` where ``X <= min_depth``."""
-    dx, dy = px - x, py - y
-    X = c * dx + s * dy
+    X, Y = to_camera_one(px, py, x, y, c, s)
     if X > min_depth:
         inv = 1.0 / X
-        return X, (c * dy - s * dx) * inv, pz * inv
+        return X, Y * inv, pz * inv
     return X, 0.0, 0.0
 
 

@@ -284,9 +284,10 @@ def camera_view(pts, pose, P, n):  # pragma: no cover (compiled)
     for b in range(pts.shape[0]):
         c, s = np.cos(pose[b, 2]), np.sin(pose[b, 2])
         for j in range(pts.shape[1]):
-            dx, dy = pts[b, j, 0] - pose[b, 0], pts[b, j, 1] - pose[b, 1]
-            P[b, j, 0], P[b, j, 1], P[b, j, 2] = c * dx + s * dy, -s * dx + c * dy, pts[b, j, 2]
+            P[b, j, 0], P[b, j, 1] = geometry.to_camera_one(pts[b, j, 0], pts[b, j, 1], pose[b, 0], pose[b, 1], c, s)
+            P[b, j, 2] = pts[b, j, 2]
             nx, ny = -pts[b, j, 0], -pts[b, j, 1]
             r = np.hypot(nx, ny)
             nx, ny = (nx / r, ny / r) if r > 1e-12 else (-1.0, 0.0)
-            n[b, j, 0], n[b, j, 1], n[b, j, 2] = c * nx + s * ny, -s * nx + c * ny, 0.0
+            n[b, j, 0], n[b, j, 1] = geometry.to_camera_one(nx, ny, 0.0, 0.0, c, s)  # a direction: rotated only
+            n[b, j, 2] = 0.0
