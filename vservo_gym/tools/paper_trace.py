@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from vservo_gym.core.geometry import wrap_angle_atan2
+
 __all__ = ["Trace", "SETTLE_POS_M", "SETTLE_HEAD_DEG"]
 
 SETTLE_POS_M, SETTLE_HEAD_DEG = 0.05, 2.0  #: convergence time: errors stay below these
@@ -46,7 +48,7 @@ class Trace:
 
     @property
     def heading_error_deg(self) -> np.ndarray:
-        return np.rad2deg(np.angle(np.exp(1j * self.pose[:, 2])))
+        return np.rad2deg(wrap_angle_atan2(self.pose[:, 2]))
 
     def convergence_time(self, pos_tol: float = SETTLE_POS_M, head_tol_deg: float = SETTLE_HEAD_DEG) -> float:
         """First time after which the position and heading errors stay within the

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from vservo_gym.core import geometry
 from vservo_gym.tools.atomic import write_text
 from vservo_gym.tools.evaluation import _jsonable, evaluate, make_policy
 from vservo_gym.tools.paper_trace import SETTLE_HEAD_DEG, SETTLE_POS_M, Trace
@@ -102,7 +103,6 @@ def simulate(scene: str = "paper", policy: str = "analytic", noise_px: float = 0
 
     import vservo_gym  # noqa: F401
     from vservo_gym.tools import rollout
-    from vservo_gym.vision.camera import normalize, points_in_camera
 
     env = gym.make_vec("vservo/Parking-v1", num_envs=1, scene=scene, noise_px=noise_px, terminate_on_success=False,
                        max_episode_steps=steps, **env_kwargs).unwrapped
@@ -113,7 +113,7 @@ def simulate(scene: str = "paper", policy: str = "analytic", noise_px: float = 0
     poses, uvs, fovs, cmds, errs, failure, desired_uv = rec.poses, rec.uvs, rec.fovs, rec.cmds, rec.errs, rec.failure, rec.desired_uv
     pose = np.array(poses)
     pts = base.points[0]
-    m, _ = normalize(points_in_camera(np.broadcast_to(pts, (len(pose),) + pts.shape), pose))
+    _, m = geometry.project(np.broadcast_to(pts, (len(pose),) + pts.shape), pose)
     T = len(pose)
     env.close()
     return Trace(scene=scene if isinstance(scene, str) else scene.name, policy=policy, seed=seed,
@@ -133,7 +133,6 @@ def rotation_experiment(seed: int = 0, noise_px: float = 0.3, amplitude_deg: flo
     with motion continuity (``prev_theta`` = the previous frame's estimate).  The true
     ``theta`` of Eq. (7) is minus the pan angle.  Noise: ``numpy.random.default_rng(seed)``.
     """
-    from vservo_gym.vision.camera import in_field_of_view, normalize, points_in_camera
     from vservo_gym.vision.estimation import estimate_motion_batch
     from vservo_gym.sim.scenes import EXPERIMENT_CAMERA
 
@@ -142,11 +141,11 @@ def rotation_experiment(seed: int = 0, noise_px: float = 0.3, amplitude_deg: flo
     t = np.arange(int(round(duration_s * fps)) + 1) / fps
     pan = np.deg2rad(amplitude_deg) * np.sin(2 * np.pi * freq_hz * t)
     poses = np.column_stack([np.zeros_like(t), np.zeros_like(t), pan])
-    m, X = normalize(points_in_camera(np.broadcast_to(P0, (len(t),) + P0.shape), poses))
+    X, m = geometry.project(np.broadcast_to(P0, (len(t),) + P0.shape), poses)
     uv = cam.to_pixels(m)
-    vis = in_field_of_view(uv, X, cam)
+    vis = geometry.in_view(X, m, cam.image_box(), 1e-3)
     rng = np.random.default_rng(seed)
-    m0, _ = normalize(P0)
+    m0, _ = geometry.normalize(P0)
     ms = cam.to_normalized(cam.to_pixels(m0) + rng.normal(0.0, noise_px, m0.shape))
     mn = cam.to_normalized(uv + rng.normal(0.0, noise_px, uv.shape))
     theta = np.empty(len(t))
@@ -155,7 +154,7 @@ def rotation_experiment(seed: int = 0, noise_px: float = 0.3, amplitude_deg: flo
         est = estimate_motion_batch(mn[k:k + 1], ms[None], vis[k:k + 1], np.array([prev]))
         theta[k] = prev = float(est.theta[0])
     true = -pan
-    err = np.rad2deg(np.abs(np.angle(np.exp(1j * (theta - true)))))
+    err = np.rad2deg(np.abs(geometry.wrap_angle_atan2(theta - true)))
     return {"time": t, "true_deg": np.rad2deg(true), "estimated_deg": np.rad2deg(theta), "error_deg": err,
             "all_visible": bool(vis.all()), "max_error_deg": float(err.max()),
             "median_error_deg": float(np.median(err)), "p95_error_deg": float(np.percentile(err, 95)),
