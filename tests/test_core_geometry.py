@@ -180,3 +180,27 @@ def test_projection_equals_the_camera_frame_transform_then_eq4_bitwise():
     assert 0 < front.sum() < front.size
     np.testing.assert_array_equal(_bits(X), _bits(X_cam))
     np.testing.assert_array_equal(_bits(m[front]), _bits(m_cam[front]))
+
+
+def test_the_complex_exponential_spelling_is_the_atan2_wrap_bit_for_bit():
+    # np.angle(np.exp(1j a)), used before in tools and benchmarks, is wrap_angle_atan2 exactly
+    a = np.random.default_rng(3).uniform(-50, 50, 2000)
+    np.testing.assert_array_equal(_bits(np.angle(np.exp(1j * a))), _bits(wrap_angle_atan2(a)))
+
+
+def test_directions_rotate_without_translation():
+    from vservo_gym.core.geometry import points_in_camera, to_camera_one
+
+    h = 0.7
+    X, Y = to_camera_one(0.3, -0.4, 0.0, 0.0, math.cos(h), math.sin(h))
+    P = points_in_camera(np.array([[0.3, -0.4, 0.0]]), np.array([0.0, 0.0, h]))[0]
+    assert (_bits(X), _bits(Y)) == (_bits(P[0]), _bits(P[1]))
+    assert math.isclose(math.hypot(X, Y), 0.5, rel_tol=1e-15)
+
+
+def test_old_homes_still_export_the_one_functions():
+    import vservo_gym.core.geometry as g
+    from vservo_gym.sim import wrap_angle as sim_wrap
+    from vservo_gym.vision import camera
+
+    assert sim_wrap is g.wrap_angle and camera.points_in_camera is g.points_in_camera and camera.normalize is g.normalize
