@@ -1,5 +1,5 @@
 """Training pieces of the RL baselines: domain randomization, the training-only reward
-shaping, the env factories of a training config (:func:`make_train_env`, :func:`make_eval_env`)
+shaping, the training env of a config (:func:`make_train_env`; validation: :mod:`baselines.validation`)
 and the seeds.  The agents' observation, the SB3 adapter and the policy are in the installed
 package (:mod:`vservo_gym.rl.obs`, :mod:`vservo_gym.rl.sb3`); :class:`SB3VecEnv` here is
 :class:`vservo_gym.rl.sb3.SB3VecEnv` plus ``reward_shaping``.
@@ -35,7 +35,6 @@ __all__ = [
     "single_env_fn",
     "make_vec_env",
     "make_train_env",
-    "make_eval_env",
     "TRAIN_SEED",
     "EVAL_SEED",
     "TEST_SEED",
@@ -207,20 +206,5 @@ def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str =
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:
         kw.setdefault("gamma", config.get("gamma", 0.99))
-        venv = VecNormalize(venv, **kw)
-    return venv
-
-
-def make_eval_env(config: dict[str, Any], n_envs: int = 10, seed: int = EVAL_SEED, env_id: str = "vservo/Parking-v1"):
-    """Evaluation VecEnv on held-out seeds (no DR, ``VecNormalize`` frozen: ``training=False``,
-    rewards not normalized; its statistics are synced from the training env by SB3)."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    venv = make_vec_env(
-        n_envs, config.get("env_kwargs"), seed, env_id, bool(config.get("native_vec_env", True)), spec=ObsSpec.from_config(config),
-    )
-    kw = _normalize_kwargs(config.get("normalize", False))
-    if kw is not None:
-        kw.update(norm_reward=False, training=False)
         venv = VecNormalize(venv, **kw)
     return venv

@@ -37,8 +37,9 @@ best model and ``progress.csv`` are rewound to the checkpoint and found again; e
 and checkpoints stay on the same grid of env steps.  Loading a checkpoint runs no code from it
 (:mod:`vservo_gym.rl.safe_io`).  ``--ship NAME`` copies the final agent to
 ``vservo_gym/rl/agents/NAME.zip`` + ``NAME.json`` and updates ``SHA256SUMS``.  Training seeds
-are ``seed + i``; evaluation uses held-out seeds from 10,000,000 (re-seeded at each
-evaluation, so every evaluation sees the same episodes).
+are ``seed + i``; validation (checkpoint selection) runs episode ``k`` on the held-out seed
+10,000,000 + k at every evaluation, with the runner and agent wrapper of the reported numbers
+(:mod:`baselines.validation`).
 """
 from __future__ import annotations
 
@@ -63,7 +64,8 @@ from vservo_gym.rl.obs import ObsSpec
 from vservo_gym.rl.safe_io import parse_literal
 from vservo_gym.rl.zoo import AGENTS_DIR, save_sidecar
 
-from .common import EVAL_SEED, make_eval_env, make_train_env
+from .common import EVAL_SEED, make_train_env
+from .validation import ValidationEnvs, live_agent, validate
 
 __all__ = ["load_config", "build_model", "train", "main"]
 
@@ -149,9 +151,11 @@ def _goal_envs(env_id: str, block: dict[str, Any], n_envs: int, seed: int):
 
 
 def make_envs(env_id: str, block: dict[str, Any], seed: int):
-    """(train_env, eval_env) for a config block."""
+    """(train_env, eval_env) for a config block; for the parking env ``eval_env`` is a
+    :class:`~baselines.validation.ValidationEnvs` (validated like the reported numbers)."""
     if env_id in PARKING_IDS:
-        return make_train_env(block, seed, env_id), make_eval_env(block, int(block.get("eval_n_envs", 20)), EVAL_SEED, env_id)
+        return make_train_env(block, seed, env_id), ValidationEnvs(env_id, ObsSpec.from_config(block), dict(block.get("env_kwargs") or {}),
+                                                                   int(block.get("eval_n_envs", 20)))
     return _goal_envs(env_id, block, int(block.get("n_envs", 1)), seed), _goal_envs(env_id, block, int(block.get("eval_n_envs", 10)), EVAL_SEED)
 
 
@@ -274,14 +278,15 @@ def _save_model(algo: str, env_id: str, block: dict[str, Any]):
 
 
 def _evaluator(eval_env: Any, n_episodes: int):
-    """``evaluate(model) -> (returns, lengths, successes)`` on the held-out seeds (re-seeded
-    each time, so every evaluation sees the same episodes; SB3's ``evaluate_policy``)."""
+    """``evaluate(model) -> (returns, lengths, successes)`` on the held-out seeds ``EVAL_SEED + k``
+    (every evaluation sees the same episodes).  The parking env: the runner and agent wrapper of
+    the reported numbers (:func:`baselines.validation.validate`).  The goal env (HER) has neither
+    a native vector env nor an agent wrapper: SB3's ``evaluate_policy`` on its ``DummyVecEnv``."""
+    if isinstance(eval_env, ValidationEnvs):
+        return lambda model: validate(live_agent(model, eval_env.spec), eval_env, n_episodes, EVAL_SEED)
     from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.vec_env import sync_envs_normalization
 
     def evaluate(model: Any) -> tuple[list[float], list[int], list[bool]]:
-        if model.get_vec_normalize_env() is not None:
-            sync_envs_normalization(model.get_env(), eval_env)
         eval_env.seed(EVAL_SEED)
         successes: list[bool] = []
 
