@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import textwrap
 from typing import Any, Callable
 
 import numpy as np
@@ -213,8 +214,9 @@ def validate(obj: Any) -> None:
 def _num(x: float) -> str:
     if x == math.pi or x == -math.pi:
         return "-pi" if x < 0 else "pi"
-    if float(x).is_integer() and abs(x) < 1e5:
-        return str(int(x))
+    if float(x).is_integer():
+        k = round(math.log10(abs(x))) if x else 0
+        return f"{'-' if x < 0 else ''}1e{k}" if abs(x) >= 1e5 and abs(x) == 10.0 ** k else str(int(x))
     return f"{x:g}".replace("e+0", "e").replace("e+", "e")
 
 
@@ -257,9 +259,12 @@ def describe(spec: Spec) -> str:
 
 def _rst_table(cls: type, indent: str) -> str:
     rows = [(f"``{name}``", describe(spec)) for name, spec in specs(cls).items()]
-    w0, w1 = max(len(r[0]) for r in rows), max(len(r[1]) for r in rows)
+    w0 = max(len(r[0]) for r in rows)
+    width = max(40, 100 - len(indent) - w0 - 2)  # a long description continues on lines with an empty first column
+    body = [f"{indent}{(a if i == 0 else '').ljust(w0)}  {line}".rstrip()
+            for a, b in rows for i, line in enumerate(textwrap.wrap(b, width, break_on_hyphens=False))]
+    w1 = max(len(line) for line in body) - len(indent) - w0 - 2
     rule = f"{indent}{'=' * w0}  {'=' * w1}"
-    body = [f"{indent}{a.ljust(w0)}  {b}" for a, b in rows]
     return "\n".join([rule, *body, rule])
 
 

@@ -37,13 +37,14 @@ Example::
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from numba import njit
 
+from vservo_gym.core import fields as F
 from vservo_gym.core import geometry
 from vservo_gym.sim import kernel as K
 from vservo_gym.vision import checks
@@ -56,30 +57,28 @@ _GOAL = np.zeros(3)
 _DESIRED_COUNTER = 2**40  # the desired image's noise: a counter no step reaches
 
 
+@F.specified()
 @dataclass(frozen=True)
 class ObservationConfig:
     """The observation keywords of the env (module docstring).
 
-    :param observation: one of :data:`OBSERVATION_MODES`.
-    :param image_size: ``(width, height)`` of the ``image`` keys, ints in [8, 1024].
-    :param image_options: how the discs and the sensor look (an
-        :class:`~vservo_gym.vision.pixels.ImageOptions`).
-    :param frontend_options: the front-end's thresholds (a
-        :class:`~vservo_gym.vision.pixels.frontend.FrontendOptions`).
+    Checked on construction, from the field specs:
+
+    {spec_table}
     """
 
-    observation: str = "features"
-    image_size: tuple[int, int] = (84, 84)
-    image_options: ImageOptions = field(default_factory=ImageOptions)
-    frontend_options: FrontendOptions = field(default_factory=FrontendOptions)
+    observation: str = F.choice("features", tuple(OBSERVATION_MODES), store=False, doc='see "From pixels"')
+    image_size: tuple[int, int] = F.custom((84, 84), "(width, height), ints in [8, 1024] pixels, of the ``image`` keys")
+    image_options: ImageOptions = F.instance(None, ImageOptions, factory=ImageOptions,
+                                             doc="how the discs and the sensor look: noise, blur, gain/offset, motion blur")
+    frontend_options: FrontendOptions = F.instance(None, FrontendOptions, factory=FrontendOptions,
+                                                   doc="the front-end's thresholds")
 
     def __post_init__(self) -> None:
-        checks.choice(self.observation, "observation", list(OBSERVATION_MODES))
+        F.validate(self)
         if isinstance(self.image_size, (str, bytes)) or np.ndim(self.image_size) != 1 or len(self.image_size) != 2:
             raise TypeError(f"image_size must be (width, height), got {checks._got(self.image_size)}")
         checks.put(self, "image_size", tuple(checks.integer(s, f"image_size[{i}]", 8, 1024, "pixels") for i, s in enumerate(self.image_size)))
-        checks.instance(self.image_options, "image_options", ImageOptions)
-        checks.instance(self.frontend_options, "frontend_options", FrontendOptions)
 
     KEYS = ("observation", "image_size", "image_options", "frontend_options")
 

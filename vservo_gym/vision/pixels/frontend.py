@@ -79,6 +79,7 @@ import cv2
 import numpy as np
 
 from vservo_gym.core.geometry import wrap_angle
+from vservo_gym.core import fields as F
 from vservo_gym.vision import checks
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.vision.pixels import _blobs
@@ -86,44 +87,34 @@ from vservo_gym.vision.pixels import _blobs
 __all__ = ["FrontendOptions", "check_colours", "extract"]
 
 
+@F.specified(prefix="frontend ")
 @dataclass(frozen=True)
 class FrontendOptions:
     """Thresholds of :func:`extract` (see the module docstring).
 
-    Allowed (``TypeError`` for a wrong type, ``ValueError`` outside): ``alpha_min`` in
-    (0, 1) (the colour threshold, a fraction of the palette colour's chroma; 0.55 keeps a
-    50/50 blend of two default colours out of every class); ``hue_tolerance`` in (0, 1]
-    (tangent of the largest hue error); ``min_area`` in [0, 1e6] px; ``min_visible_fraction``
-    in [0, 1]; ``ambiguity_ratio`` in (0, 1]; ``subpixel`` a bool (False: the plain centroid
-    of the thresholded pixels); ``scan_stride`` int in [1, 4] (discs of radius below
-    ``stride / sqrt 2`` px may be missed); ``ring`` int in [0, 4] px (how far beyond the
-    threshold the edge weights reach, and the reach of the occlusion test; 2 covers a
-    blur of sigma 1; a wider blur only loses symmetric tails); ``merge_dip`` in (0, 1] (step 3:
-    a blob whose chord profile dips between two lobes by more than this fraction of its peak
-    is two merged same-colour discs; 1 turns the test off).
+    Allowed (``TypeError`` for a wrong type, ``ValueError`` outside; from the field specs):
+
+    {spec_table}
     """
 
-    alpha_min: float = 0.55
-    hue_tolerance: float = 0.5
-    min_area: float = 10.0
-    min_visible_fraction: float = 0.8
-    ambiguity_ratio: float = 0.5
-    subpixel: bool = True
-    scan_stride: int = 3
-    ring: int = 2
-    merge_dip: float = 0.15
+    alpha_min: float = F.real(0.55, 0.0, 1.0, low_open=True, high_open=True,
+                              doc="the colour threshold, a fraction of the palette colour's chroma; 0.55 keeps a "
+                                  "50/50 blend of two default colours out of every class")
+    hue_tolerance: float = F.real(0.5, 0.0, 1.0, low_open=True, doc="tangent of the largest hue error")
+    min_area: float = F.real(10.0, 0.0, 1e6, unit="pixels")
+    min_visible_fraction: float = F.real(0.8, 0.0, 1.0)
+    ambiguity_ratio: float = F.real(0.5, 0.0, 1.0, low_open=True)
+    subpixel: bool = F.boolean(True, doc="False: the plain centroid of the thresholded pixels")
+    scan_stride: int = F.integer(3, 1, 4, unit="pixels", doc="discs of radius below ``stride / sqrt 2`` px may be missed")
+    ring: int = F.integer(2, 0, 4, unit="pixels",
+                          doc="how far beyond the threshold the edge weights reach, and the reach of the occlusion "
+                              "test; 2 covers a blur of sigma 1; a wider blur only loses symmetric tails")
+    merge_dip: float = F.real(0.15, 0.0, 1.0, low_open=True,
+                              doc="step 3: a blob whose chord profile dips between two lobes by more than this "
+                                  "fraction of its peak is two merged same-colour discs; 1 turns the test off")
 
     def __post_init__(self) -> None:
-        put, real = checks.put, checks.real
-        put(self, "alpha_min", real(self.alpha_min, "frontend alpha_min", 0.0, 1.0, low_open=True, high_open=True))
-        put(self, "hue_tolerance", real(self.hue_tolerance, "frontend hue_tolerance", 0.0, 1.0, low_open=True))
-        put(self, "min_area", real(self.min_area, "frontend min_area", 0.0, 1e6, unit="pixels"))
-        put(self, "min_visible_fraction", real(self.min_visible_fraction, "frontend min_visible_fraction", 0.0, 1.0))
-        put(self, "ambiguity_ratio", real(self.ambiguity_ratio, "frontend ambiguity_ratio", 0.0, 1.0, low_open=True))
-        put(self, "subpixel", checks.boolean(self.subpixel, "frontend subpixel"))
-        put(self, "scan_stride", checks.integer(self.scan_stride, "frontend scan_stride", 1, 4, "pixels"))
-        put(self, "ring", checks.integer(self.ring, "frontend ring", 0, 4, "pixels"))
-        put(self, "merge_dip", real(self.merge_dip, "frontend merge_dip", 0.0, 1.0, low_open=True))
+        F.validate(self)
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,7 @@ import cv2
 import numpy as np
 from scipy.special import ndtri
 
+from vservo_gym.core import fields as F
 from vservo_gym.vision import checks
 from vservo_gym.vision.camera import CameraIntrinsics, points_in_camera
 from vservo_gym.vision.pixels import _kernels as K
@@ -57,54 +58,38 @@ _MAX_COLOURS = 64
 _COORD = 1e6  # metres: positions and normals beyond this are input errors
 
 
+@F.specified(prefix="image ")
 @dataclass(frozen=True)
 class ImageOptions:
     """How the discs and the sensor look.
 
-    Allowed (``TypeError`` for a wrong type, ``ValueError`` outside): ``radius`` in (0, 10] m;
-    ``colours`` 1 to 64 RGB triples of ints in [0, 255] (feature ``i`` gets colour
-    ``i % len``); ``background`` ``'plain'`` (grey ``background_level``) or ``'texture'``
-    (smooth low-contrast grey texture, std ``texture_contrast`` grey levels, with a faint
-    tint, drawn from ``texture_seed``; fixed in the image plane); ``background_level`` int in
-    [0, 255]; ``texture_contrast`` in [0, 64]; ``texture_seed`` int >= 0; ``noise_std`` in
-    [0, 64] grey levels; ``blur_sigma`` in [0, 20] px (of this camera; scaled for small
-    renders); ``gain`` in (0, 4]; ``offset`` in [-255, 255] grey levels; ``exposure`` in
-    [0, 1] s (motion blur from the command over the exposure, centred on the frame time);
-    ``camera_offset`` in [-10, 10] m (camera ahead of the wheel axis, for the motion blur);
-    ``antialias`` a bool; ``min_depth`` in (0, 100] m.
+    Allowed (``TypeError`` for a wrong type, ``ValueError`` outside; from the field specs):
+
+    {spec_table}
     """
 
-    radius: float = 0.03
-    colours: tuple = DEFAULT_COLOURS
-    background: str = "plain"
-    background_level: int = 128
-    texture_contrast: float = 16.0
-    texture_seed: int = 0
-    noise_std: float = 0.0
-    blur_sigma: float = 0.0
-    gain: float = 1.0
-    offset: float = 0.0
-    exposure: float = 0.01
-    camera_offset: float = 0.0
-    antialias: bool = True
-    min_depth: float = 0.05
+    radius: float = F.real(0.03, 0.0, 10.0, low_open=True, unit="metres")
+    colours: tuple = F.custom(DEFAULT_COLOURS, "1 to 64 RGB triples of ints in [0, 255]; feature ``i`` gets colour ``i % len``")
+    background: str = F.choice("plain", ("plain", "texture"),
+                               doc="plain: grey ``background_level``; texture: smooth low-contrast grey texture, std "
+                                   "``texture_contrast`` grey levels, with a faint tint, drawn from ``texture_seed``; "
+                                   "fixed in the image plane")
+    background_level: int = F.integer(128, 0, 255, unit="grey level")
+    texture_contrast: float = F.real(16.0, 0.0, 64.0, unit="grey levels")
+    texture_seed: int = F.integer(0, 0, 2**32 - 1)
+    noise_std: float = F.real(0.0, 0.0, 64.0, unit="grey levels")
+    blur_sigma: float = F.real(0.0, 0.0, 20.0, unit="pixels", doc="of this camera; scaled for small renders")
+    gain: float = F.real(1.0, 0.0, 4.0, low_open=True)
+    offset: float = F.real(0.0, -255.0, 255.0, unit="grey levels")
+    exposure: float = F.real(0.01, 0.0, 1.0, unit="seconds",
+                             doc="motion blur from the command over the exposure, centred on the frame time")
+    camera_offset: float = F.real(0.0, -10.0, 10.0, unit="metres", doc="camera ahead of the wheel axis, for the motion blur")
+    antialias: bool = F.boolean(True)
+    min_depth: float = F.real(0.05, 0.0, 100.0, low_open=True, unit="metres")
 
     def __post_init__(self) -> None:
-        put, real = checks.put, checks.real
-        put(self, "radius", real(self.radius, "image radius", 0.0, 10.0, low_open=True, unit="metres"))
-        put(self, "colours", _colours(self.colours, "image colours"))
-        put(self, "background", checks.choice(self.background, "image background", ("plain", "texture")))
-        put(self, "background_level", checks.integer(self.background_level, "image background_level", 0, 255, "grey level"))
-        put(self, "texture_contrast", real(self.texture_contrast, "image texture_contrast", 0.0, 64.0, unit="grey levels"))
-        put(self, "texture_seed", checks.integer(self.texture_seed, "image texture_seed", 0, 2**32 - 1))
-        put(self, "noise_std", real(self.noise_std, "image noise_std", 0.0, 64.0, unit="grey levels"))
-        put(self, "blur_sigma", real(self.blur_sigma, "image blur_sigma", 0.0, 20.0, unit="pixels"))
-        put(self, "gain", real(self.gain, "image gain", 0.0, 4.0, low_open=True))
-        put(self, "offset", real(self.offset, "image offset", -255.0, 255.0, unit="grey levels"))
-        put(self, "exposure", real(self.exposure, "image exposure", 0.0, 1.0, unit="seconds"))
-        put(self, "camera_offset", real(self.camera_offset, "image camera_offset", -10.0, 10.0, unit="metres"))
-        put(self, "antialias", checks.boolean(self.antialias, "image antialias"))
-        put(self, "min_depth", real(self.min_depth, "image min_depth", 0.0, 100.0, low_open=True, unit="metres"))
+        F.validate(self)
+        checks.put(self, "colours", _colours(self.colours, "image colours"))
 
 
 def _colours(value, name: str) -> tuple:
