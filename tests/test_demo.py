@@ -77,13 +77,12 @@ def test_demo_out_that_is_a_file_is_refused_before_any_work(tmp_path, capsys):
     assert existing.read_text() == "keep me"
 
 
-def test_demo_unavailable_policy_message(tmp_path, capsys, monkeypatch):
-    import sys
-
-    monkeypatch.setitem(sys.modules, "vservo_gym.policies", None)  # import now fails
-    rc = demo.main(["--policy", "analytic", "--steps", "3", "--out", str(tmp_path / "a")])
+def test_demo_policy_that_cannot_read_the_observation_is_refused(tmp_path, capsys):
+    # the policies come from the one registry (vservo_gym.policies, imported plainly); a policy that
+    # cannot read the chosen observation is refused before the episode
+    rc = demo.main(["--policy", "planner", "--observation", "image", "--steps", "3", "--out", str(tmp_path / "a")])
     assert rc == 2
-    assert "vservo_gym.policies" in capsys.readouterr().err
+    assert "policy planner reads the observation keys" in capsys.readouterr().err
 
 
 def test_demo_video(tmp_path, capsys):

@@ -9,7 +9,8 @@ import yaml
 import vservo_gym
 from vservo_gym.envs.benchmark import BENCHMARK, SETTINGS, TEST_SEED, make_vector_env
 from vservo_gym.policies import PlannerOptions, PlannerOracle, VisibilityPlanner
-from vservo_gym.policies.planner import _n_visible, _polar, image_box
+from vservo_gym.control.law import polar_law as _polar
+from vservo_gym.policies.planner import _n_visible, image_box
 from vservo_gym.sim.kinematics import arc_step
 from vservo_gym.tools.evaluation import evaluate
 

@@ -258,10 +258,12 @@ def test_hold_keeps_position_and_aligns_heading():
 
     pol = AnalyticPolicy(dt=0.1)
     pol._alloc(2, 3)
-    pol.held[:] = True
-    pol.stopped[1] = True
+    from vservo_gym.policies import Motion
+
+    pol.phase.motion[:] = Motion.HOLDING
+    pol.phase.motion[1] = Motion.STOPPED
     e = np.array([[0.01, 0.0, 0.0], [0.01, 0.0, 0.0]])
-    pol.t_f = np.zeros((2, 2))
+    pol.filter.t_f = np.zeros((2, 2))
     G = Gains.stack([gains_for_sign(-1)] * 2)
     u = pol._held_command(e, np.ones(2, bool), -e[:, 0], np.full(2, 80.0), G)
     np.testing.assert_allclose(u[0], [0.0, -0.13 * 0.01])
@@ -276,18 +278,18 @@ def test_docking_switches_amplification_off_and_restart_resets_clock():
     pol = AnalyticPolicy(dt=0.1)
     pol._alloc(1, 3)
     G = Gains.stack([gains_for_sign(-1)])
-    pol.scale_num[:], pol.scale_den[:] = 0.5, 1.0            # 1/X_i* = 0.5 -> X_i* = 2 m
-    pol.t_f = np.array([[0.1, 0.0005]])                      # T = (0.2, 0.001) m: lateral 1 mm
+    pol.filter.scale_num[:], pol.filter.scale_den[:] = 0.5, 1.0  # 1/X_i* = 0.5 -> X_i* = 2 m
+    pol.filter.t_f = np.array([[0.1, 0.0005]])                      # T = (0.2, 0.001) m: lateral 1 mm
     e = np.array([[0.001, 0.003, 0.6]])
     pol.t[:] = 80.0
     for _ in range(3):
         u = pol._held_command(e, np.ones(1, bool), -e[:, 0], np.full(1, 80.0), G)
     assert pol.docked[0]
     np.testing.assert_allclose(u, servo_command(e, 80.0, G, 0.0, t_amp=0.0), atol=1e-12)
-    pol.t_f = np.array([[0.1, 0.02]])                        # lateral 4 cm > 10 x 3 mm
+    pol.filter.t_f = np.array([[0.1, 0.02]])                        # lateral 4 cm > 10 x 3 mm
     for _ in range(pol.release_window):
         pol._held_command(e, np.ones(1, bool), -e[:, 0], np.full(1, 80.0), G)
-    assert pol.restarts[0] == 1 and not pol.docked[0] and pol.t_ctrl0[0] == 80.0
+    assert pol.restarts[0] == 1 and not pol.docked[0] and pol.phase.t_ctrl0[0] == 80.0
 
 
 def test_refine_known_structure_survives_singular_rows():

@@ -27,10 +27,12 @@ Example (features below the camera, so Z < 0)::
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 
 __all__ = [
     "Gains",
@@ -43,6 +45,10 @@ __all__ = [
     "rho_from_motion",
     "servo_errors",
     "servo_command",
+    "TimeVaryingLaw",
+    "polar_law",
+    "wrap_atan2",
+    "polar_batch",
 ]
 
 ArrayLike = np.ndarray | float
@@ -253,3 +259,102 @@ def servo_command(errors: np.ndarray, t: ArrayLike, gains: Gains, eps: float = 0
     v = np.asarray(g.k1) * e[..., 2] + np.asarray(g.k2) * e[..., 1] * np.exp(np.asarray(g.alpha) * ta)
     active = np.linalg.norm(e, axis=-1) >= eps
     return np.stack(np.broadcast_arrays(np.where(active, v, 0.0), np.where(active, w, 0.0)), axis=-1)
+
+
+class TimeVaryingLaw:
+    """The paper's controller for a batch of envs: the error system (42)-(43) and the
+    time-varying law (49), (52), (57), with one gain set per env fixed at its episode start.
+
+    ``gains`` (checked against ``sign(Z_i)`` by :func:`check_gains` at each start) or, with
+    ``gains=None``, :func:`gains_for_sign` of that sign with ``magnitudes`` (default (67)).
+
+    >>> law = TimeVaryingLaw(); law.alloc(1); law.start(0, -1.0)
+    >>> e = law.errors_from_motion(np.zeros(1), np.array([[0.0, 0.2]]), np.array([-0.2]))
+    >>> e.tolist(), law.command(e, np.zeros(1), law.stacked()).round(4).tolist()
+    ([[-0.0, -1.0, -0.0]], [[0.105, 0.1]])
+    """
+
+    def __init__(self, gains: Gains | None = None, magnitudes: Gains | None = None) -> None:
+        self.gains, self.magnitudes = gains, magnitudes
+        self._per_env: list[Gains] = []
+
+    def alloc(self, B: int) -> None:
+        """``B`` envs, each with the gains of ``sign(Z_i) < 0`` until its start."""
+        self._per_env = [gains_for_sign(-1)] * B
+
+    def start(self, k: int, sign_Z: float) -> None:
+        """Env ``k``'s gains for its new episode, whose controlled point has ``sign(Z_i) = sign_Z``."""
+        if self.gains is not None:
+            check_gains(self.gains, sign_Z)
+            g = self.gains
+        else:
+            g = gains_for_sign(sign_Z) if self.magnitudes is None else gains_for_sign(sign_Z, self.magnitudes)
+        self._per_env[k] = g
+
+    def stacked(self) -> Gains:
+        """The per-env gains as one :class:`Gains` of ``(B,)`` arrays."""
+        return Gains.stack(self._per_env)
+
+    @staticmethod
+    def errors_from_motion(theta: np.ndarray, t: np.ndarray, zs_i: np.ndarray) -> np.ndarray:
+        """``(e0, e1, e2) = (-theta, t_y/z_i*, t_x/z_i*)`` from the motion ``t = T/X_i*``: Eqs. (42)-(43)
+        with ``rho`` of Eqs. (11)-(14), for which ``rho - R(-theta) rho* = (t_y, t_x)/z_i*`` exactly."""
+        return np.stack([-theta, t[:, 1] / zs_i, t[:, 0] / zs_i], axis=1)
+
+    @staticmethod
+    def errors_from_image(theta: np.ndarray, rho: np.ndarray, rho_star: np.ndarray) -> np.ndarray:
+        """Eqs. (42)-(43) with ``e0 = -theta`` (the sign erratum): :func:`servo_errors`."""
+        return servo_errors(-theta, rho, rho_star)
+
+    @staticmethod
+    def command(e: np.ndarray, clock: np.ndarray, G: Gains, eps: float = 0.0, t_amp: ArrayLike | None = None) -> np.ndarray:
+        """``(v, w)`` of Eqs. (49), (52), (57) (:func:`servo_command`), unknown errors read as 0."""
+        return servo_command(np.nan_to_num(e), clock, G, eps, t_amp=t_amp)
+
+    @staticmethod
+    def turn_only(e: np.ndarray, G: Gains) -> np.ndarray:
+        """``w = -k0 e0``: Eq. (49) without its excitation ``lambda exp(-alpha t)``."""
+        return -np.asarray(G.k0) * np.nan_to_num(e[:, 0])
+
+
+# --------------------------------------------------------------------------- polar-coordinate law
+@njit(cache=True)
+def wrap_atan2(a: float) -> float:
+    """Compiled ``atan2(sin a, cos a)``: the angle wrap of the polar law and the planner's costs.
+    Exact for small angles, unlike :func:`vservo_gym.core.geometry.wrap`'s ``(a + pi) % 2 pi - pi``
+    (which rounds ``a`` to the spacing of ``pi``), so the planner keeps it."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+@njit(cache=True)
+def polar_law(x: float, y: float, h: float, backward: bool, gamma: float, k: float, h_gain: float,
+              eps_pos: float, eps_h: float) -> tuple[float, float]:
+    """The polar-coordinate law of Aicardi et al. (1995) at the camera pose ``(x, y, h)`` in ``F*``.
+
+    With ``e = |(x, y)|``, ``phi = atan2(-y, -x)`` the direction of the goal and ``a = phi - h``
+    its bearing: ``v = gamma cos(a) e``, ``w = k a + gamma cos(a) sin(a)/a (a + h_gain phi)``.
+    Within ``eps_pos`` of the goal it only turns to ``h = 0`` (``w = -k h``, zero once
+    ``|h| < eps_h``).  ``backward``: the law on the pose rotated by pi (``(v, w) -> (-v', w')`` of
+    the law at ``(-x, -y, h)``).  Compiled; used by the planner's rollouts and :func:`polar_batch`.
+    """
+    if backward:
+        x, y = -x, -y
+    e = math.hypot(x, y)
+    if e < eps_pos:  # at the goal: rotate in place, then stop
+        hw = wrap_atan2(h)
+        return 0.0, (0.0 if abs(hw) < eps_h else -k * hw)
+    phi = math.atan2(-y, -x)
+    a = wrap_atan2(phi - h)
+    sinc = math.sin(a) / a if a != 0.0 else 1.0
+    v = gamma * math.cos(a) * e
+    w = k * a + gamma * math.cos(a) * sinc * (a + h_gain * phi)
+    return (-v if backward else v), w
+
+
+@njit(cache=True)
+def polar_batch(pose: np.ndarray, gamma: float, k: float, h_gain: float, eps_pos: float, eps_h: float) -> np.ndarray:
+    """:func:`polar_law` (forward) for every row of ``pose`` ``(B, 3)``; returns ``(B, 2)`` ``(v, w)``."""
+    out = np.empty((pose.shape[0], 2))
+    for b in range(pose.shape[0]):
+        out[b, 0], out[b, 1] = polar_law(pose[b, 0], pose[b, 1], pose[b, 2], False, gamma, k, h_gain, eps_pos, eps_h)
+    return out

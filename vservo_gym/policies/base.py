@@ -8,11 +8,14 @@ Used by :mod:`vservo_gym.policies` (:class:`~vservo_gym.policies.AnalyticPolicy`
 """
 from __future__ import annotations
 
-from typing import Any, Mapping
+import dataclasses
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
-__all__ = ["BatchEstimate", "select_point", "refine_known_structure"]
+from vservo_gym.sim.kinematics import RobotLimits
+
+__all__ = ["BatchEstimate", "select_point", "refine_known_structure", "EnvParts", "env_parts"]
 
 
 #: estimator statuses whose theta is trusted
@@ -83,6 +86,48 @@ def select_point(yz: np.ndarray, yz_star: np.ndarray, visible: np.ndarray) -> in
     if score.max() <= 0:
         score = np.where(seen_star, zs, -1.0)
     return int(np.argmax(score))
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvParts:
+    """What a policy's ``from_env`` reads of an env: ``dt`` (s), the single env's action space,
+    the robot's :class:`~vservo_gym.sim.kinematics.RobotLimits`, the camera (or one per env) and
+    ``min_depth`` (m); for the oracles, ``pose_fn`` / ``points_fn`` returning the true poses
+    ``(B, 3)`` and points ``(B, N, 3)`` (None: read from the env itself).  :func:`env_parts`
+    builds it from a Gymnasium env; a batch of other envs builds its own (``vservo-gym compare``)."""
+
+    dt: float
+    action_space: Any
+    limits: RobotLimits = dataclasses.field(default_factory=RobotLimits)
+    camera: Any = None
+    min_depth: float = 0.2
+    pose_fn: Callable[[], np.ndarray] | None = None
+    points_fn: Callable[[], np.ndarray] | None = None
+    observation_space: Any = None  #: the single env's observation space, if known
+    env: Any = None  #: the env read (its true state, for the oracles), if any
+
+    def accel_limits(self) -> tuple[float, float] | None:
+        """``(a_v_max, a_w_max)`` for :class:`~vservo_gym.policies.AnalyticOptions`: an infinite
+        limit (no limit) as 1000, the field's bound (``a dt`` then exceeds any speed step of a
+        valid ``dt >= 0.01`` s); ``None`` when neither is limited."""
+        a = (float(self.limits.a_v_max), float(self.limits.a_w_max))
+        return None if all(np.isinf(a)) else (min(a[0], 1e3), min(a[1], 1e3))
+
+
+def env_parts(env: Any) -> EnvParts:
+    """The :class:`EnvParts` of ``env``: a single Gymnasium env (wrapped or not), a native
+    vector env, or already an :class:`EnvParts` (returned as is)."""
+    if isinstance(env, EnvParts):
+        return env
+    try:
+        cfg = env.unwrapped.config
+        space = getattr(env, "single_action_space", env.action_space)
+        obs_space = getattr(env, "single_observation_space", env.observation_space)
+    except AttributeError:
+        raise TypeError(f"env must be a vservo Parking env (single or native vector) or an EnvParts, "
+                        f"got {type(env).__name__}") from None
+    return EnvParts(dt=float(cfg.dt), action_space=space, limits=cfg.limits, camera=cfg.effective_camera,
+                    min_depth=float(cfg.min_depth), observation_space=obs_space, env=env)
 
 
 class _ServoBase:

@@ -18,9 +18,9 @@ import numpy as np
 
 from vservo_gym.vision.camera import normalize, points_in_camera
 from vservo_gym.vision.checks import real, real_array
-from vservo_gym.control import Gains, check_gains, gains_for_sign, rho_from_image, servo_command, servo_errors
+from vservo_gym.control import Gains, check_gains, gains_for_sign, polar_batch, rho_from_image, servo_command, servo_errors
 from vservo_gym.policies._checks import _checked, _got, _real
-from vservo_gym.policies.base import BatchEstimate, _default_estimator, _ServoBase, select_point
+from vservo_gym.policies.base import BatchEstimate, _default_estimator, _ServoBase, env_parts, select_point
 from vservo_gym.sim.scenes import COORD_MAX
 
 __all__ = ["OraclePolicy", "PolarPBVSPolicy", "polar_command"]
@@ -72,11 +72,15 @@ class OraclePolicy(_ServoBase):
     def from_env(cls, env: Any, **kwargs: Any) -> "OraclePolicy":
         """Oracle reading ``env.unwrapped``'s true pose (``pose``) and scene (``scene_points``,
         re-read at each episode start), or the native vector env's ``sim.pose`` ``(B, 3)`` and
-        ``sim.points`` ``(B, N, 3)``.  ``evaluate_policy(oracle, env)`` must step that same env
-        object, so that the pose read is the one being stepped."""
+        ``sim.points`` ``(B, N, 3)``, or an :class:`~vservo_gym.policies.base.EnvParts`'s
+        ``pose_fn`` / ``points_fn``; ``dt`` and the action space of ``env``.
+        ``evaluate_policy(oracle, env)`` must step that same env object, so that the pose read
+        is the one being stepped."""
+        parts = env_parts(env)
+        kwargs = {"dt": parts.dt, "action_space": parts.action_space, **kwargs}
+        if parts.pose_fn is not None and parts.points_fn is not None:
+            return cls(parts.points_fn, parts.pose_fn, **kwargs)
         base = env.unwrapped
-        kwargs.setdefault("action_space", getattr(env, "single_action_space", env.action_space))
-        kwargs.setdefault("dt", float(base.config.dt))
         sim = getattr(base, "sim", None)
         if hasattr(base, "num_envs") and sim is not None and np.ndim(getattr(sim, "points", None)) == 3:
             # native vector env: per-env scenes (B, N, 3) and poses (B, 3), read live
@@ -148,6 +152,13 @@ class PolarPBVSPolicy(_ServoBase):
         self.eps_pos, self.eps_h = real(eps_pos, "eps_pos", 0.0, 10.0, unit="m"), real(eps_h, "eps_h", 0.0, math.pi, unit="rad")
         self.estimator = estimator or _default_estimator
 
+    @classmethod
+    def from_env(cls, env: Any, **options: Any) -> "PolarPBVSPolicy":
+        """PBVS with the ``dt`` and action space of ``env`` (single or native vector env, or an
+        :class:`~vservo_gym.policies.base.EnvParts`); ``options`` (constructor arguments) take precedence."""
+        parts = env_parts(env)
+        return cls(**{"dt": parts.dt, "action_space": parts.action_space, **options})
+
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)
         self.prev_theta = np.full(B, np.nan)
@@ -175,7 +186,8 @@ class PolarPBVSPolicy(_ServoBase):
 
 def polar_command(h: np.ndarray, T: np.ndarray, gamma: float, k: float, h_gain: float,
                   eps_pos: float = 0.01, eps_h: float = 0.005) -> np.ndarray:
-    """Aicardi et al. (1995) control from heading ``h`` ``(B,)`` and ``T = -R(h)^T p`` ``(B, 2)``.
+    """Aicardi et al. (1995) control from heading ``h`` ``(B,)`` and ``T = -R(h)^T p`` ``(B, 2)``:
+    :func:`~vservo_gym.control.polar_law` (the planner's tail law) at the pose ``p = -R(h) T``.
 
     >>> polar_command(np.zeros(1), np.array([[1.0, 0.0]]), 0.3, 0.8, 1.5).round(3).tolist()
     [[0.3, 0.0]]
@@ -183,15 +195,5 @@ def polar_command(h: np.ndarray, T: np.ndarray, gamma: float, k: float, h_gain: 
     from vservo_gym.vision.estimation import pose_from_motion  # lazily, as the estimator (policies.base)
 
     h, p = pose_from_motion(-np.asarray(h, dtype=float), T)  # p = -R(h) T
-    x, y = p[:, 0], p[:, 1]
-    e = np.hypot(x, y)
-    phi = np.arctan2(-y, -x)
-    a = np.angle(np.exp(1j * (phi - h)))
-    sinc_a = np.sinc(a / np.pi)  # sin(a)/a
-    v = gamma * np.cos(a) * e
-    w = k * a + gamma * np.cos(a) * sinc_a * (a + h_gain * phi)
-    near = e < eps_pos
-    hw = np.angle(np.exp(1j * h))
-    v = np.where(near, 0.0, v)
-    w = np.where(near, np.where(np.abs(hw) < eps_h, 0.0, -k * hw), w)
-    return np.stack([v, w], axis=1)
+    pose = np.ascontiguousarray(np.column_stack([p, h]), dtype=float)
+    return polar_batch(pose, float(gamma), float(k), float(h_gain), float(eps_pos), float(eps_h))

@@ -14,8 +14,9 @@ cost that a compiled rollout makes small.
 The method, each control period (:func:`plan_batch`, one compiled kernel for all envs):
 
 1. **State**: the camera pose ``(x, y, h)`` in the goal frame ``F*`` and the points ``P_j``.
-   :class:`VisibilityPlanner` takes them from the paper's motion estimate, filtered as in
-   :class:`~vservo_gym.policies.AnalyticPolicy` (its mechanisms 2-4): ``h = -theta``,
+   :class:`VisibilityPlanner` takes them from the paper's motion estimate, filtered by the
+   :class:`~vservo_gym.policies.motion_filter.MotionFilter` of
+   :class:`~vservo_gym.policies.AnalyticPolicy` (its mechanisms 2-3): ``h = -theta``,
    ``p = -R(h) T`` (:func:`~vservo_gym.vision.estimation.pose_from_motion`) with ``T = t /
    s``, ``s = 1/X_i*`` the online scale of point ``i`` (least squares of the image motion on
    the commanded ``v``, with a prior ``depth_prior`` that only matters before the robot has
@@ -68,15 +69,30 @@ from typing import Any, Callable, Mapping
 import numpy as np
 from numba import njit, prange
 
-from vservo_gym.policies.analytic import AnalyticPolicy
-from vservo_gym.policies.base import _ServoBase
+from vservo_gym.control.law import polar_law, wrap_atan2
+from vservo_gym.core.geometry import in_view_one
 from vservo_gym.core import fields as F
-from vservo_gym.policies._checks import _checked, _got, _real
+from vservo_gym.core.layout import Layout
+from vservo_gym.policies.analytic_options import AnalyticOptions
+from vservo_gym.policies.base import _ServoBase, env_parts, select_point
+from vservo_gym.policies.motion_filter import MotionFilter
+from vservo_gym.policies._checks import _checked, _got, _real, _unknown
 from vservo_gym.sim.kinematics import RobotLimits, arc_step, clip_command
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.vision.checks import instance
 
-__all__ = ["PlannerOptions", "VisibilityPlanner", "PlannerOracle", "plan_batch", "image_box"]
+__all__ = ["PlannerOptions", "VisibilityPlanner", "PlannerOracle", "plan_batch", "image_box", "OPT", "MEMORY", "LIMITS"]
+
+#: the kernel's settings vector: the scalar fields of :class:`PlannerOptions`, by name
+OPT = Layout("horizon_s", "step_s", "gamma", "k", "h_gain", "heading_weight", "final_weight", "need_visible",
+             "visibility_weight", "lost_weight", "collision_distance", "collision_weight", "switch_cost", "goal_radius",
+             "goal_heading", "near_radius", "lost_grace_s", "near_gamma")
+#: a plan_batch memory row: the tail law followed (0 forward, 1 backward, -1 none), the candidate followed
+#: (K = the tail law alone, -1 none), the time since it was chosen (s), 1.0 while settled in the terminal band
+MEMORY = Layout("law", "candidate", "elapsed", "settled")
+#: the limits the rollouts apply: speeds (m/s, rad/s) and accelerations (m/s^2, rad/s^2)
+LIMITS = Layout("v_max", "w_max", "a_v_max", "a_w_max")
+O, M, L = OPT.at, MEMORY.at, LIMITS.at  # numba reads these namedtuples as constants
 
 
 _TAIL = {"low": 0.0, "high": 100.0, "low_open": True}  # the tail law's gains
@@ -141,11 +157,8 @@ class PlannerOptions:
             raise ValueError(f"band_max must be in [goal_radius, 1] = [{self.goal_radius:g}, 1] m, got {self.band_max!r}")
 
     def pack(self) -> np.ndarray:
-        """The scalar settings as the kernel's float64 vector."""
-        return np.array([self.horizon_s, 0.0, self.step_s, self.gamma, self.k, self.h_gain, self.heading_weight,
-                         self.final_weight, self.need_visible, self.visibility_weight, self.lost_weight,
-                         self.collision_distance, self.collision_weight, self.switch_cost, self.goal_radius,
-                         self.goal_heading, self.near_radius, self.lost_grace_s, self.near_gamma], dtype=np.float64)
+        """The scalar settings as the kernel's float64 vector (layout :data:`OPT`)."""
+        return OPT.pack(**{name: getattr(self, name) for name in OPT.names})
 
     def grid(self) -> np.ndarray:
         """``(K, 3)`` first segments: commands as fractions of ``(v_max, w_max)`` and durations (s)."""
@@ -154,37 +167,13 @@ class PlannerOptions:
 
 def image_box(camera: Any, shrink: float = 1.0) -> np.ndarray:
     """``(y_lo, y_hi, z_lo, z_hi)``: the normalized coordinates of the usable image (inside
-    ``margin_px``), shrunk about its centre by ``shrink``."""
-    mu, mv = camera.margin_px
-    y_hi, y_lo = (camera.u0 - mu) / camera.fu, (camera.u0 - camera.width + mu) / camera.fu
-    z_hi, z_lo = (camera.v0 - mv) / camera.fv, (camera.v0 - camera.height + mv) / camera.fv
+    ``margin_px``, :meth:`~vservo_gym.vision.camera.CameraIntrinsics.image_box`), shrunk about its centre by ``shrink``."""
+    y_lo, y_hi, z_lo, z_hi = camera.image_box().tolist()
     yc, zc = 0.5 * (y_hi + y_lo), 0.5 * (z_hi + z_lo)
     return np.array([yc + shrink * (y_lo - yc), yc + shrink * (y_hi - yc), zc + shrink * (z_lo - zc), zc + shrink * (z_hi - zc)])
 
 
 # --------------------------------------------------------------------------- compiled kernel
-@njit(cache=True)
-def _wrap(a):
-    return math.atan2(math.sin(a), math.cos(a))
-
-
-@njit(cache=True)
-def _polar(x, y, h, backward, gamma, k, h_gain, eps_pos, eps_h):
-    """Aicardi et al.'s law at pose ``(x, y, h)``; ``backward``: the law of the pose rotated by pi."""
-    if backward:
-        x, y = -x, -y
-    e = math.hypot(x, y)
-    if e < eps_pos:  # at the goal: rotate in place, then stop
-        hw = _wrap(h)
-        return 0.0, (0.0 if abs(hw) < eps_h else -k * hw)
-    phi = math.atan2(-y, -x)
-    a = _wrap(phi - h)
-    sinc = math.sin(a) / a if a != 0.0 else 1.0
-    v = gamma * math.cos(a) * e
-    w = k * a + gamma * math.cos(a) * sinc * (a + h_gain * phi)
-    return (-v if backward else v), w
-
-
 @njit(cache=True)
 def _n_visible(x, y, h, P, box, min_depth):
     c, s = math.cos(h), math.sin(h)
@@ -196,8 +185,8 @@ def _n_visible(x, y, h, P, box, min_depth):
         X = c * dx + s * dy
         if X <= min_depth:
             continue
-        yn, zn = (-s * dx + c * dy) / X, P[j, 2] / X
-        if box[0] <= yn <= box[1] and box[2] <= zn <= box[3]:
+        yn, zn = (-s * dx + c * dy) / X, P[j, 2] / X  # Eq. (4); divides by X (geometry.project_one multiplies by 1/X)
+        if in_view_one(X, yn, zn, min_depth, box[0], box[1], box[2], box[3]):
             n += 1
     return n, near
 
@@ -206,12 +195,12 @@ def _n_visible(x, y, h, P, box, min_depth):
 def _rollout(x, y, h, v0, w0, cand_v, cand_w, switch, use_law, backward, P, box, min_depth, lim, opt, need, bound):
     """Cost of one candidate (module docstring, step 3) and its first command; stops early
     (returning a cost above ``bound``) once the running cost exceeds ``bound``."""
-    horizon, dt = opt[0], opt[2]
-    gamma, k, h_gain, hw, fw = opt[3], opt[4], opt[5], opt[6], opt[7]
-    vis_w, lost_w, col_d, col_w = opt[9], opt[10], opt[11], opt[12]
+    horizon, dt = opt[O.horizon_s], opt[O.step_s]
+    gamma, k, h_gain, hw, fw = opt[O.gamma], opt[O.k], opt[O.h_gain], opt[O.heading_weight], opt[O.final_weight]
+    vis_w, lost_w, col_d, col_w = opt[O.visibility_weight], opt[O.lost_weight], opt[O.collision_distance], opt[O.collision_weight]
     lost = min(2.0, need)
-    eps_pos, eps_h = opt[14], opt[15]
-    v_max, w_max, dv, dw = lim[0], lim[1], lim[2] * dt, lim[3] * dt
+    eps_pos, eps_h = opt[O.goal_radius], opt[O.goal_heading]
+    v_max, w_max, dv, dw = lim[L.v_max], lim[L.w_max], lim[L.a_v_max] * dt, lim[L.a_w_max] * dt
     n_steps = int(round(horizon / dt))
     n_first = int(round(switch / dt))
     cost, first_v, first_w, lost_run = 0.0, 0.0, 0.0, 0.0
@@ -220,23 +209,23 @@ def _rollout(x, y, h, v0, w0, cand_v, cand_w, switch, use_law, backward, P, box,
         if n < n_first and not use_law:
             cv, cw = cand_v * v_max, cand_w * w_max
         else:
-            cv, cw = _polar(x, y, h, backward, gamma, k, h_gain, eps_pos, eps_h)
+            cv, cw = polar_law(x, y, h, backward, gamma, k, h_gain, eps_pos, eps_h)
         if n == 0:
             first_v, first_w = cv, cw
         v, w = clip_command(cv, cw, v, w, v_max, w_max, dv, dw)
         x, y, h = arc_step(x, y, h, v, w, dt, 0.0)
         nv, near = _n_visible(x, y, h, P, box, min_depth)
-        cost += dt * (math.hypot(x, y) + hw * abs(_wrap(h)))
+        cost += dt * (math.hypot(x, y) + hw * abs(wrap_atan2(h)))
         if nv < need:
             cost += dt * vis_w * (need - nv)
         lost_run = lost_run + dt if nv < lost else 0.0
-        if lost_run > opt[17]:
+        if lost_run > opt[O.lost_grace_s]:
             cost += dt * lost_w
         if near < col_d:
             cost += dt * col_w
         if cost > bound:  # every term is >= 0: this candidate cannot win any more
             return cost, first_v, first_w
-    cost += fw * (math.hypot(x, y) + hw * abs(_wrap(h)))
+    cost += fw * (math.hypot(x, y) + hw * abs(wrap_atan2(h)))
     return cost, first_v, first_w
 
 
@@ -245,26 +234,26 @@ def _plan_one(x, y, h, v0, w0, P, box, band, mem, min_depth, lim, opt, grid, dt_
     """One env's planning step (see :func:`plan_batch`); returns the command, updates ``mem``."""
     K = grid.shape[0]
     e = math.hypot(x, y)
-    mem[3] = 1.0 if (e < band or (mem[3] == 1.0 and e < 2.0 * band)) else 0.0
-    if mem[3] == 1.0:  # the position is at its noise floor: align the heading only
-        hw = _wrap(h)
-        return 0.0, (0.0 if abs(hw) < opt[15] else -opt[4] * hw)
-    if e < opt[16] and abs(_wrap(h)) < 0.2:  # at the goal the image is full: no search
-        d = max(int(mem[0]), 0)
-        mem[0], mem[1], mem[2] = d, K, 0.0
-        return _polar(x, y, h, d == 1, opt[18], opt[4], opt[5], opt[14], opt[15])
+    mem[M.settled] = 1.0 if (e < band or (mem[M.settled] == 1.0 and e < 2.0 * band)) else 0.0
+    if mem[M.settled] == 1.0:  # the position is at its noise floor: align the heading only
+        hw = wrap_atan2(h)
+        return 0.0, (0.0 if abs(hw) < opt[O.goal_heading] else -opt[O.k] * hw)
+    if e < opt[O.near_radius] and abs(wrap_atan2(h)) < 0.2:  # at the goal the image is full: no search
+        d = max(int(mem[M.law]), 0)
+        mem[M.law], mem[M.candidate], mem[M.elapsed] = d, K, 0.0
+        return polar_law(x, y, h, d == 1, opt[O.near_gamma], opt[O.k], opt[O.h_gain], opt[O.goal_radius], opt[O.goal_heading])
     # what the goal itself shows in the shrunk image bounds the requirement (else waiting
     # far away looks cheaper than arriving: the penalty would never end at the goal)
-    need = min(opt[8], float(_n_visible(0.0, 0.0, 0.0, P, box, min_depth)[0]))
+    need = min(opt[O.need_visible], float(_n_visible(0.0, 0.0, 0.0, P, box, min_depth)[0]))
     best, bv, bw, bd, bc = 1e300, 0.0, 0.0, 0, K
-    d0, c0 = int(mem[0]), int(mem[1])
+    d0, c0 = int(mem[M.law]), int(mem[M.candidate])
     if d0 >= 0 and c0 >= 0:  # the plan being followed: the rest of its segment, then its tail law
-        law = c0 == K or mem[2] >= grid[c0, 2]
-        cv, cw, sw = (0.0, 0.0, 0.0) if law else (grid[c0, 0], grid[c0, 1], grid[c0, 2] - mem[2])
+        law = c0 == K or mem[M.elapsed] >= grid[c0, 2]
+        cv, cw, sw = (0.0, 0.0, 0.0) if law else (grid[c0, 0], grid[c0, 1], grid[c0, 2] - mem[M.elapsed])
         best, bv, bw = _rollout(x, y, h, v0, w0, cv, cw, sw, law, d0 == 1, P, box, min_depth, lim, opt, need, 1e300)
         bd, bc = d0, (K if law else c0)
     # another plan must be better by switch_cost (hysteresis: no chattering between near-ties)
-    extra = opt[13] if best < 1e300 else 0.0
+    extra = opt[O.switch_cost] if best < 1e300 else 0.0
     for d in range(2):
         for cc in range(K + 1):
             c = (cc + K) % (K + 1)  # the tail law alone first: it usually wins, a tight bound early
@@ -273,9 +262,9 @@ def _plan_one(x, y, h, v0, w0, P, box, band, mem, min_depth, lim, opt, grid, dt_
             cost, fv, fw = _rollout(x, y, h, v0, w0, cv, cw, sw, law, d == 1, P, box, min_depth, lim, opt, need, best - extra)
             if cost + extra < best:
                 best, bv, bw, bd, bc = cost + extra, fv, fw, d, c
-                mem[2] = 0.0
-    mem[0], mem[1] = bd, bc
-    mem[2] += dt_ctrl
+                mem[M.elapsed] = 0.0
+    mem[M.law], mem[M.candidate] = bd, bc
+    mem[M.elapsed] += dt_ctrl
     return bv, bw
 
 
@@ -284,10 +273,9 @@ def plan_batch(pose, points, u_prev, ok, box, band, memory, min_depth, lim, opt,
     """The planner for every env ``b``: ``pose`` ``(B, 3)``, ``points`` ``(B, N, 3)`` in ``F*``,
     ``u_prev`` ``(B, 2)`` the applied command, ``ok`` ``(B,)`` whether the state is known (else
     the command is 0), ``box`` ``(B, 4)`` each env's image box (:func:`image_box`), ``band``
-    ``(B,)`` the terminal band (m).  ``memory`` ``(B, 4)`` is updated in place: the tail law
-    followed (0 forward, 1 backward, -1 none), the candidate followed (``K`` = the tail law
-    alone, -1 none), the time since it was chosen, and 1 while settled in the band (left
-    beyond twice the band).  Writes the command ``out`` ``(B, 2)``."""
+    ``(B,)`` the terminal band (m).  ``memory`` ``(B, 4)`` (layout :data:`MEMORY`) is updated in
+    place (settled: left beyond twice the band); ``lim`` has the layout :data:`LIMITS`, ``opt``
+    :data:`OPT`.  Writes the command ``out`` ``(B, 2)``."""
     for b in prange(pose.shape[0]):
         if not ok[b]:
             out[b, 0], out[b, 1] = 0.0, 0.0
@@ -297,7 +285,7 @@ def plan_batch(pose, points, u_prev, ok, box, band, memory, min_depth, lim, opt,
 
 
 # --------------------------------------------------------------------------- policies
-_MEMORY0 = (-1.0, -1.0, 0.0, 0.0)  #: a plan_batch memory row: no tail law, no candidate, 0 s, not settled
+_MEMORY0 = MEMORY.pack(law=-1.0, candidate=-1.0, elapsed=0.0, settled=0.0)  #: no tail law, no candidate, 0 s, not settled
 
 
 class _PlannerMixin:
@@ -317,8 +305,8 @@ class _PlannerMixin:
         limits = instance(limits, "limits", RobotLimits, none_ok=True) or RobotLimits()
         self.camera, self.min_depth = camera, _real(0.0, 10.0, "(", "metres")(min_depth, "min_depth")
         self.box = np.array([image_box(c, self.planner_options.fov_shrink) for c in cams])
-        lim = limits
-        self.lim = np.array([min(lim.v_max, self.high[0]), min(lim.w_max, self.high[1]), lim.a_v_max, lim.a_w_max], float)
+        self.lim = LIMITS.pack(v_max=min(limits.v_max, self.high[0]), w_max=min(limits.w_max, self.high[1]),
+                               a_v_max=limits.a_v_max, a_w_max=limits.a_w_max)
         self._opt, self._grid = self.planner_options.pack(), self.planner_options.grid()
 
     def _plan(self, pose: np.ndarray, points: np.ndarray, u_prev: np.ndarray, ok: np.ndarray,
@@ -338,18 +326,18 @@ class _PlannerMixin:
     def _limit(self, u: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
         """The command as the robot will apply it (speed and acceleration limits)."""
         u = np.clip(u, self.low, self.high)
-        step = self.lim[2:] * self.dt
+        step = self.lim[[L.a_v_max, L.a_w_max]] * self.dt
         return np.clip(u, u_prev - step, u_prev + step)
 
 
-def _env_parts(env: Any) -> dict[str, Any]:
-    base = env.unwrapped
-    cfg = base.config
-    return {"dt": float(cfg.dt), "camera": cfg.effective_camera, "min_depth": float(cfg.min_depth), "limits": cfg.limits,
-            "action_space": getattr(env, "single_action_space", env.action_space)}
+def _planner_parts(env: Any) -> dict[str, Any]:
+    """The constructor arguments a planner reads of ``env`` (:func:`~vservo_gym.policies.base.env_parts`)."""
+    parts = env_parts(env)
+    return {"dt": parts.dt, "camera": parts.camera, "min_depth": parts.min_depth, "limits": parts.limits,
+            "action_space": parts.action_space}
 
 
-class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
+class VisibilityPlanner(_PlannerMixin, _ServoBase):
     """The receding-horizon planner on the paper's motion estimate (image-based; module docstring).
 
     :param dt: control period (s).
@@ -358,24 +346,34 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
     :param min_depth: a point nearer than this along the optical axis is not seen, in (0, 10] m.
     :param limits: the robot's :class:`~vservo_gym.sim.kinematics.RobotLimits` (what the rollouts apply), or None (defaults).
     :param options: :class:`PlannerOptions` or None (defaults).  All checked (``TypeError``/``ValueError`` naming the argument).
-    :param action_space, v_max, w_max: the action box, as in :class:`AnalyticPolicy`.
+    :param action_space, v_max, w_max: the action box, as in :class:`~vservo_gym.policies.AnalyticPolicy`.
+    :param estimator: the motion estimator, as in :class:`~vservo_gym.policies.AnalyticPolicy`.
     :param analytic: fields of :class:`~vservo_gym.policies.AnalyticOptions` for the estimate's
-        filters (mechanisms 2-4).
+        :class:`~vservo_gym.policies.motion_filter.MotionFilter` (mechanisms 2-3).
     """
 
     def __init__(self, dt: float = 0.1, camera: Any = None, min_depth: float = 0.2, limits: Any = None,
                  options: PlannerOptions | None = None, action_space: Any = None, v_max: float | None = None,
-                 w_max: float | None = None, **analytic: Any) -> None:
-        super().__init__(dt=dt, action_space=action_space, v_max=v_max, w_max=w_max, **analytic)
+                 w_max: float | None = None, estimator: Callable[..., Any] | None = None, **analytic: Any) -> None:
+        dt, v_max, w_max, action_space, estimator = _checked(dt=dt, v_max=v_max, w_max=w_max, action_space=action_space,
+                                                             estimator=estimator)
+        super().__init__(dt, v_max, w_max, action_space)
+        _unknown(list(analytic), [f.name for f in dataclasses.fields(AnalyticOptions)], "a VisibilityPlanner argument or AnalyticOptions field")
+        self.analytic_options = AnalyticOptions(**analytic)
+        self.filter = MotionFilter.from_options(self.dt, self.analytic_options, estimator)
         self._setup_planner(camera, min_depth, limits, options)
 
     @classmethod
-    def from_env(cls, env: Any, **kwargs: Any) -> "VisibilityPlanner":
-        """The planner with the camera, limits and ``dt`` of ``env`` (single or native vector env)."""
-        return cls(**{**_env_parts(env), **kwargs})
+    def from_env(cls, env: Any, **options: Any) -> "VisibilityPlanner":
+        """The planner with the camera, limits, ``min_depth`` and ``dt`` of ``env`` (single or
+        native vector env, or an :class:`~vservo_gym.policies.base.EnvParts`); ``options``
+        (constructor arguments) take precedence."""
+        return cls(**{**_planner_parts(env), **options})
 
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)
+        self.filter.alloc(B, N)
+        self.u_prev = np.zeros((B, 2))
         self.noise_ms = np.zeros(B)  # running mean square of the position innovation (m^2)
 
     def terminal_band(self, raw: np.ndarray, filtered: np.ndarray) -> np.ndarray:
@@ -392,9 +390,9 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
 
     def _scale(self) -> np.ndarray:
         """``s = 1/X_i*`` per env: the online least squares, with the prior until the robot moved."""
-        o = self.planner_options
+        o, f = self.planner_options, self.filter
         w0 = o.prior_weight
-        s = (self.scale_num + w0 / o.depth_prior) / (self.scale_den + w0)
+        s = (f.scale_num + w0 / o.depth_prior) / (f.scale_den + w0)
         return np.where(s > 1e-3, s, 1.0 / o.depth_prior)
 
     @staticmethod
@@ -409,18 +407,26 @@ class VisibilityPlanner(_PlannerMixin, AnalyticPolicy):
         """``(pose (B, 3), points (B, N, 3), ok (B,))`` in metres from the filtered estimate."""
         s = self._scale()
         pose = self._metric_pose(theta, t_f, s)
-        kappa = np.where(np.isfinite(self.inv_kappa) & (self.inv_kappa > 0), 1.0 / np.where(self.inv_kappa > 0, self.inv_kappa, 1.0), 1.0)
+        ik = self.filter.inv_kappa
+        kappa = np.where(np.isfinite(ik) & (ik > 0), 1.0 / np.where(ik > 0, ik, 1.0), 1.0)
         X = kappa / s[:, None]  # X_j* (m)
         points = np.stack([X, X * desired[..., 0], X * desired[..., 1]], axis=-1)
         return pose, points, np.isfinite(pose).all(axis=1)
 
     def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
                 episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """SB3-style predict (NEXT_STEP ``episode_start`` as in :class:`AnalyticPolicy`)."""
+        """SB3-style predict (NEXT_STEP ``episode_start`` as in :class:`~vservo_gym.policies.AnalyticPolicy`)."""
         o, single = self._batch(observation, episode_start)
         self._need_plan_start = self._need_start.copy()
-        theta, t_i = self._observe(o)
-        t_f = self._filter_t(t_i)
+        f, vis, des = o["features"], o["visible"].astype(bool), o["desired"]
+        for k in np.flatnonzero(self._need_start):  # a new episode: the controlled point, the estimate forgotten
+            self.index[k] = select_point(f[k], des[k], vis[k])
+        starts = np.flatnonzero(self._need_start)
+        self.t[starts], self.u_prev[starts] = 0.0, 0.0
+        self.filter.start(starts)
+        self._need_start[:] = False
+        theta, t_i = self.filter.observe(f, des, vis, self.index, self.u_prev)
+        t_f = self.filter.filter_t(t_i, self.u_prev)
         pose, points, ok = self.estimated_state(theta, t_f, o["desired"])
         band = self.terminal_band(self._metric_pose(theta, t_i, self._scale()), pose)  # raw against filtered
         self.last_pose, self.last_band = pose, band
@@ -451,8 +457,11 @@ class PlannerOracle(_PlannerMixin, _ServoBase):
     def from_env(cls, env: Any, **kwargs: Any) -> "PlannerOracle":
         """Oracle reading the true state of ``env`` (single env, or native vector env ``sim``);
         the env object passed must be the one stepped."""
+        parts = env_parts(env)
+        if parts.pose_fn is not None and parts.points_fn is not None:
+            return cls(parts.points_fn, parts.pose_fn, **{**_planner_parts(parts), **kwargs})
         sim = env.unwrapped.sim
-        return cls(lambda: np.asarray(sim.points, float), lambda: np.asarray(sim.pose, float), **{**_env_parts(env), **kwargs})
+        return cls(lambda: np.asarray(sim.points, float), lambda: np.asarray(sim.pose, float), **{**_planner_parts(parts), **kwargs})
 
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)

@@ -23,7 +23,6 @@ Example::
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import shutil
@@ -33,9 +32,10 @@ from typing import Any
 
 import numpy as np
 
+from vservo_gym.policies import registry
 from vservo_gym.tools.atomic import write_bytes
 
-POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle", "random", "zero")  #: as vservo_gym.tools.evaluation.POLICIES
+POLICIES = registry.names()  #: the registry's names, as vservo_gym.tools.evaluation.POLICIES
 
 
 class PolicyUnavailable(RuntimeError):
@@ -66,35 +66,16 @@ def write_gif(path: str, frames: list[np.ndarray], fps: float = 10.0) -> str:
 
 
 # --------------------------------------------------------------------------- policies
-def _policies_module(flag: str):
-    try:
-        return importlib.import_module("vservo_gym.policies")
-    except ImportError as exc:
-        raise PolicyUnavailable(
-            f"--policy {flag} needs vservo_gym.policies, which could not be imported "
-            f"({type(exc).__name__}: {exc}); try --policy random|zero"
-        ) from exc
-
-
 def make_policy(name: str, env, seed: int | None = None, agent: Any = None):
-    """``(reset, act)`` for the policy ``name`` (one of :data:`POLICIES`, or ``agent``, a loaded
-    :class:`vservo_gym.rl.zoo.Agent`): ``reset()`` at episode start, ``act(obs) -> action``."""
-    space = env.action_space
+    """``(reset, act)`` for the policy ``name`` (one of :data:`POLICIES`, built by the one
+    registry :func:`vservo_gym.policies.make_policy`; ``random`` seeded with ``seed``), or
+    ``agent``, a loaded :class:`vservo_gym.rl.zoo.Agent`: ``reset()`` at episode start, ``act(obs) -> action``."""
     if agent is not None:
         policy = agent
-    elif name == "zero":
-        zero = np.zeros(space.shape, dtype=space.dtype)
-        return (lambda: None), (lambda obs: zero)
-    elif name == "random":
-        space.seed(seed)
-        return (lambda: None), (lambda obs: space.sample())
     elif name not in POLICIES:
         raise PolicyUnavailable(f"unknown policy {name!r}; choose from {POLICIES}")
     else:
-        _policies_module(name)  # a clear error where the policies cannot be imported
-        from vservo_gym.tools.evaluation import make_policy as make_reference
-
-        policy = make_reference(name, env)
+        policy = registry.make(name, env, **({"seed": seed} if name == "random" else {}))
 
     from vservo_gym.tools.policy_env import check_fits
 

@@ -48,6 +48,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from vservo_gym.policies import registry
 from vservo_gym.tools import rollout
 from vservo_gym.tools.atomic import check_destination, write_text
 from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int
@@ -64,7 +65,7 @@ __all__ = [
     "main",
 ]
 
-POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle", "random", "zero")  #: the built-in names of every command
+POLICIES = registry.names()  #: the built-in names of every command (the registry's)
 LOW_VISIBILITY = rollout.LOW_VISIBILITY  #: a step counts as "low visibility" with fewer measured features than this
 
 
@@ -223,54 +224,12 @@ def _jsonable(v: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- policies
-def make_policy(name: str, envs: Any = None, *, dt: float | None = None, action_space: Any = None) -> Any:
-    """The project's one factory of reference policies, by name, for ``envs`` (the native
-    vector env or a single env; ``dt`` and the action space are read from it):
-    ``analytic`` (estimator + controller of the paper), ``oracle`` (same controller on the
-    true state of each env, read from the simulator), ``pbvs`` (polar-coordinate PBVS on
-    the estimate), ``planner`` (the visibility-aware planner on the estimate,
-    :class:`~vservo_gym.policies.VisibilityPlanner`; needs ``envs`` for the camera) or
-    ``planner_oracle`` (the planner on the true state).  Without ``envs`` (another batch type), pass ``dt`` and
-    ``action_space``; ``oracle`` then needs its own pose source."""
-    from vservo_gym import policies
-
-    if envs is not None:
-        dt = float(envs.unwrapped.config.dt) if dt is None else dt
-        action_space = getattr(envs, "single_action_space", envs.action_space) if action_space is None else action_space
-    if dt is None or action_space is None:
-        raise ValueError("make_policy needs envs, or dt and action_space")
-    if name in ("random", "zero"):
-        return _Baseline(action_space, name == "random")
-    if name == "analytic":
-        return policies.AnalyticPolicy(dt=dt, action_space=action_space)
-    if name == "pbvs":
-        return policies.PolarPBVSPolicy(dt=dt, action_space=action_space)
-    if name == "oracle" and envs is not None:
-        return policies.OraclePolicy.from_env(envs, dt=dt, action_space=action_space)
-    if name == "planner" and envs is not None:
-        return policies.VisibilityPlanner.from_env(envs, dt=dt, action_space=action_space)
-    if name == "planner_oracle" and envs is not None:
-        return policies.PlannerOracle.from_env(envs, dt=dt, action_space=action_space)
-    needs = name in ("oracle", "planner", "planner_oracle")
-    raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}" + (f" ({name} needs envs)" if needs else ""))
-
-
-class _Baseline:
-    """``zero``: ``(0, 0)``; ``random``: uniform samples of the action space (seeded, per env)."""
-
-    def __init__(self, action_space: Any, random: bool, seed: int = 0) -> None:
-        self.low, self.high = np.asarray(action_space.low, np.float32), np.asarray(action_space.high, np.float32)
-        self.rng = np.random.default_rng(seed) if random else None
-
-    def reset(self) -> None:
-        pass
-
-    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        feats = np.asarray(obs["features"])
-        shape = (2,) if feats.ndim == 2 else (feats.shape[0], 2)
-        if self.rng is None:
-            return np.zeros(shape, np.float32), state
-        return self.rng.uniform(self.low, self.high, shape).astype(np.float32), state
+def make_policy(name: str, envs: Any, **options: Any) -> Any:
+    """The reference policy ``name`` (one of :data:`POLICIES`) for ``envs`` (a native vector env,
+    a single env or an :class:`~vservo_gym.policies.EnvParts`): a thin call of the one registry,
+    :func:`vservo_gym.policies.make_policy` (each policy's ``from_env`` reads ``dt``, the action
+    space and the robot limits of ``envs``); ``options`` go to ``from_env``."""
+    return registry.make(name, envs, **options)
 
 
 PolicyLike = Any  # a name in POLICIES, an object with SB3 predict, or a callable(envs) -> policy

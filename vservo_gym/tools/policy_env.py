@@ -105,10 +105,11 @@ def required_keys(policy: Any) -> tuple[str, ...]:
         return IMAGE_KEYS
     if spec is not None and hasattr(spec, "n_features"):
         return FEATURE_KEYS
+    keys = getattr(policy, "observation_keys", None)  # a policy that declares what it reads (zero, random: nothing)
+    if keys is not None:
+        return tuple(keys)
     if type(policy).__module__.startswith("vservo_gym.policies"):
         return FEATURE_KEYS
-    if type(policy).__name__ == "_Baseline":  # zero / random: the batch size from the features
-        return ("features",)
     return ()
 
 

@@ -174,26 +174,19 @@ def available_agents(agents_dir: str | Path = AGENTS_DIR) -> list[str]:
 
 
 def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR) -> Any:
-    """A policy with SB3's ``predict`` on the raw batched observation of ``batch``."""
-    space = batch.single_action_space
-    if name in ("analytic", "pbvs"):
-        from vservo_gym.tools.evaluation import make_policy as make_reference
+    """A policy with SB3's ``predict`` on the raw batched observation of ``batch``: a name of the
+    policy registry (:func:`vservo_gym.policies.make_policy`, on the batch's
+    :class:`~vservo_gym.policies.EnvParts`: one camera per slot, the true state read live),
+    else a learned agent of ``agents_dir``."""
+    from vservo_gym.policies import EnvParts, make_policy as make_registered, policy_names
 
-        return make_reference(name, dt=batch.dt, action_space=space)
-    if name in ("planner", "planner_oracle"):
-        from vservo_gym.policies import PlannerOracle, VisibilityPlanner
-
+    if name in policy_names():
         sim = batch.sims[0]
-        common = {"dt": batch.dt, "action_space": space, "camera": [batch.cameras[c] for c in batch.cell_index],
-                  "min_depth": sim.cfg.min_depth, "limits": sim.cfg.limits}
-        if name == "planner":
-            return VisibilityPlanner(**common)
-        return PlannerOracle(lambda: batch.points, lambda: batch.pose, **common)
-    if name == "oracle":
-        from vservo_gym.policies import OraclePolicy
-
-        # per-env scenes (B, N, 3) and poses (B, 3), read live from the batch
-        return OraclePolicy(lambda: batch.points, lambda: batch.pose, dt=batch.dt, action_space=space)
+        parts = EnvParts(dt=batch.dt, action_space=batch.single_action_space, limits=sim.cfg.limits,
+                         camera=[batch.cameras[c] for c in batch.cell_index], min_depth=sim.cfg.min_depth,
+                         pose_fn=lambda: batch.pose, points_fn=lambda: batch.points,
+                         observation_space=batch.envs[0].single_observation_space)
+        return make_registered(name, parts)
     from vservo_gym.rl.zoo import load_agent
 
     return load_agent(name, agents_dir)
