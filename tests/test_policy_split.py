@@ -222,3 +222,18 @@ def test_pbvs_and_the_planner_share_one_polar_law():
         assert polar_law(p[b, 0], p[b, 1], hh[b], False, 0.3, 0.8, 1.5, 0.02, 0.005) == tuple(new[b])
         v, w = polar_law(-p[b, 0], -p[b, 1], hh[b], True, 0.3, 0.8, 1.5, 0.02, 0.005)
         assert (v, w) == (-new[b, 0], new[b, 1])
+
+
+# --------------------------------------------------------------------------- the planner's vectors by name
+def test_planner_vectors_round_trip_by_name():
+    from vservo_gym.policies.planner import _MEMORY0, LIMITS, MEMORY, OPT, PlannerOptions
+    from vservo_gym.sim.kinematics import RobotLimits
+
+    o = PlannerOptions(k=2.0, near_gamma=3.0, need_visible=4, lost_grace_s=0.7)
+    back = OPT.unpack(o.pack())
+    assert back == {name: float(getattr(o, name)) for name in OPT.names}
+    assert o.pack()[OPT.at.goal_radius] == o.goal_radius and o.pack().size == OPT.size == 18
+    assert MEMORY.unpack(_MEMORY0) == {"law": -1.0, "candidate": -1.0, "elapsed": 0.0, "settled": 0.0}
+    env = gym.make("vservo/Parking-v1", limits=RobotLimits(0.4, 0.9, 2.0, 5.0))
+    assert LIMITS.unpack(VisibilityPlanner.from_env(env).lim) == {"v_max": 0.4, "w_max": pytest.approx(0.9),
+                                                                   "a_v_max": 2.0, "a_w_max": 5.0}

@@ -15,6 +15,7 @@ import numpy as np
 import gymnasium as gym
 import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.envs.benchmark import NARROW_MARGIN_PX, TEST_SEED, camera_with_margin
+from vservo_gym.policies import EnvParts, make_policy as make_registered, policy_names
 from vservo_gym.rl.zoo import AGENTS_DIR
 from vservo_gym.tools.rollout import Recorder, run
 
@@ -33,7 +34,8 @@ GRIDS: dict[str, dict[str, tuple]] = {
     # the named benchmark settings (vservo_gym.envs.benchmark): benchmark, noise_2px, dropout_0.3, narrow_fov
     "benchmark": {"cells": ((0.3, 0.0, "default"), (2.0, 0.0, "default"), (0.3, 0.3, "default"), (0.3, 0.0, "narrow"))},
 }
-BUILTIN_POLICIES = ("analytic", "oracle", "pbvs", "planner", "planner_oracle")
+#: the registry's policies that compare runs by default (the zero and random floors on request: --policies zero)
+BUILTIN_POLICIES = tuple(n for n in policy_names() if n not in ("random", "zero"))
 
 # ----------------------------------------------------------------------------- grid
 @dataclass(frozen=True)
@@ -178,8 +180,6 @@ def make_policy(name: str, batch: CellBatch, agents_dir: str | Path = AGENTS_DIR
     policy registry (:func:`vservo_gym.policies.make_policy`, on the batch's
     :class:`~vservo_gym.policies.EnvParts`: one camera per slot, the true state read live),
     else a learned agent of ``agents_dir``."""
-    from vservo_gym.policies import EnvParts, make_policy as make_registered, policy_names
-
     if name in policy_names():
         sim = batch.sims[0]
         parts = EnvParts(dt=batch.dt, action_space=batch.single_action_space, limits=sim.cfg.limits,
