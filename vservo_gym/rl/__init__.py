@@ -5,8 +5,10 @@ this package does not import them, the names that need them load :mod:`vservo_gy
 first use.
 
 * :mod:`vservo_gym.rl.obs`: :class:`ObsSpec` (the flat observation of an agent),
-  :class:`CommandTracker`, :class:`ParkingRLWrapper`; :mod:`vservo_gym.rl.motion`:
-  :class:`MotionTracker` (the paper's motion estimate as 4 inputs).
+  :class:`AgentInputs` (an agent's inputs with their memory: the one object that training,
+  validation, evaluation and imitation build them with), :class:`CommandTracker`,
+  :class:`ParkingRLWrapper`; :mod:`vservo_gym.rl.motion`: :class:`MotionTracker` (the paper's
+  motion estimate as 4 inputs).
 * :mod:`vservo_gym.rl.zoo`: :func:`load` (a shipped agent by name, or a file: ``load("ppo_park",
   "baselines/candidates/ppo_park.zip")``; 0.6.0 ships none, since none parks 90 % on v1),
   :class:`Agent` (``predict`` on the raw env observation, returns ``(v, w)``),
@@ -39,10 +41,10 @@ from __future__ import annotations
 from typing import Any
 
 from vservo_gym.rl.motion import MotionTracker
-from vservo_gym.rl.obs import CommandTracker, ObsSpec, ParkingRLWrapper
+from vservo_gym.rl.obs import AgentInputs, CommandTracker, ObsSpec, ParkingRLWrapper
 from vservo_gym.rl.zoo import AGENTS_DIR, Agent, evaluate, load, save_sidecar, shipped_agents
 
-__all__ = ["ObsSpec", "CommandTracker", "MotionTracker", "ParkingRLWrapper", "Agent", "load", "save_sidecar", "evaluate",
+__all__ = ["ObsSpec", "AgentInputs", "CommandTracker", "MotionTracker", "ParkingRLWrapper", "Agent", "load", "save_sidecar", "evaluate",
            "shipped_agents", "AGENTS_DIR", "SB3VecEnv", "MirrorPolicy", "make_vec_env", "agent_vec_env"]
 
 _SB3_NAMES = ("SB3VecEnv", "MirrorPolicy", "make_vec_env", "single_env_fn", "agent_vec_env")
