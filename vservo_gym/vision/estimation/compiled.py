@@ -22,7 +22,7 @@ from vservo_gym.vision.estimation.core import (
     STATUS_DEGENERATE,
     STATUS_INSUFFICIENT, STATUS_OK, STATUS_TWO_POINT, _select_z, spread_threshold,
 )
-from vservo_gym.vision.estimation.lm import _cost, _lm, _rot_lm
+from vservo_gym.vision.estimation.lm import RowPoints, _cost, _lm, _rot_lm
 
 __all__ = ["estimate_rows", "estimate_row", "pack_options", "OPTIONS", "RefineStart", "RowPoints"]
 
@@ -38,8 +38,6 @@ O = OPTIONS.at  # a global namedtuple: numba compiles opt[O.max_iter] as opt[4]
 #: previous estimate (``has_prev``, ``prev``), the usable count ``n_use`` and the reference ``r0``
 RefineStart = namedtuple("RefineStart", ("theta_cf", "ratio", "two", "status", "root_far", "theta_rot", "has_rot",
                                          "theta_mn", "prev", "has_prev", "n_use", "r0"))
-#: one row's points: current ``(y, z)``, desired ``(ys, zs)``, ``q = zs / z``, usable, visible
-RowPoints = namedtuple("RowPoints", ("y", "z", "ys", "zs", "q", "use", "vis"))
 
 
 def pack_options(o) -> np.ndarray:
@@ -159,7 +157,7 @@ def _refine(start, pts, order, opt, rho, work):
     N = y.shape[0]
     max_iter = int(opt[O.max_iter])
     tx, ty = _init(theta_cf, y, ys, q, use, r0, rho)
-    theta, tx, ty, cost, conv = _lm(theta_cf, tx, ty, rho, y, z, ys, zs, vis, r0, max_iter, False, 0.0, 0.0, 0.0, work)
+    theta, tx, ty, cost, conv = _lm(theta_cf, tx, ty, rho, pts, r0, max_iter, (False, 0.0, 0.0, 0.0), work)
     doubt = status != STATUS_TWO_POINT and (
         not conv or abs(wrap_atan2(theta - theta_cf)) > opt[O.doubt_dtheta] or ratio < opt[O.doubt_ratio]
         or not math.isfinite(cost) or two)
@@ -181,7 +179,7 @@ def _refine(start, pts, order, opt, rho, work):
         if th_s == theta_cf:  # a start equal to the first one repeats its run exactly
             continue
         sx, sy = _init(th_s, y, ys, q, use, r0, rho_s)
-        th, rx, ry, c, _ = _lm(th_s, sx, sy, rho_s, y, z, ys, zs, vis, r0, max_iter, conv, theta, tx, ty, work)
+        th, rx, ry, c, _ = _lm(th_s, sx, sy, rho_s, pts, r0, max_iter, (conv, theta, tx, ty), work)
         if math.isfinite(c) and (not found or c < best_cost):
             found, best_cost, bt, btx, bty = True, c, th, rx, ry
             rho_b[:] = rho_s

@@ -4,10 +4,15 @@ reprojection error (29) of the planar model, and Gauss-Newton on the rotation-on
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 from numba import njit
 
 from vservo_gym.vision.estimation.core import _FTOL, _NEAR
+
+#: one row's points (a namedtuple numba passes by value): current ``(y, z)``, desired
+#: ``(ys, zs)``, the closed form's ``q = zs / z``, usable by it (``use``), visible (``vis``)
+RowPoints = namedtuple("RowPoints", ("y", "z", "ys", "zs", "q", "use", "vis"))
 
 
 @njit(cache=True)
@@ -98,11 +103,14 @@ def _lm_step(theta, tx, ty, rho, y, z, ys, zs, vis, r0, lam, work):
 
 
 @njit(cache=True)
-def _lm(theta, tx, ty, rho, y, z, ys, zs, vis, r0, max_iter, has_near, nth, ntx, nty, work):
-    """Levenberg-Marquardt on (29) in ``(theta, t, rho_j)`` (steps by :func:`_lm_step`);
-    rho updated in place.  Returns (theta, tx, ty, cost, converged).  With ``has_near`` the
-    run stops with cost inf once it comes within ``_NEAR`` of the earlier solution
+def _lm(theta, tx, ty, rho, pts, r0, max_iter, near, work):
+    """Levenberg-Marquardt on (29) in ``(theta, t, rho_j)`` (steps by :func:`_lm_step`) on the
+    row's points ``pts`` (:data:`RowPoints`), reference ``r0``; rho updated in place.  Returns
+    (theta, tx, ty, cost, converged).  ``near = (has_near, nth, ntx, nty)``: with ``has_near``
+    the run stops with cost inf once it comes within ``_NEAR`` of the earlier solution
     ``(nth, ntx, nty)`` (it can only repeat it)."""
+    y, z, ys, zs, vis = pts.y, pts.z, pts.ys, pts.zs, pts.vis
+    has_near, nth, ntx, nty = near
     W0a, W1a, W2a, gra, Vda, rho_n = work[0], work[1], work[2], work[3], work[4], work[5]
     lam = 1e-4
     cost = _cost(theta, tx, ty, rho, y, z, ys, zs, vis)
