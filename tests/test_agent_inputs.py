@@ -178,3 +178,18 @@ def test_the_imitation_collector_records_the_inputs_its_student_sees(consumers):
     got = seen.array()
     bad = np.flatnonzero((got != ref.array()).any(axis=1))
     assert got.shape == ref.array().shape and not bad.size, f"collector: inputs differ from decision {bad[:1]} on"
+
+
+def test_evaluation_normalizes_the_inputs_as_training_does():
+    """The one normalisation: a loaded agent applies its sidecar's statistics exactly as the
+    training ``VecNormalize`` applied them (bit for bit, clipping included)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    rng = np.random.default_rng(1)
+    rms = {"mean": rng.normal(0, 1, SPEC.dim), "var": rng.uniform(0, 4, SPEC.dim) ** 2, "epsilon": 1e-8, "clip_obs": 5.0}
+    vn = VecNormalize(SB3VecEnv(1, SPEC, ENV_ID, **KW), training=False, norm_obs=True, norm_reward=False, clip_obs=5.0, epsilon=1e-8)
+    vn.obs_rms.mean, vn.obs_rms.var = rms["mean"].copy(), rms["var"].copy()
+    x = (rng.normal(0, 3, (500, SPEC.dim))).astype(np.float32)
+    got, want = Agent(None, SPEC, rms).normalize(x), vn.normalize_obs(x)
+    assert got.dtype == want.dtype == np.float32 and np.array_equal(got, want) and (np.abs(want) == 5.0).any()
+    vn.close()
