@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 import vservo_gym  # noqa: F401  (registers the envs)
+from vservo_gym.core.geometry import wrap_angle_atan2
 from vservo_gym.envs.benchmark import TEST_SEED, TRAIN_SEED as BENCH_TRAIN_SEED, VALIDATION_SEED
 from vservo_gym.rl.obs import ObsSpec
 from vservo_gym.sim import ParkingConfig
@@ -95,7 +96,7 @@ def parking_potential(pose: np.ndarray, k: float = 0.5, r0: float = 0.1) -> np.n
     ``tri`` the angle of a line (forward and backward approaches alike) and ``w = rho /
     (rho + r0)`` (far: approach direction and bearing; near the goal: heading).  Unlike the
     env's ``rho + 0.5 |h|`` it rewards turning towards the goal line to remove a lateral offset."""
-    x, y, h = pose[:, 0], pose[:, 1], np.arctan2(np.sin(pose[:, 2]), np.cos(pose[:, 2]))
+    x, y, h = pose[:, 0], pose[:, 1], wrap_angle_atan2(pose[:, 2])
     rho = np.hypot(x, y)
     tp = np.arctan2(-y, -x)
     w = rho / (rho + r0)
@@ -129,7 +130,7 @@ class SB3VecEnv(_AdapterBase):  # type: ignore[misc,valid-type]
         prev = self._pose if self._pose is not None else end_pose
         if cfg.reward_mode == "dense":
             def env_phi(p: np.ndarray) -> np.ndarray:  # the kernel's potential (sim.reward; its Python form takes arrays)
-                return potential.py_func(np.hypot(p[:, 0], p[:, 1]), np.arctan2(np.sin(p[:, 2]), np.cos(p[:, 2])), cfg.heading_weight)
+                return potential.py_func(np.hypot(p[:, 0], p[:, 1]), wrap_angle_atan2(p[:, 2]), cfg.heading_weight)
 
             k, r0 = float(sh.get("k", 0.5)), float(sh.get("r0", 0.1))
             reward = (reward + (env_phi(end_pose) - env_phi(prev))
