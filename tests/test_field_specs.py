@@ -147,3 +147,13 @@ def test_every_config_dataclass_with_checks_is_in_the_matrix():
     found = {c for c in CONFIGS if F.specs(c)}
     assert found == set(CONFIGS)
     assert all(dataclasses.is_dataclass(c) for c in CONFIGS)
+
+
+def test_readme_keyword_table_is_the_one_the_specs_generate():
+    from vservo_gym.tools import spec_tables
+
+    text = spec_tables.README.read_text()
+    assert spec_tables.updated(text) == text, "run python -m vservo_gym.tools.spec_tables --write"
+    for name, spec in {**F.specs(ParkingConfig), **F.specs(RobotLimits)}.items():
+        if name != "limits":
+            assert f"| `{name}` |" in text and F.describe(spec).replace("``", "`") in text, name

@@ -243,9 +243,10 @@ def describe(spec: Spec) -> str:
     elif kind == "bool":
         text = "bool"
     elif kind == "choice":
-        text = " or ".join(f"``{o!r}``" for o in spec.options)
+        names = [f"``{o!r}``" for o in spec.options]
+        text = " or ".join(names) if len(names) <= 2 else ", ".join(names[:-1]) + " or " + names[-1]
     elif kind == "instance":
-        text = f"a {spec.cls.__name__}{none}"
+        text = f"{'an' if spec.cls.__name__[0] in 'AEIOU' else 'a'} {spec.cls.__name__}{none}"
     elif kind == "pair":
         text = f"(low, high), each in {_range(spec.low, spec.high)}{unit}" + (", low <= high" if spec.ordered else "")
     elif kind == "reals":
@@ -289,7 +290,7 @@ def _shown(value: Any) -> str:
     if isinstance(value, str):
         return f'"{value}"'
     if isinstance(value, float):
-        return f"{value:.4g}"
+        return f"{value:.1f}" if value.is_integer() else f"{value:.4g}"
     if dataclasses.is_dataclass(value):
         return f"{type(value).__name__}()"
     return repr(value)

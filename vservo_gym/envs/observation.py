@@ -70,9 +70,12 @@ class ObservationConfig:
     observation: str = F.choice("features", tuple(OBSERVATION_MODES), store=False, doc='see "From pixels"')
     image_size: tuple[int, int] = F.custom((84, 84), "(width, height), ints in [8, 1024] pixels, of the ``image`` keys")
     image_options: ImageOptions = F.instance(None, ImageOptions, factory=ImageOptions,
-                                             doc="how the discs and the sensor look: noise, blur, gain/offset, motion blur")
+                                             doc="discs (3 cm, 4 colours) and sensor: noise, blur, gain/offset, motion blur "
+                                                 "(``vservo_gym.vision.pixels``)")
     frontend_options: FrontendOptions = F.instance(None, FrontendOptions, factory=FrontendOptions,
-                                                   doc="the front-end's thresholds")
+                                                   doc="the front-end's colour threshold, minimum area, border-cut "
+                                                       "fraction, and ``merge_dip`` (a blob whose profile dips this much "
+                                                       "between two halves is two touching discs: ambiguous, not one feature)")
 
     def __post_init__(self) -> None:
         F.validate(self)

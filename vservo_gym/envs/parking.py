@@ -139,8 +139,8 @@ class ParkingEnv(gym.Env):
     policy sees: the full-resolution frame with the detected centroids over the true
     projections, or the small image enlarged).  Every value is checked
     for type and range (``TypeError``/``ValueError`` naming it; the table of
-    :class:`~vservo_gym.sim.ParkingConfig` lists what each allows, e.g. ``dt`` in (0, 1] s,
-    ``n_features`` in [2, 64], ``camera_offset`` in [-1, 1] m; :class:`~vservo_gym.sim.kinematics.RobotLimits`,
+    :class:`~vservo_gym.sim.ParkingConfig`, generated from its field specs, lists what each
+    allows; :class:`~vservo_gym.sim.kinematics.RobotLimits`,
     :class:`~vservo_gym.vision.camera.CameraIntrinsics`, :class:`~vservo_gym.sim.scenes.Scene` and
     :class:`~vservo_gym.sim.scenes.RandomSceneSpec` state theirs).  ``reset(seed=...)``
     takes None or an int >= 0, ``options`` None or ``{}`` (no reset options are supported);

@@ -64,11 +64,14 @@ class ParkingConfig:
     or numpy ints (not bools, not ``2.0``); they are stored as Python floats and ints.
     """
 
-    scene: str | Scene = F.custom("paper", f"a name of {SCENE_NAMES} or a Scene")
+    scene: str | Scene = F.custom("paper", f"a Scene or one of {', '.join(SCENE_NAMES)}")
     n_features: int = F.integer(4, 2, MAX_FEATURES, doc="random scenes")
     random_spec: RandomSceneSpec = F.instance(None, RandomSceneSpec, factory=RandomSceneSpec,
-                                              doc="point and start ranges of random scenes")
-    camera: CameraIntrinsics | None = F.instance(None, CameraIntrinsics, none_ok=True, doc="None: the scene's")
+                                              doc="point and start ranges of random scenes (m, rad); refused at make "
+                                                  "when more than one seed in a million would find no scene (the message "
+                                                  "gives the estimated fraction and a ``max_tries`` that works)")
+    camera: CameraIntrinsics | None = F.instance(None, CameraIntrinsics, none_ok=True,
+                                                   doc="fu, fv in [1, 1e5] px, u0, v0 inside the image; None: the scene's")
     noise_px: float = F.real(0.3, 0.0, 100.0, unit="pixels", doc="Gaussian pixel noise")
     desired_noise_px: float | None = F.real(None, 0.0, 100.0, unit="pixels, or None", none_ok=True, none_said=False,
                                             doc="the desired image's; None: ``noise_px``")
