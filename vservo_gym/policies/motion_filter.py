@@ -26,6 +26,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from vservo_gym.core.geometry import wrap_angle_atan2
 from vservo_gym.policies.base import BatchEstimate, _default_estimator, refine_known_structure
 
 __all__ = ["MotionFilter"]
@@ -112,7 +113,7 @@ class MotionFilter:
         """Predict-correct filter of theta: ``theta' = -w`` is known from the last command, so
         a small gain removes noise without lag.  Holds the prediction where ``meas`` is NaN."""
         pred = self.theta_f - u_prev[:, 1] * self.dt
-        innov = np.angle(np.exp(1j * (meas - pred)))
+        innov = wrap_angle_atan2(meas - pred)
         out = np.where(np.isfinite(pred), pred + self.theta_gain * np.nan_to_num(innov), meas)
         self.theta_f = np.where(np.isfinite(out), out, self.theta_f)
         return self.theta_f.copy()
@@ -171,4 +172,4 @@ class MotionFilter:
         else:
             coast = np.zeros_like(v)
         p = p + (np.sign(v) * coast)[:, None] * np.stack([c, sn], axis=1)
-        return np.stack([np.hypot(p[:, 0], p[:, 1]), np.abs(np.angle(np.exp(1j * h))), np.abs(T[:, 1])], axis=1)
+        return np.stack([np.hypot(p[:, 0], p[:, 1]), np.abs(wrap_angle_atan2(h)), np.abs(T[:, 1])], axis=1)
