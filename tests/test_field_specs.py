@@ -157,3 +157,19 @@ def test_readme_keyword_table_is_the_one_the_specs_generate():
     for name, spec in {**F.specs(ParkingConfig), **F.specs(RobotLimits)}.items():
         if name != "limits":
             assert f"| `{name}` |" in text and F.describe(spec).replace("``", "`") in text, name
+
+
+def test_command_line_ranges_are_the_config_specs():
+    import argparse
+
+    from vservo_gym.tools.argtypes import spec_float
+
+    parse = spec_float(ImageOptions, "blur_sigma")
+    assert parse("20") == 20.0 and parse("0") == 0.0
+    for bad in ("20.000001", "-1e-9", "nan", "inf", "x"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            parse(bad)
+    with pytest.raises(argparse.ArgumentTypeError, match=r"^expected a number in \[0.0, 1.0\], got '1.5'$"):
+        spec_float(ParkingConfig, "dropout")("1.5")
+    with pytest.raises(ValueError, match="closed real range"):
+        spec_float(ParkingConfig, "dt")  # (0, 1]: float_in has no open end

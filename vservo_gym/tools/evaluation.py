@@ -51,7 +51,9 @@ import numpy as np
 from vservo_gym.policies import registry
 from vservo_gym.tools import rollout
 from vservo_gym.tools.atomic import check_destination, write_text
-from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int
+from vservo_gym.sim import ParkingConfig
+from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int, spec_float
+from vservo_gym.vision.pixels import ImageOptions
 from vservo_gym.tools.outputs import check_writable, remove_stale_temps
 from vservo_gym.tools.policy_env import agent_env_kwargs, check_fits
 from vservo_gym.tools.stats import wilson_ci
@@ -346,11 +348,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--observation", default=None, choices=("features", "frontend"),
                    help="what the policy sees: 'features' (exact projections + noise, the default) or 'frontend' "
                         "(measured on rendered camera images by the colour-threshold front-end)")
-    p.add_argument("--image-noise", type=float_in(0.0, 64.0), default=None,
+    p.add_argument("--image-noise", type=spec_float(ImageOptions, "noise_std"), default=None,
                    help="with --observation frontend: the camera's pixel noise std in grey levels (default: 0)")
-    p.add_argument("--blur", type=float_in(0.0, 20.0), default=None,
+    p.add_argument("--blur", type=spec_float(ImageOptions, "blur_sigma"), default=None,
                    help="with --observation frontend: Gaussian blur sigma of the camera image in px (default: 0)")
-    p.add_argument("--dropout", type=float_in(0.0, 1.0), default=None,
+    p.add_argument("--dropout", type=spec_float(ParkingConfig, "dropout"), default=None,
                    help="per-feature, per-frame dropout probability (default: 0; an agent's own)")
     p.add_argument("--env-version", type=int, choices=(0, 1), default=1,
                    help="the env version: 1 (default) succeeds when parked (inside the tolerance and stopped for 1 s), "
