@@ -34,6 +34,8 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
+from vservo_gym.core.geometry import wrap_atan2
+
 __all__ = [
     "Gains",
     "GainValidity",
@@ -47,7 +49,6 @@ __all__ = [
     "servo_command",
     "TimeVaryingLaw",
     "polar_law",
-    "wrap_atan2",
     "polar_batch",
 ]
 
@@ -318,14 +319,6 @@ class TimeVaryingLaw:
 
 
 # --------------------------------------------------------------------------- polar-coordinate law
-@njit(cache=True)
-def wrap_atan2(a: float) -> float:
-    """Compiled ``atan2(sin a, cos a)``: the angle wrap of the polar law and the planner's costs.
-    Exact for small angles, unlike :func:`vservo_gym.core.geometry.wrap`'s ``(a + pi) % 2 pi - pi``
-    (which rounds ``a`` to the spacing of ``pi``), so the planner keeps it."""
-    return math.atan2(math.sin(a), math.cos(a))
-
-
 @njit(cache=True)
 def polar_law(x: float, y: float, h: float, backward: bool, gamma: float, k: float, h_gain: float,
               eps_pos: float, eps_h: float) -> tuple[float, float]:

@@ -69,8 +69,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 from numba import njit, prange
 
-from vservo_gym.control.law import polar_law, wrap_atan2
-from vservo_gym.core.geometry import in_view_one
+from vservo_gym.control.law import polar_law
+from vservo_gym.core.geometry import in_view_one, to_camera_one, wrap_atan2
 from vservo_gym.core import fields as F
 from vservo_gym.core.layout import Layout
 from vservo_gym.policies.analytic_options import AnalyticOptions
@@ -180,13 +180,12 @@ def _n_visible(x, y, h, P, box, min_depth):
     n = 0
     near = 1e9
     for j in range(P.shape[0]):
-        dx, dy = P[j, 0] - x, P[j, 1] - y
-        near = min(near, math.hypot(dx, dy))
-        X = c * dx + s * dy
+        near = min(near, math.hypot(P[j, 0] - x, P[j, 1] - y))
+        X, Y = to_camera_one(P[j, 0], P[j, 1], x, y, c, s)  # Eqs. (7)-(8)
         if X <= min_depth:
             continue
-        yn, zn = (-s * dx + c * dy) / X, P[j, 2] / X  # Eq. (4); divides by X (geometry.project_one multiplies by 1/X)
-        if in_view_one(X, yn, zn, min_depth, box[0], box[1], box[2], box[3]):
+        # Eq. (4) as Y / X, the planner's rounding (geometry.project_one's Y * (1/X) differs in the last bit)
+        if in_view_one(X, Y / X, P[j, 2] / X, min_depth, box[0], box[1], box[2], box[3]):
             n += 1
     return n, near
 

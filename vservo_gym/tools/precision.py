@@ -37,8 +37,8 @@ def run_precision_batch(n: int = 100, seed: int = 0, noise_px: float = 0.3, scen
                        max_episode_steps=steps, **env_kwargs).unwrapped
     from vservo_gym.policies import AnalyticPolicy
 
-    pol = policy if policy is not None else AnalyticPolicy(action_space=env.single_action_space,
-                                                           dt=float(env.config.dt), **dict(policy_kwargs or {}))
+    # from_env: the env's dt, action space and acceleration limits (env_kwargs may set limits)
+    pol = policy if policy is not None else AnalyticPolicy.from_env(env, **dict(policy_kwargs or {}))
     rec = rollout.SettledPrecision(pos_tol, np.deg2rad(head_tol_deg), pol)
     rollout.run(pol, env, [seed + i for i in range(n)], [rec], steps=steps)
     env.close()
