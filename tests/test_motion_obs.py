@@ -1,5 +1,6 @@
 """The motion-estimate inputs of the RL agents (vservo_gym.rl.motion.MotionTracker, ObsSpec.motion)."""
 import numpy as np
+from helpers import rollout
 
 from vservo_gym.rl.motion import MotionTracker
 from vservo_gym.rl.obs import ObsSpec
@@ -72,12 +73,9 @@ def test_ppo_park_parks_and_its_single_env_path_agrees():
     assert sum(res["is_success"]) >= 6, res["failures"]  # parked (v1); about 0.8 on the test seeds
     env = gym.make(BENCHMARK.id)
     agent.reset()
-    obs, _ = env.reset(seed=TEST_SEED + 1)
-    done, start = False, True
-    while not done:
-        a, _ = agent.predict(obs, episode_start=start)
-        obs, _, term, trunc, info = env.step(a)
-        done, start = term or trunc, False
+    start = iter([True])  # episode_start on the first call only
+    info = rollout(env, policy=lambda obs: agent.predict(obs, episode_start=next(start, False))[0], seed=TEST_SEED + 1,
+                   until_done=True).info
     assert info["is_success"] == res["is_success"][1]
     # the network's float32 arithmetic depends a little on the batch size (BLAS), nothing else
     assert abs(info["position_error"] - res["position_error"][1]) < 1e-3
