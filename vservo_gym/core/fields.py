@@ -33,6 +33,7 @@ Example::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import textwrap
 from typing import Any, Callable
@@ -158,22 +159,28 @@ def _real(spec: Spec, value: Any, name: str) -> float | None:
         raise type(err)(str(err).replace(" must be ", " must be None or ", 1)) from None
 
 
-def _reals(spec: Spec, value: Any, name: str) -> tuple[float, ...] | None:
+@functools.lru_cache(maxsize=None)
+def _reals_parts(spec: Spec) -> tuple[str, Spec]:
+    """The words of a ``reals`` spec and the spec of each entry (worked out once per spec)."""
     lo, hi = spec.sizes
     n = f"{lo}" if lo == hi else f"{lo} to {hi}"
     what = (f"{'None or ' if spec.none_ok else ''}a sequence of {n} reals "
             f"{checks.interval(spec.low, spec.high, spec.low_open)}{checks._suffix(spec.unit)}")
+    return what, dataclasses.replace(spec, kind="real", none_ok=False)
+
+
+def _reals(spec: Spec, value: Any, name: str) -> tuple[float, ...] | None:
     if value is None and spec.none_ok:
         return None
+    what, each = _reals_parts(spec)
     if isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype.kind in "iuf":
         value = tuple(value.tolist())
     if not isinstance(value, (tuple, list)):
         raise TypeError(f"{name} must be {what}, got {checks._got(value)}")
-    if not lo <= len(value) <= hi:
+    if not spec.sizes[0] <= len(value) <= spec.sizes[1]:
         raise ValueError(f"{name} must be {what}, got {checks._got(value)} ({len(value)} entries)")
-    each = dataclasses.replace(spec, kind="real", none_ok=False)
     try:
-        return tuple(_real(each, x, name) for x in value)
+        return tuple(check(each, x, name) for x in value)
     except (TypeError, ValueError) as err:
         raise type(err)(f"{name} must be {what}, got {checks._got(value)}") from None
 
@@ -182,6 +189,11 @@ def check(spec: Spec, value: Any, name: str) -> Any:
     """``value`` in its canonical type, or ``TypeError``/``ValueError`` naming ``name``."""
     kind = spec.kind
     if kind == "real":
+        if value is None and spec.none_ok:
+            return None
+        if not (spec.none_ok and spec.none_said):
+            return checks.real(value, name, spec.low, spec.high, low_open=spec.low_open, high_open=spec.high_open,
+                               unit=spec.unit, inf_ok=spec.inf_ok)
         return _real(spec, value, name)
     if kind == "int":
         return checks.integer(value, name, int(spec.low), int(spec.high), spec.unit)
@@ -198,17 +210,21 @@ def check(spec: Spec, value: Any, name: str) -> Any:
     return value  # custom: the class's own code
 
 
+@functools.lru_cache(maxsize=None)
+def _plan(cls: type) -> tuple[tuple[str, Spec, str], ...]:
+    """``(field, spec, name in messages)`` of each checked field of ``cls``, worked out once per class."""
+    prefix = getattr(cls, "__spec_prefix__", "")
+    return tuple((f.name, f.metadata["spec"], f.metadata["spec"].name or prefix + f.name)
+                 for f in dataclasses.fields(cls) if "spec" in f.metadata and f.metadata["spec"].kind != "custom")
+
+
 def validate(obj: Any) -> None:
     """Check every spec'd field of the frozen dataclass ``obj`` in declaration order and
     store its canonical value (``custom`` fields are left to the caller's code)."""
-    prefix = getattr(type(obj), "__spec_prefix__", "")
-    for f in dataclasses.fields(obj):
-        spec = f.metadata.get("spec")
-        if spec is None or spec.kind == "custom":
-            continue
-        value = check(spec, getattr(obj, f.name), spec.name or prefix + f.name)
+    for name, spec, label in _plan(type(obj)):
+        value = check(spec, getattr(obj, name), label)
         if spec.store:
-            checks.put(obj, f.name, value)
+            object.__setattr__(obj, name, value)  # checks.put: a frozen dataclass
 
 
 def _num(x: float) -> str:
