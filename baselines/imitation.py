@@ -45,7 +45,8 @@ import numpy as np
 import gymnasium as gym
 import vservo_gym  # noqa: F401
 from vservo_gym.envs.benchmark import BENCHMARK
-from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int
+from vservo_gym.sim import ParkingConfig
+from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int, spec_float
 from vservo_gym.tools.outputs import check_writable
 from vservo_gym.tools.rollout import Recorder, run
 
@@ -205,7 +206,8 @@ def main(argv: list[str] | None = None) -> BCAgent:
     p.add_argument("--hidden", default="128,128", help="hidden layer sizes, comma separated (default: 128,128)")
     p.add_argument("--noise-px", type=float_in(0.0, None), default=DEFAULT_ENV_KWARGS["noise_px"],
                    help="pixel noise of the data (default: the benchmark's)")
-    p.add_argument("--dropout", type=float_in(0.0, 1.0), default=DEFAULT_ENV_KWARGS["dropout"], help="feature dropout of the data (default: 0.1)")
+    p.add_argument("--dropout", type=spec_float(ParkingConfig, "dropout"), default=DEFAULT_ENV_KWARGS["dropout"],
+                   help="feature dropout of the data (default: 0.1)")
     p.add_argument("--seed", type=nonneg_int, default=BC_SEED, help="seed of the data envs and the network (default: %(default)s)")
     p.add_argument("--clock", action="store_true", help="also feed the episode clock t/100 s (not in the env observation)")
     p.add_argument("--no-motion", action="store_true", help="without the 4 motion-estimate inputs")
