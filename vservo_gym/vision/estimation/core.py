@@ -8,6 +8,7 @@ from statistics import NormalDist
 
 import numpy as np
 
+from vservo_gym.core.geometry import wrap_angle_atan2
 from vservo_gym.core import fields as F
 
 
@@ -189,10 +190,6 @@ class MotionEstimateBatch:
         )
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return np.arctan2(np.sin(a), np.cos(a))
-
-
 def pair_coefficients(m: np.ndarray, m_star: np.ndarray, i: int) -> tuple[np.ndarray, ...]:
     """Coefficients ``a_ij, b_ij, c_ij`` of Eqs. (22)-(24) for the pairs ``(i, j)``, all j.
 
@@ -214,7 +211,7 @@ def two_point_roots(a: float, b: float, c: float) -> tuple[float, float]:
     r = np.hypot(a, b)
     phi = np.arctan2(a, b)
     d = np.arccos(np.clip(-c / r, -1.0, 1.0)) if r > 0 else 0.0
-    return float(_wrap(phi + d)), float(_wrap(phi - d))
+    return float(wrap_angle_atan2(phi + d)), float(wrap_angle_atan2(phi - d))
 
 
 def predict_image(theta: np.ndarray, t_scaled: np.ndarray, depth_ratios: np.ndarray,
