@@ -16,6 +16,7 @@ def _vector(n=2, env_id="vservo/Parking-v1", **kw):
     return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw).unwrapped
 
 
+@pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
 @pytest.mark.parametrize("vector", [False, True], ids=["single", "vector"])
 def test_analytic_policy_takes_the_envs_acceleration_limits(vector):
     """Defect 2: with a_v_max=2, a_w_max=5 the policy kept its hard-coded 0.5 m/s^2 and 100 deg/s^2."""
