@@ -9,13 +9,13 @@ policies' shared arguments (``dt``, the speed limits) read the env's specs
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from vservo_gym.control import Gains
 from vservo_gym.core import fields as F
-from vservo_gym.core.checks import _got, boolean, instance, put
+from vservo_gym.core.checks import _got, boolean, instance
 from vservo_gym.sim.kinematics import RobotLimits
 from vservo_gym.sim.simulator import ParkingConfig
 
@@ -31,17 +31,6 @@ def _real(low: float, high: float, flags: str = "", unit: str = "") -> Check:
     """A check of a real number in ``[low, high]`` (a float); ``flags``: ``(`` the low end
     open, ``N`` None allowed, ``i`` inf allowed."""
     return _spec(F.Spec("real", low, high, low_open="(" in flags, none_ok="N" in flags, inf_ok="i" in flags, unit=unit))
-
-
-def _int(low: int, high: int, unit: str = "") -> Check:
-    """A check of an int in ``[low, high]``."""
-    return _spec(F.Spec("int", low, high, unit=unit))
-
-
-def _reals(low: float, high: float, sizes: tuple[int, int], flags: str = "", unit: str = "") -> Check:
-    """A check of a tuple, list or 1-d array of ``sizes[0]`` to ``sizes[1]`` real numbers in
-    ``[low, high]`` (each as :func:`_real`; ``flags`` as there), stored as a tuple of floats."""
-    return _spec(F.Spec("reals", low, high, low_open="(" in flags, none_ok="N" in flags, sizes=sizes, unit=unit))
 
 
 def _callable(value: Any, name: str) -> Any:
@@ -80,12 +69,6 @@ _ARGS: dict[str, Check] = {"dt": _spec(F.spec_of(ParkingConfig, "dt")), "v_max":
 def _checked(**args: Any) -> list[Any]:
     """The arguments of a policy (names of ``_ARGS``), checked, in their canonical types, in order."""
     return [_ARGS[name](value, name) for name, value in args.items()]
-
-
-def _check_fields(obj: Any, table: Mapping[str, Check]) -> None:
-    """Check every field of the frozen dataclass ``obj`` with ``table[name]`` and store the canonical value."""
-    for f in dataclasses.fields(obj):
-        put(obj, f.name, table[f.name](getattr(obj, f.name), f.name))
 
 
 def _unknown(names: Sequence[str], known: Sequence[str], what: str) -> None:
