@@ -10,8 +10,8 @@ import pytest
 
 import vservo_gym  # noqa: F401  (registers the envs)
 from vservo_gym.control import TimeVaryingLaw, gains_for_sign, polar_law, rho_from_image, rho_from_motion, servo_errors
-from vservo_gym.policies import (AnalyticOptions, AnalyticPolicy, Approach, Motion, MotionFilter, PolarPBVSPolicy,
-                                 TerminalPhase, VisibilityPlanner, polar_command)
+from vservo_gym.policies import (AnalyticOptions, AnalyticPolicy, Approach, Motion, MotionFilter, OraclePolicy,
+                                 PlannerOracle, PolarPBVSPolicy, TerminalPhase, VisibilityPlanner, polar_command)
 
 A, F, D = Approach.AMPLIFIED, Approach.FROZEN, Approach.DOCKED
 MOV, HOLD, STOP = Motion.MOVING, Motion.HOLDING, Motion.STOPPED
@@ -183,6 +183,8 @@ RECORDED = [
     ("image_errors", lambda e: AnalyticPolicy.from_env(e, error_from_motion=False, pos_hold=None), 80, "51ec86147a5e964d"),
     ("pbvs", lambda e: PolarPBVSPolicy.from_env(e), 80, "b9cb61edee2ef243"),
     ("planner", lambda e: VisibilityPlanner.from_env(e), 40, "635dc7f19b4d5038"),
+    ("oracle", lambda e: OraclePolicy.from_env(e), 200, "66280f804f6240e0"),
+    ("planner_oracle", lambda e: PlannerOracle.from_env(e), 40, "88d71e164c8516ff"),
 ]
 
 

@@ -283,13 +283,16 @@ class TimeVaryingLaw:
         """``B`` envs, each with the gains of ``sign(Z_i) < 0`` until its start."""
         self._per_env = [gains_for_sign(-1)] * B
 
-    def start(self, k: int, sign_Z: float) -> None:
-        """Env ``k``'s gains for its new episode, whose controlled point has ``sign(Z_i) = sign_Z``."""
+    def start(self, k: int, sign_Z: float, abs_Z: float | None = None) -> None:
+        """Env ``k``'s gains for its new episode, whose controlled point has ``sign(Z_i) = sign_Z``
+        (and, where known, ``|Z_i| = abs_Z``: the gains are then checked against it too)."""
         if self.gains is not None:
-            check_gains(self.gains, sign_Z)
+            check_gains(self.gains, sign_Z, abs_Z)
             g = self.gains
         else:
             g = gains_for_sign(sign_Z) if self.magnitudes is None else gains_for_sign(sign_Z, self.magnitudes)
+            if abs_Z is not None:
+                check_gains(g, sign_Z, abs_Z)
         self._per_env[k] = g
 
     def stacked(self) -> Gains:

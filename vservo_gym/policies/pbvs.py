@@ -18,7 +18,7 @@ import numpy as np
 
 from vservo_gym.vision.camera import normalize, points_in_camera
 from vservo_gym.vision.checks import real, real_array
-from vservo_gym.control import Gains, check_gains, gains_for_sign, polar_batch, rho_from_image, servo_command, servo_errors
+from vservo_gym.control import Gains, TimeVaryingLaw, polar_batch, rho_from_image, servo_command, servo_errors
 from vservo_gym.policies._checks import _checked, _got, _real
 from vservo_gym.policies.base import BatchEstimate, _default_estimator, _ServoBase, env_parts, select_point
 from vservo_gym.sim.scenes import COORD_MAX
@@ -61,6 +61,7 @@ class OraclePolicy(_ServoBase):
         else:
             self._points = points_star
         self.pose_fn, self.gains, self.eps = pose_fn, gains, eps
+        self.law = TimeVaryingLaw(gains)  # the paper's law; its gains checked against the true |Z_i|
         self.points_star = np.asarray(self._points(), dtype=float)
 
     @property
@@ -90,7 +91,7 @@ class OraclePolicy(_ServoBase):
 
     def _alloc(self, B: int, N: int) -> None:
         super()._alloc(B, N)
-        self._gains = [gains_for_sign(-1)] * B
+        self.law.alloc(B)
 
     def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
                 episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -106,16 +107,14 @@ class OraclePolicy(_ServoBase):
         m, _ = normalize(points_in_camera(P_all, pose))
         for b in np.flatnonzero(self._need_start):
             i = select_point(m[b], m_star[b], np.ones(m_star.shape[1]))
-            sign = float(np.sign(P_all[b, i, 2])) or 1.0
-            g = self.gains if self.gains is not None else gains_for_sign(sign)
-            check_gains(g, sign, abs_Z=abs(P_all[b, i, 2]))  # the oracle knows |Z_i|
-            self.index[b], self._gains[b], self.t[b] = i, g, 0.0
+            self.law.start(b, float(np.sign(P_all[b, i, 2])) or 1.0, abs_Z=abs(P_all[b, i, 2]))  # the oracle knows |Z_i|
+            self.index[b], self.t[b] = i, 0.0
         self._need_start[:] = False
         ar = np.arange(B)
         P = points_in_camera(P_all[ar, self.index][:, None, :], pose)[:, 0]  # (B, 3)
         rho = np.stack([P[:, 1] / P[:, 2], P[:, 0] / P[:, 2]], axis=1)          # (Y, X)/Z
         e = servo_errors(pose[:, 2], rho, rho_from_image(m_star[ar, self.index]))
-        return self._finish(servo_command(e, self.t, Gains.stack(self._gains), self.eps), single, state)
+        return self._finish(servo_command(e, self.t, self.law.stacked(), self.eps), single, state)
 
 
 class PolarPBVSPolicy(_ServoBase):
