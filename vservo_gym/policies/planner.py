@@ -418,9 +418,9 @@ class VisibilityPlanner(_PlannerMixin, _ServoBase):
         o, single = self._batch(observation, episode_start)
         self._need_plan_start = self._need_start.copy()
         f, vis, des = o["features"], o["visible"].astype(bool), o["desired"]
-        for k in np.flatnonzero(self._need_start):  # a new episode: the controlled point, the estimate forgotten
-            self.index[k] = select_point(f[k], des[k], vis[k])
         starts = np.flatnonzero(self._need_start)
+        for k in starts:  # a new episode: the controlled point, the estimate forgotten
+            self.index[k] = select_point(f[k], des[k], vis[k])
         self.t[starts], self.u_prev[starts] = 0.0, 0.0
         self.filter.start(starts)
         self._need_start[:] = False
