@@ -96,3 +96,20 @@ def test_random_draws_as_the_action_space_sample_and_zero_fits_any_observation()
     from vservo_gym.tools.policy_env import check_fits
 
     check_fits(zero, env, "policy zero")  # reads no observation key: fits observation="image"
+
+
+def test_the_agent_hook_is_asked_only_for_names_the_registry_lacks():
+    import argparse
+
+    from vservo_gym.tools.evaluation import agent_for
+
+    asked = []
+
+    class Hook:  # the shape of vservo_gym.rl.zoo.AgentPolicies
+        names = staticmethod(lambda: ["my_agent"])
+        known = staticmethod(lambda name: asked.append(name) or name == "my_agent")
+        load = staticmethod(lambda name: f"agent {name}")
+
+    parser = argparse.ArgumentParser()
+    assert agent_for(parser, "planner", Hook) is None and asked == []
+    assert agent_for(parser, "my_agent", Hook) == "agent my_agent" and asked == ["my_agent"]
