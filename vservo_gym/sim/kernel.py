@@ -286,11 +286,11 @@ def _started(S, i, p, of, ob, oi, at_start_success):
 
 
 def _reset_batch(idx, P, S, of, ob, oi, pose, feat, vis, des):
-    N = feat.shape[1]
+    N, shared = feat.shape[1], P.shape[0] == 1
     bad = 0
     for k in prange(idx.shape[0]):
         i = idx[k]
-        p = P[i]  # env i's parameter row
+        p = P[0] if shared else P[i]  # env i's parameter row (one row: shared by every env)
         if not reset_env(S, i, N, p):
             bad += 1
         _started(S, i, p, of, ob, oi, True)
@@ -303,9 +303,9 @@ def _step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
     for i in range(n_envs):  # validate every action before any env moves
         if not (math.isfinite(act[i, 0]) and math.isfinite(act[i, 1])):
             return BAD_ACTION
-    bad = 0
+    bad, shared = 0, P.shape[0] == 1
     for i in prange(n_envs):
-        p = P[i]  # env i's parameter row
+        p = P[0] if shared else P[i]  # env i's parameter row (one row: shared by every env)
         if needs_reset[i]:  # next-step autoreset: the action is ignored, the episode restarts
             if not reset_env(S, i, N, p):
                 bad += 1
@@ -363,14 +363,14 @@ _parallel = {f.__name__: _build(f, True) for f in (_reset_batch, _step_batch)}
 
 
 def reset_batch(idx, P, S, of, ob, oi, pose, feat, vis, des):
-    """Start the next episode of the envs ``idx`` (``P``: one :data:`PARAMS` row per env);
-    returns a code (0 = ok)."""
+    """Start the next episode of the envs ``idx`` (``P``: one :data:`PARAMS` row per env, or
+    one row for all, which saves large batches the rows' memory traffic); returns a code (0 = ok)."""
     return (_parallel if idx.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_reset_batch"](
         idx, P, S, of, ob, oi, pose, feat, vis, des)
 
 
 def step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
-    """Step every env (``P``: one :data:`PARAMS` row per env), starting instead the next
-    episode of those flagged ``needs_reset``; returns a code (0 = ok)."""
+    """Step every env (``P``: as for :func:`reset_batch`), starting instead the next episode
+    of those flagged ``needs_reset``; returns a code (0 = ok)."""
     return (_parallel if act.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_step_batch"](
         act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des)

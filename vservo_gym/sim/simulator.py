@@ -247,6 +247,7 @@ class ParkingSim:
         if self._fixed_scene is not None:
             self._block("pts", 3)[:] = self._fixed_scene.points
         K.pack_params(config, self.camera, self._fixed_scene, self._max_steps, out=self.params)
+        self._shared = not self._randomize  # every row the same: the kernel reads one
         self._bases = [config] * self.B  # each env's config before its randomized values
         self._configs = list(self._bases)  # each env's config as packed in its row
         self._probe_random_scene(config)
@@ -278,6 +279,7 @@ class ParkingSim:
         idx = self._indices(idx)
         self._probe_random_scene(config)
         self.params[idx] = K.pack_params(config, self.camera, scene, self._max_steps)
+        self._shared = False
         for i in idx.tolist():
             self._bases[i] = self._configs[i] = config
         if self._randomize:
@@ -288,6 +290,10 @@ class ParkingSim:
         if a.dtype.kind not in "iu" or a.ndim > 1 or not ((a >= 0) & (a < self.B)).all():
             raise ValueError(f"env indices must be ints in [0, {self.B}), got {idx!r}")
         return a.astype(np.intp).reshape(-1)
+
+    def _rows(self) -> np.ndarray:
+        """The parameter rows the kernel reads: all, or one while every env shares it."""
+        return self.params[:1] if self._shared else self.params
 
     # ----------------------------------------------------------------- domain randomization
     @property
@@ -303,6 +309,7 @@ class ParkingSim:
             for end in (0, 1):
                 self._probe_random_scene(config_with(self._cfg, **{k: b[end] for k, b in spec.items()}))
         self._randomize = spec
+        self._shared = self._shared and not spec
         self._slots = np.array([slot_of(k) for k in spec or ()], dtype=np.uint64)
         self.drawn = {k: np.full(self.B, float(field_value(self._cfg, k))) for k in spec or ()}
 
@@ -444,7 +451,7 @@ class ParkingSim:
         if idx.size < self.B and self.last:
             for dst, key in zip(out, self._OUTPUTS):
                 dst[...] = self.last[key]
-        self._check(K.reset_batch(idx, self.params, self.S, *out))
+        self._check(K.reset_batch(idx, self._rows(), self.S, *out))
         self.needs_reset[idx] = False
         return self._publish(out)
 
@@ -482,7 +489,7 @@ class ParkingSim:
         if self._randomize and self.needs_reset.any():  # their next episode's draws
             self._draw(np.flatnonzero(self.needs_reset))
         out = self._outputs()
-        code = K.step_batch(action, self.needs_reset, self.params, self.S, *out)
+        code = K.step_batch(action, self.needs_reset, self._rows(), self.S, *out)
         if code == K.BAD_ACTION:
             raise ValueError(f"action must be finite (v, w), got {action.tolist()}")
         self._check(code)
