@@ -13,8 +13,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from vservo_gym.core.geometry import wrap_angle  # re-exported: vservo_gym.sim.wrap_angle
 from vservo_gym.core import fields as F
+from vservo_gym.core.geometry import wrap_angle  # re-exported: vservo_gym.sim.wrap_angle
 from vservo_gym.sim import kernel as K
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.sim.kinematics import RobotLimits
