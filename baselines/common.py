@@ -15,11 +15,10 @@ import gymnasium as gym
 import numpy as np
 
 import vservo_gym  # noqa: F401  (registers the envs)
-from vservo_gym.core.geometry import wrap_angle_atan2
 from vservo_gym.envs.benchmark import TEST_SEED, TRAIN_SEED as BENCH_TRAIN_SEED, VALIDATION_SEED
 from vservo_gym.rl.obs import ObsSpec
 from vservo_gym.sim import ParkingConfig
-from vservo_gym.sim.reward import potential
+from vservo_gym.sim.reward import parking_potential, pose_potential
 
 try:  # the SB3 pieces need the rl extra; the rest of this module does not
     from vservo_gym.rl import sb3 as _sb3
@@ -83,26 +82,6 @@ class DomainRandomization(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-def _tri(a: np.ndarray) -> np.ndarray:
-    """|a| folded to [0, pi/2] (angle of a line, forward or backward): continuous."""
-    return np.abs(np.mod(a + np.pi / 2, np.pi) - np.pi / 2)
-
-
-def parking_potential(pose: np.ndarray, k: float = 0.5, r0: float = 0.1) -> np.ndarray:
-    """Training-only potential for nonholonomic parking from the TRUE pose ``(B, 3)`` in the
-    goal frame (a Lyapunov-style function of the polar coordinates of Aicardi et al.):
-    ``rho + k * (w * (tri(alpha) + tri(theta_p)) + (1 - w) * |h|)`` with ``rho`` the distance,
-    ``theta_p = atan2(-y, -x)`` the direction to the goal, ``alpha = theta_p - h`` the bearing,
-    ``tri`` the angle of a line (forward and backward approaches alike) and ``w = rho /
-    (rho + r0)`` (far: approach direction and bearing; near the goal: heading).  Unlike the
-    env's ``rho + 0.5 |h|`` it rewards turning towards the goal line to remove a lateral offset."""
-    x, y, h = pose[:, 0], pose[:, 1], wrap_angle_atan2(pose[:, 2])
-    rho = np.hypot(x, y)
-    tp = np.arctan2(-y, -x)
-    w = rho / (rho + r0)
-    return rho + k * (w * (_tri(tp - h) + _tri(tp)) + (1.0 - w) * np.abs(h))
-
-
 class SB3VecEnv(_AdapterBase):  # type: ignore[misc,valid-type]
     """:class:`vservo_gym.rl.sb3.SB3VecEnv` (``venv``: a number of envs or a native vector env)
     with training-only reward shaping: ``reward_shaping={"k": 0.5, "r0": 0.1, "step_cost": 0.0}``
@@ -129,11 +108,8 @@ class SB3VecEnv(_AdapterBase):  # type: ignore[misc,valid-type]
             end_pose[i] = info["final_info"][i]["pose"]
         prev = self._pose if self._pose is not None else end_pose
         if cfg.reward_mode == "dense":
-            def env_phi(p: np.ndarray) -> np.ndarray:  # the kernel's potential (sim.reward; its Python form takes arrays)
-                return potential.py_func(np.hypot(p[:, 0], p[:, 1]), wrap_angle_atan2(p[:, 2]), cfg.heading_weight)
-
-            k, r0 = float(sh.get("k", 0.5)), float(sh.get("r0", 0.1))
-            reward = (reward + (env_phi(end_pose) - env_phi(prev))
+            k, r0, hw = float(sh.get("k", 0.5)), float(sh.get("r0", 0.1)), cfg.heading_weight
+            reward = (reward + (pose_potential(end_pose, hw) - pose_potential(prev, hw))
                       - (parking_potential(end_pose, k, r0) - parking_potential(prev, k, r0)))
         reward = reward - float(sh.get("step_cost", 0.0))
         self._pose = new_pose

@@ -14,7 +14,7 @@ applied command is an input), ``obs_log_diff`` (> 0: also log-scaled image error
 motion estimate as 4 inputs, :class:`~vservo_gym.rl.motion.MotionTracker`),
 ``policy: MirrorPolicy`` (mirror-equivariant actor-critic, :class:`~vservo_gym.rl.sb3.MirrorPolicy`),
 ``reward_shaping`` (training env only: ``{k, r0, step_cost}``, see
-:func:`~baselines.common.parking_potential`), ``log_std_min`` (floor on the policy's log std),
+:func:`~vservo_gym.sim.reward.parking_potential`), ``log_std_min`` (floor on the policy's log std),
 ``domain_randomization`` (``{field: [low, high]}`` drawn per
 episode; uses ``DummyVecEnv``) and ``curriculum`` (``[[fraction_of_budget, {position_tol:
 ..., heading_tol: ...}], ...]``: tolerances applied to the *training* env from that fraction

@@ -173,6 +173,10 @@ class ParkingEnv(gym.Env):
     ``s + i``, so that env ``i`` follows exactly the single env seeded ``s + i``.
 
     ## Version History
+    * v1 (0.7.0): same trajectories, observations, rewards and success for every seed;
+      ``info`` gains ``reward_terms`` (progress, effort, visibility, bonus, penalty: they sum to
+      the reward), and the new ``randomize={field: (low, high)}`` keyword draws per-episode
+      values from the episode key (``info["params"]``; off by default).
     * v1 (0.6.0): success means parked (inside the tolerance and stopped for 1 s, see
       Episode End) instead of inside the tolerance at one step, so a pass through the goal no
       longer counts; ``info`` gains ``reached``, ``parked``, ``time_to_reach``,

@@ -17,6 +17,9 @@
 * :func:`goal_penalty`, :func:`goal_reward` and :func:`goal_reward_terms`: the image-space
   reward of ``vservo/ParkingGoal-v1``, batched, used by its ``step`` and its
   ``compute_reward`` (HER relabelling) alike.
+* :func:`parking_potential`: the training-only shaping potential that ``reward_shaping`` of
+  the training configs swaps in for :func:`potential` (``baselines/common.py``); no env id
+  uses it.
 
 Example::
 
@@ -30,7 +33,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["potential", "reward_terms", "step_reward", "goal_penalty", "goal_reward", "goal_reward_terms"]
+from vservo_gym.core.geometry import wrap_angle_atan2
+
+__all__ = ["potential", "reward_terms", "step_reward", "goal_penalty", "goal_reward", "goal_reward_terms", "pose_potential",
+           "parking_potential"]
 
 
 @njit(cache=True, inline="always")
@@ -117,3 +123,33 @@ def _image_error(achieved: np.ndarray, desired: np.ndarray, N: int) -> tuple[np.
     n_both = both.sum(1)
     err = np.sqrt(np.where(n_both > 0, (sq * both).sum(1) / np.maximum(n_both, 1), 0.0))
     return err, (vd & ~va).sum(1) / N
+
+
+# ---- training-time shaping (not part of any env id's reward)
+def pose_potential(pose: np.ndarray, heading_weight: float) -> np.ndarray:
+    """:func:`potential` of true poses ``(B, >=3)`` in the goal frame (numpy): what the shaping
+    removes from the env's reward.  The heading is wrapped by atan2 (the shaping's published
+    training runs used it; it can differ from the kernel's modulo wrap in the last bit)."""
+    pose = np.asarray(pose, dtype=np.float64)
+    return potential.py_func(np.hypot(pose[:, 0], pose[:, 1]), wrap_angle_atan2(pose[:, 2]), heading_weight)
+
+
+def _tri(a: np.ndarray) -> np.ndarray:
+    """|a| folded to [0, pi/2] (angle of a line, forward or backward): continuous."""
+    return np.abs(np.mod(a + np.pi / 2, np.pi) - np.pi / 2)
+
+
+def parking_potential(pose: np.ndarray, k: float = 0.5, r0: float = 0.1) -> np.ndarray:
+    """Training-only potential for nonholonomic parking from the TRUE pose ``(B, 3)`` in the
+    goal frame (a Lyapunov-style function of the polar coordinates of Aicardi et al.):
+    ``rho + k * (w * (tri(alpha) + tri(theta_p)) + (1 - w) * |h|)`` with ``rho`` the distance,
+    ``theta_p = atan2(-y, -x)`` the direction to the goal, ``alpha = theta_p - h`` the bearing,
+    ``tri`` the angle of a line (forward and backward approaches alike) and ``w = rho /
+    (rho + r0)`` (far: approach direction and bearing; near the goal: heading).  Unlike the
+    env's ``rho + 0.5 |h|`` it rewards turning towards the goal line to remove a lateral offset."""
+    pose = np.asarray(pose, dtype=np.float64)
+    x, y, h = pose[:, 0], pose[:, 1], wrap_angle_atan2(pose[:, 2])
+    rho = np.hypot(x, y)
+    tp = np.arctan2(-y, -x)
+    w = rho / (rho + r0)
+    return rho + k * (w * (_tri(tp - h) + _tri(tp)) + (1.0 - w) * np.abs(h))
