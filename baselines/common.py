@@ -51,8 +51,8 @@ class DomainRandomization(gym.Wrapper):
     ``dataclasses.replace`` and assigned to ``env.unwrapped.config`` (the simulator's ``cfg``:
     it reads ``noise_px``/``dropout``/... from it
     at every measurement).  Only fields that do not change shapes are allowed (not
-    ``scene``, ``n_features``, ``camera``).  For the native vector env all envs share one
-    config, so DR runs on SB3's ``DummyVecEnv`` of wrapped single envs.
+    ``scene``, ``n_features``, ``camera``).  Training uses it only for integer fields: the
+    real-valued ones run in the native vector env's ``randomize=`` (:func:`make_vec_env`).
     """
 
     FORBIDDEN = ("scene", "n_features", "camera", "random_spec")
@@ -124,6 +124,15 @@ def single_env_fn(
     return _sb3.single_env_fn(env_id, env_kwargs, spec, (lambda env: DomainRandomization(env, dr)) if dr else None)
 
 
+def _native_randomization(ranges: dict[str, Sequence[float]] | None) -> bool:
+    """Whether the native vector env draws ``ranges`` itself (``randomize=``): its real-valued
+    per-env fields; integer fields (``latency_steps``, ``lost_steps``, ...) still need
+    :class:`DomainRandomization` on single envs."""
+    from vservo_gym.sim.randomize import randomizable
+
+    return not ranges or all(k in randomizable(ParkingConfig) for k in ranges)
+
+
 def make_vec_env(
     n_envs: int,
     env_kwargs: dict[str, Any] | None = None,
@@ -137,16 +146,19 @@ def make_vec_env(
     motion: bool = False,
     spec: ObsSpec | None = None,
 ):
-    """``VecMonitor(SB3VecEnv)`` (native) or ``VecMonitor(DummyVecEnv)`` (fallback, and
-    always with domain randomization), seeded ``seed + i`` on the first reset; ``spec``
+    """``VecMonitor(SB3VecEnv)`` (native; domain randomization of real-valued fields as the
+    vector env's ``randomize=``) or ``VecMonitor(DummyVecEnv)`` (fallback, and domain
+    randomization of integer fields), seeded ``seed + i`` on the first reset; ``spec``
     (default: from ``env_kwargs``, ``command``, ``log_diff``, ``motion``) is the agent's I/O."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     env_kwargs = dict(env_kwargs or {})
     if spec is None:
         spec = ObsSpec.from_env_kwargs(env_kwargs, command=command, log_diff=log_diff, motion=motion)
-    if native and not domain_randomization and env_id in vservo_gym.PARKING_IDS:
-        venv = SB3VecEnv(n_envs, spec, env_id, reward_shaping=reward_shaping, **env_kwargs)
+    if native and env_id in vservo_gym.PARKING_IDS and _native_randomization(domain_randomization):
+        # the draws run in the native vector env (per-env parameter rows, from each episode's key)
+        extra = {"randomize": dict(domain_randomization)} if domain_randomization else {}
+        venv = SB3VecEnv(n_envs, spec, env_id, reward_shaping=reward_shaping, **env_kwargs, **extra)
     else:
         if reward_shaping:
             raise ValueError("reward_shaping needs the native vector env (no domain randomization)")

@@ -262,3 +262,42 @@ def test_zoo_evaluate_counts_timeouts_as_a_failure_kind_and_successes_as_none():
 
     res = evaluate(Zero(), n_episodes=3, n_envs=3, env_kwargs={"scene": "random", "max_episode_steps": 5})
     assert res["failures"] == {"timeout": 3} and res["success_rate"] == 0.0
+
+
+def test_domain_randomization_of_real_fields_runs_in_the_native_vector_env():
+    """Issue 18 item 2: DR of real-valued fields uses the vector env's per-env parameter rows
+    (randomize=), not single envs in a DummyVecEnv; integer fields still take the fallback."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from vservo_gym.rl.sb3 import SB3VecEnv
+
+    dr = {"noise_px": (0.5, 1.5), "dropout": (0.0, 0.2)}
+    venv = make_vec_env(4, {"scene": "random"}, seed=3, domain_randomization=dr)
+    assert isinstance(venv.venv, SB3VecEnv)
+    venv.reset()
+    sim = venv.venv.venv.unwrapped.sim
+    noise = sim.drawn["noise_px"].copy()
+    assert len(set(noise.tolist())) == 4 and ((noise >= 0.5) & (noise <= 1.5)).all()
+    assert [sim.env_config(i).noise_px for i in range(4)] == noise.tolist()  # the rows run with the draws
+    again = make_vec_env(4, {"scene": "random"}, seed=3, domain_randomization=dr)
+    again.reset()
+    assert again.venv.venv.unwrapped.sim.drawn["noise_px"].tolist() == noise.tolist()  # same seed, same draws
+    fallback = make_vec_env(2, {"scene": "random"}, seed=3, domain_randomization={"lost_steps": (5, 15)})
+    assert isinstance(fallback.venv, DummyVecEnv)
+
+
+def test_frontend_observation_keeps_each_envs_own_dropout():
+    """The pixel front-end drops what the kernel dropped, per env (a per-env dropout used to be
+    read from the shared config: an env with its own dropout kept the dropped features)."""
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=2, vectorization_mode="vector_entry_point", scene="random",
+                        observation="frontend", dropout=0.0).unwrapped
+    envs.set_env_config([1], dropout=0.6)
+    envs.reset(seed=5)
+    vis = []
+    for _ in range(5):
+        obs, *_ = envs.step(np.zeros((2, 2), np.float32))
+        vis.append(obs["visible"].copy())
+    vis = np.array(vis)
+    in_fov = envs.unwrapped.sim.in_fov
+    assert vis[:, 0].all() and in_fov[0].all()  # env 0: no dropout, every point in view measured
+    assert (~vis[:, 1].astype(bool)).sum() >= 3  # env 1 loses features at 60 % (P(< 3 of 20) ~ 1e-5)

@@ -217,9 +217,8 @@ class Observer:
 
     def _dropped(self, idx: np.ndarray, last: dict[str, np.ndarray]) -> np.ndarray:
         """Features the simulator dropped (``dropout``): in its field of view but not measured."""
-        if self.sim.cfg.dropout == 0.0:
-            return np.zeros((len(idx), self.sim.N), bool)
-        return self.sim.in_fov[idx] & ~last["visible"][idx].astype(bool)
+        drops = self.sim.params[idx, K.I.dropout] != 0.0  # per env: its own (or randomized) dropout
+        return self.sim.in_fov[idx] & ~last["visible"][idx].astype(bool) & drops[:, None]
 
     def _take_desired(self, idx: np.ndarray) -> None:
         """The desired image and features of the envs ``idx``: the view from the goal pose."""
