@@ -45,16 +45,18 @@ def _suffix(unit: str) -> str:
     return f" ({unit})" if unit else ""
 
 
-def interval(low: float, high: float, low_open: bool = False, high_open: bool = False) -> str:
+def interval(low: float, high: float, low_open: bool = False, high_open: bool = False, *, num: Any = "{:g}".format,
+             unbounded: str = "finite", prefix: str = "in ") -> str:
     """``"in [0, 1]"``, ``"in (0, 1]"``, ``">= 0"``... for the error messages (``"finite"``
-    when unbounded)."""
+    when unbounded); the tables of :mod:`vservo_gym.core.fields` pass their own number format,
+    word and prefix."""
     if math.isinf(low) and math.isinf(high):
-        return "finite"
+        return unbounded
     if math.isinf(high):
-        return f"{'>' if low_open else '>='} {low:g}"
+        return f"{'>' if low_open else '>='} {num(low)}"
     if math.isinf(low):
-        return f"{'<' if high_open else '<='} {high:g}"
-    return f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+        return f"{'<' if high_open else '<='} {num(high)}"
+    return f"{prefix}{'(' if low_open else '['}{num(low)}, {num(high)}{')' if high_open else ']'}"
 
 
 def _is_bool(value: Any) -> bool:

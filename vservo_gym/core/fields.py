@@ -238,13 +238,7 @@ def _num(x: float) -> str:
 
 def _range(low: float, high: float, low_open: bool = False, high_open: bool = False) -> str:
     """``[0, 1]``, ``(0, pi]``, ``>= 0``, ``real`` (for the tables)."""
-    if math.isinf(low) and math.isinf(high):
-        return "real"
-    if math.isinf(high):
-        return f"{'>' if low_open else '>='} {_num(low)}"
-    if math.isinf(low):
-        return f"{'<' if high_open else '<='} {_num(high)}"
-    return f"{'(' if low_open else '['}{_num(low)}, {_num(high)}{')' if high_open else ']'}"
+    return checks.interval(low, high, low_open, high_open, num=_num, unbounded="real", prefix="")
 
 
 def describe(spec: Spec) -> str:
