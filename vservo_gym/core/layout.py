@@ -72,13 +72,20 @@ class Layout:
         missing, unknown = set(self.names) - set(values), set(values) - set(self.names)
         if missing or unknown:
             raise TypeError(f"Layout.pack: missing fields {sorted(missing)}, unknown fields {sorted(unknown)}")
-        p = np.zeros(self.size) if out is None else out
-        for name, value in values.items():
+        row: list[float] = []  # one list, one array write: a vector packed per env and episode stays cheap
+        for name in self.names:
+            value, width = values[name], self.widths[name]
+            if width == 1 and isinstance(value, (int, float, np.number, np.bool_)):
+                row.append(float(value))
+                continue
             v = np.asarray(value, dtype=np.float64).ravel()
-            if v.size != self.widths[name]:
-                raise ValueError(f"layout field {name!r} has width {self.widths[name]}, got {v.size} values")
-            p[..., self.slice(name)] = v
-        return p
+            if v.size != width:
+                raise ValueError(f"layout field {name!r} has width {width}, got {v.size} values")
+            row.extend(v.tolist())
+        if out is None:
+            return np.array(row, dtype=np.float64)
+        out[...] = row
+        return out
 
     def unpack(self, vector: np.ndarray) -> Mapping[str, Any]:
         """The fields of ``vector`` by name: floats for width 1, arrays (copies) otherwise."""

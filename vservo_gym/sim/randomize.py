@@ -22,6 +22,7 @@ Example::
 """
 from __future__ import annotations
 
+import copy
 import math
 import zlib
 from dataclasses import fields
@@ -29,7 +30,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["FIXED_PER_ENV", "LIMIT_FIELDS", "config_with", "check_overrides", "check_randomize", "randomizable",
+__all__ = ["FIXED_PER_ENV", "LIMIT_FIELDS", "config_with", "drawn_config", "check_overrides", "check_randomize", "randomizable",
            "field_value", "slot_of"]
 
 #: fields that cannot differ per env, and why
@@ -49,6 +50,24 @@ def config_with(cfg: Any, **overrides: Any) -> Any:
     of its limits), checked as :meth:`ParkingConfig.from_kwargs` checks them."""
     base = {f.name: getattr(cfg, f.name) for f in fields(cfg)}
     return type(cfg).from_kwargs(**{**base, **overrides})
+
+
+def drawn_config(cfg: Any, **values: float) -> Any:
+    """``cfg`` with the drawn real ``values`` set, skipping the checks: each draw lies between
+    the two ends of its range, and :func:`check_randomize` checked both ends as full configs
+    (every real field's valid set is an interval, and the cross-field rule on ``min_depth`` is
+    monotone), so every draw is a valid config.  ~10x cheaper than :func:`config_with`, which
+    matters when thousands of envs start an episode at once."""
+    new = copy.copy(cfg)
+    lim = {k: float(values.pop(k)) for k in LIMIT_FIELDS if k in values}
+    if lim:
+        limits = copy.copy(cfg.limits)
+        for k, v in lim.items():
+            object.__setattr__(limits, k, v)
+        object.__setattr__(new, "limits", limits)
+    for k, v in values.items():
+        object.__setattr__(new, k, float(v))
+    return new
 
 
 def field_value(cfg: Any, name: str) -> Any:

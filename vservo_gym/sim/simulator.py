@@ -19,7 +19,7 @@ from vservo_gym.sim import kernel as K
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.sim.kinematics import RobotLimits
 from vservo_gym.sim.noise import draw_key
-from vservo_gym.sim.randomize import check_randomize, config_with, field_value, slot_of
+from vservo_gym.sim.randomize import check_randomize, config_with, drawn_config, field_value, slot_of
 from vservo_gym.sim.scenes import MAX_FEATURES, PAPER_CAMERA, SCENE_NAMES, RandomSceneSpec, Scene, _visible_from, make_scene
 from vservo_gym.vision import checks
 
@@ -323,7 +323,7 @@ class ParkingSim:
     def _apply_draws(self, idx: np.ndarray) -> None:
         names = list(self._randomize)
         for i in idx.tolist():
-            cfg = config_with(self._bases[i], **{k: float(self.drawn[k][i]) for k in names})
+            cfg = drawn_config(self._bases[i], **{k: float(self.drawn[k][i]) for k in names})
             self._configs[i] = cfg
             self.params[i] = K.pack_params(cfg, self.camera, self._fixed_scene, self._max_steps)
 
