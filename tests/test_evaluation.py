@@ -100,6 +100,7 @@ def test_cli_json(tmp_path, capsys):
     (["--dropout", "1.5"], "in [0.0, 1.0]"),
     (["--policy", "magic"], "--policy 'magic': choose one of analytic"),
     (["--noise-px", "abc"], "expected a number"),
+    (["--noise-px", "150"], "in [0.0, 100.0]"),  # the config's own range (field spec), not any value >= 0
 ])
 def test_cli_bad_args(argv, msg, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 
 from vservo_gym.policies import registry
+from vservo_gym.sim import ParkingConfig
+from vservo_gym.tools.argtypes import spec_float
 from vservo_gym.tools.atomic import write_bytes
 
 POLICIES = registry.names()  #: the registry's names, as vservo_gym.tools.evaluation.POLICIES
@@ -106,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=os.path.join("outputs", "demo"), help="output folder (default: outputs/demo)")
     p.add_argument("--video", action="store_true", help="write an mp4 instead of PNG frames")
     p.add_argument("--every", type=int, default=10, help="PNG frame every k-th step (default: 10)")
-    p.add_argument("--noise-px", type=float, default=None, help="pixel noise std (env default if unset)")
+    p.add_argument("--noise-px", type=spec_float(ParkingConfig, "noise_px"), default=None, help="pixel noise std (env default if unset)")
     p.add_argument("--dropout", type=float, default=None, help="per-feature, per-frame dropout probability (env default if unset)")
     p.add_argument("--observation", default=None, choices=("features", "frontend", "image", "image+frontend"),
                    help="what the policy sees (default: features); the pixel modes write the camera view the policy sees "

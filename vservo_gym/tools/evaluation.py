@@ -52,7 +52,7 @@ from vservo_gym.policies import registry
 from vservo_gym.tools import rollout
 from vservo_gym.tools.atomic import check_destination, write_text
 from vservo_gym.sim import ParkingConfig
-from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int, spec_float
+from vservo_gym.tools.argtypes import nonneg_int, positive_int, spec_float
 from vservo_gym.vision.pixels import ImageOptions
 from vservo_gym.tools.outputs import check_writable, remove_stale_temps
 from vservo_gym.tools.policy_env import agent_env_kwargs, check_fits
@@ -344,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "default --seed becomes its test seed 20,000,000")
     p.add_argument("--scene", default=None, choices=SCENE_NAMES, help="scene (default: paper; an agent's own scene for an agent)")
     p.add_argument("--episodes", type=positive_int, default=100, help="number of episodes (default: 100)")
-    p.add_argument("--noise-px", type=float_in(0.0, None), default=None, help="pixel noise std (default: 0.3; an agent's own)")
+    p.add_argument("--noise-px", type=spec_float(ParkingConfig, "noise_px"), default=None, help="pixel noise std (default: 0.3; an agent's own)")
     p.add_argument("--observation", default=None, choices=("features", "frontend"),
                    help="what the policy sees: 'features' (exact projections + noise, the default) or 'frontend' "
                         "(measured on rendered camera images by the colour-threshold front-end)")
