@@ -159,3 +159,10 @@ def test_notebook_executes_small(tmp_path, monkeypatch):
     assert "small run: 4 rows" in text
     shown = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "display_data"]
     assert any("image/png" in o["data"] for o in shown) and any("text/markdown" in o["data"] for o in shown)
+
+
+def test_the_zero_and_random_floors_are_reported_as_baselines_not_learned_agents():
+    from vservo_gym.rl.compare.report import is_learned
+
+    assert not is_learned("zero") and not is_learned("random") and not is_learned("planner")
+    assert is_learned("ppo_park")

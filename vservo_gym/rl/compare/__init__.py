@@ -12,9 +12,9 @@ Needs the ``rl`` extra (the learned agents; torch is imported when the grid runs
 """
 from __future__ import annotations
 
-from vservo_gym.rl.compare.grid import BUILTIN_POLICIES, GRIDS, SEED_BASE, Cell, CellBatch, grid_cells
+from vservo_gym.rl.compare.grid import BUILTIN_POLICIES, DEFAULT_POLICIES, GRIDS, SEED_BASE, Cell, CellBatch, grid_cells
 from vservo_gym.rl.compare.stats import METRICS, bootstrap_ci, cell_metrics
 from vservo_gym.rl.compare.study import main, run_comparison
 
-__all__ = ["BUILTIN_POLICIES", "GRIDS", "SEED_BASE", "Cell", "CellBatch", "grid_cells", "run_comparison", "main",
+__all__ = ["BUILTIN_POLICIES", "DEFAULT_POLICIES", "GRIDS", "SEED_BASE", "Cell", "CellBatch", "grid_cells", "run_comparison", "main",
            "METRICS", "bootstrap_ci", "cell_metrics"]

@@ -22,7 +22,7 @@ from vservo_gym.tools.rollout import Recorder, run
 from vservo_gym.rl.compare.stats import METRICS, bootstrap_ci, cell_metrics
 
 __all__ = [
-    "SEED_BASE", "NARROW_MARGIN_PX", "GRIDS", "BUILTIN_POLICIES", "METRICS", "Cell", "grid_cells",
+    "SEED_BASE", "NARROW_MARGIN_PX", "GRIDS", "BUILTIN_POLICIES", "DEFAULT_POLICIES", "METRICS", "Cell", "grid_cells",
     "CellBatch", "available_agents", "make_policy", "run_policy", "bootstrap_ci",
     "cell_metrics", "CompareInputError", "check_inputs",
 ]
@@ -34,8 +34,10 @@ GRIDS: dict[str, dict[str, tuple]] = {
     # the named benchmark settings (vservo_gym.envs.benchmark): benchmark, noise_2px, dropout_0.3, narrow_fov
     "benchmark": {"cells": ((0.3, 0.0, "default"), (2.0, 0.0, "default"), (0.3, 0.3, "default"), (0.3, 0.0, "narrow"))},
 }
-#: the registry's policies that compare runs by default (the zero and random floors on request: --policies zero)
-BUILTIN_POLICIES = tuple(n for n in policy_names() if n not in ("random", "zero"))
+#: every policy of the registry (a name not among them is a learned agent)
+BUILTIN_POLICIES = tuple(policy_names())
+#: those compare runs by default (the zero and random floors on request: --policies zero)
+DEFAULT_POLICIES = tuple(n for n in BUILTIN_POLICIES if n not in ("random", "zero"))
 
 # ----------------------------------------------------------------------------- grid
 @dataclass(frozen=True)

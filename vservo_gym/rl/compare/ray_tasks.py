@@ -9,7 +9,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vservo_gym.rl.compare.grid import BUILTIN_POLICIES, Cell, CellBatch, make_policy, run_policy
+from vservo_gym.rl.compare.grid import DEFAULT_POLICIES, Cell, CellBatch, make_policy, run_policy
 
 __all__ = ["RETRIES", "distributed_units", "policy_task", "merge_parts", "run_distributed"]
 
@@ -20,10 +20,11 @@ def distributed_units(policies: Sequence[str], n_cells: int) -> list[tuple[str, 
     """The Ray tasks of the grid: ``(policy, cell indices)``.  A built-in policy runs one task per
     cell: its per-episode numbers do not depend on the batch (numpy per row; checked in
     ``tests/test_ray.py``).  A learned agent runs all its cells as one task, the same batch as
-    the local run, because a network's floating point depends on the batch size."""
+    the local run, because a network's floating point depends on the batch size; so do the
+    ``random`` floor's draws (one generator per batch), and ``zero`` and ``random`` run as one task."""
     units: list[tuple[str, list[int]]] = []
     for name in policies:
-        units += [(name, [j]) for j in range(n_cells)] if name in BUILTIN_POLICIES else [(name, list(range(n_cells)))]
+        units += [(name, [j]) for j in range(n_cells)] if name in DEFAULT_POLICIES else [(name, list(range(n_cells)))]
     return units
 
 

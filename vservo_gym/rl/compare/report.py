@@ -28,6 +28,11 @@ CSV_COLUMNS = list(KEY) + ["n_episodes"] + [c for m in METRICS for c in (m[0], f
 LEARNED_HINT = "learned"  # any policy not in BUILTIN_POLICIES is a learned agent
 
 
+def is_learned(name: str) -> bool:
+    """A learned agent (a file), not a policy of the registry (the zero and random floors included)."""
+    return name not in BUILTIN_POLICIES
+
+
 # ----------------------------------------------------------------------------- CSV
 def rows_to_csv(rows: Sequence[dict[str, Any]]) -> str:
     buf = io.StringIO()
@@ -103,7 +108,7 @@ def findings(rows: Sequence[dict[str, Any]], reference: str = "analytic") -> lis
     if reference not in pols:
         return [f"No `{reference}` rows: nothing to compare against."]
     out = []
-    learned = [p for p in pols if p not in BUILTIN_POLICIES]
+    learned = [p for p in pols if is_learned(p)]
     if not learned:
         out.append("No learned agent was evaluated (none shipped in `vservo_gym/rl/agents`).")
     for p in [q for q in pols if q != reference]:
@@ -128,7 +133,7 @@ def findings(rows: Sequence[dict[str, Any]], reference: str = "analytic") -> lis
                     prec_b.append(lab)
                 elif a["settled_pos_err_m_median_ci_low"] > b["settled_pos_err_m_median_ci_high"]:
                     prec_w.append(lab)
-        kind = "learned agent" if p not in BUILTIN_POLICIES else "baseline"
+        kind = "learned agent" if is_learned(p) else "baseline"
         s = (f"**{p}** ({kind}) vs **{reference}**: mean success over the grid {np.mean(s_p):.2f} vs {np.mean(s_r):.2f}; "
              f"higher success (disjoint 95 % CIs) in {len(better)}/{len(s_p)} cells"
              + (f" ({', '.join(better)})" if better else "")
@@ -218,7 +223,7 @@ def plot_success(rows: Sequence[dict[str, Any]], out_dir: str | Path, x: str = "
                 err = np.array([[y - r["success_rate_ci_low"] for y, r in zip(ys, sel)],
                                 [r["success_rate_ci_high"] - y for y, r in zip(ys, sel)]])
                 ax.errorbar(xs, ys, yerr=np.clip(err, 0, None), marker="o", ms=3, capsize=2, label=p,
-                            ls="--" if p not in BUILTIN_POLICIES else "-")
+                            ls="--" if is_learned(p) else "-")
             ax.set_title(f"{f} FOV, {other.replace('_px', '')}={o:g}", fontsize=9)
             ax.set_ylim(-0.03, 1.03)
             ax.grid(alpha=0.3)
@@ -243,7 +248,7 @@ def plot_trajectories(result: dict[str, Any], out_dir: str | Path, policies: Seq
 
     eps = result["episodes"]
     if policies is None:
-        learned = [p for p in eps if p not in BUILTIN_POLICIES]
+        learned = [p for p in eps if is_learned(p)]
         policies = [p for p in ["analytic"] + (learned[:2] or ["pbvs"]) if p in eps]
     policies = [p for p in policies if eps[p]["trace"]]
     if not policies:

@@ -79,7 +79,7 @@ import numpy as np
 
 from vservo_gym.envs.benchmark import NARROW_MARGIN_PX
 from vservo_gym.rl.compare import grid as _grid, report  # module attributes: tests patch make_policy, run_policy there
-from vservo_gym.rl.compare.grid import BUILTIN_POLICIES, GRIDS, SEED_BASE, CompareInputError, available_agents, grid_cells
+from vservo_gym.rl.compare.grid import DEFAULT_POLICIES, GRIDS, SEED_BASE, CompareInputError, available_agents, grid_cells
 from vservo_gym.rl.compare.ray_tasks import run_distributed
 from vservo_gym.rl.compare.stats import cell_metrics
 from vservo_gym.rl.distributed import DistributedError, add_ray_arguments, cli_check
@@ -116,7 +116,7 @@ def run_comparison(
 
     torch.set_num_threads(1)
     if policies is None:
-        policies = list(BUILTIN_POLICIES) + available_agents(agents_dir)
+        policies = list(DEFAULT_POLICIES) + available_agents(agents_dir)
     cells = grid_cells(grid)
     _grid.check_inputs(policies, cells, scene, n_features, max_steps, agents_dir, out)
     t0 = time.perf_counter()
@@ -177,7 +177,7 @@ def build_parser(prog: str = "vservo-gym compare") -> argparse.ArgumentParser:
     p.add_argument("--grid", default="default", choices=sorted(GRIDS),
                    help="the cells: default (noise x dropout x FOV), small (a quick subset), benchmark (the four benchmark settings)")
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell (seeds 20_000_000 + k; default: 100)")
-    p.add_argument("--policies", default="all", help=f"comma list, or 'all' = {','.join(BUILTIN_POLICIES)} + the shipped agents (default: all)")
+    p.add_argument("--policies", default="all", help=f"comma list, or 'all' = {','.join(DEFAULT_POLICIES)} + the shipped agents (default: all)")
     p.add_argument("--out", default="results/compare", help="output folder for summary.csv/md, meta.json and plots (default: results/compare)")
     p.add_argument("--scene", default="random", help="scene of every cell (default: random)")
     p.add_argument("--n-features", type=int, default=4, help="features of random scenes (default: 4)")
