@@ -15,6 +15,7 @@ from vservo_gym.core import fields as F
 from vservo_gym.envs.observation import ObservationConfig
 from vservo_gym.policies.analytic_options import AnalyticOptions
 from vservo_gym.policies.planner import PlannerOptions
+from vservo_gym.rl.obs import ObsSpec
 from vservo_gym.sim import ParkingConfig
 from vservo_gym.sim.kinematics import RobotLimits
 from vservo_gym.sim.scenes import RandomSceneSpec
@@ -27,7 +28,7 @@ CONFIGS: dict[type, dict[str, Any]] = {
     ParkingConfig: {}, RobotLimits: {}, RandomSceneSpec: {},
     CameraIntrinsics: {"fu": 700.0, "fv": 700.0, "u0": 0.0, "v0": 0.0, "width": 680, "height": 420},
     AnalyticOptions: {}, PlannerOptions: {}, EstimatorOptions: {}, FrontendOptions: {}, ImageOptions: {},
-    ObservationConfig: {},
+    ObservationConfig: {}, ObsSpec: {"n_features": 4},
 }
 #: where a cross-field rule (explicit code after the spec checks) would refuse a spec'd end,
 #: the other fields set so that only the spec decides

@@ -42,7 +42,7 @@ import numpy as np
 
 from vservo_gym.core import checks
 
-__all__ = ["Spec", "real", "integer", "boolean", "choice", "instance", "pair", "reals", "custom", "spec_of", "specs",
+__all__ = ["Spec", "real", "integer", "boolean", "choice", "instance", "pair", "reals", "custom", "same_as", "spec_of", "specs",
            "check", "validate", "label", "describe", "specified", "markdown_rows"]
 
 KINDS = ("real", "int", "bool", "choice", "instance", "pair", "reals", "custom")
@@ -127,6 +127,12 @@ def reals(default: Any, low: float, high: float, sizes: tuple[int, int], **kw: A
 def custom(default: Any, accepts: str, factory: Callable[[], Any] | None = None, **kw: Any) -> Any:
     """A field checked by the class's own code (a rule across fields); ``accepts`` words it for the tables."""
     return _field(default, Spec("custom", accepts=accepts, **kw), factory)
+
+
+def same_as(cls: type, name: str, default: Any = dataclasses.MISSING) -> Any:
+    """A field that accepts what field ``name`` of ``cls`` accepts (its spec, not a copy of
+    its bounds), e.g. an agent's ``v_max`` is a :class:`RobotLimits` ``v_max``."""
+    return _field(default, spec_of(cls, name))
 
 
 def spec_of(cls: type, name: str) -> Spec:

@@ -37,6 +37,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vservo_gym.rl.motion import MotionTracker
+from vservo_gym.core import fields as F
 from vservo_gym.sim import ParkingConfig
 from vservo_gym.sim.kinematics import RobotLimits, limit_command
 from vservo_gym.vision import checks
@@ -44,34 +45,32 @@ from vservo_gym.vision import checks
 __all__ = ["ObsSpec", "CommandTracker", "AgentInputs", "ParkingRLWrapper"]
 
 
+@F.specified()
 @dataclass(frozen=True)
 class ObsSpec:
-    """How a raw dict observation becomes the agent's 1-D vector (JSON-serializable)."""
+    """How a raw dict observation becomes the agent's 1-D vector (JSON-serializable; a
+    sidecar is user input, so every field is checked from its spec: the limits and ``dt``
+    accept what :class:`RobotLimits` and :class:`ParkingConfig` accept).
 
-    n_features: int
-    command: bool = True
-    v_max: float = 1.0
-    w_max: float = 1.0
-    a_v_max: float = 0.5
-    a_w_max: float = float(np.deg2rad(100.0))
-    dt: float = 0.1
-    log_diff: float = 0.0  #: > 0: append sign(e) * log1p(|e| / log_diff) of e = features - desired
-    motion: bool = False  #: append the 4 motion-estimate entries (:class:`MotionTracker`)
+    {spec_table}
+    """
+
+    n_features: int = F.same_as(ParkingConfig, "n_features")
+    command: bool = F.boolean(True)
+    v_max: float = F.same_as(RobotLimits, "v_max", 1.0)
+    w_max: float = F.same_as(RobotLimits, "w_max", 1.0)
+    a_v_max: float = F.same_as(RobotLimits, "a_v_max", 0.5)
+    a_w_max: float = F.same_as(RobotLimits, "a_w_max", float(np.deg2rad(100.0)))
+    dt: float = F.same_as(ParkingConfig, "dt", 0.1)
+    #: > 0: append sign(e) * log1p(|e| / log_diff) of e = features - desired
+    log_diff: float = F.real(0.0, 0.0, 10.0, doc="0: off")
+    motion: bool = F.boolean(False)  #: append the 4 motion-estimate entries (:class:`MotionTracker`)
     #: action dead band: a normalized action within +-deadband of 0 commands exactly 0, the rest is
     #: rescaled to keep [-1, 1] (so a deterministic policy can stop, as v1's parked success needs)
-    deadband: float = 0.0
+    deadband: float = F.real(0.0, 0.0, 0.5)
 
     def __post_init__(self) -> None:  # a sidecar is user input: every field checked, stored canonical
-        checks.put(self, "n_features", checks.integer(self.n_features, "n_features", 2, 64))
-        for name in ("command", "motion"):
-            checks.put(self, name, checks.boolean(getattr(self, name), name))
-        checks.put(self, "v_max", checks.real(self.v_max, "v_max", 0, 10, low_open=True, unit="m/s"))
-        checks.put(self, "w_max", checks.real(self.w_max, "w_max", 0, 20, low_open=True, unit="rad/s"))
-        for name in ("a_v_max", "a_w_max"):
-            checks.put(self, name, checks.real(getattr(self, name), name, 0, 1000, low_open=True, inf_ok=True))
-        checks.put(self, "dt", checks.real(self.dt, "dt", 0, 1, low_open=True, unit="seconds"))
-        checks.put(self, "log_diff", checks.real(self.log_diff, "log_diff", 0, 10))
-        checks.put(self, "deadband", checks.real(self.deadband, "deadband", 0, 0.5))
+        F.validate(self)
 
     @classmethod
     def from_env_kwargs(cls, env_kwargs: dict[str, Any] | None = None, command: bool = True, log_diff: float = 0.0,
