@@ -1,11 +1,16 @@
 """Environment throughput against Gymnasium's CartPole, measured in one process.
 
-    python benchmarks/env_speed.py [--seconds 1] [--rounds 3] [--quick] [--pixels]
+    python benchmarks/env_speed.py [--seconds 1] [--rounds 3] [--quick] [--pixels | --contended]
 
 Prints steps/s of ``vservo/Parking-v1`` (single env via ``gym.make``, 4 features) and of
 the native vector env at 256 and 4096 envs, beside ``CartPole-v1`` (single, via
 ``gym.make``) and CartPole's native vector env at 256, with the ratios the targets are
 stated in.  Actions are random and pre-drawn; episodes reset as they end.
+
+``--contended`` measures the vector env at 256 and 4096 envs with one competing CPU-bound
+process per core running (started and stopped by the benchmark): the measured build choice
+(the default, :mod:`vservo_gym.sim.threads`) and the parallel build always, each paired with
+one thread under the same load.
 
 ``--pixels`` measures the image observation instead (``observation="image"``, 84x84, the
 default sensor; :mod:`vservo_gym.envs.observation`): the single env and the vector env at
@@ -46,6 +51,8 @@ def vector_rate(env_id: str, num_envs: int, seconds: float, **kwargs) -> float:
     envs.reset(seed=0)
     envs.action_space.seed(0)
     actions = [envs.action_space.sample() for _ in range(16)]
+    for a in actions * 2:  # warm up: compiled code loaded, thread pool started, the build chosen
+        envs.step(a)
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         for a in actions:
@@ -80,14 +87,57 @@ def pixel_rows(sec: float, rounds: int) -> list[tuple[str, float, str, str]]:
     ]
 
 
+def _busy(seconds: float) -> None:
+    """A CPU-bound loop that stops itself after ``seconds`` (the competing load)."""
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
+def contended_rows(sec: float, rounds: int) -> list[tuple[str, float, str, str]]:
+    """The vector env with as many competing CPU-bound processes as cores, measured by build
+    choice: measured (default), one thread, and the parallel build always (0.7.0's default)."""
+    import multiprocessing as mp
+    import os
+
+    cores = os.cpu_count() or 1
+    n_meas = 7 * rounds  # measurements below, each about ``sec`` long, plus start-up
+    procs = [mp.get_context("spawn").Process(target=_busy, args=(n_meas * sec + 30.0,), daemon=True) for _ in range(cores)]
+    for p in procs:
+        p.start()
+    try:
+        time.sleep(1.0)
+        rows = []
+        for n in (256, 4096):
+            one, auto, r_one = _paired(lambda: vector_rate("vservo/Parking-v1", n, sec, num_threads=1, **PARKING),
+                                       lambda: vector_rate("vservo/Parking-v1", n, sec, **PARKING), rounds)
+            _, always, r_always = _paired(lambda: vector_rate("vservo/Parking-v1", n, sec, num_threads=1, **PARKING),
+                                          lambda: vector_rate("vservo/Parking-v1", n, sec, num_threads=cores, **PARKING),
+                                          rounds)
+            rows += [(f"Parking-v1, vector {n}, 1 thread", one, "", ""),
+                     (f"Parking-v1, vector {n}, measured", auto, f"{r_one:.2f}x 1 thread", ">= 0.9x"),
+                     (f"Parking-v1, vector {n}, parallel", always, f"{r_always:.2f}x 1 thread", "")]
+        cart = float(np.median([vector_rate("CartPole-v1", 256, sec) for _ in range(rounds)]))
+        rows.append(("CartPole-v1, vector 256", cart, "", ""))
+        return rows
+    finally:
+        for p in procs:
+            p.terminate()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=0.5, help="time per measurement")
     ap.add_argument("--rounds", type=int, default=5, help="pairs of measurements (medians are reported)")
     ap.add_argument("--quick", action="store_true", help="0.3 s per measurement, one round")
     ap.add_argument("--pixels", action="store_true", help="the image and front-end observations instead")
+    ap.add_argument("--contended", action="store_true",
+                    help="the vector env beside one competing CPU-bound process per core, by build choice")
     args = ap.parse_args(argv)
     sec, rounds = (0.3, 1) if args.quick else (args.seconds, args.rounds)
+    if args.contended:
+        print(f"under load: {__import__('os').cpu_count()} competing CPU-bound processes")
+        return _print(contended_rows(sec, rounds))
     if args.pixels:
         return _print(pixel_rows(sec, rounds))
     cart, ours, r1 = _paired(lambda: single_rate("CartPole-v1", sec), lambda: single_rate("vservo/Parking-v1", sec, **PARKING), rounds)

@@ -58,6 +58,12 @@ class ParkingVectorEnv(VectorEnv):
       each episode start from its episode key (:mod:`vservo_gym.sim.randomize`), the draws in
       ``info["params"]``; env ``i`` then still follows the single env seeded ``s + i`` with the
       same config or ``randomize``.
+    * Threads: each step runs the kernel's serial or parallel build, whichever was faster
+      when last timed on this batch (a few calls of each, every 2000 steps:
+      :mod:`vservo_gym.sim.threads`), so that other processes on the same cores do not make
+      the parallel build's busy-waiting threads slower than one thread; ``num_threads=1``
+      always runs serial, ``num_threads=k`` the parallel build on ``k`` threads.  The choice
+      never changes a result.
     * Truncation after ``max_episode_steps`` (default 1000), counted per env.
     * Checked inputs: ``num_envs`` an int in [1, 100000], ``max_episode_steps`` None or an
       int in [1, 10**9], the single env's keywords (``TypeError``/``ValueError`` naming the
@@ -84,6 +90,7 @@ class ParkingVectorEnv(VectorEnv):
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         randomize: dict[str, tuple[float, float]] | None = None,
+        num_threads: int | None = None,
         **kwargs: Any,
     ) -> None:
         mode = _autoreset_mode(autoreset_mode)
@@ -94,7 +101,7 @@ class ParkingVectorEnv(VectorEnv):
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         observation = ObservationConfig.pop_from(kwargs)
         self.sim = ParkingSim(ParkingConfig.from_kwargs(**kwargs), self.num_envs, self.max_episode_steps,
-                              randomize=randomize)
+                              randomize=randomize, num_threads=num_threads)
         self.observer = Observer(observation, self.sim)
         self._pixels = observation.pixels
         self._idx = np.arange(self.num_envs)

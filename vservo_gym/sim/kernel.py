@@ -369,8 +369,11 @@ def reset_batch(idx, P, S, of, ob, oi, pose, feat, vis, des):
         idx, P, S, of, ob, oi, pose, feat, vis, des)
 
 
-def step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
+def step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des, chooser=None):
     """Step every env (``P``: as for :func:`reset_batch`), starting instead the next episode
-    of those flagged ``needs_reset``; returns a code (0 = ok)."""
-    return (_parallel if act.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_step_batch"](
-        act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des)
+    of those flagged ``needs_reset``; returns a code (0 = ok).  ``chooser``: a
+    :class:`~vservo_gym.sim.threads.BuildChooser` that picks the build (default: by batch size)."""
+    args = (act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des)
+    if chooser is not None:
+        return chooser(_serial["_step_batch"], _parallel["_step_batch"], *args)
+    return (_parallel if act.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_step_batch"](*args)

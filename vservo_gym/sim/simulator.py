@@ -19,6 +19,7 @@ from vservo_gym.sim import kernel as K
 from vservo_gym.vision.camera import CameraIntrinsics
 from vservo_gym.sim.kinematics import RobotLimits
 from vservo_gym.sim.noise import draw_key
+from vservo_gym.sim.threads import BuildChooser
 from vservo_gym.sim.randomize import check_randomize, config_with, drawn_config, field_value, slot_of
 from vservo_gym.sim.scenes import MAX_FEATURES, PAPER_CAMERA, SCENE_NAMES, RandomSceneSpec, Scene, _visible_from, make_scene
 from vservo_gym.vision import checks
@@ -214,8 +215,11 @@ class ParkingSim:
     """
 
     def __init__(self, config: ParkingConfig, num_envs: int = 1, max_episode_steps: int | None = None,
-                 reuse_scalars: bool = False, randomize: dict[str, tuple[float, float]] | None = None) -> None:
+                 reuse_scalars: bool = False, randomize: dict[str, tuple[float, float]] | None = None,
+                 num_threads: int | None = None) -> None:
         self.B = B = int(num_envs)
+        #: serial or parallel build per step, measured (vservo_gym.sim.threads)
+        self.threads = BuildChooser(B >= K.PARALLEL_MIN_ENVS, num_threads)
         self._max_steps = max_episode_steps
         self.camera = config.effective_camera
         self.N = N = config.num_features
@@ -489,7 +493,7 @@ class ParkingSim:
         if self._randomize and self.needs_reset.any():  # their next episode's draws
             self._draw(np.flatnonzero(self.needs_reset))
         out = self._outputs()
-        code = K.step_batch(action, self.needs_reset, self._rows(), self.S, *out)
+        code = K.step_batch(action, self.needs_reset, self._rows(), self.S, *out, chooser=self.threads)
         if code == K.BAD_ACTION:
             raise ValueError(f"action must be finite (v, w), got {action.tolist()}")
         self._check(code)
