@@ -11,7 +11,8 @@ from gymnasium.error import ResetNeeded
 
 from vservo_gym.envs.observation import ObservationConfig, Observer
 from vservo_gym.sim import kernel as K
-from vservo_gym.sim.reward import goal_penalty, goal_reward, goal_reward_terms
+from vservo_gym.sim.params import REWARD_TERMS
+from vservo_gym.sim.reward import goal_penalty, goal_reward, goal_reward_terms, image_error
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 from vservo_gym.vision import checks
 
@@ -246,17 +247,16 @@ class ParkingEnv(gym.Env):
         return self.observer.observe(last, self._zero, self._zero if reset else None, batched=False)
 
     def _info(self, last: dict[str, np.ndarray], success: bool, failure: int, n_visible: int, time: float,
-              effort: float, pos: float, head: float, progress: float, effort_term: float, visibility: float,
-              bonus: float, penalty: float) -> dict[str, Any]:
+              effort: float, pos: float, head: float, *terms: float) -> dict[str, Any]:
         """The ``info`` dict (the class docstring's keys): ``pose`` and ``command`` views of
-        the kernel's fresh pose row, the rest the kernel's scalars."""
+        the kernel's fresh pose row, the rest the kernel's scalars (``terms``: the reward's,
+        in :data:`~vservo_gym.sim.params.REWARD_TERMS` order)."""
         pose, of, ob = last["pose"][0], last["of"], last["ob"]
         info = {"pose": pose[:3], "position_error": pos, "heading_error": head, "n_visible": n_visible,
                 "is_success": success, "failure": FAILURE_NAMES[failure], "time": time, "effort": effort,
                 "command": pose[3:], "reached": bool(ob[K.B.reached, 0]), "parked": bool(ob[K.B.parked, 0]),
                 "time_to_reach": float(of[K.F.time_to_reach, 0]), "time_to_park": float(of[K.F.time_to_park, 0]),
-                "reward_terms": {"progress": progress, "effort": effort_term, "visibility": visibility, "bonus": bonus,
-                                 "penalty": penalty}}
+                "reward_terms": dict(zip(REWARD_TERMS, terms))}
         if self.sim.randomize:
             info["params"] = {k: float(v[0]) for k, v in self.sim.drawn.items()}
         return info
@@ -360,10 +360,12 @@ class ParkingGoalEnv(ParkingEnv):
         cfg = self.sim.env_config(0)  # with this episode's randomized values, if any
         failed = info["failure"] != "none"
         info["penalty"] = goal_penalty(failed, info["effort"], cfg.dt, cfg.effort_weight, cfg.failure_penalty)
-        reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        error = image_error(obs["achieved_goal"], obs["desired_goal"], self.sim.N)  # once, for the reward and its terms
+        reward = float(goal_reward(obs["achieved_goal"], obs["desired_goal"], np.atleast_1d(info["penalty"]), self.sim.N,
+                                   self.config.reward_mode == "dense", self.image_tol, self.image_scale, error=error)[0])
         terms = goal_reward_terms(obs["achieved_goal"], obs["desired_goal"], failed, info["effort"], self.sim.N,
                                   cfg.reward_mode == "dense", self.image_tol, self.image_scale, cfg.dt,
-                                  cfg.effort_weight, cfg.failure_penalty)
+                                  cfg.effort_weight, cfg.failure_penalty, error=error)
         info["reward_terms"] = {k: float(v[0]) for k, v in terms.items()}
         return obs, reward, terminated, truncated, info
 

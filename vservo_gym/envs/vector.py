@@ -13,6 +13,7 @@ from gymnasium.vector.utils import batch_space
 from vservo_gym import MAX_EPISODE_STEPS
 from vservo_gym.sim import FAILURE_NAMES, ParkingConfig, ParkingSim
 from vservo_gym.sim import kernel as K
+from vservo_gym.sim.params import REWARD_TERMS
 from vservo_gym.sim.randomize import check_overrides, config_with
 from vservo_gym.envs.observation import ObservationConfig, Observer
 from vservo_gym.envs.parking import check_options, check_render_mode, make_spaces
@@ -24,8 +25,7 @@ MAX_ENVS = 100_000  #: the most envs of one vector env (the state alone is 8 (17
 
 _INFO_KEYS = ("pose", "position_error", "heading_error", "n_visible", "is_success", "failure", "time", "effort", "command",
               "reached", "parked", "time_to_reach", "time_to_park", "reward_terms")
-_TERMS = (("progress", K.F.term_progress), ("effort", K.F.term_effort), ("visibility", K.F.term_visibility),
-          ("bonus", K.F.term_bonus), ("penalty", K.F.term_penalty))
+_TERMS = tuple((t, getattr(K.F, f"term_{t}")) for t in REWARD_TERMS)  # (name, output row) of the reward's terms
 _FAILURE_STR = np.asarray(FAILURE_NAMES)  # fixed-width str: indexing is 5x cheaper than objects
 
 

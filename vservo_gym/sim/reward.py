@@ -35,7 +35,7 @@ from numba import njit
 
 from vservo_gym.core.geometry import wrap_angle_atan2
 
-__all__ = ["potential", "reward_terms", "step_reward", "goal_penalty", "goal_reward", "goal_reward_terms", "pose_potential",
+__all__ = ["potential", "reward_terms", "step_reward", "goal_penalty", "goal_reward", "goal_reward_terms", "image_error", "pose_potential",
            "parking_potential"]
 
 
@@ -80,7 +80,8 @@ def goal_penalty(failed: np.ndarray | bool, effort: np.ndarray | float, dt: floa
 
 
 def goal_reward(achieved: np.ndarray, desired: np.ndarray, penalty: np.ndarray, n_features: int,
-                dense: bool, image_tol: float, image_scale: float) -> np.ndarray:
+                dense: bool, image_tol: float, image_scale: float,
+                error: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Image-space reward of ``ParkingGoal-v1`` for ``(B, 3N)`` flat goals
     ``[y_1, z_1, ..., y_N, z_N, visible_1..N]`` (see :class:`~vservo_gym.envs.parking.ParkingGoalEnv`)::
 
@@ -88,8 +89,10 @@ def goal_reward(achieved: np.ndarray, desired: np.ndarray, penalty: np.ndarray, 
         missing = fraction of the goal's features that are not visible now
         dense:  r = -(e / image_scale + missing) - penalty
         sparse: r = -(e > image_tol or missing > 0) - penalty
+
+    ``error``: :func:`image_error` of the goals, if already computed.
     """
-    err, missing = _image_error(achieved, desired, n_features)
+    err, missing = image_error(achieved, desired, n_features) if error is None else error
     if dense:
         return -(err / image_scale + missing) - penalty
     return -((err > image_tol) | (missing > 0)).astype(np.float64) - penalty
@@ -97,12 +100,13 @@ def goal_reward(achieved: np.ndarray, desired: np.ndarray, penalty: np.ndarray, 
 
 def goal_reward_terms(achieved: np.ndarray, desired: np.ndarray, failed: np.ndarray, effort: np.ndarray,
                       n_features: int, dense: bool, image_tol: float, image_scale: float, dt: float,
-                      effort_weight: float, failure_penalty: float) -> dict[str, np.ndarray]:
+                      effort_weight: float, failure_penalty: float,
+                      error: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """The terms of :func:`goal_reward` with ``penalty =`` :func:`goal_penalty`, by the names
     of :func:`reward_terms`: ``progress`` (dense ``-e / image_scale``; sparse ``-(e > image_tol
     or missing > 0)``), ``visibility`` (dense ``-missing``, sparse 0), ``effort``, ``bonus``
-    (0) and ``penalty``; they sum to the reward up to rounding."""
-    err, missing = _image_error(achieved, desired, n_features)
+    (0) and ``penalty``; they sum to the reward up to rounding.  ``error``: as for :func:`goal_reward`."""
+    err, missing = image_error(achieved, desired, n_features) if error is None else error
     zero = np.zeros_like(err)
     if dense:
         progress, visibility = 0.0 - err / image_scale, 0.0 - missing
@@ -113,7 +117,7 @@ def goal_reward_terms(achieved: np.ndarray, desired: np.ndarray, failed: np.ndar
             "penalty": 0.0 - failure_penalty * np.asarray(failed, np.float64) + zero}
 
 
-def _image_error(achieved: np.ndarray, desired: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
+def image_error(achieved: np.ndarray, desired: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
     """The RMS image error over the features visible in both and the fraction of the goal's
     features missing now, per row of ``(B, 3N)`` flat goals."""
     a, d = np.atleast_2d(np.asarray(achieved, np.float64)), np.atleast_2d(np.asarray(desired, np.float64))

@@ -166,8 +166,8 @@ def feasibility(params: np.ndarray, width: int, N: int, camera: CameraIntrinsics
     ``max(batches, keys_min)`` keys.  Returns (failure chance, hits, keys, the fraction of
     failed keys whose last candidate had a point out of view at the goal)."""
     batches = int(params[K.I.scene_rounds])
-    P = np.tile(params, (_PROBE_CALL, 1))
-    P[:, K.I.scene_rounds] = 1.0  # one batch per key
+    P = params[None].copy()  # one row: the kernel reads it for every env
+    P[0, K.I.scene_rounds] = 1.0  # one batch per key
     S, idx = np.zeros((_PROBE_CALL, width)), np.arange(_PROBE_CALL)
     outs = (np.empty((len(K.OUT_F), _PROBE_CALL)), np.empty((len(K.OUT_B), _PROBE_CALL), dtype=bool),
             np.empty((len(K.OUT_I), _PROBE_CALL), dtype=np.int64), np.empty((_PROBE_CALL, 5)),
