@@ -44,8 +44,12 @@ class BuildChooser:
 
     def __init__(self, parallel_ok: bool, num_threads: int | None = None, period: int = 2000, trials: int = 8) -> None:
         self.num_threads = check_num_threads(num_threads)
-        self.fixed: bool | None = None if parallel_ok and self.num_threads is None else (
-            parallel_ok and self.num_threads is not None and self.num_threads > 1)
+        #: the build always used (False: serial, True: parallel), or None: measured
+        self.fixed: bool | None
+        if not parallel_ok or self.num_threads == 1:
+            self.fixed = False
+        else:
+            self.fixed = None if self.num_threads is None else True
         self.parallel = True  #: the build in use between measurements
         self.period, self.trials = int(period), int(trials)
         self._calls = 0

@@ -109,7 +109,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", action="store_true", help="write an mp4 instead of PNG frames")
     p.add_argument("--every", type=int, default=10, help="PNG frame every k-th step (default: 10)")
     p.add_argument("--noise-px", type=spec_float(ParkingConfig, "noise_px"), default=None, help="pixel noise std (env default if unset)")
-    p.add_argument("--dropout", type=float, default=None, help="per-feature, per-frame dropout probability (env default if unset)")
+    p.add_argument("--dropout", type=spec_float(ParkingConfig, "dropout"), default=None,
+                   help="per-feature, per-frame dropout probability (env default if unset)")
     p.add_argument("--observation", default=None, choices=("features", "frontend", "image", "image+frontend"),
                    help="what the policy sees (default: features); the pixel modes write the camera view the policy sees "
                         "(frontend: detected centroids as white crosses over the true projections as black circles)")
