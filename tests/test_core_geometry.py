@@ -59,6 +59,18 @@ def test_wrap_compiled_equals_numpy_bitwise(angles):
     np.testing.assert_array_equal(_bits(_wrap_all(a)), _bits(wrap_angle(a)))
 
 
+def test_wrap_fast_cases_equal_python_modulo_at_their_edges():
+    """wrap writes out Python's % for -2 pi < a + pi < 2 pi: its edges (a + pi = 0, +-0.0,
+    +-2 pi and the floats next to them) and a dense sweep give the same bits as the modulo."""
+    edges = [-3 * math.pi, -math.pi, 0.0, -0.0, math.pi, 3 * math.pi, -2 * math.pi, 2 * math.pi]
+    a = np.array([x for e in edges for x in (np.nextafter(e, -np.inf), e, np.nextafter(e, np.inf))]
+                 + list(np.random.default_rng(0).uniform(-10.0, 10.0, 20000)) + [np.nan, np.inf, -np.inf, 1e300])
+    with np.errstate(invalid="ignore"):  # inf % x is nan
+        expected = (a + math.pi) % (2.0 * math.pi) - math.pi  # numpy's float %: Python's semantics
+    got = _wrap_all(a)
+    np.testing.assert_array_equal(_bits(got), _bits(expected))
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.lists(finite, min_size=1, max_size=20))
 def test_wrap_atan2_compiled_equals_numpy_bitwise(angles):

@@ -51,8 +51,17 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray:
 
 @njit(cache=True, inline="always")
 def wrap(a: float) -> float:
-    """Compiled scalar :func:`wrap_angle`: the angle ``a`` wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    """Compiled scalar :func:`wrap_angle`: the angle ``a`` wrapped to [-pi, pi).
+
+    Python's float ``%`` (numba calls ``fmod`` through a helper, 15-20 ns) is ``t`` itself
+    for ``0 <= t < 2 pi`` and ``t + 2 pi`` for ``-2 pi < t < 0``; those two cases, which hold
+    every heading but a spinning robot's, are written out, bit for bit the same."""
+    t, turn = a + math.pi, 2.0 * math.pi
+    if 0.0 <= t < turn:
+        return t - math.pi
+    if -turn < t < 0.0:
+        return (t + turn) - math.pi
+    return t % turn - math.pi
 
 
 def wrap_angle_atan2(a: np.ndarray | float) -> np.ndarray:

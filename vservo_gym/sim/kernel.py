@@ -5,7 +5,7 @@ vector env (``B = N``) alike -- is advanced by :func:`step_env` and started by
 :func:`reset_env`, numba ``@njit`` functions over the env's rows of the state arrays and
 its row of the ``(B, P)`` parameter matrix (gymnax's per-env ``EnvParams``; the named
 fields of :data:`vservo_gym.sim.params.PARAMS`, filled by :func:`pack_params`, read here as
-``p[I.dt]``; the state row's columns as ``S[i, C.steps]``).  :func:`step_batch` and
+``P[r, I.dt]``; the state row's columns as ``S[i, C.steps]``).  :func:`step_batch` and
 :func:`reset_batch` loop over the envs (``prange`` in their parallel builds, used for
 large batches); an env's result depends only on its own rows and key, so single and
 batched envs cannot drift apart.
@@ -19,6 +19,14 @@ added by Box-Muller (float32) from the counter-based uniforms of :mod:`vservo_gy
 then dropped with probability ``dropout``; with ``latency_steps = 1`` the observation is
 the previous frame's.  The desired image is measured once at reset at the goal (noise
 ``desired_noise_px``, no dropout).
+
+Builds: every function here is compiled without numba's reference counting (``_nrt=False``:
+nothing in them allocates) and with ``error_model="numpy"`` (a division by zero gives inf,
+it cannot raise; configs are validated before).  Counting the references of the array
+arguments costs two atomic operations per array and call, and cost a quarter of the step
+(measured with ``perf``); a raise path would keep numba from pruning them.  The step path
+(:func:`step_env`, :func:`measure`, :func:`_emit`) is inlined into each loop; the reset
+path (:func:`reset_env`) is one shared function, which keeps the compile short.
 
 Debugging: with ``NUMBA_DISABLE_JIT=1`` in the environment the same functions run as plain
 Python (slowly; float32 rounding can then differ in the last bit).
@@ -73,10 +81,11 @@ def layout(N):
 PARALLEL_MIN_ENVS = 64
 # return codes
 OK, BAD_ACTION, NO_SCENE = 0, 1, 2
+NO_SCENE_FLAG = -1  # the failure row of an env whose reset found no scene: no reduction, so no NRT in the loops
 
 
-@njit(cache=True, inline="always")
-def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
+@njit(cache=True, _nrt=False, error_model="numpy", inline="always")
+def measure(S, i, N, x, y, h, base, sigma, dropout, P, r, o_feat, o_vis, o_fov):
     """Measure env ``i``'s points from pose ``(x, y, h)`` with the uniforms of ``base``
     (:func:`vservo_gym.sim.noise.hash_base`): writes features (float32 values, 0 where not
     visible), visibility and field of view at the columns ``o_feat``, ``o_vis``, ``o_fov``
@@ -85,10 +94,10 @@ def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
     o_pts = layout(N)[0]
     c, s = math.cos(h), math.sin(h)
     noisy, drop = sigma > 0.0, dropout > 0.0
-    sy, sz = sigma / p[I.fu], sigma / p[I.fv]
+    sy, sz = sigma / P[r, I.fu], sigma / P[r, I.fv]
     # parameters in locals: the stores into S below would otherwise make LLVM reload them
-    min_depth, y_lo, y_hi, z_lo, z_hi = p[I.min_depth], p[I.y_lo], p[I.y_hi], p[I.z_lo], p[I.z_hi]
-    low_y, high_y, low_z, high_z = p[I.low_y], p[I.high_y], p[I.low_z], p[I.high_z]
+    min_depth, y_lo, y_hi, z_lo, z_hi = P[r, I.min_depth], P[r, I.y_lo], P[r, I.y_hi], P[r, I.z_lo], P[r, I.z_hi]
+    low_y, high_y, low_z, high_z = P[r, I.low_y], P[r, I.high_y], P[r, I.low_z], P[r, I.high_z]
     n_fov, d2min = 0, np.inf
     for j in range(N):
         px, py = S[i, o_pts + 3 * j], S[i, o_pts + 3 * j + 1]
@@ -101,10 +110,10 @@ def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
             if drop:
                 v = noise.uniform32(base, 2 * N + j) >= dropout
         if v and noisy:  # Box-Muller, pixels mapped to normalized units by Eq. (5)
-            r = math.sqrt(np.float32(-2.0) * math.log(noise.uniform32(base, j)))
+            rad = math.sqrt(np.float32(-2.0) * math.log(noise.uniform32(base, j)))
             a = np.float32(2.0 * math.pi) * noise.uniform32(base, N + j)
-            yy -= r * math.cos(a) * sy
-            zz -= r * math.sin(a) * sz
+            yy -= rad * math.cos(a) * sy
+            zz -= rad * math.sin(a) * sz
         S[i, o_vis + j] = v
         S[i, o_feat + 2 * j] = np.float32(min(max(yy, low_y), high_y)) if v else 0.0
         S[i, o_feat + 2 * j + 1] = np.float32(min(max(zz, low_z), high_z)) if v else 0.0
@@ -115,20 +124,20 @@ def measure(S, i, N, x, y, h, base, sigma, dropout, p, o_feat, o_vis, o_fov):
     return n_fov, d2min
 
 
-@njit(cache=True, inline="always")
-def _visible_all(S, i, N, x, y, h, p):
+@njit(cache=True, _nrt=False, error_model="numpy")
+def _visible_all(S, i, N, x, y, h, P, r):
     o_pts = layout(N)[0]
     c, s = math.cos(h), math.sin(h)
     for j in range(N):
         Xc, yy, zz = project_one(S[i, o_pts + 3 * j], S[i, o_pts + 3 * j + 1], S[i, o_pts + 3 * j + 2], x, y, c, s,
-                                 p[I.min_depth])
-        if not in_view_one(Xc, yy, zz, p[I.min_depth], p[I.y_lo], p[I.y_hi], p[I.z_lo], p[I.z_hi]):
+                                 P[r, I.min_depth])
+        if not in_view_one(Xc, yy, zz, P[r, I.min_depth], P[r, I.y_lo], P[r, I.y_hi], P[r, I.z_lo], P[r, I.z_hi]):
             return False
     return True
 
 
-@njit(cache=True, inline="always")
-def sample_scene(S, i, N, k0, k1, p):
+@njit(cache=True, _nrt=False, error_model="numpy")
+def sample_scene(S, i, N, k0, k1, P, r):
     """The ``random`` scene of env ``i`` with key ``(k0, k1)``: candidates
     ``SCENE_BATCH`` per counter ``SCENE_COUNTER - k``, each ``3N + 3`` uniforms (points,
     then start); the first with every point in the field of view at the goal and at the
@@ -136,40 +145,40 @@ def sample_scene(S, i, N, k0, k1, p):
     none is found within the spec's ``max_tries``."""
     o_pts = layout(N)[0]
     per = 3 * N + 3
-    for k in range(int(p[I.scene_rounds])):
+    for k in range(int(P[r, I.scene_rounds])):
         base = noise.hash_base(k0, k1, noise.SCENE_COUNTER - k)
         for b in range(SCENE_BATCH):
             o = b * per
             for j in range(N):
                 c = o_pts + 3 * j
                 for d in range(3):
-                    S[i, c + d] = p[I.scene_lo + d] + p[I.scene_span + d] * noise.uniform64(base, o + 3 * j + d)
-                if abs(S[i, c + 2]) < p[I.min_abs_z]:
-                    S[i, c + 2] = p[I.min_abs_z] if S[i, c + 2] >= 0 else -p[I.min_abs_z]
+                    S[i, c + d] = P[r, I.scene_lo + d] + P[r, I.scene_span + d] * noise.uniform64(base, o + 3 * j + d)
+                if abs(S[i, c + 2]) < P[r, I.min_abs_z]:
+                    S[i, c + 2] = P[r, I.min_abs_z] if S[i, c + 2] >= 0 else -P[r, I.min_abs_z]
             for d in range(3):
-                S[i, C.x + d] = p[I.start_lo + d] + p[I.start_span + d] * noise.uniform64(base, o + 3 * N + d)
-            if _visible_all(S, i, N, 0.0, 0.0, 0.0, p) and _visible_all(S, i, N, S[i, C.x], S[i, C.y], S[i, C.h], p):
+                S[i, C.x + d] = P[r, I.start_lo + d] + P[r, I.start_span + d] * noise.uniform64(base, o + 3 * N + d)
+            if _visible_all(S, i, N, 0.0, 0.0, 0.0, P, r) and _visible_all(S, i, N, S[i, C.x], S[i, C.y], S[i, C.h], P, r):
                 return True
     return False
 
 
-@njit(cache=True, inline="always")
-def reset_env(S, i, N, p):
+@njit(cache=True, _nrt=False, error_model="numpy")
+def reset_env(S, i, N, P, r):
     """Start the next episode of env ``i``'s stream: its key is
     :func:`vservo_gym.sim.noise.episode_key` of the stream key and the episode count.  Returns
     False if no random scene was found (see :func:`sample_scene`)."""
     o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
     k0, k1 = noise.episode_key(np.uint64(S[i, C.stream0]), np.uint64(S[i, C.stream1]), np.uint64(S[i, C.episode]))
     S[i, C.episode] += 1.0
-    if p[I.random] != 0.0:
-        if not sample_scene(S, i, N, k0, k1, p):
+    if P[r, I.random] != 0.0:
+        if not sample_scene(S, i, N, k0, k1, P, r):
             return False
     else:
         jb = noise.hash_base(k0, k1, noise.JITTER_COUNTER)
         for d in range(3):
-            S[i, C.x + d] = p[I.start + d]
-            if p[I.jitter + d] != 0.0:
-                S[i, C.x + d] += (2.0 * noise.uniform64(jb, d) - 1.0) * p[I.jitter + d]
+            S[i, C.x + d] = P[r, I.start + d]
+            if P[r, I.jitter + d] != 0.0:
+                S[i, C.x + d] += (2.0 * noise.uniform64(jb, d) - 1.0) * P[r, I.jitter + d]
     S[i, C.v] = S[i, C.w] = 0.0
     near = np.inf
     for j in range(N):
@@ -178,80 +187,80 @@ def reset_env(S, i, N, p):
     S[i, C.steps] = S[i, C.lost] = S[i, C.settle] = 0.0
     S[i, C.reach_step] = S[i, C.park_step] = -1.0
     S[i, C.key0], S[i, C.key1] = k0, k1
-    measure(S, i, N, 0.0, 0.0, 0.0, noise.hash_base(k0, k1, noise.DESIRED_COUNTER), p[I.desired_sigma], 0.0, p,
+    measure(S, i, N, 0.0, 0.0, 0.0, noise.hash_base(k0, k1, noise.DESIRED_COUNTER), P[r, I.desired_sigma], 0.0, P, r,
             o_des, o_vis, o_fov)
     x, y, h = S[i, C.x], S[i, C.y], S[i, C.h]
-    measure(S, i, N, x, y, h, noise.hash_base(k0, k1, 0), p[I.sigma], p[I.dropout], p, o_feat, o_vis, o_fov)
-    if p[I.latency] != 0.0:
+    measure(S, i, N, x, y, h, noise.hash_base(k0, k1, 0), P[r, I.sigma], P[r, I.dropout], P, r, o_feat, o_vis, o_fov)
+    if P[r, I.latency] != 0.0:
         for c in range(3 * N):  # features then visible: the same order in both places
             S[i, o_pfeat + c] = S[i, o_feat + c]
-    S[i, C.potential] = potential(math.sqrt(x * x + y * y), wrap(h), p[I.heading_weight])
+    S[i, C.potential] = potential(math.sqrt(x * x + y * y), wrap(h), P[r, I.heading_weight])
     return True
 
 
-@njit(cache=True, inline="always")
-def _parking(S, i, t, pos, head, v, w, p, ob):
+@njit(cache=True, _nrt=False, error_model="numpy", inline="always")
+def _parking(S, i, t, pos, head, v, w, P, r, ob):
     """Update env ``i``'s reach/park bookkeeping after step ``t``; returns ``is_success``.
 
     Inside = within ``position_tol`` and ``heading_tol``; stopped = the applied ``|v|`` and
     ``|w|`` at most ``stop_speed``, ``stop_yaw_rate``; parked = inside and stopped for the last
     ``park_steps`` steps in a row.  ``success_rule`` "parked" (v1) succeeds when parked,
     "reached" (v0) at any step inside."""
-    inside = pos <= p[I.position_tol] and abs(head) <= p[I.heading_tol]
+    inside = pos <= P[r, I.position_tol] and abs(head) <= P[r, I.heading_tol]
     if inside and S[i, C.reach_step] < 0.0:
         S[i, C.reach_step] = t
-    if inside and abs(v) <= p[I.stop_v] and abs(w) <= p[I.stop_w]:
+    if inside and abs(v) <= P[r, I.stop_v] and abs(w) <= P[r, I.stop_w]:
         S[i, C.settle] += 1.0
     else:
         S[i, C.settle] = 0.0
-    parked = S[i, C.settle] >= p[I.park_steps]
+    parked = S[i, C.settle] >= P[r, I.park_steps]
     if parked and S[i, C.park_step] < 0.0:
         S[i, C.park_step] = t
     ob[B.reached, i], ob[B.parked, i] = S[i, C.reach_step] >= 0.0, parked
-    return parked if p[I.parked_rule] != 0.0 else inside
+    return parked if P[r, I.parked_rule] != 0.0 else inside
 
 
-@njit(cache=True, inline="always")
-def step_env(S, i, N, v, w, p, of, ob, oi):
+@njit(cache=True, _nrt=False, error_model="numpy", inline="always")
+def step_env(S, i, N, v, w, P, r, of, ob, oi):
     """Advance env ``i`` by ``dt`` with the command ``(v, w)``: command limits, exact arc,
     measurement, termination and :func:`vservo_gym.sim.reward.reward_terms` (the reward and its terms)."""
     o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
-    v, w = clip_command(v, w, S[i, C.v], S[i, C.w], p[I.v_max], p[I.w_max], p[I.dv], p[I.dw])
+    v, w = clip_command(v, w, S[i, C.v], S[i, C.w], P[r, I.v_max], P[r, I.w_max], P[r, I.dv], P[r, I.dw])
     S[i, C.v], S[i, C.w] = v, w
-    x, y, h = arc_step(S[i, C.x], S[i, C.y], S[i, C.h], v, w, p[I.dt], p[I.camera_offset])
+    x, y, h = arc_step(S[i, C.x], S[i, C.y], S[i, C.h], v, w, P[r, I.dt], P[r, I.camera_offset])
     S[i, C.x], S[i, C.y], S[i, C.h] = x, y, h
     t = S[i, C.steps] + 1.0
     S[i, C.steps] = t
     base = noise.hash_base(np.uint64(S[i, C.key0]), np.uint64(S[i, C.key1]), np.uint64(t))
-    if p[I.latency] != 0.0:  # observe the previous frame, keep this one for the next step
+    if P[r, I.latency] != 0.0:  # observe the previous frame, keep this one for the next step
         for c in range(3 * N):
             S[i, o_feat + c] = S[i, o_pfeat + c]
-        n_fov, d2min = measure(S, i, N, x, y, h, base, p[I.sigma], p[I.dropout], p, o_pfeat, o_pvis, o_fov)
+        n_fov, d2min = measure(S, i, N, x, y, h, base, P[r, I.sigma], P[r, I.dropout], P, r, o_pfeat, o_pvis, o_fov)
     else:
-        n_fov, d2min = measure(S, i, N, x, y, h, base, p[I.sigma], p[I.dropout], p, o_feat, o_vis, o_fov)
+        n_fov, d2min = measure(S, i, N, x, y, h, base, P[r, I.sigma], P[r, I.dropout], P, r, o_feat, o_vis, o_fov)
     pos, head = math.sqrt(x * x + y * y), wrap(h)
-    success = _parking(S, i, t, pos, head, v, w, p, ob)
-    lost = S[i, C.lost] + 1.0 if n_fov < p[I.min_visible] else 0.0
+    success = _parking(S, i, t, pos, head, v, w, P, r, ob)
+    lost = S[i, C.lost] + 1.0 if n_fov < P[r, I.min_visible] else 0.0
     S[i, C.lost] = lost
-    failure = 1 if lost >= p[I.lost_steps] else (2 if (d2min < p[I.min_distance2] or x >= S[i, C.nearest_x]) else 0)
+    failure = 1 if lost >= P[r, I.lost_steps] else (2 if (d2min < P[r, I.min_distance2] or x >= S[i, C.nearest_x]) else 0)
     failed = failure > 0
-    vn, wn = v / p[I.v_max], w / p[I.w_max]
+    vn, wn = v / P[r, I.v_max], w / P[r, I.w_max]
     effort = vn * vn + wn * wn
-    phi = potential(pos, head, p[I.heading_weight])
+    phi = potential(pos, head, P[r, I.heading_weight])
     (of[F.reward, i], of[F.term_progress, i], of[F.term_effort, i], of[F.term_visibility, i], of[F.term_bonus, i],
-     of[F.term_penalty, i]) = reward_terms(S[i, C.potential], phi, effort, n_fov / N, success, failed, p[I.dt],
-                                           p[I.dense] != 0.0, p[I.effort_weight], p[I.visibility_weight],
-                                           p[I.success_bonus], p[I.failure_penalty])
+     of[F.term_penalty, i]) = reward_terms(S[i, C.potential], phi, effort, n_fov / N, success, failed, P[r, I.dt],
+                                           P[r, I.dense] != 0.0, P[r, I.effort_weight], P[r, I.visibility_weight],
+                                           P[r, I.success_bonus], P[r, I.failure_penalty])
     S[i, C.potential] = phi
     of[F.effort, i], of[F.position_error, i], of[F.heading_error, i] = effort, pos, head
-    ob[B.terminated, i] = failed or (success and p[I.terminate_on_success] != 0.0)
-    ob[B.truncated, i] = p[I.max_steps] > 0 and t >= p[I.max_steps]
+    ob[B.terminated, i] = failed or (success and P[r, I.terminate_on_success] != 0.0)
+    ob[B.truncated, i] = P[r, I.max_steps] > 0 and t >= P[r, I.max_steps]
     ob[B.is_success, i] = success
     oi[J.failure, i] = failure
 
 
-@njit(cache=True, inline="always")
-def _emit(S, i, N, p, of, oi, pose, feat, vis, des):
+@njit(cache=True, _nrt=False, error_model="numpy", inline="always")
+def _emit(S, i, N, P, r, of, oi, pose, feat, vis, des):
     """Write env ``i``'s observation and the rest of its output row."""
     o_pts, o_feat, o_vis, o_des, o_fov, o_pfeat, o_pvis = layout(N)
     n = 0
@@ -261,41 +270,44 @@ def _emit(S, i, N, p, of, oi, pose, feat, vis, des):
         vis[i, j] = S[i, o_vis + j] != 0.0
         n += vis[i, j]
     oi[J.n_visible, i] = n
-    pose[i, 0], pose[i, 1], pose[i, 2] = S[i, C.x], S[i, C.y], wrap(S[i, C.h])
+    pose[i, 0], pose[i, 1], pose[i, 2] = S[i, C.x], S[i, C.y], of[F.heading_error, i]  # wrap(h), written by step_env or _started
     pose[i, 3], pose[i, 4] = S[i, C.v], S[i, C.w]
-    of[F.time, i] = S[i, C.steps] * p[I.dt]
-    of[F.time_to_reach, i] = S[i, C.reach_step] * p[I.dt] if S[i, C.reach_step] >= 0.0 else np.inf
-    of[F.time_to_park, i] = S[i, C.park_step] * p[I.dt] if S[i, C.park_step] >= 0.0 else np.inf
+    of[F.time, i] = S[i, C.steps] * P[r, I.dt]
+    of[F.time_to_reach, i] = S[i, C.reach_step] * P[r, I.dt] if S[i, C.reach_step] >= 0.0 else np.inf
+    of[F.time_to_park, i] = S[i, C.park_step] * P[r, I.dt] if S[i, C.park_step] >= 0.0 else np.inf
 
 
-@njit(cache=True, inline="always")
-def _started(S, i, p, of, ob, oi, at_start_success):
+@njit(cache=True, _nrt=False, error_model="numpy", inline="always")
+def _started(S, i, P, r, of, ob, oi, at_start_success):
     x, y = S[i, C.x], S[i, C.y]
     pos, head = math.sqrt(x * x + y * y), wrap(S[i, C.h])
     of[F.reward, i] = of[F.effort, i] = 0.0
-    for r in range(F.term_progress, F.term_penalty + 1):
-        of[r, i] = 0.0
+    for row in range(F.term_progress, F.term_penalty + 1):
+        of[row, i] = 0.0
     ob[B.terminated, i] = ob[B.truncated, i] = False
     oi[J.failure, i] = 0
     of[F.position_error, i], of[F.heading_error, i] = pos, head
-    inside = pos <= p[I.position_tol] and abs(head) <= p[I.heading_tol]
+    inside = pos <= P[r, I.position_tol] and abs(head) <= P[r, I.heading_tol]
     if inside:  # a start inside the tolerance has reached it at t = 0 (parking needs the dwell)
         S[i, C.reach_step] = 0.0
     ob[B.reached, i], ob[B.parked, i] = inside, False
-    ob[B.is_success, i] = at_start_success and inside and p[I.parked_rule] == 0.0
+    ob[B.is_success, i] = at_start_success and inside and P[r, I.parked_rule] == 0.0
 
 
 def _reset_batch(idx, P, S, of, ob, oi, pose, feat, vis, des):
     N, shared = feat.shape[1], P.shape[0] == 1
-    bad = 0
     for k in prange(idx.shape[0]):
         i = idx[k]
-        p = P[0] if shared else P[i]  # env i's parameter row (one row: shared by every env)
-        if not reset_env(S, i, N, p):
-            bad += 1
-        _started(S, i, p, of, ob, oi, True)
-        _emit(S, i, N, p, of, oi, pose, feat, vis, des)
-    return NO_SCENE if bad else OK
+        r = np.intp(0) if shared else np.intp(i)  # env i's parameter row (one row: shared by every env)
+        found = reset_env(S, i, N, P, r)
+        _started(S, i, P, r, of, ob, oi, True)
+        _emit(S, i, N, P, r, of, oi, pose, feat, vis, des)
+        if not found:
+            oi[J.failure, i] = NO_SCENE_FLAG
+    for k in range(idx.shape[0]):  # after the loop: a reduction in it would need NRT
+        if oi[J.failure, idx[k]] == NO_SCENE_FLAG:
+            return NO_SCENE
+    return OK
 
 
 def _step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
@@ -303,20 +315,25 @@ def _step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
     for i in range(n_envs):  # validate every action before any env moves
         if not (math.isfinite(act[i, 0]) and math.isfinite(act[i, 1])):
             return BAD_ACTION
-    bad, shared = 0, P.shape[0] == 1
+    shared = P.shape[0] == 1
     for i in prange(n_envs):
-        p = P[0] if shared else P[i]  # env i's parameter row (one row: shared by every env)
+        r = np.intp(0) if shared else np.intp(i)  # env i's parameter row (one row: shared by every env)
+        found = True
         if needs_reset[i]:  # next-step autoreset: the action is ignored, the episode restarts
-            if not reset_env(S, i, N, p):
-                bad += 1
-            _started(S, i, p, of, ob, oi, False)
+            found = reset_env(S, i, N, P, r)
+            _started(S, i, P, r, of, ob, oi, False)
         else:
-            step_env(S, i, N, act[i, 0], act[i, 1], p, of, ob, oi)
-        _emit(S, i, N, p, of, oi, pose, feat, vis, des)
-    return NO_SCENE if bad else OK
+            step_env(S, i, N, act[i, 0], act[i, 1], P, r, of, ob, oi)
+        _emit(S, i, N, P, r, of, oi, pose, feat, vis, des)
+        if not found:
+            oi[J.failure, i] = NO_SCENE_FLAG
+    for i in range(n_envs):
+        if oi[J.failure, i] == NO_SCENE_FLAG:
+            return NO_SCENE
+    return OK
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, error_model="numpy")
 def step_one(v, w, P, S, of, ob, oi, pose, feat, vis, des):
     """:func:`_step_batch` for a batch of one env (the single env): the same
     :func:`step_env` and output code, the action as two floats and the outputs returned as
@@ -325,15 +342,15 @@ def step_one(v, w, P, S, of, ob, oi, pose, feat, vis, des):
     which saves the single env a dozen numpy calls."""
     if not (math.isfinite(v) and math.isfinite(w)):
         return BAD_ACTION, 0.0, False, False, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    N, p = feat.shape[1], P[0]
-    step_env(S, 0, N, v, w, p, of, ob, oi)
-    _emit(S, 0, N, p, of, oi, pose, feat, vis, des)
+    N = feat.shape[1]
+    step_env(S, 0, N, v, w, P, 0, of, ob, oi)
+    _emit(S, 0, N, P, 0, of, oi, pose, feat, vis, des)
     return (OK, of[F.reward, 0], ob[B.terminated, 0], ob[B.is_success, 0], oi[J.failure, 0], oi[J.n_visible, 0],
             of[F.time, 0], of[F.effort, 0], of[F.position_error, 0], of[F.heading_error, 0], of[F.term_progress, 0],
             of[F.term_effort, 0], of[F.term_visibility, 0], of[F.term_bonus, 0], of[F.term_penalty, 0])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, error_model="numpy")
 def episode_uniforms(S, idx, slots, out):
     """``out[k, j]``: the uniform of slot ``slots[j]`` under counter
     :data:`~vservo_gym.sim.noise.RANDOMIZE_COUNTER` of the key of env ``idx[k]``'s *next*
@@ -353,7 +370,7 @@ def _build(f, parallel: bool):
     if parallel:
         f = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_parallel", f.__defaults__, f.__closure__)
         f.__qualname__ = f.__name__
-    return njit(cache=True, parallel=parallel)(f)
+    return njit(cache=True, parallel=parallel, error_model="numpy", _nrt=False)(f)
 
 
 # One Python source, a serial and a parallel build: small batches (the single env) skip
