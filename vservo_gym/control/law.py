@@ -32,7 +32,7 @@ from dataclasses import dataclass, fields
 from typing import Sequence
 
 import numpy as np
-from numba import njit
+from vservo_gym.core.jit import njit
 
 from vservo_gym.core.geometry import wrap_atan2
 

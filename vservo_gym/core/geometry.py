@@ -33,7 +33,7 @@ import math
 from typing import Sequence
 
 import numpy as np
-from numba import njit
+from vservo_gym.core.jit import njit
 
 __all__ = ["wrap_angle", "wrap", "wrap_angle_atan2", "wrap_atan2", "points_in_camera", "normalize", "project", "project_one",
            "to_camera_one", "image_box", "in_view", "in_view_one"]

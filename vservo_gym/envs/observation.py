@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from numba import njit
+from vservo_gym.core.jit import njit
 
 from vservo_gym.core import fields as F
 from vservo_gym.core import geometry

@@ -67,7 +67,9 @@ import math
 from typing import Any, Callable, Mapping
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from vservo_gym.core.jit import njit
 
 from vservo_gym.control.law import polar_law
 from vservo_gym.core.geometry import in_view_one, to_camera_one, wrap_atan2

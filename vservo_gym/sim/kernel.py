@@ -6,8 +6,8 @@ vector env (``B = N``) alike -- is advanced by :func:`step_env` and started by
 its row of the ``(B, P)`` parameter matrix (gymnax's per-env ``EnvParams``; the named
 fields of :data:`vservo_gym.sim.params.PARAMS`, filled by :func:`pack_params`, read here as
 ``P[r, I.dt]``; the state row's columns as ``S[i, C.steps]``).  :func:`step_batch` and
-:func:`reset_batch` loop over the envs (``prange`` in their parallel builds, used for
-large batches); an env's result depends only on its own rows and key, so single and
+:func:`reset_batch` loop over the envs (the step also in a ``prange`` build, for large
+batches); an env's result depends only on its own rows and key, so single and
 batched envs cannot drift apart.
 
 Measurement model (Sec. II and VI): the scene's points are projected with Eqs. (3)-(4);
@@ -37,7 +37,10 @@ import math
 import types
 
 import numpy as np
-from numba import njit, prange
+import numba
+from numba import prange
+
+from vservo_gym.core.jit import njit
 
 from vservo_gym.core.geometry import in_view_one, project_one, wrap
 from vservo_gym.core.layout import Layout
@@ -79,6 +82,8 @@ def layout(N):
 
 #: batches at least this large run the parallel build (thread start-up costs ~10 us)
 PARALLEL_MIN_ENVS = 64
+#: a step's envs in this many chunks (8 per thread numba may start: balanced when one is slow)
+CHUNKS = 8 * int(numba.config.NUMBA_NUM_THREADS)
 # return codes
 OK, BAD_ACTION, NO_SCENE = 0, 1, 2
 NO_SCENE_FLAG = -1  # the failure row of an env whose reset found no scene: no reduction, so no NRT in the loops
@@ -296,27 +301,23 @@ def _started(S, i, P, r, of, ob, oi, at_start_success):
 
 def _reset_batch(idx, P, S, of, ob, oi, pose, feat, vis, des):
     N, shared = feat.shape[1], P.shape[0] == 1
-    for k in prange(idx.shape[0]):
+    found_all = True
+    for k in range(idx.shape[0]):
         i = idx[k]
         r = np.intp(0) if shared else np.intp(i)  # env i's parameter row (one row: shared by every env)
-        found = reset_env(S, i, N, P, r)
+        found_all &= reset_env(S, i, N, P, r)
         _started(S, i, P, r, of, ob, oi, True)
         _emit(S, i, N, P, r, of, oi, pose, feat, vis, des)
-        if not found:
-            oi[J.failure, i] = NO_SCENE_FLAG
-    for k in range(idx.shape[0]):  # after the loop: a reduction in it would need NRT
-        if oi[J.failure, idx[k]] == NO_SCENE_FLAG:
-            return NO_SCENE
-    return OK
+    return OK if found_all else NO_SCENE
 
 
-def _step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
-    n_envs, N = S.shape[0], feat.shape[1]
-    for i in range(n_envs):  # validate every action before any env moves
-        if not (math.isfinite(act[i, 0]) and math.isfinite(act[i, 1])):
-            return BAD_ACTION
-    shared = P.shape[0] == 1
-    for i in prange(n_envs):
+@njit(cache=True, _nrt=False, error_model="numpy")
+def step_envs(lo, hi, act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
+    """Step the envs ``lo .. hi - 1`` (:func:`step_env`), starting instead the next episode of
+    those flagged ``needs_reset``; an env whose reset found no scene is flagged
+    ``NO_SCENE_FLAG`` in its failure row.  The one loop body of both builds of :func:`step_batch`."""
+    N, shared = feat.shape[1], P.shape[0] == 1
+    for i in range(lo, hi):
         r = np.intp(0) if shared else np.intp(i)  # env i's parameter row (one row: shared by every env)
         found = True
         if needs_reset[i]:  # next-step autoreset: the action is ignored, the episode restarts
@@ -327,7 +328,19 @@ def _step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des):
         _emit(S, i, N, P, r, of, oi, pose, feat, vis, des)
         if not found:
             oi[J.failure, i] = NO_SCENE_FLAG
-    for i in range(n_envs):
+
+
+def _step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des, chunks):
+    n_envs = S.shape[0]
+    for i in range(n_envs):  # validate every action before any env moves
+        if not (math.isfinite(act[i, 0]) and math.isfinite(act[i, 1])):
+            return BAD_ACTION
+    # the envs in chunks, one call of the compiled loop each: the parallel build's prange body
+    # stays small, which keeps its compile at seconds (inlined, the loop took numba 30 s)
+    chunks = max(1, min(n_envs, chunks))
+    for c in prange(chunks):
+        step_envs(c * n_envs // chunks, (c + 1) * n_envs // chunks, act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des)
+    for i in range(n_envs):  # flagged, not counted: a reduction in a prange loop would need NRT
         if oi[J.failure, i] == NO_SCENE_FLAG:
             return NO_SCENE
     return OK
@@ -373,24 +386,24 @@ def _build(f, parallel: bool):
     return njit(cache=True, parallel=parallel, error_model="numpy", _nrt=False)(f)
 
 
-# One Python source, a serial and a parallel build: small batches (the single env) skip
-# the thread pool; per env the arithmetic is the same code.
+# One Python source, a serial and a parallel build of the step: small batches (the single env)
+# skip the thread pool; per env the arithmetic is the same code.  Resets are serial: a reset of
+# every env costs ~0.35 us per env, once per ``reset()``, less than the parallel build's compile.
 _serial = {f.__name__: _build(f, False) for f in (_reset_batch, _step_batch)}
-_parallel = {f.__name__: _build(f, True) for f in (_reset_batch, _step_batch)}
+_parallel = {"_step_batch": _build(_step_batch, True)}
 
 
 def reset_batch(idx, P, S, of, ob, oi, pose, feat, vis, des):
     """Start the next episode of the envs ``idx`` (``P``: one :data:`PARAMS` row per env, or
     one row for all, which saves large batches the rows' memory traffic); returns a code (0 = ok)."""
-    return (_parallel if idx.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_reset_batch"](
-        idx, P, S, of, ob, oi, pose, feat, vis, des)
+    return _serial["_reset_batch"](idx, P, S, of, ob, oi, pose, feat, vis, des)
 
 
 def step_batch(act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des, chooser=None):
     """Step every env (``P``: as for :func:`reset_batch`), starting instead the next episode
     of those flagged ``needs_reset``; returns a code (0 = ok).  ``chooser``: a
     :class:`~vservo_gym.sim.threads.BuildChooser` that picks the build (default: by batch size)."""
-    args = (act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des)
+    args = (act, needs_reset, P, S, of, ob, oi, pose, feat, vis, des, CHUNKS)
     if chooser is not None:
         return chooser(_serial["_step_batch"], _parallel["_step_batch"], *args)
     return (_parallel if act.shape[0] >= PARALLEL_MIN_ENVS else _serial)["_step_batch"](*args)

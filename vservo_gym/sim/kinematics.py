@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from vservo_gym.core.jit import njit
 
 from vservo_gym.core.geometry import wrap_angle
 from vservo_gym.core import fields as F

@@ -24,7 +24,7 @@ Example::
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from vservo_gym.core.jit import njit
 
 from vservo_gym.vision.hashing import GOLD as _GOLD, MASK as _MASK, MC as _MC, fmix32 as _fmix32
 

@@ -31,7 +31,7 @@ Example::
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from vservo_gym.core.jit import njit
 
 from vservo_gym.core.geometry import wrap_angle_atan2
 

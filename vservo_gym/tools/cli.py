@@ -15,6 +15,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("vservo_gym.tools.demo", "roll out a policy and write camera/map frames (PNG) or a video"),
     "evaluate": ("vservo_gym.tools.evaluation", "evaluate a policy over many seeded episodes"),
     "reproduce": ("vservo_gym.tools.reproduce", "reproduce the paper's figures and a markdown summary"),
+    "warmup": ("vservo_gym.tools.warmup", "compile the simulation kernels now (a fresh install compiles them at first use)"),
 }
 
 

@@ -299,7 +299,7 @@ def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, ep
         raise ValueError(f"seed must be >= 0, got {seed}")
     B = min(num_envs, episodes)
     records: list[EpisodeRecord] = []
-    from tqdm.auto import tqdm
+    from vservo_gym.tools.progress import progress_bar
 
     envs = _make_envs(env_kwargs, B, max_episode_steps)
     try:  # before any episode: an observation the policy cannot read is refused in one line
@@ -308,7 +308,7 @@ def evaluate(policy: PolicyLike, env_kwargs: Mapping[str, Any] | None = None, ep
     except BaseException:
         envs.close()
         raise
-    bar = tqdm(total=episodes, desc=f"{name} episodes", unit="ep", disable=not progress, file=sys.stderr)
+    bar = progress_bar(total=episodes, desc=f"{name} episodes", unit="ep", disable=not progress, file=sys.stderr)
     try:
         for first in range(0, episodes, B):
             n = min(B, episodes - first)

@@ -11,7 +11,7 @@ noise of the camera images (:mod:`vservo_gym.vision.pixels`).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from vservo_gym.core.jit import njit
 
 __all__ = ["fmix32", "MASK", "M1", "M2", "MC", "GOLD"]
 

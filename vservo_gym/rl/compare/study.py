@@ -112,7 +112,7 @@ def run_comparison(
     :mod:`vservo_gym.rl.distributed`) runs the grid as Ray tasks (:func:`vservo_gym.rl.compare.ray_tasks.distributed_units`) with
     the same per-episode numbers and output files as the local run (timings aside)."""
     import torch
-    from tqdm.auto import tqdm
+    from vservo_gym.tools.progress import progress_bar
 
     torch.set_num_threads(1)
     if policies is None:
@@ -127,7 +127,7 @@ def run_comparison(
     ref = next((j for j, c in enumerate(cells) if (c.noise_px, c.dropout, c.fov) == (0.3, 0.1, "default")), 0)
     slots = [ref * episodes + k for k in range(min(trace_episodes, episodes))]
     if ray_address is None:
-        bar = tqdm(total=len(policies) * max_steps, desc="compare", unit="step", disable=not progress, file=sys.stderr)
+        bar = progress_bar(total=len(policies) * max_steps, desc="compare", unit="step", disable=not progress, file=sys.stderr)
         for name in policies:
             tp = time.perf_counter()
             batch = _grid.CellBatch(cells, episodes, scene, n_features, max_steps, seed)

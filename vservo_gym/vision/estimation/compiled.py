@@ -12,7 +12,9 @@ import types
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from vservo_gym.core.jit import njit
 
 from vservo_gym.core.geometry import wrap_atan2
 from vservo_gym.core.layout import Layout

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from collections import namedtuple
 
-from numba import njit
+from vservo_gym.core.jit import njit
 
 from vservo_gym.vision.estimation.core import _FTOL, _NEAR
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from vservo_gym.core.jit import njit
 
 _R2, _R6 = 1.0 / math.sqrt(2.0), 1.0 / math.sqrt(6.0)
 _WEIGHT_SLACK = 0.1  # hue slack of the edge weights (alpha units): noise dominates faint edge pixels

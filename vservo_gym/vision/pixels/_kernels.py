@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from vservo_gym.core.jit import njit
 
 from vservo_gym.vision.hashing import GOLD as _GOLD, M1 as _M1, MASK as _MASK, MC as _MC, fmix32 as _fmix32
 
