@@ -145,11 +145,13 @@ def make_vec_env(
     reward_shaping: dict[str, float] | None = None,
     motion: bool = False,
     spec: ObsSpec | None = None,
+    num_threads: int | None = None,
 ):
     """``VecMonitor(SB3VecEnv)`` (native; domain randomization of real-valued fields as the
     vector env's ``randomize=``) or ``VecMonitor(DummyVecEnv)`` (fallback, and domain
     randomization of integer fields), seeded ``seed + i`` on the first reset; ``spec``
-    (default: from ``env_kwargs``, ``command``, ``log_diff``, ``motion``) is the agent's I/O."""
+    (default: from ``env_kwargs``, ``command``, ``log_diff``, ``motion``) is the agent's I/O;
+    ``num_threads``: the native vector env's (None: measured, :mod:`vservo_gym.sim.threads`)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     env_kwargs = dict(env_kwargs or {})
@@ -158,6 +160,8 @@ def make_vec_env(
     if native and env_id in vservo_gym.PARKING_IDS and _native_randomization(domain_randomization):
         # the draws run in the native vector env (per-env parameter rows, from each episode's key)
         extra = {"randomize": dict(domain_randomization)} if domain_randomization else {}
+        if num_threads is not None:
+            extra["num_threads"] = num_threads
         venv = SB3VecEnv(n_envs, spec, env_id, reward_shaping=reward_shaping, **env_kwargs, **extra)
     else:
         if reward_shaping:
@@ -176,10 +180,12 @@ def _normalize_kwargs(normalize: bool | dict[str, Any]) -> dict[str, Any] | None
     return kw
 
 
-def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str = "vservo/Parking-v1"):
+def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str = "vservo/Parking-v1",
+                   num_threads: int | None = None):
     """Training VecEnv from one RL-Zoo-style hyperparameter block (keys ``n_envs``,
     ``normalize``, ``env_kwargs``, ``native_vec_env``, ``command_obs``,
-    ``domain_randomization``); wrapped in ``VecNormalize`` when ``normalize`` is set."""
+    ``domain_randomization``); wrapped in ``VecNormalize`` when ``normalize`` is set;
+    ``num_threads``: the native vector env's (training passes torch's: ``--threads``)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     venv = make_vec_env(
@@ -191,6 +197,7 @@ def make_train_env(config: dict[str, Any], seed: int = TRAIN_SEED, env_id: str =
         domain_randomization=config.get("domain_randomization"),
         reward_shaping=config.get("reward_shaping"),
         spec=ObsSpec.from_config(config),  # the one spec of the config (command, log_diff, motion, dead band): the sidecar's
+        num_threads=num_threads,
     )
     kw = _normalize_kwargs(config.get("normalize", False))
     if kw is not None:

@@ -52,6 +52,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import yaml
 
@@ -150,12 +151,14 @@ def _goal_envs(env_id: str, block: dict[str, Any], n_envs: int, seed: int):
     return VecMonitor(venv, info_keywords=("is_success",))
 
 
-def make_envs(env_id: str, block: dict[str, Any], seed: int):
+def make_envs(env_id: str, block: dict[str, Any], seed: int, num_threads: int | None = None):
     """(train_env, eval_env) for a config block; for the parking env ``eval_env`` is a
-    :class:`~baselines.validation.ValidationEnvs` (validated like the reported numbers)."""
+    :class:`~baselines.validation.ValidationEnvs` (validated like the reported numbers);
+    ``num_threads``: the training vector env's (as torch's)."""
     if env_id in PARKING_IDS:
-        return make_train_env(block, seed, env_id), ValidationEnvs(env_id, ObsSpec.from_config(block), dict(block.get("env_kwargs") or {}),
-                                                                   int(block.get("eval_n_envs", 20)))
+        validation = ValidationEnvs(env_id, ObsSpec.from_config(block), dict(block.get("env_kwargs") or {}),
+                                    int(block.get("eval_n_envs", 20)))
+        return make_train_env(block, seed, env_id, num_threads), validation
     return _goal_envs(env_id, block, int(block.get("n_envs", 1)), seed), _goal_envs(env_id, block, int(block.get("eval_n_envs", 10)), EVAL_SEED)
 
 
@@ -399,7 +402,9 @@ def train(args: argparse.Namespace) -> Any:
     if not args.resume and has_checkpoints(out):
         raise SystemExit(f"{out} holds checkpoints of an earlier run: pass --resume to continue it, or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
-    train_env, eval_env = make_envs(env_id, block, args.seed)
+    # torch and the env on the same threads: training alternates between them, and a parallel env
+    # build beside torch's threads would make them wait on each other (vservo_gym.sim.threads)
+    train_env, eval_env = make_envs(env_id, block, args.seed, num_threads=min(args.threads, int(numba.config.NUMBA_NUM_THREADS)))
     tb_log = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
 
     resumed = _resume(out, args.algo, block, train_env, tb_log) if args.resume else None
@@ -469,7 +474,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-freq", type=int_at_least(1), default=100_000, help="evaluate every this many env steps (default: 100000)")
     p.add_argument("--eval-episodes", type=int_at_least(1), default=100, help="held-out episodes per evaluation (default: 100)")
     p.add_argument("--save-freq", type=int_at_least(1), default=200_000, help="checkpoint every this many env steps (default: 200000)")
-    p.add_argument("--threads", type=int_at_least(1), default=1, help="torch threads (default: 1)")
+    p.add_argument("--threads", type=int_at_least(1), default=1, help="torch threads, and the training vector env's (default: 1)")
     p.add_argument("--ship", default=None, help="copy the final agent to vservo_gym/rl/agents/<NAME>.zip")
     a = p.parse_args(argv)
     if a.config is None:

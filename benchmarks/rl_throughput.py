@@ -1,15 +1,24 @@
-"""Throughput of PPO training on the native vector env vs SB3's DummyVecEnv.
+"""Throughput of PPO training: the shipped recipe on our env beside SB3 PPO on CartPole.
 
-    python benchmarks/rl_throughput.py [--n-envs 64] [--steps 65536] [--config baselines/configs/ppo.yml]
+    python benchmarks/rl_throughput.py [--n-envs 64] [--steps 65536] [--rounds 2]
+                                       [--config baselines/configs/ppo_park.yml] [--threads 1] [--dummy]
 
-Trains PPO with the hyperparameters of ``--config`` (same ``n_envs``, same number of steps,
-same seed, 1 torch thread) twice in this process: on :class:`baselines.common.SB3VecEnv`
-(one compiled simulator) and on ``DummyVecEnv`` of ``n_envs`` single
-``vservo/Parking-v1`` envs (each wrapped in :class:`vservo_gym.rl.obs.ParkingRLWrapper`).
-The env's share of training time is the time spent in the VecEnv's ``reset``/``step_wait``
-(measured by a wrapper directly around the raw VecEnv, i.e. the simulator plus observation
-flattening and the SB3 info dicts, but not VecMonitor/VecNormalize) over the wall time of
-``model.learn``.  Prints a table with ratios.
+What a user feels: env steps per second of ``model.learn``.  In one process, back to back,
+each pair ``--rounds`` times (medians and the median ratio are reported):
+
+* **ours**: PPO with ``--config``'s hyperparameters and training env, as ``python -m
+  baselines.train`` builds them (:func:`baselines.common.make_train_env`: the native vector env
+  behind :class:`~baselines.common.SB3VecEnv`, the agent's inputs, ``VecNormalize``), its
+  ``policy`` (``MirrorPolicy``: the actor-critic run on the observation and its mirror image);
+* **CartPole**: SB3 PPO on ``CartPole-v1`` (SB3's ``make_vec_env``: a ``DummyVecEnv``) with the
+  same ``n_envs``, ``n_steps``, ``batch_size``, ``n_epochs``, network (``net_arch``) and
+  ``VecNormalize``, ``MlpPolicy``;
+* **ours, MlpPolicy**: ours with SB3's ``MlpPolicy`` instead of the config's ``MirrorPolicy`` (the
+  same network, run once per step instead of twice): how much of the gap is the mirror pass;
+* ``--dummy`` adds ours on a ``DummyVecEnv`` of single envs (the slow path, for scale).
+
+Torch and the env get the same thread count, ``--threads`` (as ``baselines.train --threads``
+does).  Target: ours >= 0.8x CartPole.
 """
 from __future__ import annotations
 
@@ -22,83 +31,88 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecMonitor, VecNormalize  # noqa: E402
-
-from baselines.common import TRAIN_SEED, SB3VecEnv, _normalize_kwargs, single_env_fn  # noqa: E402
-from vservo_gym.rl.obs import ObsSpec  # noqa: E402
+from baselines.common import TRAIN_SEED, make_train_env  # noqa: E402
 from baselines.train import build_model, load_config  # noqa: E402
 
-
-class TimedVecEnv(VecEnvWrapper):
-    """Accumulates the wall time of ``reset`` and ``step_wait`` of the wrapped VecEnv."""
-
-    def __init__(self, venv) -> None:
-        super().__init__(venv)
-        self.seconds = 0.0
-        self.calls = 0
-
-    def reset(self):
-        t = time.perf_counter()
-        out = self.venv.reset()
-        self.seconds += time.perf_counter() - t
-        return out
-
-    def step_wait(self):
-        t = time.perf_counter()
-        out = self.venv.step_wait()
-        self.seconds += time.perf_counter() - t
-        self.calls += 1
-        return out
+CONFIG = Path(__file__).resolve().parents[1] / "baselines" / "configs" / "ppo_park.yml"
 
 
-def run(mode: str, block: dict, n_envs: int, steps: int, seed: int = TRAIN_SEED) -> dict[str, float]:
-    """Train PPO for ``steps`` env steps on ``mode`` (``native`` or ``dummy``); timings."""
-    env_kwargs = dict(block.get("env_kwargs") or {})
-    spec = ObsSpec.from_config(block)
-    if mode == "native":
-        raw = SB3VecEnv(n_envs, spec, **env_kwargs)
-    else:
-        raw = DummyVecEnv([single_env_fn("vservo/Parking-v1", env_kwargs, spec) for _ in range(n_envs)])
-    raw.seed(seed)
-    timed = TimedVecEnv(raw)
-    env = VecMonitor(timed)
-    kw = _normalize_kwargs(block.get("normalize", False))
-    if kw is not None:
-        env = VecNormalize(env, **kw)
-    blk = dict(block, n_envs=n_envs)
-    model = build_model("ppo", blk, env, seed, None)
+def _learn(model, steps: int) -> dict[str, float]:
     t = time.perf_counter()
     model.learn(steps)
     wall = time.perf_counter() - t
-    done = model.num_timesteps
-    env.close()
-    return {"steps": done, "wall": wall, "env": timed.seconds, "sps": done / wall, "env_sps": done / max(timed.seconds, 1e-9)}
+    model.get_env().close()
+    return {"steps": model.num_timesteps, "wall": wall, "sps": model.num_timesteps / wall}
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--n-envs", type=int, default=64)
-    p.add_argument("--steps", type=int, default=65536)
-    p.add_argument("--config", default=str(Path(__file__).resolve().parents[1] / "baselines" / "configs" / "ppo.yml"))
+def ours(block: dict, env_id: str, steps: int, threads: int, native: bool = True) -> dict[str, float]:
+    env = make_train_env(dict(block, native_vec_env=native), TRAIN_SEED, env_id, num_threads=threads if native else None)
+    return _learn(build_model("ppo", block, env, TRAIN_SEED, None), steps)
+
+
+def cartpole(block: dict, steps: int) -> dict[str, float]:
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from baselines.common import _normalize_kwargs
+
+    env = make_vec_env("CartPole-v1", n_envs=int(block["n_envs"]), seed=TRAIN_SEED)
+    kw = _normalize_kwargs(block.get("normalize", False))
+    if kw is not None:
+        env = VecNormalize(env, **kw)
+    same = {k: v for k, v in block.items() if k not in ("policy", "env_kwargs", "curriculum", "policy_kwargs")}
+    net = _policy_kwargs(block).get("net_arch")
+    same["policy_kwargs"] = {"net_arch": net} if net is not None else {}
+    return _learn(build_model("ppo", dict(same, policy="MlpPolicy"), env, TRAIN_SEED, None), steps)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--n-envs", type=int, default=None, help="default: the config's n_envs")
+    p.add_argument("--steps", type=int, default=65536, help="env steps per training run")
+    p.add_argument("--rounds", type=int, default=2, help="pairs of runs (medians are reported)")
+    p.add_argument("--config", default=str(CONFIG))
+    p.add_argument("--threads", type=int, default=1, help="torch threads and the env's num_threads (default: 1)")
+    p.add_argument("--dummy", action="store_true", help="also ours on a DummyVecEnv of single envs")
     a = p.parse_args(argv)
     import torch
 
-    torch.set_num_threads(1)
-    _, block = load_config(a.config, "vservo/Parking-v1")
-    res = {m: run(m, block, a.n_envs, a.steps) for m in ("native", "dummy")}
-    print(f"PPO training throughput: n_envs={a.n_envs}, {a.steps} steps, 1 torch thread, config {Path(a.config).name}")
-    hdr = f"{'vec env':<28}{'steps':>8}{'wall s':>9}{'steps/s':>10}{'env s':>8}{'env share':>11}{'env steps/s':>13}"
-    print(hdr)
-    print("-" * len(hdr))
-    names = {"native": "SB3VecEnv (native numpy)", "dummy": "DummyVecEnv (single envs)"}
-    for m, r in res.items():
-        print(f"{names[m]:<28}{r['steps']:>8d}{r['wall']:>9.2f}{r['sps']:>10.0f}{r['env']:>8.2f}{r['env'] / r['wall']:>10.1%}{r['env_sps']:>13.0f}")
-    n, d = res["native"], res["dummy"]
-    print(f"speedup native/dummy: training {n['sps'] / d['sps']:.1f}x, env steps {n['env_sps'] / d['env_sps']:.1f}x")
-    target = "met" if n["env"] / n["wall"] < 0.10 else "NOT met"
-    print(f"env share of training time (native): {n['env'] / n['wall']:.1%} (target < 10%: {target})")
-    _ = np  # keep numpy imported for users extending the table
+    torch.set_num_threads(a.threads)
+    env_id, block = load_config(a.config)
+    if a.n_envs:
+        block["n_envs"] = a.n_envs
+    ours(block, env_id, 2 * int(block["n_envs"]) * int(block["n_steps"]), a.threads)  # warm up: kernels loaded, torch started
+    runs: dict[str, list[dict[str, float]]] = {"ours": [], "mlp": [], "cartpole": [], "dummy": []}
+    mlp = dict(block, policy="MlpPolicy")
+    for _ in range(a.rounds):
+        runs["cartpole"].append(cartpole(block, a.steps))
+        runs["ours"].append(ours(block, env_id, a.steps, a.threads))
+        runs["mlp"].append(ours(mlp, env_id, a.steps, a.threads))
+        if a.dummy:
+            runs["dummy"].append(ours(block, env_id, a.steps, a.threads, native=False))
+    ratio = float(np.median([o["sps"] / c["sps"] for o, c in zip(runs["ours"], runs["cartpole"])]))
+    print(f"PPO training throughput: {Path(a.config).name} ({env_id}), n_envs={block['n_envs']}, n_steps={block['n_steps']}, "
+          f"batch_size={block.get('batch_size')}, n_epochs={block.get('n_epochs')}, {a.steps} steps per run, "
+          f"{a.threads} torch/env thread(s), medians of {a.rounds}")
+    print("| training | env steps/s | ratio |")
+    print("|---|---|---|")
+    names = {"cartpole": "SB3 PPO, CartPole-v1 (DummyVecEnv, MlpPolicy)", "ours": f"PPO, {env_id} native ({block.get('policy')})",
+             "mlp": f"PPO, {env_id} native (MlpPolicy)",
+             "dummy": f"PPO, {env_id} DummyVecEnv ({block.get('policy')})"}
+    for k, rs in runs.items():
+        if rs:
+            sps = float(np.median([r["sps"] for r in rs]))
+            rel = "" if k == "cartpole" else f"{sps / float(np.median([r['sps'] for r in runs['cartpole']])):.2f}x CartPole"
+            print(f"| {names[k]} | {sps:,.0f} | {rel} |")
+    print(f"target ours >= 0.8x CartPole: {ratio:.2f}x, {'met' if ratio >= 0.8 else 'MISSED'}")
+    return 0
+
+
+def _policy_kwargs(block: dict) -> dict:
+    from baselines.train import _hyperparams
+
+    return dict(_hyperparams({"policy_kwargs": block.get("policy_kwargs")}).get("policy_kwargs") or {})
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
