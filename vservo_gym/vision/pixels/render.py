@@ -39,7 +39,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.special import ndtri
 
 from vservo_gym.core import fields as F
 from vservo_gym.vision import checks
@@ -249,6 +248,8 @@ def _counter_array(value, name: str, B: int, step: int) -> np.ndarray:
 @functools.lru_cache(maxsize=64)
 def _sensor_tables(gain: float, offset: float, std: float):
     """The (value, noise byte) -> value table of :func:`_kernels.sensor` and the noise-free exposure table."""
+    from scipy.special import ndtri  # here: importing scipy.special costs a feature-only env 0.15 s at start-up
+
     lut = (gain * np.arange(256) + offset + 0.5).astype(np.float32)
     ntab = (std * ndtri((np.arange(256) + 0.5) / 256)).astype(np.float32)
     # the sensor as one (value, noise byte) -> value table: a lookup per byte, no float work
