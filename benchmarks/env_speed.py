@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     vec4096 = float(np.median([vector_rate("vservo/Parking-v1", 4096, sec, **PARKING) for _ in range(rounds)]))
     rows = [
         ("CartPole-v1, single", cart, "", ""),
-        ("Parking-v1, single (4 features)", ours, f"{r1:.2f}x CartPole", ">= 1.0x"),
+        ("Parking-v1, single (4 features)", ours, f"{r1:.2f}x CartPole", ">= 1.2x"),
         ("CartPole-v1, vector 256", cart_vec, "", ""),
         ("Parking-v1, vector 256", vec256, f"{r2:.2f}x CartPole vector", ">= 1.5x"),
         ("Parking-v1, vector 4096", vec4096, f"{vec4096 / 1e7:.2f}x 10M", ">= 10M steps/s"),

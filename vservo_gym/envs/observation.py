@@ -166,8 +166,9 @@ class Observer:
         leading axis."""
         c = self.config
         if not c.pixels:
-            obs = {"features": last["features"], "visible": last["visible"], "desired": last["desired"]}
-            return obs if batched else {k: v[0] for k, v in obs.items()}
+            if batched:
+                return {"features": last["features"], "visible": last["visible"], "desired": last["desired"]}
+            return {"features": last["features"][0], "visible": last["visible"][0], "desired": last["desired"][0]}
         sim = self.sim
         idx = np.asarray(idx, np.intp)
         if reset is not None and reset.size:

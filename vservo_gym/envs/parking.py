@@ -247,16 +247,16 @@ class ParkingEnv(gym.Env):
         return self.observer.observe(last, self._zero, self._zero if reset else None, batched=False)
 
     def _info(self, last: dict[str, np.ndarray], success: bool, failure: int, n_visible: int, time: float,
-              effort: float, pos: float, head: float, *terms: float) -> dict[str, Any]:
+              effort: float, pos: float, head: float, reached: bool, parked: bool, time_to_reach: float,
+              time_to_park: float, *terms: float) -> dict[str, Any]:
         """The ``info`` dict (the class docstring's keys): ``pose`` and ``command`` views of
         the kernel's fresh pose row, the rest the kernel's scalars (``terms``: the reward's,
         in :data:`~vservo_gym.sim.params.REWARD_TERMS` order)."""
-        pose, of, ob = last["pose"][0], last["of"], last["ob"]
+        pose = last["pose"][0]
         info = {"pose": pose[:3], "position_error": pos, "heading_error": head, "n_visible": n_visible,
                 "is_success": success, "failure": FAILURE_NAMES[failure], "time": time, "effort": effort,
-                "command": pose[3:], "reached": bool(ob[K.B.reached, 0]), "parked": bool(ob[K.B.parked, 0]),
-                "time_to_reach": float(of[K.F.time_to_reach, 0]), "time_to_park": float(of[K.F.time_to_park, 0]),
-                "reward_terms": dict(zip(REWARD_TERMS, terms))}
+                "command": pose[3:], "reached": reached, "parked": parked, "time_to_reach": time_to_reach,
+                "time_to_park": time_to_park, "reward_terms": dict(zip(REWARD_TERMS, terms))}
         if self.sim.randomize:
             info["params"] = {k: float(v[0]) for k, v in self.sim.drawn.items()}
         return info
@@ -275,8 +275,10 @@ class ParkingEnv(gym.Env):
         self._trail = [self.pose[:2]]
         f, (failure, n_visible) = last["of"][:, 0].tolist(), last["oi"][:, 0].tolist()
         F = K.F
-        info = self._info(last, bool(last["ob"][K.B.is_success, 0]), failure, n_visible, f[F.time], f[F.effort],
-                          f[F.position_error], f[F.heading_error], *f[F.term_progress : F.term_penalty + 1])
+        ob = last["ob"][:, 0].tolist()
+        info = self._info(last, ob[K.B.is_success], failure, n_visible, f[F.time], f[F.effort], f[F.position_error],
+                          f[F.heading_error], ob[K.B.reached], ob[K.B.parked], f[F.time_to_reach], f[F.time_to_park],
+                          *f[F.term_progress : F.term_penalty + 1])
         return self._obs(last, reset=True), info
 
     def step(self, action):

@@ -351,16 +351,29 @@ def step_one(v, w, P, S, of, ob, oi, pose, feat, vis, des):
     """:func:`_step_batch` for a batch of one env (the single env): the same
     :func:`step_env` and output code, the action as two floats and the outputs returned as
     scalars ``(code, reward, terminated, is_success, failure, n_visible, time, effort,
-    position_error, heading_error)`` and the five reward terms (:data:`REWARD_TERMS` order),
+    position_error, heading_error, reached, parked, time_to_reach, time_to_park)`` and the five reward terms (:data:`REWARD_TERMS` order),
     which saves the single env a dozen numpy calls."""
     if not (math.isfinite(v) and math.isfinite(w)):
-        return BAD_ACTION, 0.0, False, False, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return BAD_ACTION, 0.0, False, False, 0, 0, 0.0, 0.0, 0.0, 0.0, False, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     N = feat.shape[1]
     step_env(S, 0, N, v, w, P, 0, of, ob, oi)
     _emit(S, 0, N, P, 0, of, oi, pose, feat, vis, des)
     return (OK, of[F.reward, 0], ob[B.terminated, 0], ob[B.is_success, 0], oi[J.failure, 0], oi[J.n_visible, 0],
-            of[F.time, 0], of[F.effort, 0], of[F.position_error, 0], of[F.heading_error, 0], of[F.term_progress, 0],
+            of[F.time, 0], of[F.effort, 0], of[F.position_error, 0], of[F.heading_error, 0], ob[B.reached, 0],
+            ob[B.parked, 0], of[F.time_to_reach, 0], of[F.time_to_park, 0], of[F.term_progress, 0],
             of[F.term_effort, 0], of[F.term_visibility, 0], of[F.term_bonus, 0], of[F.term_penalty, 0])
+
+
+def entry_point(dispatcher, args):
+    """The compiled function of ``dispatcher`` for the types of ``args`` (compiled or loaded
+    now), called without numba's type dispatch, which costs the single env 0.6 us a step.
+    Valid for later calls whose arguments have the same types (dtype, rank, layout); the
+    dispatcher itself under ``NUMBA_DISABLE_JIT``."""
+    if not hasattr(dispatcher, "overloads"):
+        return dispatcher
+    sig = tuple(numba.typeof(a) for a in args)
+    dispatcher.compile(sig)
+    return dispatcher.overloads[sig].entry_point
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")

@@ -235,6 +235,7 @@ class ParkingSim:
         self.cfg = config
         self.randomize = randomize
         self._scalars = self._outputs()[:3] if reuse_scalars else None
+        self._step_one = None  # step_one's compiled function (kernel.entry_point), at the first step
         self._obs_shape = (B, N, 2)
 
     @property
@@ -462,8 +463,8 @@ class ParkingSim:
     def step_one(self, action) -> tuple:
         """:meth:`step` of a one-env simulator (``reuse_scalars=True``), by
         :func:`vservo_gym.sim.kernel.step_one`: returns ``(reward, terminated, is_success,
-        failure, n_visible, time, effort, position_error, heading_error)`` and the five
-        reward terms (:data:`~vservo_gym.sim.params.REWARD_TERMS`) as Python scalars; the
+        failure, n_visible, time, effort, position_error, heading_error, reached, parked,
+        time_to_reach, time_to_park)`` and the five reward terms (:data:`~vservo_gym.sim.params.REWARD_TERMS`) as Python scalars; the
         observation and ``pose`` arrays are in :attr:`last`, fresh."""
         if type(action) is np.ndarray and action.shape == (2,) and action.dtype.char in "fd":
             v, w = action.tolist()  # the fast path: float32/64 give Python floats (one numba signature)
@@ -472,7 +473,10 @@ class ParkingSim:
         of, ob, oi = self._scalars or self._outputs()[:3]
         pose, feat, vis, des = np.empty((1, 5)), np.empty(self._obs_shape, np.float32), np.empty((1, self.N), np.int8), \
             np.empty(self._obs_shape, np.float32)
-        code, *rest = K.step_one(v, w, self.params, self.S, of, ob, oi, pose, feat, vis, des)
+        args = (v, w, self.params, self.S, of, ob, oi, pose, feat, vis, des)
+        if self._step_one is None:
+            self._step_one = K.entry_point(K.step_one, args)
+        code, *rest = self._step_one(*args)
         if code == K.BAD_ACTION:
             raise ValueError(f"action must be finite (v, w), got {[[v, w]]}")
         self.last = {"of": of, "ob": ob, "oi": oi, "pose": pose, "features": feat, "visible": vis, "desired": des}
