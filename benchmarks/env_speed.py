@@ -10,7 +10,8 @@ stated in.  Actions are random and pre-drawn; episodes reset as they end.
 ``--contended`` measures the vector env at 256 and 4096 envs with one competing CPU-bound
 process per core running (started and stopped by the benchmark): the measured build choice
 (the default, :mod:`vservo_gym.sim.threads`) and the parallel build always, each paired with
-one thread under the same load.
+one thread under the same load, and the measured choice paired with CartPole's vector env
+at the same batch size under the same load.
 
 ``--pixels`` measures the image observation instead (``observation="image"``, 84x84, the
 default sensor; :mod:`vservo_gym.envs.observation`): the single env and the vector env at
@@ -101,7 +102,7 @@ def contended_rows(sec: float, rounds: int) -> list[tuple[str, float, str, str]]
     import os
 
     cores = os.cpu_count() or 1
-    n_meas = 7 * rounds  # measurements below, each about ``sec`` long, plus start-up
+    n_meas = 12 * rounds + 4  # measurements below, each about ``sec`` long, plus start-up
     procs = [mp.get_context("spawn").Process(target=_busy, args=(n_meas * sec + 30.0,), daemon=True) for _ in range(cores)]
     for p in procs:
         p.start()
@@ -114,11 +115,13 @@ def contended_rows(sec: float, rounds: int) -> list[tuple[str, float, str, str]]
             _, always, r_always = _paired(lambda: vector_rate("vservo/Parking-v1", n, sec, num_threads=1, **PARKING),
                                           lambda: vector_rate("vservo/Parking-v1", n, sec, num_threads=cores, **PARKING),
                                           rounds)
+            cart, _, r_cart = _paired(lambda: vector_rate("CartPole-v1", n, sec),
+                                      lambda: vector_rate("vservo/Parking-v1", n, sec, **PARKING), rounds)
             rows += [(f"Parking-v1, vector {n}, 1 thread", one, "", ""),
-                     (f"Parking-v1, vector {n}, measured", auto, f"{r_one:.2f}x 1 thread", ">= 0.9x"),
-                     (f"Parking-v1, vector {n}, parallel", always, f"{r_always:.2f}x 1 thread", "")]
-        cart = float(np.median([vector_rate("CartPole-v1", 256, sec) for _ in range(rounds)]))
-        rows.append(("CartPole-v1, vector 256", cart, "", ""))
+                     (f"Parking-v1, vector {n}, measured", auto, f"{r_one:.2f}x 1 thread, {r_cart:.2f}x CartPole",
+                      ">= 0.9x, >= 1.0x"),
+                     (f"Parking-v1, vector {n}, parallel", always, f"{r_always:.2f}x 1 thread", ""),
+                     (f"CartPole-v1, vector {n}", cart, "", "")]
         return rows
     finally:
         for p in procs:

@@ -1,39 +1,99 @@
 """vservo_gym.sim.threads: the serial/parallel build choice is measured, validated, and never changes a result."""
-import time
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import vservo_gym  # noqa: F401
+from vservo_gym.sim import threads
 from vservo_gym.sim.threads import BuildChooser
 
 
-def _slow(seconds):
-    def f(x):
-        time.sleep(seconds)
-        return x
-    return f
+class FakeClock:
+    """``time.perf_counter_ns`` of vservo_gym.sim.threads, advanced only by the fake builds."""
+
+    def __init__(self) -> None:
+        self.ns = 0
+
+    def __call__(self) -> int:
+        return self.ns
+
+    def build(self, name: str, us: float, calls: dict):
+        def f(x):
+            calls[name] += 1
+            self.ns += int(us * 1000)
+            return x
+        return f
 
 
-@pytest.mark.parametrize("serial_s, parallel_s, want", [(0.002, 0.0, True), (0.0, 0.002, False)])
-def test_the_faster_build_is_kept_until_the_next_measurement(serial_s, parallel_s, want):
-    calls = {"serial": 0, "parallel": 0}
+def _per_block(us: float, trials: int = 2, block_us: float = 1000.0) -> int:
+    """Calls of one block: one untimed, then timed ones until >= ``trials`` and >= ``block_us``."""
+    return 1 + max(trials, -(-int(block_us) // int(us)))
 
-    def serial(x):
-        calls["serial"] += 1
-        return _slow(serial_s)(x)
+
+@pytest.mark.parametrize("serial_us, parallel_us, want, rounds", [(200, 100, True, 1), (100, 200, False, 1),
+                                                                  (100, 90, False, 2)])  # 1.11x: not clear, under the margin
+def test_the_faster_build_is_kept_until_the_next_measurement(monkeypatch, serial_us, parallel_us, want, rounds):
+    clock, calls = FakeClock(), {"serial": 0, "parallel": 0}
+    monkeypatch.setattr(threads.time, "perf_counter_ns", clock)
+    serial, parallel = clock.build("serial", serial_us, calls), clock.build("parallel", parallel_us, calls)
+    ch = BuildChooser(True, period=100, trials=2, block_ms=1.0, rounds=2, spacing=5)
+    # rounds of a serial and a parallel block; a clear answer (2x) after the first round stops it
+    want_calls = {"serial": rounds * _per_block(serial_us), "parallel": rounds * _per_block(parallel_us)}
+    n = sum(want_calls.values())
+    assert [ch(serial, parallel, k) for k in range(n)] == list(range(n))
+    assert calls == want_calls and ch.parallel is want and ch.measurements == 1
+    for k in range(100):  # until the next measurement (period): the chosen build only
+        ch(serial, parallel, k)
+    chosen = "parallel" if want else "serial"
+    assert calls[chosen] == want_calls[chosen] + 100
+    ch(serial, parallel, 0)  # the next measurement starts with a serial block
+    assert calls["serial"] == want_calls["serial"] + (0 if want else 100) + 1
+
+
+def test_load_that_slows_the_build_in_use_triggers_a_measurement(monkeypatch):
+    """Parallel chosen (100 vs 200 us); then it slows to 300 us: once its smoothed call time
+    passes the serial build's 200 us and the spacing (5x the measurement's 2.4 ms) has
+    passed, the next call measures again, well before ``period``, and goes back to serial."""
+    clock, calls = FakeClock(), {"serial": 0, "parallel": 0}
+    monkeypatch.setattr(threads.time, "perf_counter_ns", clock)
+    speed = {"parallel": 100}
+    ch = BuildChooser(True, period=10_000, trials=2, block_ms=1.0, rounds=2, spacing=5)
 
     def parallel(x):
         calls["parallel"] += 1
-        return _slow(parallel_s)(x)
+        clock.ns += speed["parallel"] * 1000
+        return x
 
-    ch = BuildChooser(True, period=40, trials=3)
-    assert [ch(serial, parallel, k) for k in range(8)] == list(range(8))  # the window: 4 serial, 4 parallel
-    assert calls == {"serial": 4, "parallel": 4} and ch.parallel is want
-    for k in range(32):  # the rest of the period: the chosen build only
+    serial = clock.build("serial", 200, calls)
+    first = _per_block(200) + _per_block(100)
+    for k in range(first):
         ch(serial, parallel, k)
-    assert calls["parallel" if want else "serial"] == 36 and calls["serial" if want else "parallel"] == 4
+    assert ch.parallel and calls["serial"] == _per_block(200)
+    speed["parallel"] = 300
+    k = 0
+    while calls["serial"] == _per_block(200):
+        ch(serial, parallel, k)
+        k += 1
+    assert 30 < k < 100  # 12 ms of spacing at 300 us a call: ~40 calls, not period's 10 000
+    for j in range(2 * (_per_block(200) + _per_block(300)) - 1):  # 1.5x apart, not clear: both rounds
+        ch(serial, parallel, j)
+    assert ch.measurements == 2 and not ch.parallel
+
+
+def test_a_measurement_spans_the_block_time_not_a_few_calls(monkeypatch):
+    """Fast calls (10 us serial, 9 us parallel: not clear) under a 4 ms block: each block runs
+    hundreds of calls, spanning the scheduler's time slices, instead of the few calls of one
+    slice, which may favour either build; three rounds."""
+    clock, calls = FakeClock(), {"serial": 0, "parallel": 0}
+    monkeypatch.setattr(threads.time, "perf_counter_ns", clock)
+    ch = BuildChooser(True)
+    serial, parallel = clock.build("serial", 10, calls), clock.build("parallel", 9, calls)
+    per = {"serial": _per_block(10, 3, 4000), "parallel": _per_block(9, 3, 4000)}
+    for k in range(3 * sum(per.values())):
+        ch(serial, parallel, k)
+    assert calls == {"serial": 3 * per["serial"], "parallel": 3 * per["parallel"]}
+    assert ch.measurements == 1 and not ch.parallel  # 1.11x faster: under the margin
 
 
 def test_small_batches_and_one_thread_always_run_serial():

@@ -2,15 +2,26 @@
 
 On a quiet 2-core machine the parallel build steps 256 to 4096 envs 1.2-1.8x faster than one
 thread; when other processes share the cores (a test run, a training run, torch's own threads),
-its OpenMP workers busy-wait for each other and it runs up to 4x *slower* than one thread
-(0.27 against 1.13 M env-steps/s at 256 envs).  No fixed batch-size threshold is right for
-both, so :class:`BuildChooser` times the two builds on the batch itself, a few calls each,
-keeps the faster, and measures again every ``period`` calls, because the load changes.  The
-two builds run the same per-env code (:func:`vservo_gym.sim.kernel.step_env`), so the choice
-never changes a result, only the time.
+its OpenMP workers busy-wait for each other and a call can take 10-60x the serial one's time.
+No fixed batch-size threshold is right for both, so :class:`BuildChooser` times the two builds
+on the batch itself and keeps the faster:
 
-``num_threads`` fixes the choice instead: 1 is the serial build; ``k > 1`` the parallel build
-on ``k`` threads (at most numba's ``NUMBA_NUM_THREADS``).
+* **A measurement** alternates blocks of serial and parallel calls (up to ``rounds`` of each),
+  each block at least ``block_ms`` long, so that it spans several of the OS scheduler's time
+  slices (a block of a few calls falls inside one slice, where a contended parallel build can
+  look fast by luck); it stops after a round when one build is twice as fast, and a block
+  stops after ``trials`` calls when it is already twice as slow as the other build's block.
+* **The parallel build must win by** ``margin``: a wrong parallel choice costs far more than a
+  wrong serial one (at most the parallel speed-up).
+* **Between measurements every call is timed** (~0.1 us): when the build in use becomes slower
+  than the other build measured (load arrived), it measures again at once; otherwise after
+  ``period`` calls, doubling while the choice holds (up to 64x: a steady load is not
+  re-measured every second), and always at least ``spacing`` times the last measurement's
+  duration later, so that measuring takes at most ~1/``spacing`` of the time.
+
+The two builds run the same per-env code (:func:`vservo_gym.sim.kernel.step_envs`), so the
+choice never changes a result, only the time.  ``num_threads`` fixes the choice instead: 1 is
+the serial build; ``k > 1`` the parallel build on ``k`` threads (at most ``NUMBA_NUM_THREADS``).
 """
 from __future__ import annotations
 
@@ -34,15 +45,24 @@ def check_num_threads(value: Any) -> int | None:
 
 
 class BuildChooser:
-    """Calls the serial or the parallel build of a batched kernel, whichever is faster here.
+    """Calls the serial or the parallel build of a batched kernel, whichever is faster here
+    (module docstring).
 
     :param parallel_ok: False for batches too small for the thread pool (always serial).
     :param num_threads: see :func:`check_num_threads`.
-    :param period: calls between two measurements.
-    :param trials: timed calls of each build per measurement (after one untimed call each).
+    :param period: calls between two measurements at first (doubling while the choice holds).
+    :param trials: timed calls per block, at least (after one untimed call, which wakes the
+        parallel build's sleeping threads: steady stepping does not pay that).
+    :param block_ms: a block's timed calls last at least this long.
+    :param rounds: blocks of each build per measurement at most, alternating.
+    :param margin: the parallel build must be this many times faster per call.
+    :param spacing: measurements are at least this many times their own duration apart.
     """
 
-    def __init__(self, parallel_ok: bool, num_threads: int | None = None, period: int = 2000, trials: int = 8) -> None:
+    MAX_BACKOFF = 64
+
+    def __init__(self, parallel_ok: bool, num_threads: int | None = None, period: int = 2000, trials: int = 3,
+                 block_ms: float = 4.0, rounds: int = 3, margin: float = 1.15, spacing: int = 20) -> None:
         self.num_threads = check_num_threads(num_threads)
         #: the build always used (False: serial, True: parallel), or None: measured
         self.fixed: bool | None
@@ -50,10 +70,18 @@ class BuildChooser:
             self.fixed = False
         else:
             self.fixed = None if self.num_threads is None else True
-        self.parallel = True  #: the build in use between measurements
-        self.period, self.trials = int(period), int(trials)
-        self._calls = 0
-        self._times: dict[bool, list[int]] = {False: [], True: []}
+        self.parallel = False  #: the build in use between measurements
+        self.period, self.trials, self.rounds = int(period), int(trials), int(rounds)
+        self.margin, self.spacing, self.block_ns = float(margin), int(spacing), int(block_ms * 1e6)
+        self.measurements = 0  #: measurements so far
+        self._backoff = 1
+        self._wait = 0  # calls until the next measurement: the first call starts one
+        self._not_before = 0  # the clock (ns) before which no measurement starts, whatever the trigger
+        self._blocks: list[bool] = []  # the blocks still to run in the measurement under way
+        self._block_calls = self._block_ns = self._started = 0
+        self._sums: dict[bool, list[int]] = {False: [0, 0], True: [0, 0]}  # build -> [ns, timed calls]
+        self._other_ns = 0.0  # per call, the build not in use, at the last measurement
+        self._ema_ns = 0.0  # per call, the build in use, since
 
     def __call__(self, serial: Callable, parallel: Callable, *args: Any) -> Any:
         if self.fixed is not None:
@@ -65,22 +93,55 @@ class BuildChooser:
                 return parallel(*args)
             finally:
                 numba.set_num_threads(before)
-        phase = self._calls % self.period
-        self._calls += 1
-        window = 2 * (self.trials + 1)
-        if phase >= window:
-            return (parallel if self.parallel else serial)(*args)
-        # a block of serial calls, then one of parallel calls, back to back (both see about the
-        # same load); the first call of each block is not timed: the parallel build's first call
-        # after serial ones wakes its sleeping threads, and timing that would count a cost that
-        # steady stepping does not pay
-        use = phase > self.trials
+        if not self._blocks:
+            if self._wait > 0:
+                return self._run(serial, parallel, args)
+            self._blocks = [False, True] * self.rounds
+            self._sums = {False: [0, 0], True: [0, 0]}
+            self._block_calls = self._block_ns = 0
+            self._started = time.perf_counter_ns()
+        return self._measure(serial, parallel, args)
+
+    def _run(self, serial: Callable, parallel: Callable, args: tuple) -> Any:
+        """A call of the build in use, timed: slower than the other build was -> measure again."""
+        t = time.perf_counter_ns()
+        out = (parallel if self.parallel else serial)(*args)
+        now = time.perf_counter_ns()
+        self._ema_ns += 0.2 * ((now - t) - self._ema_ns)
+        self._wait -= 1
+        if self._ema_ns > self._other_ns * (1.0 if self.parallel else self.margin) and now >= self._not_before:
+            self._wait, self._backoff = 0, 1  # the load changed
+        return out
+
+    def _measure(self, serial: Callable, parallel: Callable, args: tuple) -> Any:
+        use = self._blocks[0]
         t = time.perf_counter_ns()
         out = (parallel if use else serial)(*args)
-        if phase not in (0, self.trials + 1):
-            self._times[use].append(time.perf_counter_ns() - t)
-        if phase == window - 1:
-            # the total, not the median: under load the parallel build's cost is its occasional long stalls
-            self.parallel = sum(self._times[True]) < sum(self._times[False])
-            self._times = {False: [], True: []}
+        dt = time.perf_counter_ns() - t
+        self._block_calls += 1
+        if self._block_calls > 1:
+            self._sums[use][0] += dt
+            self._sums[use][1] += 1
+            self._block_ns += dt
+        other_sum, other_calls = self._sums[not use]
+        clear = other_calls > 0 and self._block_ns > 2 * (self._block_calls - 1) * other_sum / other_calls  # 2x slower already
+        if self._block_calls > self.trials and (self._block_ns >= self.block_ns or clear):
+            self._blocks.pop(0)
+            self._block_calls = self._block_ns = 0
+            if len(self._blocks) % 2 == 0:  # a round done: stop when the answer is clear, or at the last
+                self._decide()
         return out
+
+    def _decide(self) -> None:
+        (sn, sc), (pn, pc) = self._sums[False], self._sums[True]
+        serial_ns, parallel_ns = sn / sc, pn / pc
+        if self._blocks and max(serial_ns, parallel_ns) < 2.0 * min(serial_ns, parallel_ns):
+            return  # not clear yet: another round
+        self._blocks = []
+        choice = parallel_ns * self.margin < serial_ns
+        self._backoff = min(2 * self._backoff, self.MAX_BACKOFF) if choice == self.parallel and self.measurements else 1
+        self.parallel, self.measurements = choice, self.measurements + 1
+        self._other_ns, self._ema_ns = (serial_ns, parallel_ns) if choice else (parallel_ns, serial_ns)
+        now = time.perf_counter_ns()
+        self._not_before = now + self.spacing * (now - self._started)
+        self._wait = self.period * self._backoff
