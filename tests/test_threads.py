@@ -37,7 +37,7 @@ def test_the_faster_build_is_kept_until_the_next_measurement(monkeypatch, serial
     clock, calls = FakeClock(), {"serial": 0, "parallel": 0}
     monkeypatch.setattr(threads.time, "perf_counter_ns", clock)
     serial, parallel = clock.build("serial", serial_us, calls), clock.build("parallel", parallel_us, calls)
-    ch = BuildChooser(True, period=100, trials=2, block_ms=1.0, rounds=2, spacing=5)
+    ch = BuildChooser(True, period=100, trials=2, block_ms=1.0, rounds=2, spacing=1)  # period (10+ ms) comes first
     # rounds of a serial and a parallel block; a clear answer (2x) after the first round stops it
     want_calls = {"serial": rounds * _per_block(serial_us), "parallel": rounds * _per_block(parallel_us)}
     n = sum(want_calls.values())

@@ -94,7 +94,7 @@ class BuildChooser:
             finally:
                 numba.set_num_threads(before)
         if not self._blocks:
-            if self._wait > 0:
+            if self._wait > 0 or time.perf_counter_ns() < self._not_before:
                 return self._run(serial, parallel, args)
             self._blocks = [False, True] * self.rounds
             self._sums = {False: [0, 0], True: [0, 0]}
