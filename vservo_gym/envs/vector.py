@@ -172,7 +172,7 @@ class ParkingVectorEnv(VectorEnv):
         info = {
             "pose": pose[:, :3], "position_error": of[F.position_error], "heading_error": of[F.heading_error],
             "n_visible": oi[K.J.n_visible], "is_success": ob[B.is_success],
-            "failure": _FAILURE_STR[failure] if failure.any() else self._no_failure.copy(),
+            "failure": _FAILURE_STR[failure] if np.count_nonzero(failure) else self._no_failure.copy(),  # count_nonzero: cheaper than any
             "time": of[F.time], "effort": of[F.effort], "command": pose[:, 3:], "reached": ob[B.reached],
             "parked": ob[B.parked], "time_to_reach": of[F.time_to_reach], "time_to_park": of[F.time_to_park],
             "reward_terms": {**{k: of[r] for k, r in _TERMS}, **self._term_masks}, **self._masks,
