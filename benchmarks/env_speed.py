@@ -7,7 +7,7 @@ the native vector env at 256 and 4096 envs, beside ``CartPole-v1`` (single, via
 ``gym.make``) and CartPole's native vector env at 256, with the ratios the targets are
 stated in.  Actions are random and pre-drawn; episodes reset as they end.
 
-``--contended`` measures the vector env at 256 and 4096 envs with one competing CPU-bound
+``--contended`` prints that table (quiet) and then measures the vector env at 256 and 4096 envs with one competing CPU-bound
 process per core running (started and stopped by the benchmark): the measured build choice
 (the default, :mod:`vservo_gym.sim.threads`) and the parallel build always, each paired with
 one thread under the same load, and the measured choice paired with CartPole's vector env
@@ -52,8 +52,11 @@ def vector_rate(env_id: str, num_envs: int, seconds: float, **kwargs) -> float:
     envs.reset(seed=0)
     envs.action_space.seed(0)
     actions = [envs.action_space.sample() for _ in range(16)]
-    for a in actions * 2:  # warm up: compiled code loaded, thread pool started, the build chosen
+    for a in actions * 2:  # warm up: compiled code loaded, thread pool started
         envs.step(a)
+    chooser = getattr(getattr(envs.unwrapped, "sim", None), "threads", None)
+    while chooser is not None and chooser.fixed is None and chooser.measurements == 0:  # and the build chosen once
+        envs.step(actions[0])
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         for a in actions:
@@ -138,23 +141,30 @@ def main(argv: list[str] | None = None) -> int:
                     help="the vector env beside one competing CPU-bound process per core, by build choice")
     args = ap.parse_args(argv)
     sec, rounds = (0.3, 1) if args.quick else (args.seconds, args.rounds)
-    if args.contended:
-        print(f"under load: {__import__('os').cpu_count()} competing CPU-bound processes")
-        return _print(contended_rows(sec, rounds))
     if args.pixels:
         return _print(pixel_rows(sec, rounds))
+    if args.contended:
+        print("quiet:")
+    _print(quiet_rows(sec, rounds))
+    if args.contended:
+        print(f"\nunder load: {__import__('os').cpu_count()} competing CPU-bound processes")
+        _print(contended_rows(sec, rounds))
+    return 0
+
+
+def quiet_rows(sec: float, rounds: int) -> list[tuple[str, float, str, str]]:
+    """The single env and the vector env at 256 and 4096 envs beside CartPole, nothing else running."""
     cart, ours, r1 = _paired(lambda: single_rate("CartPole-v1", sec), lambda: single_rate("vservo/Parking-v1", sec, **PARKING), rounds)
     cart_vec, vec256, r2 = _paired(lambda: vector_rate("CartPole-v1", 256, sec),
                                    lambda: vector_rate("vservo/Parking-v1", 256, sec, **PARKING), rounds)
     vec4096 = float(np.median([vector_rate("vservo/Parking-v1", 4096, sec, **PARKING) for _ in range(rounds)]))
-    rows = [
+    return [
         ("CartPole-v1, single", cart, "", ""),
         ("Parking-v1, single (4 features)", ours, f"{r1:.2f}x CartPole", ">= 1.2x"),
         ("CartPole-v1, vector 256", cart_vec, "", ""),
         ("Parking-v1, vector 256", vec256, f"{r2:.2f}x CartPole vector", ">= 1.5x"),
         ("Parking-v1, vector 4096", vec4096, f"{vec4096 / 1e7:.2f}x 10M", ">= 10M steps/s"),
     ]
-    return _print(rows)
 
 
 def _print(rows: list[tuple[str, float, str, str]]) -> int:

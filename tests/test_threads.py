@@ -51,10 +51,10 @@ def test_the_faster_build_is_kept_until_the_next_measurement(monkeypatch, serial
     assert calls["serial"] == want_calls["serial"] + (0 if want else 100) + 1
 
 
-def test_load_that_slows_the_build_in_use_triggers_a_measurement(monkeypatch):
-    """Parallel chosen (100 vs 200 us); then it slows to 300 us: once its smoothed call time
-    passes the serial build's 200 us and the spacing (5x the measurement's 2.4 ms) has
-    passed, the next call measures again, well before ``period``, and goes back to serial."""
+def test_load_that_slows_the_parallel_build_sends_it_back_to_serial_at_once(monkeypatch):
+    """Parallel chosen (100 vs 200 us); then it slows to 300 us (load arrived): after three
+    calls in a row slower than the serial build was, the next call is serial, without a
+    measurement; long before ``period``."""
     clock, calls = FakeClock(), {"serial": 0, "parallel": 0}
     monkeypatch.setattr(threads.time, "perf_counter_ns", clock)
     speed = {"parallel": 100}
@@ -66,19 +66,43 @@ def test_load_that_slows_the_build_in_use_triggers_a_measurement(monkeypatch):
         return x
 
     serial = clock.build("serial", 200, calls)
-    first = _per_block(200) + _per_block(100)
-    for k in range(first):
+    for k in range(_per_block(200) + _per_block(100)):
         ch(serial, parallel, k)
-    assert ch.parallel and calls["serial"] == _per_block(200)
+    assert ch.parallel and calls == {"serial": _per_block(200), "parallel": _per_block(100)}
+    for k in range(5):  # quiet: it stays parallel
+        ch(serial, parallel, k)
     speed["parallel"] = 300
+    for k in range(3):
+        ch(serial, parallel, k)
+    assert not ch.parallel and ch.measurements == 1
+    ch(serial, parallel, 0)
+    assert calls == {"serial": _per_block(200) + 1, "parallel": _per_block(100) + 8}
+
+
+def test_a_slowed_serial_build_is_measured_again_after_the_spacing(monkeypatch):
+    """Serial chosen (100 vs 200 us); then it slows to 400 us: its smoothed time passes the
+    parallel build's 200 us x margin, and once the spacing (5x the measurement's 2.3 ms) has
+    passed the next call starts a measurement, long before ``period``."""
+    clock, calls = FakeClock(), {"serial": 0, "parallel": 0}
+    monkeypatch.setattr(threads.time, "perf_counter_ns", clock)
+    speed = {"serial": 100}
+    ch = BuildChooser(True, period=10_000, trials=2, block_ms=1.0, rounds=2, spacing=5)
+
+    def serial(x):
+        calls["serial"] += 1
+        clock.ns += speed["serial"] * 1000
+        return x
+
+    parallel = clock.build("parallel", 200, calls)
+    for k in range(_per_block(100) + _per_block(200)):
+        ch(serial, parallel, k)
+    assert not ch.parallel and calls["parallel"] == _per_block(200)
+    speed["serial"] = 400
     k = 0
-    while calls["serial"] == _per_block(200):
+    while calls["parallel"] == _per_block(200):
         ch(serial, parallel, k)
         k += 1
-    assert 30 < k < 100  # 12 ms of spacing at 300 us a call: ~40 calls, not period's 10 000
-    for j in range(2 * (_per_block(200) + _per_block(300)) - 1):  # 1.5x apart, not clear: both rounds
-        ch(serial, parallel, j)
-    assert ch.measurements == 2 and not ch.parallel
+    assert _per_block(400) < k < 100  # ~30 calls of 400 us: the 11.5 ms spacing, then a serial block
 
 
 def test_a_measurement_spans_the_block_time_not_a_few_calls(monkeypatch):

@@ -13,10 +13,11 @@ on the batch itself and keeps the faster:
   stops after ``trials`` calls when it is already twice as slow as the other build's block.
 * **The parallel build must win by** ``margin``: a wrong parallel choice costs far more than a
   wrong serial one (at most the parallel speed-up).
-* **Between measurements every call is timed** (~0.1 us): when the build in use becomes slower
-  than the other build measured (load arrived), it measures again at once; otherwise after
-  ``period`` calls, doubling while the choice holds (up to 64x: a steady load is not
-  re-measured every second), and always at least ``spacing`` times the last measurement's
+* **Between measurements every call is timed** (~0.1 us): when the parallel build in use takes
+  longer than the serial one did, three calls in a row (load arrived), it goes back to serial
+  at once; when the serial build becomes slower than the parallel one was, it measures again;
+  otherwise after ``period`` calls, doubling while the choice holds (up to 64x: a steady load
+  is not re-measured every second), and always at least ``spacing`` times the last measurement's
   duration later, so that measuring takes at most ~1/``spacing`` of the time.
 
 The two builds run the same per-env code (:func:`vservo_gym.sim.kernel.step_envs`), so the
@@ -60,6 +61,7 @@ class BuildChooser:
     """
 
     MAX_BACKOFF = 64
+    STALLS = 3  #: parallel calls in a row slower than the serial build that send it back to serial
 
     def __init__(self, parallel_ok: bool, num_threads: int | None = None, period: int = 2000, trials: int = 3,
                  block_ms: float = 4.0, rounds: int = 3, margin: float = 1.15, spacing: int = 20) -> None:
@@ -82,6 +84,7 @@ class BuildChooser:
         self._sums: dict[bool, list[int]] = {False: [0, 0], True: [0, 0]}  # build -> [ns, timed calls]
         self._other_ns = 0.0  # per call, the build not in use, at the last measurement
         self._ema_ns = 0.0  # per call, the build in use, since
+        self._slow = 0  # parallel calls in a row slower than the serial build was
 
     def __call__(self, serial: Callable, parallel: Callable, *args: Any) -> Any:
         if self.fixed is not None:
@@ -103,14 +106,24 @@ class BuildChooser:
         return self._measure(serial, parallel, args)
 
     def _run(self, serial: Callable, parallel: Callable, args: tuple) -> Any:
-        """A call of the build in use, timed: slower than the other build was -> measure again."""
+        """A call of the build in use, timed.  The parallel build slower than the serial one
+        was, ``STALLS`` calls in a row (load arrived): back to serial at once, no measurement
+        needed.  The serial build slower than the parallel one was by ``margin`` (smoothed):
+        measure again (after the spacing)."""
         t = time.perf_counter_ns()
         out = (parallel if self.parallel else serial)(*args)
         now = time.perf_counter_ns()
-        self._ema_ns += 0.2 * ((now - t) - self._ema_ns)
+        dt = now - t
+        self._ema_ns += 0.2 * (dt - self._ema_ns)
         self._wait -= 1
-        if self._ema_ns > self._other_ns * (1.0 if self.parallel else self.margin) and now >= self._not_before:
-            self._wait, self._backoff = 0, 1  # the load changed
+        if self.parallel:
+            self._slow = self._slow + 1 if dt > self._other_ns else 0
+            if self._slow >= self.STALLS:
+                self.parallel, self._slow, self._backoff = False, 0, 1
+                self._other_ns, self._ema_ns = self._ema_ns, self._other_ns
+                self._wait = self.period
+        elif self._ema_ns > self._other_ns * self.margin and now >= self._not_before:
+            self._wait, self._backoff = 0, 1
         return out
 
     def _measure(self, serial: Callable, parallel: Callable, args: tuple) -> Any:
