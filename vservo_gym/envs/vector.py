@@ -59,9 +59,10 @@ class ParkingVectorEnv(VectorEnv):
       ``info["params"]``; env ``i`` then still follows the single env seeded ``s + i`` with the
       same config or ``randomize``.
     * Threads: each step runs the kernel's serial or parallel build, whichever was faster
-      when last timed on this batch (a few calls of each, every 2000 steps:
-      :mod:`vservo_gym.sim.threads`), so that other processes on the same cores do not make
-      the parallel build's busy-waiting threads slower than one thread; ``num_threads=1``
+      when last timed on this batch (alternating blocks of each; back to serial as soon as
+      the parallel build slows down: :mod:`vservo_gym.sim.threads`), so that other processes
+      on the same cores do not make the parallel build's busy-waiting threads slower than one
+      thread; ``num_threads=1``
       always runs serial, ``num_threads=k`` the parallel build on ``k`` threads.  The choice
       never changes a result.
     * Truncation after ``max_episode_steps`` (default 1000), counted per env.
