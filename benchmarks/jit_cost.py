@@ -40,7 +40,8 @@ env.step(np.zeros(2, np.float32))
 t1 = time.perf_counter()
 envs = gym.make_vec("vservo/ParkingBenchmark-v1", num_envs=64)
 envs.reset(seed=0)
-for _ in range(20):  # the build chooser runs both builds in its first 18 steps
+envs.step(np.zeros((64, 2), np.float32))
+while envs.unwrapped.sim.threads.measurements == 0:  # until the build chooser has run (and loaded) both builds
     envs.step(np.zeros((64, 2), np.float32))
 t2 = time.perf_counter()
 print(t1 - t0, t2 - t0)

@@ -145,3 +145,73 @@ def test_the_choice_never_changes_a_trajectory():
             rows.append(np.concatenate([obs["features"].ravel(), r, info["pose"].ravel()]))
         runs.append(np.array(rows))
     assert np.array_equal(runs[0], runs[1]) and np.array_equal(runs[0], runs[2])
+
+
+@pytest.mark.parametrize("num_threads", [1, 2])
+def test_an_autoreset_that_finds_no_scene_is_an_error_in_both_builds(num_threads):
+    """The step's builds flag an env whose next-episode scene draw fails in its failure row
+    (no reduction in the parallel loop) and scan the flags after the loop: the step raises."""
+    from vservo_gym.sim import kernel as K
+
+    envs = gym.make_vec("vservo/Parking-v1", num_envs=80, vectorization_mode="vector_entry_point", scene="random",
+                        num_threads=num_threads).unwrapped
+    envs.reset(seed=0)
+    envs.step(np.zeros((80, 2), np.float32))
+    envs.sim.params[:, K.I.scene_rounds] = 0.0  # no candidate is drawn: every scene draw fails
+    envs.sim.needs_reset[37] = True
+    with pytest.raises(ValueError, match="^random scene: no draw"):
+        envs.sim.step(np.zeros((80, 2)))
+
+
+@pytest.mark.parametrize("kw", [dict(trials=0), dict(rounds=0), dict(period=0), dict(block_ms=-1.0), dict(margin=0.5),
+                                dict(spacing=-1)])
+def test_bad_chooser_settings_are_one_line_errors(kw):
+    with pytest.raises((ValueError, TypeError), match=r"^(trials|rounds|period|spacing|block_ms)"):
+        BuildChooser(True, **kw)
+
+
+def test_the_spacing_counts_the_measured_calls_not_the_callers_pauses(monkeypatch):
+    """A 5 s pause of the caller inside a measurement does not push the next one 100 s away:
+    the spacing is 20x the time spent in the measured calls."""
+    clock, calls = FakeClock(), {"serial": 0, "parallel": 0}
+    monkeypatch.setattr(threads.time, "perf_counter_ns", clock)
+    ch = BuildChooser(True, period=1, trials=2, block_ms=1.0, rounds=1, spacing=20)
+    serial, parallel = clock.build("serial", 100, calls), clock.build("parallel", 200, calls)
+    ch(serial, parallel, 0)
+    clock.ns += 5 * 10**9  # the caller's work between two steps
+    n = _per_block(100) + _per_block(200) - 1
+    for k in range(n):
+        ch(serial, parallel, k)
+    assert ch.measurements == 1 and not ch.parallel
+    measured = (_per_block(100) * 100 + _per_block(200) * 200) * 1000  # ns in the calls
+    assert ch._not_before - clock.ns <= 20 * measured
+
+
+def test_a_measurement_clears_the_stall_count(monkeypatch):
+    """Two slow parallel calls before a measurement that keeps the parallel build do not count
+    after it: three new slow calls are needed to go back to serial."""
+    clock, calls = FakeClock(), {"serial": 0, "parallel": 0}
+    monkeypatch.setattr(threads.time, "perf_counter_ns", clock)
+    speed = {"parallel": 100}
+    ch = BuildChooser(True, period=4, trials=2, block_ms=1.0, rounds=1, spacing=0)
+
+    def parallel(x):
+        calls["parallel"] += 1
+        clock.ns += speed["parallel"] * 1000
+        return x
+
+    serial = clock.build("serial", 200, calls)
+    for k in range(_per_block(200) + _per_block(100)):
+        ch(serial, parallel, k)
+    assert ch.parallel
+    speed["parallel"] = 300
+    for k in range(2):  # two slow calls (a third would switch)
+        ch(serial, parallel, k)
+    ch._wait = 0  # the next call starts the periodic measurement
+    speed["parallel"] = 100
+    for k in range(_per_block(200) + _per_block(100)):
+        ch(serial, parallel, k)
+    assert ch.parallel and ch.measurements == 2
+    speed["parallel"] = 300
+    ch(serial, parallel, 0)
+    assert ch.parallel  # one slow call after the measurement: still parallel

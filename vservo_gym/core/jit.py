@@ -87,15 +87,16 @@ _warned = False
 
 
 def njit(*args: Any, cache: bool = True, **options: Any) -> Callable:
-    """``numba.njit`` (same arguments; ``cache=True`` by default), falling back to no cache
-    with one :class:`CacheUnavailableWarning` where numba finds no writable cache directory."""
+    """``numba.njit`` (same arguments, signatures included; ``cache=True`` by default), falling
+    back to no cache with one :class:`CacheUnavailableWarning` where numba finds no writable
+    cache directory."""
     if args and callable(args[0]):  # bare @njit
-        return njit(cache=cache, **options)(args[0])
+        return njit(*args[1:], cache=cache, **options)(args[0])
 
     def decorate(func: Callable) -> Callable:
         global _warned
         try:
-            return numba.njit(cache=cache, **options)(func)
+            return numba.njit(*args, cache=cache, **options)(func)
         except RuntimeError as e:  # numba: "cannot cache function ...: no locator available for file ..."
             if not cache or "no locator available" not in str(e):
                 raise
@@ -103,6 +104,6 @@ def njit(*args: Any, cache: bool = True, **options: Any) -> Callable:
                 _warned = True
                 warnings.warn(f"vservo-gym: numba cannot write a cache ({e}); the kernels compile in every process "
                               "(set NUMBA_CACHE_DIR to a writable folder to keep them)", CacheUnavailableWarning, stacklevel=2)
-            return numba.njit(cache=False, **options)(func)
+            return numba.njit(*args, cache=False, **options)(func)
 
     return decorate

@@ -17,8 +17,8 @@ on the batch itself and keeps the faster:
   longer than the serial one did, three calls in a row (load arrived), it goes back to serial
   at once; when the serial build becomes slower than the parallel one was, it measures again;
   otherwise after ``period`` calls, doubling while the choice holds (up to 64x: a steady load
-  is not re-measured every second), and always at least ``spacing`` times the last measurement's
-  duration later, so that measuring takes at most ~1/``spacing`` of the time.
+  is not re-measured every second), and always at least ``spacing`` times the time the last
+  measurement's calls took later, so that measuring takes at most ~1/``spacing`` of the time.
 
 The two builds run the same per-env code (:func:`vservo_gym.sim.kernel.step_envs`), so the
 choice never changes a result, only the time.  ``num_threads`` fixes the choice instead: 1 is
@@ -26,6 +26,7 @@ the serial build; ``k > 1`` the parallel build on ``k`` threads (at most ``NUMBA
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import Any, Callable
 
@@ -73,18 +74,22 @@ class BuildChooser:
         else:
             self.fixed = None if self.num_threads is None else True
         self.parallel = False  #: the build in use between measurements
-        self.period, self.trials, self.rounds = int(period), int(trials), int(rounds)
-        self.margin, self.spacing, self.block_ns = float(margin), int(spacing), int(block_ms * 1e6)
+        self.period, self.trials, self.rounds = (checks.integer(v, k, 1, 10**9) for k, v in
+                                                  (("period", period), ("trials", trials), ("rounds", rounds)))
+        self.spacing = checks.integer(spacing, "spacing", 0, 10**6)
+        if not (math.isfinite(block_ms) and block_ms >= 0.0 and math.isfinite(margin) and margin >= 1.0):
+            raise ValueError(f"block_ms must be >= 0 and margin >= 1, got block_ms={block_ms!r}, margin={margin!r}")
+        self.margin, self.block_ns = float(margin), int(block_ms * 1e6)
         self.measurements = 0  #: measurements so far
         self._backoff = 1
         self._wait = 0  # calls until the next measurement: the first call starts one
         self._not_before = 0  # the clock (ns) before which no measurement starts, whatever the trigger
         self._blocks: list[bool] = []  # the blocks still to run in the measurement under way
-        self._block_calls = self._block_ns = self._started = 0
+        self._block_calls = self._block_ns = self._measure_ns = 0
         self._sums: dict[bool, list[int]] = {False: [0, 0], True: [0, 0]}  # build -> [ns, timed calls]
         self._other_ns = 0.0  # per call, the build not in use, at the last measurement
         self._ema_ns = 0.0  # per call, the build in use, since
-        self._slow = 0  # parallel calls in a row slower than the serial build was
+        self._slow = self._slow_ns = 0  # parallel calls in a row slower than the serial build was, their time
 
     def __call__(self, serial: Callable, parallel: Callable, *args: Any) -> Any:
         if self.fixed is not None:
@@ -101,8 +106,7 @@ class BuildChooser:
                 return self._run(serial, parallel, args)
             self._blocks = [False, True] * self.rounds
             self._sums = {False: [0, 0], True: [0, 0]}
-            self._block_calls = self._block_ns = 0
-            self._started = time.perf_counter_ns()
+            self._block_calls = self._block_ns = self._measure_ns = 0
         return self._measure(serial, parallel, args)
 
     def _run(self, serial: Callable, parallel: Callable, args: tuple) -> Any:
@@ -117,10 +121,12 @@ class BuildChooser:
         self._ema_ns += 0.2 * (dt - self._ema_ns)
         self._wait -= 1
         if self.parallel:
-            self._slow = self._slow + 1 if dt > self._other_ns else 0
-            if self._slow >= self.STALLS:
-                self.parallel, self._slow, self._backoff = False, 0, 1
-                self._other_ns, self._ema_ns = self._ema_ns, self._other_ns
+            slow = dt > self._other_ns
+            self._slow, self._slow_ns = (self._slow + 1, self._slow_ns + dt) if slow else (0, 0)
+            if self._slow >= self.STALLS:  # the stalled calls' mean is what the parallel build costs now
+                self.parallel, self._backoff = False, 1
+                self._other_ns, self._ema_ns = self._slow_ns / self._slow, self._other_ns
+                self._slow = self._slow_ns = 0
                 self._wait = self.period
         elif self._ema_ns > self._other_ns * self.margin and now >= self._not_before:
             self._wait, self._backoff = 0, 1
@@ -132,6 +138,7 @@ class BuildChooser:
         out = (parallel if use else serial)(*args)
         dt = time.perf_counter_ns() - t
         self._block_calls += 1
+        self._measure_ns += dt
         if self._block_calls > 1:
             self._sums[use][0] += dt
             self._sums[use][1] += 1
@@ -155,6 +162,7 @@ class BuildChooser:
         self._backoff = min(2 * self._backoff, self.MAX_BACKOFF) if choice == self.parallel and self.measurements else 1
         self.parallel, self.measurements = choice, self.measurements + 1
         self._other_ns, self._ema_ns = (serial_ns, parallel_ns) if choice else (parallel_ns, serial_ns)
-        now = time.perf_counter_ns()
-        self._not_before = now + self.spacing * (now - self._started)
+        self._slow = self._slow_ns = 0
+        # spaced by the time spent in the measured calls (not by the caller's work between them)
+        self._not_before = time.perf_counter_ns() + self.spacing * self._measure_ns
         self._wait = self.period * self._backoff
