@@ -25,8 +25,9 @@ nothing in them allocates) and with ``error_model="numpy"`` (a division by zero 
 it cannot raise; configs are validated before).  Counting the references of the array
 arguments costs two atomic operations per array and call, and cost a quarter of the step
 (measured with ``perf``); a raise path would keep numba from pruning them.  The step path
-(:func:`step_env`, :func:`measure`, :func:`_emit`) is inlined into each loop; the reset
-path (:func:`reset_env`) is one shared function, which keeps the compile short.
+(:func:`step_env`, :func:`measure`, :func:`_emit`) is inlined into :func:`step_envs` (the one
+loop that both builds of the step call, chunk by chunk) and into :func:`step_one`; the reset
+path (:func:`reset_env`) is one shared function.  Both keep the compile short.
 
 Debugging: with ``NUMBA_DISABLE_JIT=1`` in the environment the same functions run as plain
 Python (slowly; float32 rounding can then differ in the last bit).
