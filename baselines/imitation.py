@@ -102,12 +102,13 @@ class _DAgger(Recorder):
         a_t = np.asarray(self.teacher.predict(obs, episode_start=episode_start)[0], np.float32)
         keep = ~self.terminal
         self.X.append(flat[keep])
-        self.Y.append(a_t[keep] / self.inputs.spec.scale)
+        self.Y.append(self.inputs.spec.to_action(a_t[keep]))  # through the student's dead band, inverted
         act = a_t
         if self.student is not None:
             a_s = self.inputs.spec.to_command(self.student.act_flat(flat))
             act = np.where((self.rng.random(len(a_t)) < self.beta)[:, None], a_t, a_s).astype(np.float32)
         self.inputs.act(act)
+        self.teacher.executed(self.inputs.command.command)  # its odometry: what the robot did, not what it asked
         return act, None
 
     def on_step(self, envs, obs, action, reward, terminated, truncated, info, live) -> None:

@@ -72,7 +72,7 @@ __all__ = ["load_config", "build_model", "train", "main"]
 
 _OWN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "native_vec_env", "command_obs", "obs_log_diff",
              "domain_randomization", "curriculum", "eval_n_envs", "reward_shaping", "log_std_min", "motion_obs",
-             "action_deadband", "init_from", "init_log_std")
+             "action_deadband", "init_from", "init_log_std", "state_obs")
 
 
 def _schedule(value: Any) -> Any:
@@ -367,9 +367,11 @@ def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
         path = Path(__file__).resolve().parents[1] / path  # a path of the config, relative to the repository
     agent = load_agent(str(path) if path.suffix == ".zip" else name)
     spec = ObsSpec.from_config(block)
-    if dataclasses.replace(agent.spec, deadband=spec.deadband) != spec:
+    extend = spec.state and not agent.spec.state  # the state entries come last: the agent's inputs are a prefix
+    if dataclasses.replace(agent.spec, deadband=spec.deadband, state=spec.state) != spec:
         raise ValueError(f"init_from {name!r}: its inputs {agent.spec} differ from the config's {spec}")
-    model.policy.load_state_dict(agent.model.policy.state_dict())
+    model.policy.load_state_dict(_with_inputs(agent.model.policy.state_dict(), model.policy.state_dict()) if extend
+                                 else agent.model.policy.state_dict())
     if block.get("init_log_std") is not None and hasattr(model.policy, "log_std"):
         import torch
 
@@ -377,10 +379,29 @@ def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
             model.policy.log_std.fill_(float(block["init_log_std"]))
     vn = model.get_vec_normalize_env()
     if isinstance(vn, VecNormalize) and agent.obs_rms is not None:
-        vn.obs_rms.mean = np.asarray(agent.obs_rms["mean"], np.float64).copy()
-        vn.obs_rms.var = np.asarray(agent.obs_rms["var"], np.float64).copy()
+        n = len(agent.obs_rms["mean"])  # extended: the new entries keep mean 0, var 1 (they are of order 1)
+        vn.obs_rms.mean[:n] = np.asarray(agent.obs_rms["mean"], np.float64)
+        vn.obs_rms.var[:n] = np.asarray(agent.obs_rms["var"], np.float64)
         vn.obs_rms.count = 1e6  # the agent's statistics, not a few first samples, set the scale
     _tqdm_write(f"[init] weights and observation statistics of {name!r} ({agent.meta.get('num_timesteps', '?')} steps)")
+
+
+def _with_inputs(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
+    """``old``'s weights in ``new``'s shapes, for a network with more inputs appended: each weight
+    matrix that reads the observation keeps its columns and reads the new entries with weight 0
+    (the policy is unchanged until training uses them); buffers of the new shape (the mirror
+    signs) are the new network's."""
+    out = {}
+    for k, w in new.items():
+        o = old.get(k)
+        if o is None or o.shape == w.shape:
+            out[k] = w if o is None else o
+        elif o.dim() == w.dim() and o.dim() == 2 and o.shape[0] == w.shape[0] and o.shape[1] < w.shape[1]:
+            out[k] = w.new_zeros(w.shape)
+            out[k][:, : o.shape[1]] = o
+        else:
+            out[k] = w
+    return out
 
 
 # --------------------------------------------------------------------------- main

@@ -149,6 +149,13 @@ class _ServoBase:
         """Forget all episodes: the next call starts a new one in every env."""
         self._B = 0
 
+    def executed(self, command: np.ndarray) -> None:
+        """The commands ``(B, 2)`` (env units) the robots applied after this policy's last
+        :meth:`predict`, where another policy drove (a DAgger student): the policy's filters
+        take them as odometry and its acceleration limits start from them, as if it had driven."""
+        if self._B and hasattr(self, "u_prev"):
+            self.u_prev = np.array(command, dtype=float).reshape(self._B, 2)
+
     def _alloc(self, B: int, N: int) -> None:
         self._B = B
         self.t = np.zeros(B)

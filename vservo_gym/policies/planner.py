@@ -414,9 +414,12 @@ class VisibilityPlanner(_PlannerMixin, _ServoBase):
         points = np.stack([X, X * desired[..., 0], X * desired[..., 1]], axis=-1)
         return pose, points, np.isfinite(pose).all(axis=1)
 
-    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
-                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """SB3-style predict (NEXT_STEP ``episode_start`` as in :class:`~vservo_gym.policies.AnalyticPolicy`)."""
+    def estimate(self, observation: Mapping[str, np.ndarray], episode_start: Any = None) -> tuple[Any, ...]:
+        """Step 1 of the method alone: the filtered estimate of this frame, ``(pose (B, 3),
+        points (B, N, 3), ok (B,), band (B,), single)`` (kept as :attr:`last_pose`,
+        :attr:`last_band`); :meth:`predict` plans on it.  Without :meth:`predict`, tell the
+        filter the commands applied with :meth:`executed` (the agents' state input,
+        :class:`vservo_gym.rl.state.StateTracker`)."""
         o, single = self._batch(observation, episode_start)
         self._need_plan_start = self._need_start.copy()
         f, vis, des = o["features"], o["visible"].astype(bool), o["desired"]
@@ -431,7 +434,14 @@ class VisibilityPlanner(_PlannerMixin, _ServoBase):
         pose, points, ok = self.estimated_state(theta, t_f, o["desired"])
         band = self.terminal_band(self._metric_pose(theta, t_i, self._scale()), pose)  # raw against filtered
         self.last_pose, self.last_band = pose, band
-        u = self._limit(self._plan(pose, points, self.u_prev, ok, band), self.u_prev)
+        return pose, points, ok, band, single
+
+    def predict(self, observation: Mapping[str, np.ndarray], state: Any = None,
+                episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3-style predict (NEXT_STEP ``episode_start`` as in :class:`~vservo_gym.policies.AnalyticPolicy`)."""
+        pose, points, ok, band, single = self.estimate(observation, episode_start)
+        self.last_desired = self._plan(pose, points, self.u_prev, ok, band).copy()  # before the robot's limits
+        u = self._limit(self.last_desired, self.u_prev)
         self.u_prev = u
         return self._finish(u, single, state)
 

@@ -22,6 +22,10 @@ motion (optional)     4        ``motion_obs: true``: the paper's motion estimate
                                direction ``c / |c|`` of the camera's position in ``F*`` (scale-free;
                                :func:`~vservo_gym.vision.estimation.pose_from_motion`) and 1 where
                                the estimate is fresh (0: held from the last good frame)
+state (optional)      6        ``state_obs: true``: the planner's filtered metric estimate of the
+                               pose from the same frames and the applied commands
+                               (:class:`~vservo_gym.rl.state.StateTracker`): ``x, y`` (m), ``sin h,
+                               cos h``, ``log(|p| + 1 cm)`` and 30 x its terminal band (m)
 ====================  =======  ==============================================================
 
 Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
@@ -37,6 +41,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vservo_gym.rl.motion import MotionTracker
+from vservo_gym.rl.state import STATE_DIM, StateTracker
 from vservo_gym.core import fields as F
 from vservo_gym.sim import ParkingConfig
 from vservo_gym.sim.kinematics import RobotLimits, limit_command
@@ -68,6 +73,8 @@ class ObsSpec:
     #: action dead band: a normalized action within +-deadband of 0 commands exactly 0, the rest is
     #: rescaled to keep [-1, 1] (so a deterministic policy can stop, as v1's parked success needs)
     deadband: float = F.real(0.0, 0.0, 0.5)
+    #: append the planner's filtered pose estimate (:class:`~vservo_gym.rl.state.StateTracker`, 6 entries)
+    state: bool = F.boolean(False)
 
     def __post_init__(self) -> None:  # a sidecar is user input: every field checked, stored canonical
         F.validate(self)
@@ -91,11 +98,13 @@ class ObsSpec:
         spec = cls.from_env_kwargs(config.get("env_kwargs"), checks.boolean(config.get("command_obs", True), "command_obs"),
                                    checks.real(config.get("obs_log_diff", 0.0), "obs_log_diff", 0, 10),
                                    checks.boolean(config.get("motion_obs", False), "motion_obs"))
-        return dataclasses.replace(spec, deadband=checks.real(config.get("action_deadband", 0.0), "action_deadband", 0, 0.5))
+        return dataclasses.replace(spec, deadband=checks.real(config.get("action_deadband", 0.0), "action_deadband", 0, 0.5),
+                                   state=checks.boolean(config.get("state_obs", False), "state_obs"))
 
     @property
     def dim(self) -> int:
-        return (9 if self.log_diff > 0 else 7) * self.n_features + (2 if self.command else 0) + (4 if self.motion else 0)
+        return ((9 if self.log_diff > 0 else 7) * self.n_features + (2 if self.command else 0) + (4 if self.motion else 0)
+                + (STATE_DIM if self.state else 0))
 
     def to_command(self, action: np.ndarray) -> np.ndarray:
         """``(v, w)`` in env units (float32, ``(..., 2)``) of normalized actions: clipped to
@@ -105,6 +114,14 @@ class ObsSpec:
             d = np.float32(self.deadband)
             a = np.sign(a) * np.maximum(np.abs(a) - d, 0) / (1 - d)
         return (a * self.scale).astype(np.float32)
+
+    def to_action(self, command: np.ndarray) -> np.ndarray:
+        """The normalized action whose :meth:`to_command` is ``command`` (env units): a zero
+        command maps to 0, the middle of the dead band; an imitation label in the action space."""
+        a = np.clip(np.asarray(command, np.float64) / self.scale, -1.0, 1.0)
+        if self.deadband > 0:
+            a = np.where(a == 0, 0.0, np.sign(a) * (np.abs(a) * (1 - self.deadband) + self.deadband))
+        return a.astype(np.float32)
 
     @property
     def scale(self) -> np.ndarray:
@@ -130,15 +147,20 @@ class ObsSpec:
             o += 2
         if self.motion:  # heading and the lateral direction flip
             sign[o] = sign[o + 2] = -1.0
+            o += 4
+        if self.state:  # y and sin h flip
+            sign[o + 1] = sign[o + 2] = -1.0
         return sign
 
     def space(self) -> spaces.Box:
         return spaces.Box(-np.inf, np.inf, (self.dim,), dtype=np.float32)
 
-    def flatten(self, obs: dict[str, np.ndarray], command: np.ndarray | None = None, motion: np.ndarray | None = None) -> np.ndarray:
+    def flatten(self, obs: dict[str, np.ndarray], command: np.ndarray | None = None, motion: np.ndarray | None = None,
+                state: np.ndarray | None = None) -> np.ndarray:
         """``(B, dim)`` float32 from a batched raw observation (``features`` ``(B, N, 2)``),
-        the applied commands ``(B, 2)`` in env units (ignored unless ``self.command``) and the
-        motion entries ``(B, 4)`` of a :class:`MotionTracker` (ignored unless ``self.motion``)."""
+        the applied commands ``(B, 2)`` in env units (ignored unless ``self.command``), the
+        motion entries ``(B, 4)`` of a :class:`MotionTracker` (ignored unless ``self.motion``)
+        and the state entries of a :class:`~vservo_gym.rl.state.StateTracker` (unless ``self.state``)."""
         f = np.asarray(obs["features"], dtype=np.float32)
         B = f.shape[0]
         vis = np.asarray(obs["visible"], dtype=np.float32).reshape(B, -1)
@@ -155,6 +177,10 @@ class ObsSpec:
             if motion is None:
                 raise ValueError("this ObsSpec has motion=True: pass the (B, 4) entries of a MotionTracker")
             parts.append(np.asarray(motion, np.float32).reshape(B, 4))
+        if self.state:
+            if state is None:
+                raise ValueError(f"this ObsSpec has state=True: pass the (B, {STATE_DIM}) entries of a StateTracker")
+            parts.append(np.asarray(state, np.float32).reshape(B, STATE_DIM))
         return np.concatenate(parts, axis=1).astype(np.float32)
 
 
@@ -178,7 +204,8 @@ class CommandTracker:
 
 class AgentInputs:
     """An agent's flat inputs over a batch of envs, with the memory they need: the last applied
-    command (:class:`CommandTracker`), the motion estimate (:class:`MotionTracker`) and the
+    command (:class:`CommandTracker`), the motion estimate (:class:`MotionTracker`), the
+    planner's state estimate (:class:`~vservo_gym.rl.state.StateTracker`) and the
     episode clock (``clock=True``: ``min(t, 100 s) / 100 s`` appended), each reset where
     ``episode_start`` says an episode starts.  Evaluation (:class:`vservo_gym.rl.zoo.Agent`,
     :class:`vservo_gym.rl.bc.BCAgent`) and the imitation collector use this one object, so a
@@ -194,12 +221,15 @@ class AgentInputs:
         self.spec, self.clock, self.num_envs = spec, bool(clock), int(num_envs)
         self.command = CommandTracker(spec, self.num_envs)
         self.motion = MotionTracker(self.num_envs)
+        self.state = StateTracker(self.num_envs, spec.dt, spec.limits) if spec.state else None
         self.t = np.zeros(self.num_envs)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start episodes in the envs of ``mask`` (all if None)."""
         self.command.reset(mask)
         self.motion.reset(mask)
+        if self.state is not None:
+            self.state.reset(mask)
         if mask is None:
             self.t[:] = 0.0
         else:
@@ -213,18 +243,22 @@ class AgentInputs:
             if start.any():
                 self.reset(start)
         motion = self.motion.update(obs) if self.spec.motion else None
-        flat = self.spec.flatten(obs, self.command.command, motion)
+        state = self.state.update(obs) if self.state is not None else None
+        flat = self.spec.flatten(obs, self.command.command, motion, state)
         return self._with_clock(flat, self.t)
 
     def peek(self, obs: dict[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
         """The inputs of envs ``idx`` for ``obs`` (their rows), changing nothing (terminal observations)."""
         idx = np.asarray(idx, dtype=np.intp)
         motion = self.motion.peek(obs, idx) if self.spec.motion else None
-        return self._with_clock(self.spec.flatten(obs, self.command.command[idx], motion), self.t[idx])
+        state = self.state.peek(idx) if self.state is not None else None
+        return self._with_clock(self.spec.flatten(obs, self.command.command[idx], motion, state), self.t[idx])
 
     def act(self, action_env: np.ndarray) -> None:
         """The actions executed (env units, ``(B, 2)``): the command and the clock advance."""
         self.command.update(action_env)
+        if self.state is not None:
+            self.state.executed(self.command.command)
         self.t = self.t + self.spec.dt
 
     def _with_clock(self, flat: np.ndarray, t: np.ndarray) -> np.ndarray:
