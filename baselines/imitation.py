@@ -37,6 +37,7 @@ law (49)/(52) is time-varying, which a memoryless policy on the image cannot rep
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from typing import Any, Sequence
 
@@ -159,15 +160,18 @@ def mse(agent: BCAgent, X: np.ndarray, Y: np.ndarray) -> float:
 def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: int = 1000, dagger: int = 2,
              epochs: int = 40, hidden: Sequence[int] = (128, 128), seed: int = BC_SEED, verbose: bool = True,
              clock: bool = False, teacher: str = "planner", motion: bool = True, log_diff: float = 0.01,
-             name: str = "bc") -> BCAgent:
-    """BC on teacher rollouts, then ``dagger`` DAgger rounds; returns the agent."""
+             name: str = "bc", state: bool = False, deadband: float = 0.0) -> BCAgent:
+    """BC on teacher rollouts, then ``dagger`` DAgger rounds; returns the agent.  ``state``: the
+    student also sees the planner's filtered pose estimate (:class:`vservo_gym.rl.state.StateTracker`);
+    ``deadband``: its actions pass a dead band (:attr:`ObsSpec.deadband`)."""
     import torch
 
     torch.set_num_threads(1)
     if teacher not in TEACHERS:
         raise ValueError(f"teacher must be one of {TEACHERS}, got {teacher!r}")
     kw = dict(DEFAULT_ENV_KWARGS if env_kwargs is None else env_kwargs)
-    spec = ObsSpec.from_env_kwargs(kw, log_diff=log_diff, motion=motion)
+    spec = dataclasses.replace(ObsSpec.from_env_kwargs(kw, log_diff=log_diff, motion=motion), state=bool(state),
+                               deadband=float(deadband))
     t0 = time.perf_counter()
     X, Y, st = collect(n_envs, steps, kw, seed, teacher=teacher, spec=spec, clock=clock)
     if verbose:
@@ -212,6 +216,8 @@ def main(argv: list[str] | None = None) -> BCAgent:
     p.add_argument("--seed", type=nonneg_int, default=BC_SEED, help="seed of the data envs and the network (default: %(default)s)")
     p.add_argument("--clock", action="store_true", help="also feed the episode clock t/100 s (not in the env observation)")
     p.add_argument("--no-motion", action="store_true", help="without the 4 motion-estimate inputs")
+    p.add_argument("--state", action="store_true", help="also feed the planner's filtered pose estimate (8 inputs)")
+    p.add_argument("--deadband", type=float_in(0.0, 0.5), default=0.0, help="the student's action dead band (default: 0)")
     a = p.parse_args(argv)
     try:  # before any data is collected
         hidden = tuple(int(h) for h in a.hidden.split(","))
@@ -227,7 +233,8 @@ def main(argv: list[str] | None = None) -> BCAgent:
     from pathlib import Path
 
     agent = train_bc(kw, a.envs, a.steps, a.dagger, a.epochs, hidden, a.seed,
-                     clock=a.clock, teacher=a.teacher, motion=not a.no_motion, name=Path(a.out).stem)
+                     clock=a.clock, teacher=a.teacher, motion=not a.no_motion, name=Path(a.out).stem, state=a.state,
+                     deadband=a.deadband)
     path = agent.save(a.out)
     print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB) in {agent.meta['train_time_s']:.0f} s")
     return agent

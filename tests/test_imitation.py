@@ -97,3 +97,37 @@ def test_student_training_inputs_are_its_evaluation_inputs_step_by_step():
     cmd = slice(9 * spec.n_features, 9 * spec.n_features + 2)
     first = np.concatenate([f[s] for f, s in zip(seen, starts)])
     assert len(first) > n and np.all(first[:, cmd] == 0.0)
+
+
+class _ConstantStudent:
+    """A student that always asks for the same normalized action."""
+
+    def __init__(self, spec: ObsSpec, action) -> None:
+        self.spec, self.clock, self.action = spec, False, np.asarray(action, np.float32)
+
+    def act_flat(self, flat: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.action, (len(flat), 2)).copy()
+
+
+@pytest.mark.parametrize("teacher", ["planner", "analytic"])
+def test_teacher_filters_see_the_command_the_student_applied(teacher):
+    """Where the student drives, the teacher's odometry (its filters' ``u_prev``) is the command
+    the robot applied, not the teacher's own (which was never executed)."""
+    import gymnasium as gym
+
+    import vservo_gym
+    from vservo_gym.rl.obs import AgentInputs
+    from vservo_gym.tools.evaluation import make_policy
+    from vservo_gym.tools.rollout import run
+
+    kw = imitation.DEFAULT_ENV_KWARGS
+    envs = gym.make_vec(vservo_gym.ENV_ID, num_envs=3, vectorization_mode="vector_entry_point", **kw)
+    spec = ObsSpec.from_env_kwargs(kw, log_diff=0.01, motion=True)
+    student = _ConstantStudent(spec, [-0.6, 0.3])
+    dagger = imitation._DAgger(make_policy(teacher, envs.unwrapped), student, 0.0, AgentInputs(spec, 3),
+                               np.random.default_rng(0))
+    run(dagger, envs.unwrapped, [40, 41, 42], [dagger], steps=15)
+    applied = dagger.inputs.command.command
+    assert np.all(applied[:, 0] < -0.3)  # the student reversed; the teachers never asked for that
+    np.testing.assert_array_equal(dagger.teacher.u_prev, applied)
+    envs.close()

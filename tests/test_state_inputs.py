@@ -84,7 +84,7 @@ def test_spec_with_state_entries():
     assert spec.dim == base.dim + STATE_DIM
     sign = spec.mirror_sign()
     np.testing.assert_array_equal(sign[: base.dim], base.mirror_sign())
-    np.testing.assert_array_equal(sign[base.dim:], [1, -1, -1, 1, 1, 1])  # y and sin h flip
+    np.testing.assert_array_equal(sign[base.dim:], [1, -1, -1, 1, 1, 1, 1, -1])  # y, sin h, direction y flip
     envs = _envs(2)
     obs, _ = envs.reset(seed=[0, 1])
     with pytest.raises(ValueError, match="state=True.*StateTracker"):

@@ -20,7 +20,7 @@ vservo/Parking-v1:
   obs_log_diff: 0.01
   motion_obs: true
   action_deadband: 0.1
-  state_obs: true  # the planner's filtered pose estimate as 6 more inputs (vservo_gym.rl.state.StateTracker)
+  state_obs: true  # the planner's filtered pose estimate as 8 more inputs (vservo_gym.rl.state.StateTracker)
   env_kwargs:
     scene: random
     n_features: 4

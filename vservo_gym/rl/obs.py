@@ -22,10 +22,10 @@ motion (optional)     4        ``motion_obs: true``: the paper's motion estimate
                                direction ``c / |c|`` of the camera's position in ``F*`` (scale-free;
                                :func:`~vservo_gym.vision.estimation.pose_from_motion`) and 1 where
                                the estimate is fresh (0: held from the last good frame)
-state (optional)      6        ``state_obs: true``: the planner's filtered metric estimate of the
+state (optional)      8        ``state_obs: true``: the planner's filtered metric estimate of the
                                pose from the same frames and the applied commands
                                (:class:`~vservo_gym.rl.state.StateTracker`): ``x, y`` (m), ``sin h,
-                               cos h``, ``log(|p| + 1 cm)`` and 30 x its terminal band (m)
+                               cos h``, ``log(|p| + 1 cm)``, 30 x its terminal band (m) and ``p / |p|``
 ====================  =======  ==============================================================
 
 Actions: the agent acts in ``[-1, 1]^2``; ``(v, w) = action * (v_max, w_max)``.
@@ -73,7 +73,7 @@ class ObsSpec:
     #: action dead band: a normalized action within +-deadband of 0 commands exactly 0, the rest is
     #: rescaled to keep [-1, 1] (so a deterministic policy can stop, as v1's parked success needs)
     deadband: float = F.real(0.0, 0.0, 0.5)
-    #: append the planner's filtered pose estimate (:class:`~vservo_gym.rl.state.StateTracker`, 6 entries)
+    #: append the planner's filtered pose estimate (:class:`~vservo_gym.rl.state.StateTracker`, 8 entries)
     state: bool = F.boolean(False)
 
     def __post_init__(self) -> None:  # a sidecar is user input: every field checked, stored canonical
@@ -148,8 +148,8 @@ class ObsSpec:
         if self.motion:  # heading and the lateral direction flip
             sign[o] = sign[o + 2] = -1.0
             o += 4
-        if self.state:  # y and sin h flip
-            sign[o + 1] = sign[o + 2] = -1.0
+        if self.state:  # y, sin h and the direction's y flip
+            sign[o + 1] = sign[o + 2] = sign[o + 7] = -1.0
         return sign
 
     def space(self) -> spaces.Box:

@@ -17,15 +17,18 @@ import numpy as np
 
 __all__ = ["StateTracker", "STATE_DIM"]
 
-#: entries per env: x, y (m, clipped to +-5), sin h, cos h, log(|p| + 1 cm), 30 x the terminal band (m)
-STATE_DIM = 6
+#: entries per env: x, y (m, clipped to +-5), sin h, cos h, log(|p| + 1 cm), 30 x the terminal band (m),
+#: and the direction p / |p| of the position (the polar law's bearing: near the goal x and y are
+#: small numbers, but the manoeuvre depends on their direction)
+STATE_DIM = 8
 
 
 class StateTracker:
     """:data:`STATE_DIM` entries per env from :meth:`VisibilityPlanner.estimate
     <vservo_gym.policies.VisibilityPlanner.estimate>` (camera pose ``(x, y, h)`` in the goal
     frame, its distance on a log scale, and the planner's terminal band: the estimate's own noise
-    level); where the estimate is not known yet the pose entries are 0 (``cos h`` = 1).
+    level) and the position's direction; where the estimate is not known yet the pose entries are 0
+    (``cos h`` = 1).
 
     :param dt, limits: the control period and :class:`~vservo_gym.sim.kinematics.RobotLimits` of the env.
     """
@@ -53,8 +56,10 @@ class StateTracker:
         pose, _, ok, band, _ = self.planner.estimate(obs, episode_start=self._start)
         self._start[:] = False
         p = np.where(ok[:, None], np.nan_to_num(pose), 0.0)
+        r = np.hypot(p[:, 0], p[:, 1])
+        u = np.where(r[:, None] > 1e-9, p[:, :2] / np.maximum(r, 1e-9)[:, None], 0.0)
         self.value = np.column_stack([np.clip(p[:, 0], -5.0, 5.0), np.clip(p[:, 1], -5.0, 5.0), np.sin(p[:, 2]),
-                                      np.cos(p[:, 2]), np.log(np.hypot(p[:, 0], p[:, 1]) + 0.01), 30.0 * band])
+                                      np.cos(p[:, 2]), np.log(r + 0.01), 30.0 * band, u])
         return self.value
 
     def peek(self, idx: np.ndarray) -> np.ndarray:
