@@ -160,10 +160,17 @@ def mse(agent: BCAgent, X: np.ndarray, Y: np.ndarray) -> float:
 def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: int = 1000, dagger: int = 2,
              epochs: int = 40, hidden: Sequence[int] = (128, 128), seed: int = BC_SEED, verbose: bool = True,
              clock: bool = False, teacher: str = "planner", motion: bool = True, log_diff: float = 0.01,
-             name: str = "bc", state: bool = False, deadband: float = 0.0) -> BCAgent:
-    """BC on teacher rollouts, then ``dagger`` DAgger rounds; returns the agent.  ``state``: the
-    student also sees the planner's filtered pose estimate (:class:`vservo_gym.rl.state.StateTracker`);
-    ``deadband``: its actions pass a dead band (:attr:`ObsSpec.deadband`)."""
+             name: str = "bc", state: bool = False, deadband: float = 0.0, betas: Sequence[float] | None = None,
+             select_episodes: int = 0) -> BCAgent:
+    """BC on teacher rollouts, then ``dagger`` DAgger rounds; returns the agent.
+
+    ``state``: the student also sees the planner's filtered pose estimate
+    (:class:`vservo_gym.rl.state.StateTracker`); ``deadband``: its actions pass a dead band
+    (:attr:`ObsSpec.deadband`); ``betas``: the teacher's share of the steps in each DAgger round
+    (default ``0.5 ** r``); ``select_episodes > 0``: after each round the student is validated on
+    that many episodes of the validation seeds (:data:`baselines.common.EVAL_SEED`, the env's own
+    episodes without dropout) and the best round's student is returned (the trainers' checkpoint
+    selection; the test seeds are not used)."""
     import torch
 
     torch.set_num_threads(1)
@@ -180,8 +187,12 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
     net, mean, std, losses = fit(X, Y, epochs, hidden, seed=seed)
     history = [{"round": 0, "samples": len(X), "loss": losses[-1], "wall_s": time.perf_counter() - t0, **st}]
     agent = BCAgent(net, spec, mean, std, clock=clock)
+    betas = [0.5 ** r for r in range(1, dagger + 1)] if betas is None else [float(b) for b in betas]
+    if len(betas) != dagger or not all(0.0 <= b <= 1.0 for b in betas):
+        raise ValueError(f"betas must be {dagger} numbers in [0, 1] (one per DAgger round), got {betas!r}")
+    best = _select(agent, kw, select_episodes, history[-1], verbose)
     for r in range(1, dagger + 1):
-        beta = 0.5 ** r
+        beta = betas[r - 1]
         Xr, Yr, st = collect(n_envs, steps, kw, seed + r * 100_000, student=agent, beta=beta, teacher=teacher)
         X, Y = np.concatenate([X, Xr]), np.concatenate([Y, Yr])
         net, _, _, losses = fit(X, Y, max(epochs // 2, 1), hidden, seed=seed + r, net=net, mean=mean, std=std)
@@ -190,6 +201,11 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
         if verbose:
             print(f"DAgger round {r} (beta {beta:.2f}): student-driven success {st['success_rate']:.2f}; "
                   f"{len(X)} samples, loss {losses[-1]:.4f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        best = max(best, _select(agent, kw, select_episodes, history[-1], verbose), key=lambda b: b[0])
+    if select_episodes:
+        agent = best[1]
+        if verbose:
+            print(f"kept the student of round {best[2]} (validation parked {best[0]:.2f})", flush=True)
     agent.meta = {"name": name, "algo": "bc+dagger" if dagger else "bc", "clock": clock, "teacher": teacher,
                   "env_id": vservo_gym.ENV_ID, "env_kwargs": kw, "hidden": list(hidden), "n_envs": n_envs,
                   "steps": steps, "dagger": dagger, "epochs": epochs, "seed": seed, "history": history,
@@ -197,6 +213,24 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
     agent.name = name
     agent.env_kwargs = dict(kw)
     return agent
+
+
+def _select(agent: BCAgent, env_kwargs: dict[str, Any], episodes: int, record: dict[str, Any],
+            verbose: bool) -> tuple[float, BCAgent, int]:
+    """``(validation parked rate, a copy of agent, round)``; the rate is also put in ``record``."""
+    if not episodes:
+        return (0.0, agent, record["round"])
+    import copy
+
+    from baselines.common import EVAL_SEED
+    from baselines.validation import ValidationEnvs, validate
+
+    kw = {k: v for k, v in env_kwargs.items() if k != "dropout"}
+    _, _, successes = validate(copy.deepcopy(agent), ValidationEnvs(vservo_gym.ENV_ID, agent.spec, kw, 50), episodes, EVAL_SEED)
+    record["validation_parked"] = rate = float(np.mean(successes))
+    if verbose:
+        print(f"  round {record['round']}: validation parked {rate:.2f} ({episodes} episodes)", flush=True)
+    return (rate, copy.deepcopy(agent), record["round"])
 
 
 def main(argv: list[str] | None = None) -> BCAgent:
@@ -218,6 +252,10 @@ def main(argv: list[str] | None = None) -> BCAgent:
     p.add_argument("--no-motion", action="store_true", help="without the 4 motion-estimate inputs")
     p.add_argument("--state", action="store_true", help="also feed the planner's filtered pose estimate (8 inputs)")
     p.add_argument("--deadband", type=float_in(0.0, 0.5), default=0.0, help="the student's action dead band (default: 0)")
+    p.add_argument("--betas", default=None, help="the teacher's share of the steps per DAgger round, comma separated "
+                                                  "(default: 0.5, 0.25, ... halving)")
+    p.add_argument("--select", type=nonneg_int, default=0, help="validate each round's student on this many episodes "
+                                                                 "of the validation seeds and keep the best (default: 0, the last)")
     a = p.parse_args(argv)
     try:  # before any data is collected
         hidden = tuple(int(h) for h in a.hidden.split(","))
@@ -225,6 +263,14 @@ def main(argv: list[str] | None = None) -> BCAgent:
             raise ValueError
     except ValueError:
         p.error(f"--hidden {a.hidden!r}: expected positive integers separated by commas, e.g. 128,128")
+    betas = None
+    if a.betas is not None:
+        try:
+            betas = [float(b) for b in a.betas.split(",")]
+            if len(betas) != a.dagger or not all(0.0 <= b <= 1.0 for b in betas):
+                raise ValueError
+        except ValueError:
+            p.error(f"--betas {a.betas!r}: expected {a.dagger} numbers in [0, 1] separated by commas (one per --dagger round)")
     try:
         check_writable(a.out, "--out")
     except ValueError as exc:
@@ -234,7 +280,7 @@ def main(argv: list[str] | None = None) -> BCAgent:
 
     agent = train_bc(kw, a.envs, a.steps, a.dagger, a.epochs, hidden, a.seed,
                      clock=a.clock, teacher=a.teacher, motion=not a.no_motion, name=Path(a.out).stem, state=a.state,
-                     deadband=a.deadband)
+                     deadband=a.deadband, betas=betas, select_episodes=a.select)
     path = agent.save(a.out)
     print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB) in {agent.meta['train_time_s']:.0f} s")
     return agent

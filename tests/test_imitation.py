@@ -131,3 +131,11 @@ def test_teacher_filters_see_the_command_the_student_applied(teacher):
     assert np.all(applied[:, 0] < -0.3)  # the student reversed; the teachers never asked for that
     np.testing.assert_array_equal(dagger.teacher.u_prev, applied)
     envs.close()
+
+
+@pytest.mark.parametrize("betas, dagger", [("0.5,2", 2), ("0.5", 2), ("a,b", 2)])
+def test_bad_betas_refused_before_any_data(betas, dagger, capsys):
+    with pytest.raises(SystemExit):
+        imitation.main(["--out", "/tmp/never.pt", "--dagger", str(dagger), "--betas", betas])
+    err = capsys.readouterr().err
+    assert "--betas" in err and "one per --dagger round" in err
