@@ -51,7 +51,7 @@ from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int, spec_f
 from vservo_gym.tools.outputs import check_writable
 from vservo_gym.tools.rollout import Recorder, run
 
-from vservo_gym.rl.bc import BCAgent, make_net
+from vservo_gym.rl.bc import BCAgent, compand, make_net
 from vservo_gym.rl.obs import AgentInputs, ObsSpec
 
 __all__ = ["BC_SEED", "DEFAULT_ENV_KWARGS", "TEACHERS", "collect", "fit", "mse", "train_bc", "main"]
@@ -161,7 +161,7 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
              epochs: int = 40, hidden: Sequence[int] = (128, 128), seed: int = BC_SEED, verbose: bool = True,
              clock: bool = False, teacher: str = "planner", motion: bool = True, log_diff: float = 0.01,
              name: str = "bc", state: bool = False, deadband: float = 0.0, betas: Sequence[float] | None = None,
-             select_episodes: int = 0) -> BCAgent:
+             select_episodes: int = 0, compand_c: float = 0.0) -> BCAgent:
     """BC on teacher rollouts, then ``dagger`` DAgger rounds; returns the agent.
 
     ``state``: the student also sees the planner's filtered pose estimate
@@ -170,7 +170,8 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
     (default ``0.5 ** r``); ``select_episodes > 0``: after each round the student is validated on
     that many episodes of the validation seeds (:data:`baselines.common.EVAL_SEED`, the env's own
     episodes without dropout) and the best round's student is returned (the trainers' checkpoint
-    selection; the test seeds are not used)."""
+    selection; the test seeds are not used); ``compand_c > 0``: the network fits the actions
+    through the mu-law :func:`vservo_gym.rl.bc.compand` (a relative precision for small actions)."""
     import torch
 
     torch.set_num_threads(1)
@@ -184,9 +185,9 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
     if verbose:
         print(f"teacher rollouts: {len(X)} samples, success {st['success_rate']:.2f} of {st['episodes_finished']} episodes "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
-    net, mean, std, losses = fit(X, Y, epochs, hidden, seed=seed)
+    net, mean, std, losses = fit(X, compand(Y, compand_c), epochs, hidden, seed=seed)
     history = [{"round": 0, "samples": len(X), "loss": losses[-1], "wall_s": time.perf_counter() - t0, **st}]
-    agent = BCAgent(net, spec, mean, std, clock=clock)
+    agent = BCAgent(net, spec, mean, std, clock=clock, compand=compand_c)
     betas = [0.5 ** r for r in range(1, dagger + 1)] if betas is None else [float(b) for b in betas]
     if len(betas) != dagger or not all(0.0 <= b <= 1.0 for b in betas):
         raise ValueError(f"betas must be {dagger} numbers in [0, 1] (one per DAgger round), got {betas!r}")
@@ -195,8 +196,8 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
         beta = betas[r - 1]
         Xr, Yr, st = collect(n_envs, steps, kw, seed + r * 100_000, student=agent, beta=beta, teacher=teacher)
         X, Y = np.concatenate([X, Xr]), np.concatenate([Y, Yr])
-        net, _, _, losses = fit(X, Y, max(epochs // 2, 1), hidden, seed=seed + r, net=net, mean=mean, std=std)
-        agent = BCAgent(net, spec, mean, std, clock=clock)
+        net, _, _, losses = fit(X, compand(Y, compand_c), max(epochs // 2, 1), hidden, seed=seed + r, net=net, mean=mean, std=std)
+        agent = BCAgent(net, spec, mean, std, clock=clock, compand=compand_c)
         history.append({"round": r, "beta": beta, "samples": len(X), "loss": losses[-1], "wall_s": time.perf_counter() - t0, **st})
         if verbose:
             print(f"DAgger round {r} (beta {beta:.2f}): student-driven success {st['success_rate']:.2f}; "
@@ -252,6 +253,8 @@ def main(argv: list[str] | None = None) -> BCAgent:
     p.add_argument("--no-motion", action="store_true", help="without the 4 motion-estimate inputs")
     p.add_argument("--state", action="store_true", help="also feed the planner's filtered pose estimate (8 inputs)")
     p.add_argument("--deadband", type=float_in(0.0, 0.5), default=0.0, help="the student's action dead band (default: 0)")
+    p.add_argument("--compand", type=float_in(0.0, 1.0), default=0.0,
+                   help="fit the actions through the mu-law with this constant, e.g. 0.02 (default: 0, the actions)")
     p.add_argument("--betas", default=None, help="the teacher's share of the steps per DAgger round, comma separated "
                                                   "(default: 0.5, 0.25, ... halving)")
     p.add_argument("--select", type=nonneg_int, default=0, help="validate each round's student on this many episodes "
@@ -280,7 +283,7 @@ def main(argv: list[str] | None = None) -> BCAgent:
 
     agent = train_bc(kw, a.envs, a.steps, a.dagger, a.epochs, hidden, a.seed,
                      clock=a.clock, teacher=a.teacher, motion=not a.no_motion, name=Path(a.out).stem, state=a.state,
-                     deadband=a.deadband, betas=betas, select_episodes=a.select)
+                     deadband=a.deadband, betas=betas, select_episodes=a.select, compand_c=a.compand)
     path = agent.save(a.out)
     print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB) in {agent.meta['train_time_s']:.0f} s")
     return agent

@@ -139,3 +139,31 @@ def test_bad_betas_refused_before_any_data(betas, dagger, capsys):
         imitation.main(["--out", "/tmp/never.pt", "--dagger", str(dagger), "--betas", betas])
     err = capsys.readouterr().err
     assert "--betas" in err and "one per --dagger round" in err
+
+
+def test_compand_gives_small_actions_relative_precision_and_roundtrips(data, tmp_path):
+    import dataclasses
+
+    from vservo_gym.rl.bc import compand, expand
+
+    a = np.concatenate([np.linspace(-1, 1, 201), [1e-4, -3e-3]]).astype(np.float32)
+    np.testing.assert_allclose(expand(compand(a, 0.02), 0.02), a, rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(compand(a, 0.0), a)
+    # an output error of 0.05 moves a 0.05 action by < 40 %, where the plain fit moves it by 100 %
+    y = compand(np.float32(0.05), 0.02)
+    assert abs(expand(y - 0.05, 0.02) - 0.05) < 0.4 * 0.05
+    X, Y, _, _ = data
+    spec = dataclasses.replace(SPEC, state=False)
+    net, mean, std, _ = imitation.fit(X, compand(Y, 0.02), epochs=1, hidden=(16,), seed=0)
+    agent = BCAgent(net, spec, mean, std, {"hidden": [16]}, compand=0.02)
+    loaded = load_bc(agent.save(tmp_path / "c.pt"))
+    assert loaded.compand == pytest.approx(0.02)
+    np.testing.assert_array_equal(loaded.act_flat(X[:50]), agent.act_flat(X[:50]))
+    assert not np.array_equal(BCAgent(net, spec, mean, std).act_flat(X[:50]), agent.act_flat(X[:50]))
+    with pytest.raises(ValueError, match="compand"):
+        BCAgent(net, spec, mean, std, compand=2.0)
+    bad = torch.load(str(tmp_path / "c.pt"), weights_only=True)
+    bad["compand"] = float("nan")
+    torch.save(bad, str(tmp_path / "bad.pt"))
+    with pytest.raises(ValueError, match="compand"):
+        load_bc(tmp_path / "bad.pt")
