@@ -38,7 +38,7 @@ The method, each control period (:func:`plan_batch`, one compiled kernel for all
    re-costed each period and kept unless another is cheaper by ``switch_cost`` (near-ties
    otherwise make the first command chatter between forward and backward).
 5. The first command of the cheapest rollout is applied.  Within ``near_radius`` of the goal
-   (and 0.2 rad) the search is skipped and the tail law chosen last runs on (all features
+   (and ``near_heading``) the search is skipped and the tail law chosen last runs on (all features
    are in view there), with its own gain ``near_gamma``: the exponential approach at
    ``gamma`` would spend seconds on the last centimetres.  Within a **terminal band** (``goal_radius`` for the true state; for
    the estimate, ``band_gain`` times the RMS of its own innovation, clipped to ``band_max``:
@@ -88,7 +88,7 @@ __all__ = ["PlannerOptions", "VisibilityPlanner", "PlannerOracle", "plan_batch",
 #: the kernel's settings vector: the scalar fields of :class:`PlannerOptions`, by name
 OPT = Layout("horizon_s", "step_s", "gamma", "k", "h_gain", "heading_weight", "final_weight", "need_visible",
              "visibility_weight", "lost_weight", "collision_distance", "collision_weight", "switch_cost", "goal_radius",
-             "goal_heading", "near_radius", "lost_grace_s", "near_gamma")
+             "goal_heading", "near_radius", "lost_grace_s", "near_gamma", "near_heading")
 #: a plan_batch memory row: the tail law followed (0 forward, 1 backward, -1 none), the candidate followed
 #: (K = the tail law alone, -1 none), the time since it was chosen (s), 1.0 while settled in the terminal band
 MEMORY = Layout("law", "candidate", "elapsed", "settled")
@@ -140,7 +140,8 @@ class PlannerOptions:
     collision_weight: float = F.real(100.0, **_COST)
     switch_cost: float = F.real(0.3, **_COST)
     goal_radius: float = F.real(0.003, 0.0, 1.0, low_open=True, unit="m")
-    near_radius: float = F.real(0.1, 0.0, 10.0, unit="m", doc="within this distance (and 0.2 rad) no search: the tail law chosen last")
+    near_radius: float = F.real(0.1, 0.0, 10.0, unit="m", doc="within this distance (and near_heading) no search: the tail law chosen last")
+    near_heading: float = F.real(0.2, 0.0, math.pi, unit="rad", doc="... and within this heading error")
     band_gain: float = F.real(0.5, 0.0, 100.0, doc="terminal band = band_gain x RMS position innovation (image-based planner)")
     band_rate: float = F.real(0.05, 0.0, 1.0, low_open=True, doc="its running-average rate per frame")
     band_max: float = F.real(0.03, 0.0, 1.0, low_open=True, unit="m")
@@ -239,7 +240,7 @@ def _plan_one(x, y, h, v0, w0, P, box, band, mem, min_depth, lim, opt, grid, dt_
     if mem[M.settled] == 1.0:  # the position is at its noise floor: align the heading only
         hw = wrap_atan2(h)
         return 0.0, (0.0 if abs(hw) < opt[O.goal_heading] else -opt[O.k] * hw)
-    if e < opt[O.near_radius] and abs(wrap_atan2(h)) < 0.2:  # at the goal the image is full: no search
+    if e < opt[O.near_radius] and abs(wrap_atan2(h)) < opt[O.near_heading]:  # at the goal the image is full: no search
         d = max(int(mem[M.law]), 0)
         mem[M.law], mem[M.candidate], mem[M.elapsed] = d, K, 0.0
         return polar_law(x, y, h, d == 1, opt[O.near_gamma], opt[O.k], opt[O.h_gain], opt[O.goal_radius], opt[O.goal_heading])
