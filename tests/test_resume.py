@@ -262,10 +262,12 @@ DR_CURRICULUM = CONFIG + """  domain_randomization:
     - [0.5, {position_tol: 0.12, heading_tol: 0.087}]
 """
 SHAPED = CONFIG + "  reward_shaping: {k: 0.5, r0: 0.1}\n"
+STATE = CONFIG + "  motion_obs: true\n  state_obs: true\n  action_deadband: 0.1\n"  # the planner's filter in the inputs
 #: (algo, config, total steps, eval every, save every): save < eval and save > eval for each algorithm
 CASES = {"ppo-save<eval": ("ppo", CONFIG, 1280, 512, 256), "ppo-save>eval": ("ppo", CONFIG, 1280, 256, 512),
          "sac-save<eval": ("sac", SMALL_SAC, 300, 100, 50), "sac-save>eval": ("sac", SMALL_SAC, 300, 50, 100),
-         "ppo-dr-curriculum": ("ppo", DR_CURRICULUM, 1280, 256, 512), "ppo-shaped": ("ppo", SHAPED, 1280, 256, 512)}
+         "ppo-dr-curriculum": ("ppo", DR_CURRICULUM, 1280, 256, 512), "ppo-shaped": ("ppo", SHAPED, 1280, 256, 512),
+         "ppo-state-inputs": ("ppo", STATE, 1280, 256, 512)}
 WALL = ("time/fps", "time/time_elapsed")  # wall-clock columns: the only ones a resumed run may differ in
 
 

@@ -54,6 +54,7 @@ class StateTracker:
     def update(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """Estimate on a batched raw observation; returns (and keeps) the ``(B, STATE_DIM)`` entries."""
         pose, _, ok, band, _ = self.planner.estimate(obs, episode_start=self._start)
+        self.planner.filter.last_estimate = None  # the analytic policy's diagnostic, not state: a run resumes without it
         self._start[:] = False
         p = np.where(ok[:, None], np.nan_to_num(pose), 0.0)
         r = np.hypot(p[:, 0], p[:, 1])
