@@ -70,6 +70,10 @@ def test_executed_sets_the_odometry_a_reference_policy_starts_from(teacher):
     applied = np.array([[0.05, -0.1], [0.0, 0.0], [-0.05, 0.17]])
     pol.executed(applied)
     np.testing.assert_array_equal(pol.u_prev, applied)
+    with pytest.raises(ValueError, match="executed: expected 3 finite"):
+        pol.executed(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="executed: expected 3 finite"):
+        pol.executed(np.full((3, 2), np.nan))
     obs, *_ = envs.step(applied.astype(np.float32))
     u, _ = pol.predict(obs)
     # the next command is within one step of the acceleration limits of what was applied, not of its own

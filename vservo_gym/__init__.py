@@ -15,7 +15,7 @@ Versions (Gymnasium's convention: a change of what a seed produces bumps the ver
 """
 from gymnasium.envs.registration import register, registry
 
-__version__ = "0.8.0"
+__version__ = "0.9.0"
 
 MAX_EPISODE_STEPS = 1000  # 100 s at 10 Hz: the paper's controller converges in about 60-80 s
 

@@ -154,7 +154,10 @@ class _ServoBase:
         :meth:`predict`, where another policy drove (a DAgger student): the policy's filters
         take them as odometry and its acceleration limits start from them, as if it had driven."""
         if self._B and hasattr(self, "u_prev"):
-            self.u_prev = np.array(command, dtype=float).reshape(self._B, 2)
+            u = np.array(command, dtype=float)
+            if u.size != 2 * self._B or not np.isfinite(u).all():
+                raise ValueError(f"executed: expected {self._B} finite (v, w) commands, got shape {u.shape}")
+            self.u_prev = u.reshape(self._B, 2)
 
     def _alloc(self, B: int, N: int) -> None:
         self._B = B
