@@ -49,6 +49,7 @@ from vservo_gym.envs.benchmark import BENCHMARK
 from vservo_gym.sim import ParkingConfig
 from vservo_gym.tools.argtypes import float_in, nonneg_int, positive_int, spec_float
 from vservo_gym.tools.outputs import check_writable
+from vservo_gym.vision import checks
 from vservo_gym.tools.rollout import Recorder, run
 
 from vservo_gym.rl.bc import BCAgent, compand, make_net
@@ -109,7 +110,8 @@ class _DAgger(Recorder):
             a_s = self.inputs.spec.to_command(self.student.act_flat(flat))
             act = np.where((self.rng.random(len(a_t)) < self.beta)[:, None], a_t, a_s).astype(np.float32)
         self.inputs.act(act)
-        self.teacher.executed(self.inputs.command.command)  # its odometry: what the robot did, not what it asked
+        # its odometry: what the robot did (the float32 action through the limits), not what it asked
+        self.teacher.executed(self.inputs.command.command)
         return act, None
 
     def on_step(self, envs, obs, action, reward, terminated, truncated, info, live) -> None:
@@ -177,6 +179,8 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
     torch.set_num_threads(1)
     if teacher not in TEACHERS:
         raise ValueError(f"teacher must be one of {TEACHERS}, got {teacher!r}")
+    betas = _betas(betas, dagger)
+    compand_c = checks.real(compand_c, "compand_c", 0.0, 1.0)  # before any data
     kw = dict(DEFAULT_ENV_KWARGS if env_kwargs is None else env_kwargs)
     spec = dataclasses.replace(ObsSpec.from_env_kwargs(kw, log_diff=log_diff, motion=motion), state=bool(state),
                                deadband=float(deadband))
@@ -188,9 +192,6 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
     net, mean, std, losses = fit(X, compand(Y, compand_c), epochs, hidden, seed=seed)
     history = [{"round": 0, "samples": len(X), "loss": losses[-1], "wall_s": time.perf_counter() - t0, **st}]
     agent = BCAgent(net, spec, mean, std, clock=clock, compand=compand_c)
-    betas = [0.5 ** r for r in range(1, dagger + 1)] if betas is None else [float(b) for b in betas]
-    if len(betas) != dagger or not all(0.0 <= b <= 1.0 for b in betas):
-        raise ValueError(f"betas must be {dagger} numbers in [0, 1] (one per DAgger round), got {betas!r}")
     best = _select(agent, kw, select_episodes, history[-1], verbose)
     for r in range(1, dagger + 1):
         beta = betas[r - 1]
@@ -210,10 +211,24 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
     agent.meta = {"name": name, "algo": "bc+dagger" if dagger else "bc", "clock": clock, "teacher": teacher,
                   "env_id": vservo_gym.ENV_ID, "env_kwargs": kw, "hidden": list(hidden), "n_envs": n_envs,
                   "steps": steps, "dagger": dagger, "epochs": epochs, "seed": seed, "history": history,
+                  "betas": betas, "select_episodes": int(select_episodes), "compand": float(compand_c), "state": bool(state),
                   "num_timesteps": int(n_envs * steps * (dagger + 1)), "train_time_s": time.perf_counter() - t0}
     agent.name = name
     agent.env_kwargs = dict(kw)
     return agent
+
+
+def _betas(betas: Sequence[float] | None, dagger: int) -> list[float]:
+    """The teacher's share per DAgger round (default ``0.5 ** r``), checked: one number in [0, 1] per round."""
+    if betas is None:
+        return [0.5 ** r for r in range(1, dagger + 1)]
+    try:
+        out = [float(b) for b in betas]
+    except (TypeError, ValueError):
+        out = []
+    if len(out) != dagger or not all(0.0 <= b <= 1.0 for b in out):
+        raise ValueError(f"betas must be {dagger} numbers in [0, 1] (one per DAgger round), got {betas!r}")
+    return out
 
 
 def _select(agent: BCAgent, env_kwargs: dict[str, Any], episodes: int, record: dict[str, Any],
@@ -269,9 +284,7 @@ def main(argv: list[str] | None = None) -> BCAgent:
     betas = None
     if a.betas is not None:
         try:
-            betas = [float(b) for b in a.betas.split(",")]
-            if len(betas) != a.dagger or not all(0.0 <= b <= 1.0 for b in betas):
-                raise ValueError
+            betas = _betas(a.betas.split(","), a.dagger)
         except ValueError:
             p.error(f"--betas {a.betas!r}: expected {a.dagger} numbers in [0, 1] separated by commas (one per --dagger round)")
     try:

@@ -368,10 +368,17 @@ def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
     agent = load_agent(str(path) if path.suffix == ".zip" else name)
     spec = ObsSpec.from_config(block)
     extend = spec.state and not agent.spec.state  # the state entries come last: the agent's inputs are a prefix
+    if agent.spec.state and not spec.state:
+        raise ValueError(f"init_from {name!r}: the agent reads the state entries (state_obs), the config does not")
     if dataclasses.replace(agent.spec, deadband=spec.deadband, state=spec.state) != spec:
         raise ValueError(f"init_from {name!r}: its inputs {agent.spec} differ from the config's {spec}")
-    model.policy.load_state_dict(_with_inputs(agent.model.policy.state_dict(), model.policy.state_dict()) if extend
-                                 else agent.model.policy.state_dict())
+    if extend:
+        from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+        if not isinstance(model, OnPolicyAlgorithm):  # an off-policy critic reads [obs, action]: no prefix to extend
+            raise ValueError(f"init_from {name!r}: adding the state entries to an agent's inputs needs PPO or A2C, not {type(model).__name__}")
+    model.policy.load_state_dict(_with_inputs(agent.model.policy.state_dict(), model.policy.state_dict(), agent.spec.dim, spec.dim)
+                                 if extend else agent.model.policy.state_dict())
     if block.get("init_log_std") is not None and hasattr(model.policy, "log_std"):
         import torch
 
@@ -386,20 +393,21 @@ def _init_from(model: Any, name: str, block: dict[str, Any]) -> None:
     _tqdm_write(f"[init] weights and observation statistics of {name!r} ({agent.meta.get('num_timesteps', '?')} steps)")
 
 
-def _with_inputs(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
-    """``old``'s weights in ``new``'s shapes, for a network with more inputs appended: each weight
-    matrix that reads the observation keeps its columns and reads the new entries with weight 0
-    (the policy is unchanged until training uses them); buffers of the new shape (the mirror
-    signs) are the new network's."""
-    out = {}
+def _with_inputs(old: dict[str, Any], new: dict[str, Any], old_dim: int, new_dim: int) -> dict[str, Any]:
+    """``old``'s weights in ``new``'s shapes, for a network whose ``old_dim`` inputs gain
+    ``new_dim - old_dim`` more at the end: each weight matrix that reads the observation (``old_dim``
+    columns) keeps its columns and reads the new entries with weight 0 (the policy is unchanged
+    until training uses them); the observation's mirror signs are the new network's.  Any other
+    difference is left for ``load_state_dict`` to refuse."""
+    out = dict(old)
     for k, w in new.items():
         o = old.get(k)
         if o is None or o.shape == w.shape:
-            out[k] = w if o is None else o
-        elif o.dim() == w.dim() and o.dim() == 2 and o.shape[0] == w.shape[0] and o.shape[1] < w.shape[1]:
+            continue
+        if o.dim() == 2 and o.shape == (w.shape[0], old_dim) and w.shape[1] == new_dim:
             out[k] = w.new_zeros(w.shape)
-            out[k][:, : o.shape[1]] = o
-        else:
+            out[k][:, :old_dim] = o
+        elif o.dim() == 1 and o.shape == (old_dim,) and w.shape == (new_dim,):  # a per-input buffer (mirror signs)
             out[k] = w
     return out
 

@@ -41,7 +41,8 @@ PLANNER = {
                                                     "collision_weight", "switch_cost")},
     "need_visible": ("int", 0, 64), "lost_grace_s": ("real", 0, 600, False, False), "fov_shrink": ("real", 0, 1, True, False),
     "collision_distance": ("real", 0, 10, False, False), "goal_radius": ("real", 0, 1, True, False),
-    "near_radius": ("real", 0, 10, False, False), "band_gain": ("real", 0, 100, False, False), "band_rate": ("real", 0, 1, True, False),
+    "near_radius": ("real", 0, 10, False, False), "near_heading": ("real", 0, PI, False, False),
+    "band_gain": ("real", 0, 100, False, False), "band_rate": ("real", 0, 1, True, False),
     "band_max": ("real", 0, 1, True, False), "goal_heading": ("real", 0, PI, True, False), "depth_prior": ("real", 0, 1e3, True, False),
     "prior_weight": ("real", 0, 1e3, True, False),
 }
@@ -190,7 +191,7 @@ BAD = {  # field: (a value of a wrong type, a value of the right type out of ran
     "heading_weight": ([0.5], -0.5), "final_weight": (None, NAN), "need_visible": (3.0, 65), "visibility_weight": ("2", -2.0),
     "lost_weight": (np.array([50.0]), 1e7), "lost_grace_s": (None, -0.5), "fov_shrink": ("0.9", 0.0),
     "collision_distance": (None, 11.0), "collision_weight": (True, -1.0), "switch_cost": ("0.3", INF), "goal_radius": (None, 0.0),
-    "near_radius": ("0.1", -0.1), "band_gain": (None, 101.0), "band_rate": ([0.05], 0.0), "band_max": ("0.03", 1.5),
+    "near_radius": ("0.1", -0.1), "near_heading": ("0.2", -0.1), "band_gain": (None, 101.0), "band_rate": ([0.05], 0.0), "band_max": ("0.03", 1.5),
     "goal_heading": (None, 0.0), "depth_prior": ("2.5", 0.0), "prior_weight": (None, 0.0),
 }
 _CASES = [(cls, n, v, exc) for cls, spec in SPECS.items() for n in spec

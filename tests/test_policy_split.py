@@ -234,7 +234,7 @@ def test_planner_vectors_round_trip_by_name():
     o = PlannerOptions(k=2.0, near_gamma=3.0, need_visible=4, lost_grace_s=0.7)
     back = OPT.unpack(o.pack())
     assert back == {name: float(getattr(o, name)) for name in OPT.names}
-    assert o.pack()[OPT.at.goal_radius] == o.goal_radius and o.pack().size == OPT.size == 18
+    assert o.pack()[OPT.at.goal_radius] == o.goal_radius and o.pack().size == OPT.size == 19
     assert MEMORY.unpack(_MEMORY0) == {"law": -1.0, "candidate": -1.0, "elapsed": 0.0, "settled": 0.0}
     env = gym.make("vservo/Parking-v1", limits=RobotLimits(0.4, 0.9, 2.0, 5.0))
     assert LIMITS.unpack(VisibilityPlanner.from_env(env).lim) == {"v_max": 0.4, "w_max": pytest.approx(0.9),

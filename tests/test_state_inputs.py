@@ -74,6 +74,8 @@ def test_executed_sets_the_odometry_a_reference_policy_starts_from(teacher):
         pol.executed(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="executed: expected 3 finite"):
         pol.executed(np.full((3, 2), np.nan))
+    with pytest.raises(ValueError, match="executed: expected 3 finite"):
+        pol.executed(np.zeros((2, 3)))
     obs, *_ = envs.step(applied.astype(np.float32))
     u, _ = pol.predict(obs)
     # the next command is within one step of the acceleration limits of what was applied, not of its own
@@ -145,8 +147,32 @@ def test_with_inputs_keeps_the_policy_until_the_new_entries_are_used():
     torch.manual_seed(0)
     old = torch.nn.Sequential(torch.nn.Linear(5, 8), torch.nn.Tanh(), torch.nn.Linear(8, 2))
     new = torch.nn.Sequential(torch.nn.Linear(7, 8), torch.nn.Tanh(), torch.nn.Linear(8, 2))
-    new.load_state_dict(_with_inputs(old.state_dict(), new.state_dict()))
+    new.load_state_dict(_with_inputs(old.state_dict(), new.state_dict(), 5, 7))
     x = torch.randn(10, 5)
     extra = torch.randn(10, 2)
     torch.testing.assert_close(new(torch.cat([x, extra], 1)), old(x))
     assert new[0].weight[:, 5:].abs().sum() == 0 and new[0].weight.requires_grad
+    wider = torch.nn.Sequential(torch.nn.Linear(7, 9), torch.nn.Tanh(), torch.nn.Linear(9, 2))  # not only more inputs
+    with pytest.raises(RuntimeError, match="size mismatch"):
+        wider.load_state_dict(_with_inputs(old.state_dict(), wider.state_dict(), 5, 7))
+
+
+def test_reset_of_one_env_leaves_the_others_estimate():
+    spec = ObsSpec.from_env_kwargs(KW)
+    envs = _envs(3)
+    tracker = StateTracker(3, spec.dt, spec.limits)
+    obs, _ = envs.reset(seed=[21, 22, 23])
+    for _ in range(15):
+        before = tracker.update(obs).copy()
+        cmd = np.tile([[0.2, 0.1]], (3, 1))
+        tracker.executed(cmd)
+        obs, *_ = envs.step(cmd.astype(np.float32))
+    filt = tracker.planner.filter
+    scale_before = filt.scale_num.copy()
+    tracker.reset(np.array([True, False, False]))
+    np.testing.assert_array_equal(tracker.value[1:], before[1:])
+    np.testing.assert_array_equal(tracker.value[0], [0, 0, 0, 1, np.log(0.01), 0, 0, 0])
+    after = tracker.update(obs)
+    assert filt.scale_num[0] == 0.0 and np.all(filt.scale_num[1:] >= scale_before[1:])  # env 0's odometry forgotten only
+    assert np.all(np.abs(after[1:, :2] - before[1:, :2]) < 0.1)  # the others continue from their estimate
+    envs.close()

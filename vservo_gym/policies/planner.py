@@ -141,7 +141,7 @@ class PlannerOptions:
     switch_cost: float = F.real(0.3, **_COST)
     goal_radius: float = F.real(0.003, 0.0, 1.0, low_open=True, unit="m")
     near_radius: float = F.real(0.1, 0.0, 10.0, unit="m", doc="within this distance (and near_heading) no search: the tail law chosen last")
-    near_heading: float = F.real(0.2, 0.0, math.pi, unit="rad", doc="... and within this heading error")
+    near_heading: float = F.real(0.2, 0.0, math.pi, unit="rad", doc="no search within near_radius and this heading error")
     band_gain: float = F.real(0.5, 0.0, 100.0, doc="terminal band = band_gain x RMS position innovation (image-based planner)")
     band_rate: float = F.real(0.05, 0.0, 1.0, low_open=True, doc="its running-average rate per frame")
     band_max: float = F.real(0.03, 0.0, 1.0, low_open=True, unit="m")
@@ -441,8 +441,7 @@ class VisibilityPlanner(_PlannerMixin, _ServoBase):
                 episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """SB3-style predict (NEXT_STEP ``episode_start`` as in :class:`~vservo_gym.policies.AnalyticPolicy`)."""
         pose, points, ok, band, single = self.estimate(observation, episode_start)
-        self.last_desired = self._plan(pose, points, self.u_prev, ok, band).copy()  # before the robot's limits
-        u = self._limit(self.last_desired, self.u_prev)
+        u = self._limit(self._plan(pose, points, self.u_prev, ok, band), self.u_prev)
         self.u_prev = u
         return self._finish(u, single, state)
 

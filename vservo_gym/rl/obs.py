@@ -160,7 +160,7 @@ class ObsSpec:
         """``(B, dim)`` float32 from a batched raw observation (``features`` ``(B, N, 2)``),
         the applied commands ``(B, 2)`` in env units (ignored unless ``self.command``), the
         motion entries ``(B, 4)`` of a :class:`MotionTracker` (ignored unless ``self.motion``)
-        and the state entries of a :class:`~vservo_gym.rl.state.StateTracker` (unless ``self.state``)."""
+        and the state entries of a :class:`~vservo_gym.rl.state.StateTracker` (ignored unless ``self.state``)."""
         f = np.asarray(obs["features"], dtype=np.float32)
         B = f.shape[0]
         vis = np.asarray(obs["visible"], dtype=np.float32).reshape(B, -1)
@@ -248,7 +248,9 @@ class AgentInputs:
         return self._with_clock(flat, self.t)
 
     def peek(self, obs: dict[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
-        """The inputs of envs ``idx`` for ``obs`` (their rows), changing nothing (terminal observations)."""
+        """The inputs of envs ``idx`` for ``obs`` (their rows), changing nothing (terminal observations;
+        the state entries are those of the last frame: the filter is not stepped on a frame whose
+        action the env ignores)."""
         idx = np.asarray(idx, dtype=np.intp)
         motion = self.motion.peek(obs, idx) if self.spec.motion else None
         state = self.state.peek(idx) if self.state is not None else None

@@ -58,7 +58,7 @@ class PixelSpec(ObsSpec):
     def space(self) -> spaces.Box:
         return spaces.Box(0, 255, (6, self.height, self.width), np.uint8)
 
-    def flatten(self, obs: dict[str, np.ndarray], command: Any = None, motion: Any = None) -> np.ndarray:
+    def flatten(self, obs: dict[str, np.ndarray], command: Any = None, motion: Any = None, state: Any = None) -> np.ndarray:
         """The raw ``image``/``desired_image`` (``(h, w, 3)`` or ``(B, h, w, 3)``) stacked channels-first."""
         img, des = np.asarray(obs["image"]), np.asarray(obs["desired_image"])
         x = np.concatenate([img, des], axis=-1)

@@ -21,14 +21,18 @@ __all__ = ["StateTracker", "STATE_DIM"]
 #: and the direction p / |p| of the position (the polar law's bearing: near the goal x and y are
 #: small numbers, but the manoeuvre depends on their direction)
 STATE_DIM = 8
+#: the entries of an env before its first frame: the goal pose, facing it, no band
+_UNKNOWN = np.array([0.0, 0.0, 0.0, 1.0, np.log(0.01), 0.0, 0.0, 0.0])
 
 
 class StateTracker:
     """:data:`STATE_DIM` entries per env from :meth:`VisibilityPlanner.estimate
     <vservo_gym.policies.VisibilityPlanner.estimate>` (camera pose ``(x, y, h)`` in the goal
     frame, its distance on a log scale, and the planner's terminal band: the estimate's own noise
-    level) and the position's direction; where the estimate is not known yet the pose entries are 0
-    (``cos h`` = 1).
+    level) and the position's direction; where the pose is not known yet the pose entries are
+    those of the goal pose (``x = y = 0``, ``cos h = 1``, ``log(1 cm)``, no direction; the band is
+    the planner's).  Every frame is estimated before the entries are read, so the values a reset
+    writes (:data:`_UNKNOWN`) are only what :meth:`peek` would give before any frame.
 
     :param dt, limits: the control period and :class:`~vservo_gym.sim.kinematics.RobotLimits` of the env.
     """
@@ -40,16 +44,14 @@ class StateTracker:
         self.num_envs = int(num_envs)
         # the camera only bounds the planner's predicted visibility, which the estimate does not use
         self.planner = VisibilityPlanner(dt=dt, camera=PAPER_CAMERA, limits=limits, v_max=limits.v_max, w_max=limits.w_max)
-        self.value = np.zeros((self.num_envs, STATE_DIM))
-        self.value[:, 3] = 1.0
+        self.value = np.tile(_UNKNOWN, (self.num_envs, 1))
         self._start = np.ones(self.num_envs, dtype=bool)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start episodes in the envs of ``mask`` (all if None): the estimate is forgotten at their next frame."""
         m = slice(None) if mask is None else np.asarray(mask, dtype=bool)
         self._start[m] = True
-        self.value[m] = 0.0
-        self.value[m, 3] = 1.0
+        self.value[m] = _UNKNOWN
 
     def update(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """Estimate on a batched raw observation; returns (and keeps) the ``(B, STATE_DIM)`` entries."""
