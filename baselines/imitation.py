@@ -189,15 +189,16 @@ def train_bc(env_kwargs: dict[str, Any] | None = None, n_envs: int = 64, steps: 
     if verbose:
         print(f"teacher rollouts: {len(X)} samples, success {st['success_rate']:.2f} of {st['episodes_finished']} episodes "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
-    net, mean, std, losses = fit(X, compand(Y, compand_c), epochs, hidden, seed=seed)
+    Y = compand(Y, compand_c)  # the network's targets, once per sample
+    net, mean, std, losses = fit(X, Y, epochs, hidden, seed=seed)
     history = [{"round": 0, "samples": len(X), "loss": losses[-1], "wall_s": time.perf_counter() - t0, **st}]
     agent = BCAgent(net, spec, mean, std, clock=clock, compand=compand_c)
     best = _select(agent, kw, select_episodes, history[-1], verbose)
     for r in range(1, dagger + 1):
         beta = betas[r - 1]
         Xr, Yr, st = collect(n_envs, steps, kw, seed + r * 100_000, student=agent, beta=beta, teacher=teacher)
-        X, Y = np.concatenate([X, Xr]), np.concatenate([Y, Yr])
-        net, _, _, losses = fit(X, compand(Y, compand_c), max(epochs // 2, 1), hidden, seed=seed + r, net=net, mean=mean, std=std)
+        X, Y = np.concatenate([X, Xr]), np.concatenate([Y, compand(Yr, compand_c)])
+        net, _, _, losses = fit(X, Y, max(epochs // 2, 1), hidden, seed=seed + r, net=net, mean=mean, std=std)
         agent = BCAgent(net, spec, mean, std, clock=clock, compand=compand_c)
         history.append({"round": r, "beta": beta, "samples": len(X), "loss": losses[-1], "wall_s": time.perf_counter() - t0, **st})
         if verbose:
@@ -242,11 +243,13 @@ def _select(agent: BCAgent, env_kwargs: dict[str, Any], episodes: int, record: d
     from baselines.validation import ValidationEnvs, validate
 
     kw = {k: v for k, v in env_kwargs.items() if k != "dropout"}
-    _, _, successes = validate(copy.deepcopy(agent), ValidationEnvs(vservo_gym.ENV_ID, agent.spec, kw, 50), episodes, EVAL_SEED)
+    kept = copy.deepcopy(agent)  # the next round trains agent's network in place
+    _, _, successes = validate(kept, ValidationEnvs(vservo_gym.ENV_ID, agent.spec, kw, 50), episodes, EVAL_SEED)
+    kept.reset()  # its inputs of the validation episodes
     record["validation_parked"] = rate = float(np.mean(successes))
     if verbose:
         print(f"  round {record['round']}: validation parked {rate:.2f} ({episodes} episodes)", flush=True)
-    return (rate, copy.deepcopy(agent), record["round"])
+    return (rate, kept, record["round"])
 
 
 def main(argv: list[str] | None = None) -> BCAgent:

@@ -216,3 +216,12 @@ def test_old_homes_still_export_the_one_functions():
     from vservo_gym.vision import camera
 
     assert sim_wrap is g.wrap_angle and camera.points_in_camera is g.points_in_camera and camera.normalize is g.normalize
+
+
+def test_planar_direction_unit_rows_and_none_at_the_goal():
+    from vservo_gym.core.geometry import planar_direction
+
+    p = np.array([[3.0, -4.0], [0.0, 0.0], [1e-10, 0.0], [-2.0, 0.0]])
+    u, n = planar_direction(p)
+    np.testing.assert_array_equal(n, [5.0, 0.0, 1e-10, 2.0])
+    np.testing.assert_allclose(u, [[0.6, -0.8], [0, 0], [0, 0], [-1, 0]])

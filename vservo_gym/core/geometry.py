@@ -36,7 +36,7 @@ import numpy as np
 from vservo_gym.core.jit import njit
 
 __all__ = ["wrap_angle", "wrap", "wrap_angle_atan2", "wrap_atan2", "points_in_camera", "normalize", "project", "project_one",
-           "to_camera_one", "image_box", "in_view", "in_view_one"]
+           "to_camera_one", "image_box", "in_view", "in_view_one", "planar_direction"]
 
 
 # --------------------------------------------------------------------------- angle wrap
@@ -105,6 +105,13 @@ def points_in_camera(P_star: np.ndarray, pose: np.ndarray) -> np.ndarray:
     out[..., 1] = -s * dx + c * dy  # = c dy - s dx bit for bit (IEEE addition commutes, negation is exact)
     out[..., 2] = np.broadcast_to(P_star[..., 2], dx.shape)
     return out
+
+
+def planar_direction(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(p / |p|, |p|)`` of planar positions ``p`` ``(B, 2)``; the direction is 0 where
+    ``|p| <= 1e-9`` (the goal itself has none)."""
+    n = np.hypot(p[:, 0], p[:, 1])
+    return np.where(n[:, None] > 1e-9, p / np.maximum(n, 1e-9)[:, None], 0.0), n
 
 
 def normalize(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -155,7 +155,8 @@ class _ServoBase:
         take them as odometry and its acceleration limits start from them, as if it had driven."""
         if self._B and hasattr(self, "u_prev"):
             u = np.array(command, dtype=float)
-            if u.shape not in ((self._B, 2),) + (((2,),) if self._B == 1 else ()) or not np.isfinite(u).all():
+            single = self._B == 1 and u.shape == (2,)
+            if (u.shape != (self._B, 2) and not single) or not np.isfinite(u).all():
                 raise ValueError(f"executed: expected {self._B} finite (v, w) commands of shape ({self._B}, 2), got shape {u.shape}")
             self.u_prev = u.reshape(self._B, 2)
 

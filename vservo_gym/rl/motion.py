@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vservo_gym.core.geometry import wrap_angle_atan2
+from vservo_gym.core.geometry import planar_direction, wrap_angle_atan2
 
 __all__ = ["MotionTracker"]
 
@@ -38,8 +38,7 @@ class MotionTracker:
         est = estimate_motion_batch(f, d, vis, prev)
         good = (est.status <= 1) & np.isfinite(est.theta) & np.isfinite(est.t_scaled).all(axis=1)
         h, c = pose_from_motion(est.theta, est.t_scaled)
-        n = np.hypot(c[:, 0], c[:, 1])
-        direction = np.where(n[:, None] > 1e-9, c / np.maximum(n, 1e-9)[:, None], 0.0)
+        direction = planar_direction(c)[0]
         new = np.column_stack([wrap_angle_atan2(h), direction, np.ones(B)])
         out = np.where(good[:, None], new, value * np.array([1.0, 1.0, 1.0, 0.0]))
         return np.where(good, est.theta, prev), np.nan_to_num(out)

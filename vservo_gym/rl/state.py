@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from vservo_gym.core.geometry import planar_direction
+
 __all__ = ["StateTracker", "STATE_DIM"]
 
 #: entries per env: x, y (m, clipped to +-5), sin h, cos h, log(|p| + 1 cm), 30 x the terminal band (m),
@@ -59,8 +61,7 @@ class StateTracker:
         self.planner.filter.last_estimate = None  # the analytic policy's diagnostic, not state: a run resumes without it
         self._start[:] = False
         p = np.where(ok[:, None], np.nan_to_num(pose), 0.0)
-        r = np.hypot(p[:, 0], p[:, 1])
-        u = np.where(r[:, None] > 1e-9, p[:, :2] / np.maximum(r, 1e-9)[:, None], 0.0)
+        u, r = planar_direction(p[:, :2])
         self.value = np.column_stack([np.clip(p[:, 0], -5.0, 5.0), np.clip(p[:, 1], -5.0, 5.0), np.sin(p[:, 2]),
                                       np.cos(p[:, 2]), np.log(r + 0.01), 30.0 * band, u])
         return self.value
